@@ -1,0 +1,410 @@
+"""The :class:`Tree` value type: an immutable labelled spanning tree on nodes ``0..n-1``.
+
+Contract
+--------
+* A ``Tree`` is a value: equality and hash are by ``(n, edge set)``; it has no setters and every
+  derived array it hands out is read-only. Operations return new trees.
+* Storage is an adjacency tuple: ``adjacency[i]`` is the sorted tuple of ``i``'s neighbours. Two
+  trees are equal exactly when their adjacency tuples are, so ``==`` and ``hash`` never sort.
+* ``Tree(n, edges)`` and ``Tree.from_networkx(g)`` validate their input and raise
+  :class:`~swarm_env.topology.errors.InvalidTreeError` naming the fault (non-integer ``n`` or
+  ``n < 1``, an edge that is not a pair, a non-integer label, a label out of range, a self-loop, a
+  duplicate edge -- ``(u, v)`` and ``(v, u)`` count as the same --, a wrong edge count, a cycle, a
+  disconnected graph) and the offending edge or node.
+* Node arguments of the queries (``neighbors``, ``degree``, ``is_leaf``, ``branch``,
+  ``path_between``) must be integers ``0 <= i < n`` (Python or numpy integers; ``bool`` and
+  negative indices are refused, there is no wrap-around); otherwise they raise
+  :class:`~swarm_env.topology.errors.InvalidNodeError`, which is both an ``IndexError`` and a
+  ``ValueError``.
+* ``Tree._trusted(n, adjacency)`` builds a tree without validation. It is for the operations in
+  :mod:`swarm_env.topology.operations`, which only rewire the few nodes they involve, so applying
+  an operation costs O(degree + one copy of the adjacency tuple) rather than O(n) validation.
+"""
+
+from __future__ import annotations
+
+import operator
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from swarm_env.topology.errors import InvalidNodeError, InvalidTreeError
+
+if TYPE_CHECKING:
+    import networkx as nx
+
+__all__ = ["Tree"]
+
+Adjacency = tuple[tuple[int, ...], ...]
+
+
+def _as_label(x: Any) -> int:
+    """Return ``x`` as a Python int if it is an integer (not a bool), else raise ``TypeError``."""
+    if isinstance(x, bool | np.bool_):
+        raise TypeError("bool is not a node label")
+    return operator.index(x)
+
+
+def _rebuild(n: int, adjacency: Adjacency) -> Tree:
+    """Unpickling hook (module level so that pickle can find it)."""
+    return Tree._trusted(n, adjacency)
+
+
+class Tree:
+    """Immutable labelled spanning tree on nodes ``0..n-1``.
+
+    Parameters
+    ----------
+    n : int
+        Number of nodes, ``n >= 1``.
+    edges : iterable of pairs of int
+        The ``n - 1`` undirected edges, in any order and orientation; a ``(n - 1, 2)`` integer
+        array is accepted too.
+
+    Raises
+    ------
+    InvalidTreeError
+        If ``n`` or ``edges`` do not describe a spanning tree; the message names the fault and the
+        offending edge or node.
+
+    Examples
+    --------
+    >>> t = Tree(5, [(1, 0), (1, 2), (2, 3), (2, 4)])
+    >>> t.edges()
+    ((0, 1), (1, 2), (2, 3), (2, 4))
+    >>> t.neighbors(2), t.degree(1), t.is_leaf(4)
+    ((1, 3, 4), 2, True)
+    >>> sorted(t.branch(2, 1)), t.path_between(0, 4)
+    ([2, 3, 4], [0, 1, 2, 4])
+    >>> t == Tree(5, [(4, 2), (3, 2), (2, 1), (0, 1)])
+    True
+    """
+
+    __slots__ = ("_n", "_adj", "_edges", "_edge_array", "_degrees", "_hash")
+
+    _n: int
+    _adj: Adjacency
+    _edges: tuple[tuple[int, int], ...] | None
+    _edge_array: np.ndarray | None
+    _degrees: np.ndarray | None
+    _hash: int | None
+
+    # ------------------------------------------------------------------ construction
+    def __init__(self, n: int, edges: Iterable[Any]) -> None:
+        n = self._validate_n(n)
+        nbrs: list[list[int]] = [[] for _ in range(n)]
+        seen: set[tuple[int, int]] = set()
+        pairs: list[tuple[int, int]] = []
+        for raw in edges:
+            try:
+                a, b = raw
+            except (TypeError, ValueError):
+                raise InvalidTreeError(f"edge {raw!r} is not a pair of node labels") from None
+            try:
+                u, v = _as_label(a), _as_label(b)
+            except TypeError:
+                raise InvalidTreeError(
+                    f"non-integer label in edge {raw!r}: labels must be integers 0..{n - 1}"
+                ) from None
+            for x in (u, v):
+                if not 0 <= x < n:
+                    raise InvalidTreeError(
+                        f"label out of range: node {x} in edge {(u, v)} is not in 0..{n - 1}"
+                    )
+            if u == v:
+                raise InvalidTreeError(f"self-loop: edge {(u, v)} joins node {u} to itself")
+            key = (u, v) if u < v else (v, u)
+            if key in seen:
+                raise InvalidTreeError(
+                    f"duplicate edge: {(u, v)} repeats edge {key} ((u, v) and (v, u) are the same)"
+                )
+            seen.add(key)
+            pairs.append(key)
+            nbrs[u].append(v)
+            nbrs[v].append(u)
+
+        m = len(pairs)
+        cycle_edge = self._find_cycle_edge(n, pairs)
+        if m != n - 1:
+            if cycle_edge is not None:
+                detail = f"; edge {cycle_edge} closes a cycle"
+            else:
+                lost = self._unreached_node(n, nbrs)
+                detail = f"; disconnected: node {lost} is not connected to node 0"
+            raise InvalidTreeError(
+                f"wrong edge count: got {m} edges for {n} nodes, a tree needs {n - 1}{detail}"
+            )
+        if cycle_edge is not None:
+            # n - 1 edges with a cycle leave at least two components.
+            raise InvalidTreeError(
+                f"cycle: edge {cycle_edge} closes a cycle, so the graph is disconnected "
+                f"(node {self._unreached_node(n, nbrs)} is not connected to node 0)"
+            )
+        self._init(n, tuple(tuple(sorted(x)) for x in nbrs))
+
+    @staticmethod
+    def _validate_n(n: Any) -> int:
+        try:
+            n = _as_label(n)
+        except TypeError:
+            raise InvalidTreeError(f"n must be an integer, got {n!r}") from None
+        if n < 1:
+            raise InvalidTreeError(f"n must be >= 1, got n = {n}")
+        return n
+
+    @staticmethod
+    def _find_cycle_edge(n: int, pairs: list[tuple[int, int]]) -> tuple[int, int] | None:
+        """Return the first edge (in input order) that closes a cycle, or None (union-find)."""
+        parent = list(range(n))
+
+        def find(x: int) -> int:
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+
+        for u, v in pairs:
+            ru, rv = find(u), find(v)
+            if ru == rv:
+                return (u, v)
+            parent[ru] = rv
+        return None
+
+    @staticmethod
+    def _unreached_node(n: int, nbrs: list[list[int]]) -> int:
+        """Smallest node not reachable from node 0 (caller guarantees one exists)."""
+        seen = [False] * n
+        seen[0] = True
+        stack = [0]
+        while stack:
+            for y in nbrs[stack.pop()]:
+                if not seen[y]:
+                    seen[y] = True
+                    stack.append(y)
+        return seen.index(False)
+
+    def _init(self, n: int, adjacency: Adjacency) -> None:
+        setattr_ = object.__setattr__
+        setattr_(self, "_n", n)
+        setattr_(self, "_adj", adjacency)
+        setattr_(self, "_edges", None)
+        setattr_(self, "_edge_array", None)
+        setattr_(self, "_degrees", None)
+        setattr_(self, "_hash", None)
+
+    @classmethod
+    def _trusted(cls, n: int, adjacency: Adjacency) -> Tree:
+        """Build a tree from an adjacency tuple without validation (internal).
+
+        The caller guarantees that ``adjacency`` has ``n`` entries, that each is a sorted tuple of
+        Python ints, and that together they describe a spanning tree (symmetric, no loops).
+        """
+        self = object.__new__(cls)
+        self._init(n, adjacency)
+        return self
+
+    @classmethod
+    def from_networkx(cls, g: nx.Graph) -> Tree:
+        """Build a tree from an undirected networkx graph whose nodes are exactly ``0..n-1``.
+
+        Raises
+        ------
+        InvalidTreeError
+            If ``g`` is directed, has no nodes, has nodes other than ``0..n-1``, or is not a tree.
+        """
+        if g.is_directed():
+            raise InvalidTreeError("graph is directed: a Tree needs an undirected graph")
+        n = g.number_of_nodes()
+        if n < 1:
+            raise InvalidTreeError("graph has no nodes: n must be >= 1")
+        bad = [
+            x
+            for x in g.nodes
+            if isinstance(x, bool | np.bool_)
+            or not isinstance(x, int | np.integer)
+            or not 0 <= x < n
+        ]
+        if bad:
+            raise InvalidTreeError(
+                f"graph nodes must be exactly the integers 0..{n - 1}; offending node {bad[0]!r}"
+            )
+        return cls(n, g.edges())
+
+    @classmethod
+    def path(cls, n: int) -> Tree:
+        """The path ``0 - 1 - ... - (n-1)``."""
+        n = cls._validate_n(n)
+        adj = tuple(tuple(x for x in (i - 1, i + 1) if 0 <= x < n) for i in range(n))
+        return cls._trusted(n, adj)
+
+    @classmethod
+    def star(cls, n: int, center: int = 0) -> Tree:
+        """The star on ``n`` nodes with every other node a leaf of ``center``."""
+        n = cls._validate_n(n)
+        try:
+            c = _as_label(center)
+        except TypeError:
+            raise InvalidTreeError(f"star center must be an integer, got {center!r}") from None
+        if not 0 <= c < n:
+            raise InvalidTreeError(f"star center {c} is not in 0..{n - 1}")
+        hub = tuple(i for i in range(n) if i != c)
+        leaf = (c,)
+        return cls._trusted(n, tuple(hub if i == c else leaf for i in range(n)))
+
+    # ------------------------------------------------------------------ value semantics
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError("Tree is immutable")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError("Tree is immutable")
+
+    def __reduce__(self) -> tuple[Any, tuple[int, Adjacency]]:
+        return (_rebuild, (self._n, self._adj))
+
+    def __copy__(self) -> Tree:
+        return self
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Tree:
+        return self
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Tree):
+            return NotImplemented
+        # Sorted adjacency tuples are a canonical form of the edge set.
+        return self is other or (self._n == other._n and self._adj == other._adj)
+
+    def __hash__(self) -> int:
+        h = self._hash
+        if h is None:
+            h = hash((self._n, self._adj))
+            object.__setattr__(self, "_hash", h)
+        return h
+
+    def __repr__(self) -> str:
+        return f"Tree({self._n}, {list(self.edges())})"
+
+    # ------------------------------------------------------------------ queries
+    def _node(self, i: Any, what: str = "node") -> int:
+        """Validate a node argument and return it as a Python int."""
+        if type(i) is not int:
+            try:
+                i = _as_label(i)
+            except TypeError:
+                raise InvalidNodeError(f"{what} {i!r} is not an integer node label") from None
+        if not 0 <= i < self._n:
+            raise InvalidNodeError(f"{what} {i} is out of range 0..{self._n - 1}")
+        return i
+
+    @property
+    def n(self) -> int:
+        """Number of nodes."""
+        return self._n
+
+    @property
+    def adjacency(self) -> Adjacency:
+        """``adjacency[i]`` is the sorted tuple of ``i``'s neighbours (immutable)."""
+        return self._adj
+
+    def edges(self) -> tuple[tuple[int, int], ...]:
+        """All ``n - 1`` edges as ``(u, v)`` with ``u < v``, sorted lexicographically (cached)."""
+        e = self._edges
+        if e is None:
+            e = tuple((u, v) for u, nb in enumerate(self._adj) for v in nb if v > u)
+            object.__setattr__(self, "_edges", e)
+        return e
+
+    def edge_array(self) -> np.ndarray:
+        """The edges as a read-only ``(n - 1, 2)`` int64 array, in ``edges()`` order (cached)."""
+        a = self._edge_array
+        if a is None:
+            a = np.array(self.edges(), dtype=np.int64).reshape(-1, 2)
+            a.setflags(write=False)
+            object.__setattr__(self, "_edge_array", a)
+        return a
+
+    def neighbors(self, i: int) -> tuple[int, ...]:
+        """Sorted tuple of the neighbours of ``i``."""
+        return self._adj[self._node(i)]
+
+    def degree(self, i: int) -> int:
+        """Number of neighbours of ``i``."""
+        return len(self._adj[self._node(i)])
+
+    def degrees(self) -> np.ndarray:
+        """Read-only int64 array of all node degrees (cached)."""
+        d = self._degrees
+        if d is None:
+            d = np.fromiter(map(len, self._adj), dtype=np.int64, count=self._n)
+            d.setflags(write=False)
+            object.__setattr__(self, "_degrees", d)
+        return d
+
+    def is_leaf(self, i: int) -> bool:
+        """Whether ``i`` has exactly one neighbour (the single node of ``n = 1`` is no leaf)."""
+        return len(self._adj[self._node(i)]) == 1
+
+    def has_edge(self, u: int, v: int) -> bool:
+        """Whether ``(u, v)`` is an edge of the tree."""
+        u = self._node(u)
+        v = self._node(v)
+        return v in self._adj[u]
+
+    def branch(self, root: int, away_from: int) -> frozenset[int]:
+        """Nodes on ``root``'s side of the edge ``root - away_from`` (``root`` included).
+
+        This is the branch S_root of the paper: the component containing ``root`` once the edge is
+        removed. Costs O(size of the branch).
+
+        Raises
+        ------
+        InvalidNodeError
+            If either node is not a label of the tree.
+        InvalidTreeError
+            If ``root - away_from`` is not an edge of the tree.
+        """
+        root = self._node(root, "root")
+        away_from = self._node(away_from, "away_from")
+        adj = self._adj
+        if away_from not in adj[root]:
+            raise InvalidTreeError(f"({root}, {away_from}) is not an edge of the tree")
+        seen = {root, away_from}
+        stack = [root]
+        while stack:
+            for y in adj[stack.pop()]:
+                if y not in seen:
+                    seen.add(y)
+                    stack.append(y)
+        seen.discard(away_from)
+        return frozenset(seen)
+
+    def path_between(self, a: int, b: int) -> list[int]:
+        """The unique path from ``a`` to ``b`` as a list of nodes ``[a, ..., b]``."""
+        a = self._node(a, "a")
+        b = self._node(b, "b")
+        if a == b:
+            return [a]
+        adj = self._adj
+        # Search from b so that following parents from a walks the path in a..b order.
+        parent = {b: b}
+        stack = [b]
+        while a not in parent:
+            x = stack.pop()
+            for y in adj[x]:
+                if y not in parent:
+                    parent[y] = x
+                    stack.append(y)
+        path = [a]
+        while a != b:
+            a = parent[a]
+            path.append(a)
+        return path
+
+    def to_networkx(self) -> nx.Graph:
+        """A new ``networkx.Graph`` with nodes ``0..n-1`` (in order) and the tree's edges."""
+        import networkx as nx
+
+        g = nx.Graph()
+        g.add_nodes_from(range(self._n))
+        g.add_edges_from(self.edges())
+        return g
