@@ -1,0 +1,389 @@
+"""The paper's four local topology operations, as values.
+
+Each operation is a frozen, hashable dataclass subclassing :class:`Operation`. Its **initiator**
+is the middle node ``j``: the node whose neighbour set changes and whose own neighbours are all the
+other arguments, which is what makes the operation local (1- and 2-hop information only).
+
+Contract (shared by every operation ``op`` and tree ``t``)
+----------------------------------------------------------
+* ``op.check(t)`` returns ``None`` or raises
+  :class:`~swarm_env.topology.errors.InvalidOperationError` whose message names the failed
+  precondition (a node out of range, a non-neighbour, a non-leaf, ...).
+* ``op.apply(t)`` calls ``check`` and returns the new :class:`~swarm_env.topology.tree.Tree`; ``t``
+  is unchanged. Only the involved nodes are rewired, so the cost is O(degrees involved + one copy of
+  the adjacency tuple), with no O(n) re-validation.
+* ``op.removed_edges(t)`` / ``op.added_edges(t)`` (each calls ``check``) are frozensets of sorted
+  pairs ``(u, v)``, ``u < v``; they are exactly ``E(t) - E(op.apply(t))`` and
+  ``E(op.apply(t)) - E(t)``.
+* ``op.involved(t)`` is the frozenset of every node whose link set changes, i.e. every endpoint of
+  a removed or added edge (no edge is both removed and added).
+* Constructor arguments must be integers (Python or numpy; ``bool`` refused) and are stored as
+  Python ints; ``SuperLeafization.keep`` is stored as a sorted tuple without duplicates. Range and
+  adjacency are tree-dependent and are checked by ``check``.
+
+Every operation maps a spanning tree to a spanning tree on the same nodes: the edges removed all
+join ``j`` (or, for the transfers, the moved node) to a branch, and the added edges reconnect that
+branch to another node on the remaining side.
+
+Examples use the 5-node tree below::
+
+    0 - 1 - 3 - 4
+        |
+        2
+"""
+
+from __future__ import annotations
+
+import operator
+from abc import ABC, abstractmethod
+from bisect import bisect_left, insort
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from swarm_env.topology.errors import InvalidOperationError
+from swarm_env.topology.tree import Tree
+
+__all__ = ["Leafization", "LeafTransfer", "Operation", "SuperLeafTransfer", "SuperLeafization"]
+
+Edge = tuple[int, int]
+
+
+# ---------------------------------------------------------------------------- helpers
+def _label(x: Any, name: str) -> int:
+    if isinstance(x, bool | np.bool_):
+        raise InvalidOperationError(f"{name} must be an integer node label, got {x!r}")
+    try:
+        return operator.index(x)
+    except TypeError:
+        raise InvalidOperationError(f"{name} must be an integer node label, got {x!r}") from None
+
+
+def _in_range(tree: Tree, name: str, x: int) -> None:
+    if not 0 <= x < tree.n:
+        raise InvalidOperationError(f"node out of range: {name} = {x} is not in 0..{tree.n - 1}")
+
+
+def _adjacent(nbrs: tuple[int, ...], v: int) -> bool:
+    """Membership in a sorted neighbour tuple, O(log deg) so hubs stay cheap."""
+    i = bisect_left(nbrs, v)
+    return i < len(nbrs) and nbrs[i] == v
+
+
+def _sorted(u: int, v: int) -> Edge:
+    return (u, v) if u < v else (v, u)
+
+
+def _rewire(tree: Tree, removed: Iterable[Edge], added: Iterable[Edge]) -> Tree:
+    """New tree with ``removed`` edges dropped and ``added`` edges inserted (no validation)."""
+    adj = tree.adjacency
+    touched: dict[int, set[int]] = {}
+    for u, v in removed:
+        for a, b in ((u, v), (v, u)):
+            s = touched.get(a)
+            if s is None:
+                s = touched[a] = set(adj[a])
+            s.remove(b)
+    for u, v in added:
+        for a, b in ((u, v), (v, u)):
+            s = touched.get(a)
+            if s is None:
+                s = touched[a] = set(adj[a])
+            s.add(b)
+    new = list(adj)
+    for a, s in touched.items():
+        new[a] = tuple(sorted(s))
+    return Tree._trusted(tree.n, tuple(new))
+
+
+def _move_edge(tree: Tree, l: int, j: int, k: int) -> Tree:
+    """New tree with edge ``(l, j)`` replaced by ``(l, k)`` (no validation)."""
+    adj = tree.adjacency
+    new = list(adj)
+    new[j] = tuple(x for x in adj[j] if x != l)
+    nk = list(adj[k])
+    insort(nk, l)
+    new[k] = tuple(nk)
+    nl = [x for x in adj[l] if x != j]
+    insort(nl, k)
+    new[l] = tuple(nl)
+    return Tree._trusted(tree.n, tuple(new))
+
+
+# ---------------------------------------------------------------------------- base class
+class Operation(ABC):
+    """A local topology operation: a value that knows its preconditions and its effect.
+
+    Subclasses implement :meth:`check` and :meth:`_rewiring`; the base class derives
+    :meth:`apply`, :meth:`removed_edges`, :meth:`added_edges` and :meth:`involved` from them.
+    """
+
+    __slots__ = ()
+
+    j: int
+
+    @property
+    def initiator(self) -> int:
+        """The middle node ``j``, whose neighbour set the operation changes."""
+        return self.j
+
+    @abstractmethod
+    def check(self, tree: Tree) -> None:
+        """Raise :class:`InvalidOperationError` naming the first failed precondition on ``tree``."""
+
+    @abstractmethod
+    def _rewiring(self, tree: Tree) -> tuple[list[Edge], list[Edge]]:
+        """``(removed, added)`` edges on a tree that passed :meth:`check` (pairs in any order)."""
+
+    def apply(self, tree: Tree) -> Tree:
+        """Check the preconditions and return the resulting tree (``tree`` is unchanged)."""
+        self.check(tree)
+        removed, added = self._rewiring(tree)
+        return _rewire(tree, removed, added)
+
+    def removed_edges(self, tree: Tree) -> frozenset[Edge]:
+        """Edges of ``tree`` that the operation deletes, as sorted pairs."""
+        self.check(tree)
+        return frozenset(_sorted(u, v) for u, v in self._rewiring(tree)[0])
+
+    def added_edges(self, tree: Tree) -> frozenset[Edge]:
+        """Edges the operation creates, as sorted pairs."""
+        self.check(tree)
+        return frozenset(_sorted(u, v) for u, v in self._rewiring(tree)[1])
+
+    def involved(self, tree: Tree) -> frozenset[int]:
+        """Every node whose link set changes (the endpoints of removed and added edges)."""
+        self.check(tree)
+        removed, added = self._rewiring(tree)
+        return frozenset(x for e in (*removed, *added) for x in e)
+
+
+# ---------------------------------------------------------------------------- the four ops
+@dataclass(frozen=True, slots=True)
+class Leafization(Operation):
+    """Leafization L(j, k): turn the non-leaf ``j`` into a leaf of its neighbour ``k``.
+
+    Paper: for a node ``j`` with ``|N_j| > 1`` and a neighbour ``k`` in ``N_j``, every edge
+    ``(j, p)``, ``p`` in ``N_j \\ {k}``, is disconnected and ``(k, p)`` established.
+
+    Preconditions: ``j`` and ``k`` are nodes of the tree, ``k`` is a neighbour of ``j``,
+    ``deg(j) > 1``. Involved: ``{j, k} | (N_j \\ {k})``.
+
+    Examples
+    --------
+    >>> t = Tree(5, [(0, 1), (1, 2), (1, 3), (3, 4)])
+    >>> op = Leafization(j=1, k=3)
+    >>> op.apply(t).edges()
+    ((0, 3), (1, 3), (2, 3), (3, 4))
+    >>> sorted(op.removed_edges(t)), sorted(op.added_edges(t)), sorted(op.involved(t))
+    ([(0, 1), (1, 2)], [(0, 3), (2, 3)], [0, 1, 2, 3])
+    """
+
+    j: int
+    k: int
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "j", _label(self.j, "j"))
+        object.__setattr__(self, "k", _label(self.k, "k"))
+
+    def check(self, tree: Tree) -> None:
+        j, k = self.j, self.k
+        _in_range(tree, "j", j)
+        _in_range(tree, "k", k)
+        nj = tree.adjacency[j]
+        if not _adjacent(nj, k):
+            raise InvalidOperationError(f"{self}: k = {k} is not a neighbour of j = {j}")
+        if len(nj) <= 1:
+            raise InvalidOperationError(
+                f"{self}: leafization needs deg(j) > 1, but j = {j} has degree {len(nj)}"
+            )
+
+    def _rewiring(self, tree: Tree) -> tuple[list[Edge], list[Edge]]:
+        j, k = self.j, self.k
+        moved = [p for p in tree.adjacency[j] if p != k]
+        return [(j, p) for p in moved], [(k, p) for p in moved]
+
+
+@dataclass(frozen=True, slots=True)
+class LeafTransfer(Operation):
+    """Leaf transfer LT(l, j, k): move the leaf ``l`` of ``j`` to ``j``'s neighbour ``k``.
+
+    Paper: with ``l`` a leaf connected to ``j`` and ``k`` a neighbour of ``j``, the edge
+    ``(l, j)`` is disconnected and ``(l, k)`` established.
+
+    Preconditions: ``l``, ``j``, ``k`` are nodes of the tree, ``l`` is a leaf, ``l`` is adjacent
+    to ``j``, ``k != l`` and ``k`` is a neighbour of ``j``. Involved: ``{l, j, k}``.
+
+    Examples
+    --------
+    >>> t = Tree(5, [(0, 1), (1, 2), (1, 3), (3, 4)])
+    >>> op = LeafTransfer(l=0, j=1, k=3)
+    >>> op.apply(t).edges()
+    ((0, 3), (1, 2), (1, 3), (3, 4))
+    >>> op.initiator, sorted(op.involved(t))
+    (1, [0, 1, 3])
+    """
+
+    l: int
+    j: int
+    k: int
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "l", _label(self.l, "l"))
+        object.__setattr__(self, "j", _label(self.j, "j"))
+        object.__setattr__(self, "k", _label(self.k, "k"))
+
+    def check(self, tree: Tree) -> None:
+        l, j, k = self.l, self.j, self.k
+        _in_range(tree, "l", l)
+        _in_range(tree, "j", j)
+        _in_range(tree, "k", k)
+        adj = tree.adjacency
+        if len(adj[l]) != 1:
+            raise InvalidOperationError(
+                f"{self}: l = {l} is not a leaf (degree {len(adj[l])}); "
+                "use SuperLeafTransfer to move a branch"
+            )
+        nj = adj[j]
+        if not _adjacent(nj, l):
+            raise InvalidOperationError(f"{self}: l = {l} is not adjacent to j = {j}")
+        if k == l:
+            raise InvalidOperationError(f"{self}: k == l = {l}; the leaf must move to another node")
+        if not _adjacent(nj, k):
+            raise InvalidOperationError(f"{self}: k = {k} is not a neighbour of j = {j}")
+
+    def _rewiring(self, tree: Tree) -> tuple[list[Edge], list[Edge]]:
+        return [(self.l, self.j)], [(self.l, self.k)]
+
+    def apply(self, tree: Tree) -> Tree:
+        self.check(tree)
+        return _move_edge(tree, self.l, self.j, self.k)
+
+
+@dataclass(frozen=True, slots=True)
+class SuperLeafization(Operation):
+    """Super leafization SL(S_j, k): hand all of j's neighbours outside S_j but ``k`` to ``k``.
+
+    Paper: S_j is a subtree rooted at ``j``; here S_j is ``j`` plus the branches (away from ``j``)
+    of the neighbours listed in ``keep``. For ``k`` in ``N_j \\ S_j`` with
+    ``|N_j \\ S_j| > 1``, every edge ``(j, p)``, ``p`` in ``N_j \\ (S_j | {k})``, is disconnected
+    and ``(k, p)`` established: S_j becomes a super-leaf hanging from ``k``.
+
+    Preconditions: all nodes in range, ``keep`` is a subset of ``N_j``, ``k`` is a neighbour of
+    ``j`` not in ``keep``, and ``j`` has at least 2 neighbours outside ``keep``.
+    Involved: ``{j, k}`` plus the moved neighbours. With ``keep = ()`` this is
+    :class:`Leafization`.
+
+    Examples
+    --------
+    >>> t = Tree(5, [(0, 1), (1, 2), (1, 3), (3, 4)])
+    >>> op = SuperLeafization(j=1, k=3, keep=[0])
+    >>> op.keep
+    (0,)
+    >>> op.apply(t).edges()
+    ((0, 1), (1, 3), (2, 3), (3, 4))
+    >>> SuperLeafization(1, 3).apply(t) == Leafization(1, 3).apply(t)
+    True
+    """
+
+    j: int
+    k: int
+    keep: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "j", _label(self.j, "j"))
+        object.__setattr__(self, "k", _label(self.k, "k"))
+        if isinstance(self.keep, str | bytes) or not isinstance(self.keep, Iterable):
+            raise InvalidOperationError(
+                f"keep must be an iterable of node labels, got {self.keep!r}"
+            )
+        keep = [_label(x, "keep node") for x in self.keep]
+        unique = sorted(set(keep))
+        if len(unique) != len(keep):
+            dup = next(x for x in unique if keep.count(x) > 1)
+            raise InvalidOperationError(f"keep lists node {dup} more than once")
+        object.__setattr__(self, "keep", tuple(unique))
+
+    def check(self, tree: Tree) -> None:
+        j, k, keep = self.j, self.k, self.keep
+        _in_range(tree, "j", j)
+        _in_range(tree, "k", k)
+        for x in keep:
+            _in_range(tree, "keep node", x)
+        nj = tree.adjacency[j]
+        for x in keep:
+            if not _adjacent(nj, x):
+                raise InvalidOperationError(
+                    f"{self}: keep is not a subset of N_j: {x} is not a neighbour of j = {j}"
+                )
+        if not _adjacent(nj, k):
+            raise InvalidOperationError(f"{self}: k = {k} is not a neighbour of j = {j}")
+        if _adjacent(keep, k):
+            raise InvalidOperationError(f"{self}: k = {k} is in keep; k must lie outside S_j")
+        outside = len(nj) - len(keep)
+        if outside < 2:
+            raise InvalidOperationError(
+                f"{self}: j = {j} has {outside} neighbour(s) outside keep; needs at least 2"
+            )
+
+    def _rewiring(self, tree: Tree) -> tuple[list[Edge], list[Edge]]:
+        j, k, keep = self.j, self.k, self.keep
+        moved = [p for p in tree.adjacency[j] if p != k and not _adjacent(keep, p)]
+        return [(j, p) for p in moved], [(k, p) for p in moved]
+
+
+@dataclass(frozen=True, slots=True)
+class SuperLeafTransfer(Operation):
+    """Super leaf transfer SLT(S_l, j, k): move the branch of ``l`` from ``j`` to ``k``.
+
+    Paper: with S_l the super-leaf rooted at ``l`` connected to ``j`` (here
+    ``S_l = tree.branch(l, j)``) and ``k`` a neighbour of ``j``, the edge ``(l, j)`` is
+    disconnected and ``(l, k)`` established; the rest of S_l moves along unchanged.
+
+    Preconditions: all nodes in range, ``l`` is adjacent to ``j``, ``k != l`` and ``k`` is a
+    neighbour of ``j``. ``l`` need not be a leaf; on a leaf this is :class:`LeafTransfer`.
+    Involved: ``{l, j, k}``.
+
+    Examples
+    --------
+    >>> t = Tree(5, [(0, 1), (1, 2), (1, 3), (3, 4)])
+    >>> op = SuperLeafTransfer(l=3, j=1, k=0)
+    >>> sorted(t.branch(3, 1))
+    [3, 4]
+    >>> op.apply(t).edges()
+    ((0, 1), (0, 3), (1, 2), (3, 4))
+    """
+
+    l: int
+    j: int
+    k: int
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "l", _label(self.l, "l"))
+        object.__setattr__(self, "j", _label(self.j, "j"))
+        object.__setattr__(self, "k", _label(self.k, "k"))
+
+    def check(self, tree: Tree) -> None:
+        l, j, k = self.l, self.j, self.k
+        _in_range(tree, "l", l)
+        _in_range(tree, "j", j)
+        _in_range(tree, "k", k)
+        nj = tree.adjacency[j]
+        if not _adjacent(nj, l):
+            raise InvalidOperationError(f"{self}: l = {l} is not adjacent to j = {j}")
+        if k == l:
+            raise InvalidOperationError(
+                f"{self}: k == l = {l}; the branch must move to another node"
+            )
+        if not _adjacent(nj, k):
+            raise InvalidOperationError(f"{self}: k = {k} is not a neighbour of j = {j}")
+
+    def _rewiring(self, tree: Tree) -> tuple[list[Edge], list[Edge]]:
+        return [(self.l, self.j)], [(self.l, self.k)]
+
+    def apply(self, tree: Tree) -> Tree:
+        self.check(tree)
+        # k is on j's side of (l, j), so re-hanging S_l from k keeps the graph a tree.
+        return _move_edge(tree, self.l, self.j, self.k)
