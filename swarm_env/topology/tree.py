@@ -120,7 +120,7 @@ class Tree:
                     f"duplicate edge: {(u, v)} repeats edge {key} ((u, v) and (v, u) are the same)"
                 )
             seen.add(key)
-            pairs.append(key)
+            pairs.append((u, v))
             nbrs[u].append(v)
             nbrs[v].append(u)
 
