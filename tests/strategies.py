@@ -7,7 +7,8 @@ Import them as ``from strategies import trees, tree_and_legal_operation`` (pytes
   Prüfer sequence (every sequence in ``range(n) ** (n - 2)`` is one tree, Cayley's bijection).
   The decoder is written here, independently of ``swarm_env.topology.prufer``, so tests of that
   module do not test it against itself.
-* :func:`tree_and_legal_operation` draws such a tree and an operation of one of the four types
+* :func:`legal_operation` draws an operation legal on a given tree, and
+  :func:`tree_and_legal_operation` draws such a tree and an operation of one of the four types
   that is legal on it, with the arguments spread over the whole tree (any initiator that admits
   the type, any neighbours, any admissible ``keep``).
 """
@@ -28,7 +29,13 @@ from swarm_env.topology.operations import (
 )
 from swarm_env.topology.tree import Tree
 
-__all__ = ["ALL_OPERATION_TYPES", "decode_prufer", "tree_and_legal_operation", "trees"]
+__all__ = [
+    "ALL_OPERATION_TYPES",
+    "decode_prufer",
+    "legal_operation",
+    "tree_and_legal_operation",
+    "trees",
+]
 
 ALL_OPERATION_TYPES: tuple[type[Operation], ...] = (
     Leafization,
@@ -116,6 +123,19 @@ _RULES: dict[
 
 
 @st.composite
+def legal_operation(
+    draw: st.DrawFn, tree: Tree, kinds: Sequence[type[Operation]] = ALL_OPERATION_TYPES
+) -> Operation:
+    """An operation of one of ``kinds`` that is legal on the given ``tree`` (``tree.n >= 3``)."""
+    if tree.n < 3:
+        raise ValueError(f"no operation is legal on fewer than 3 nodes; got n = {tree.n}")
+    kind = draw(st.sampled_from(list(kinds)))
+    initiators, draw_op = _RULES[kind]
+    j = draw(st.sampled_from(initiators(tree)))
+    return draw_op(draw, tree, j)
+
+
+@st.composite
 def tree_and_legal_operation(
     draw: st.DrawFn,
     min_n: int = 3,
@@ -131,7 +151,4 @@ def tree_and_legal_operation(
     if min_n < 3:
         raise ValueError(f"no operation is legal on fewer than 3 nodes; got min_n = {min_n}")
     t = draw(trees(min_n, max_n))
-    kind = draw(st.sampled_from(list(kinds)))
-    initiators, draw_op = _RULES[kind]
-    j = draw(st.sampled_from(initiators(t)))
-    return t, draw_op(draw, t, j)
+    return t, draw(legal_operation(t, kinds))
