@@ -210,7 +210,8 @@ def plan(source: Tree, target: Tree) -> list[Operation]:
 
     * ``l_m`` is a leaf of the target minus ``l_1..l_{m-1}``, so its placed neighbours are
       exactly the ``l_i`` with ``p_i = l_m`` and S is ``l_m`` plus their (all placed) pendant
-      subtrees: ``S = branch(l_m, j)`` for any outside neighbour j, as the operations require.
+      subtrees; once ``l_m`` has a single outside neighbour ``j``, ``S = branch(l_m, j)``,
+      the super-leaf that the transfers move.
     * The neighbours of ``l_m`` outside S are unplaced (there is at least one: at most
       ``m - 1 < N - 2`` nodes are placed, so S is not the whole tree), and a path between
       unplaced nodes never enters a pendant subtree; so every ``j``/``k`` above, every node
