@@ -6,6 +6,7 @@ before it is applied; the replay must end exactly on the target.
 
 from __future__ import annotations
 
+import heapq
 import random
 
 import pytest
@@ -98,6 +99,45 @@ def test_plan_handles_hub_and_long_path_sources() -> None:
         (shuffled_path, Tree.star(n, 0)),
     ]:
         assert replay(source, plan(source, target)) == target
+
+
+def removal_order(t: Tree) -> list[int]:
+    """Leaves removed by the Prüfer construction of ``t``, smallest leaf first (heap-based)."""
+    deg = [t.degree(i) for i in range(t.n)]
+    heap = [i for i in range(t.n) if deg[i] == 1]
+    heapq.heapify(heap)
+    gone = [False] * t.n
+    order = []
+    for _ in range(t.n - 2):
+        leaf = heapq.heappop(heap)
+        order.append(leaf)
+        gone[leaf] = True
+        (p,) = (x for x in t.neighbors(leaf) if not gone[x])
+        deg[p] -= 1
+        if deg[p] == 1:
+            heapq.heappush(heap, p)
+    return order
+
+
+@SETTINGS
+@given(tree_pairs(min_n=3))
+def test_operations_never_touch_placed_nodes(pair: tuple[Tree, Tree]) -> None:
+    # The proof's invariant, observed from outside: steps follow the target's removal order, each
+    # operation moves that step's node, and no already-placed node changes its links.
+    source, target = pair
+    order = removal_order(target)
+    step = 0
+    t = source
+    for op in plan(source, target):
+        mover = op.j if isinstance(op, Leafization | SuperLeafization) else op.l
+        while order[step] != mover:
+            step += 1  # raises IndexError if the mover is not a later step's node
+        placed = set(order[:step])
+        assert not op.involved(t) & placed, f"{op} touches placed nodes"
+        if isinstance(op, SuperLeafization):
+            assert set(op.keep) <= placed
+        t = op.apply(t)
+    assert t == target
 
 
 # ---------------------------------------------------------------------------- empty plans
