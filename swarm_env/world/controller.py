@@ -1,0 +1,322 @@
+"""The low-level controller: commanded velocities of idle and attracted robots.
+
+Contract
+--------
+:class:`TreeController` turns positions into commanded velocities of speed ``<= v_max``. It
+holds structures precomputed once per tree (:meth:`TreeController.set_edges`) and once per set
+of attraction pairs (:meth:`TreeController.set_attraction`), so :meth:`TreeController.command`
+is a fixed sequence of vectorised numpy operations over half-edges and pairs, with no Python loop
+over robots. Positions and velocities are complex (``x + iy``): an ``(N, 2)`` float64 array and
+its ``(N,)`` complex128 view are the same memory. Robots must be at distinct positions (the
+world guarantees it).
+
+Control law (velocity of robot ``i``; ``u_ij`` the unit vector from ``i`` to ``j``)
+-----------------------------------------------------------------------------------
+* **Spring** on every tree edge ``(i, j)``: ``k_spring * (|x_j - x_i| - R_mission) * u_ij`` on
+  each endpoint (the pair closes or opens at twice that rate).
+* **Bearing spreading**: around every robot ``i`` of degree ``>= 2`` the neighbours are sorted by
+  bearing; a neighbour ``p`` whose angular neighbours around ``i`` are at bearings ``a`` (before
+  it) and ``b`` (after it) is pushed tangentially, at ``k_bearing * R_mission * err`` m/s, toward
+  the bisector of the arc from ``a`` to ``b`` (``err`` = that bisector's bearing minus ``p``'s, in
+  rad) -- Laplacian smoothing on the circle, the gradient of the spread of the angular gaps. For
+  degree 2 the bisector is the antipode of the other neighbour (a straight line through ``i``);
+  for a hub it converges to an even star. The errors around ``i`` sum to zero, so the term does
+  not spin a star, and ``i`` itself takes the opposite of the pushes it gives (zero net force,
+  as for a bending energy): without that reaction a bent path inflates like a scaled polygon
+  instead of straightening.
+* **Attraction** for each ``(robot, anchor)`` pair: ``k_attract * max(d - attract_target, 0) *
+  u_robot,anchor`` on the robot, ``attract_target = attract_ratio * R_transfer``. If
+  ``robot - anchor`` is a tree edge its spring becomes a *tether*: target ``R_transfer`` and
+  pull only (``max(d - R_transfer, 0)``), so it neither fights the attraction nor pushes the pair
+  back out toward ``R_mission`` once inside ``R_transfer``.
+* The sum so far is scaled down per robot to speed ``<= v_max``.
+* **Repulsion** between *any* two robots closer than ``r_repulsion``: each is pushed away at
+  ``k_repulsion * (r_repulsion - d) / (r_repulsion - r_collision)`` (``k_repulsion`` at ``d =
+  r_collision``, growing below it). It is added *after* the clip above, so once it exceeds
+  ``v_max`` (before ``r_collision``, since ``k_repulsion > v_max``) nothing else can push the pair
+  together; then the total is clipped to ``v_max`` again.
+
+Per-robot positive scaling keeps every term's direction, so the spring and bearing terms still
+descend their energies after clipping (and after the safety filter, which also only scales).
+
+Candidate pairs for repulsion come from :class:`CandidatePairs`, a Verlet list: all pairs within
+``r_repulsion + pair_skin``, rebuilt every :attr:`WorldParams.rebuild_period` ticks, before any
+pair can have closed by the skin. Small swarms rebuild by brute force (``scipy`` ``pdist``),
+large ones with a k-d tree (``cKDTree.query_pairs``); the crossover ``DENSE_PAIRS_MAX_N`` was
+measured with ``benchmarks/bench_world.py --pairs``.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+from scipy.spatial.distance import pdist
+
+from swarm_env.world.params import WorldParams
+
+__all__ = ["DENSE_PAIRS_MAX_N", "CandidatePairs", "TreeController", "close_pairs"]
+
+#: Largest N for which candidate pairs are found by brute force rather than a k-d tree
+#: (measured, one thread: the two cost the same near N = 150-200).
+DENSE_PAIRS_MAX_N = 200
+
+_PI = float(np.pi)
+_EMPTY = np.zeros(0, dtype=np.intp)
+
+
+@lru_cache(maxsize=8)
+def _triu(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Row and column indices of ``pdist``'s condensed order (``i < j``, row-major)."""
+    i, j = np.triu_indices(n, 1)
+    return i.astype(np.intp), j.astype(np.intp)
+
+
+def close_pairs(points: NDArray[np.float64], r: float) -> NDArray[np.intp]:
+    """All pairs ``(i, j)``, ``i < j``, with ``|p_i - p_j| <= r``, as an ``(P, 2)`` array.
+
+    Brute force for ``N <= DENSE_PAIRS_MAX_N``, a k-d tree above. The row order is deterministic
+    (it depends only on ``points``) but not sorted; the set agrees between the two methods up to
+    the rounding of a distance within an ulp of ``r``.
+    """
+    n = points.shape[0]
+    if n < 2:
+        return np.zeros((0, 2), dtype=np.intp)
+    if n <= DENSE_PAIRS_MAX_N:
+        k = np.flatnonzero(pdist(points, "sqeuclidean") <= r * r)
+        iu, ju = _triu(n)
+        return np.stack((iu[k], ju[k]), axis=1)
+    pairs = cKDTree(points).query_pairs(r, output_type="ndarray")
+    return pairs.astype(np.intp).reshape(-1, 2)
+
+
+class CandidatePairs:
+    """Verlet list of robot pairs that may be within ``r_repulsion`` (see module docstring).
+
+    ``pcat`` holds the pairs' first robots then their second robots (one ``take`` fetches both
+    ends); ``c`` is the number of pairs.
+    """
+
+    def __init__(self, params: WorldParams) -> None:
+        self.radius = params.r_repulsion + params.pair_skin
+        self.period = params.rebuild_period
+        self.age = self.period  # stale: the first update builds
+        self.pcat = _EMPTY
+        self.c = 0
+
+    def invalidate(self) -> None:
+        """Force a rebuild at the next :meth:`update` (after a teleport)."""
+        self.age = self.period
+
+    def update(self, points: NDArray[np.float64]) -> None:
+        """Rebuild if the list has served ``period`` ticks; count one more tick."""
+        if self.age >= self.period:
+            pairs = close_pairs(points, self.radius)
+            self.pcat = np.ascontiguousarray(pairs.T).reshape(-1)
+            self.c = pairs.shape[0]
+            self.age = 0
+        self.age += 1
+
+
+class TreeController:
+    """Velocity commands for ``n`` robots on a given edge set (see the module docstring).
+
+    Parameters
+    ----------
+    params : WorldParams
+        Gains and distances.
+    n : int
+        Number of robots.
+
+    Attributes
+    ----------
+    pair_dist : numpy.ndarray
+        Distances of the candidate pairs at the positions of the last :meth:`command` (the
+        world's collision guard reuses them).
+    """
+
+    def __init__(self, params: WorldParams, n: int) -> None:
+        self.p = params
+        self.n = n
+        self._rep_gain = params.k_repulsion / (params.r_repulsion - params.r_collision)
+        self._rep_r = params.r_repulsion
+        self.pair_dist = np.zeros(0)
+        self.au = _EMPTY
+        self.aa = _EMPTY
+        self.set_edges(_EMPTY, _EMPTY)
+
+    # ------------------------------------------------------------------ per-tree structures
+    def set_edges(self, eu: NDArray[np.intp], ev: NDArray[np.intp]) -> None:
+        """Precompute the half-edge tables for edges ``(eu[e], ev[e])`` (validated upstream).
+
+        Half-edges ``h = (c -> q)`` are stored grouped by centre ``c`` (CSR order), so the sum over
+        a robot's half-edges is one ``add.reduceat``. Sorting the half-edges by ``(centre,
+        bearing)`` keeps each group in its index range, so the positions of a half-edge's previous
+        and next neighour in that order, and the unwrapping shift at each group's ends, are
+        static; only the sort itself is per tick.
+        """
+        n = self.n
+        m = eu.size
+        p = self.p
+        hc = np.concatenate((eu, ev)).astype(np.intp)
+        hq = np.concatenate((ev, eu)).astype(np.intp)
+        perm = np.lexsort((hq, hc))
+        inv = np.empty_like(perm)
+        inv[perm] = np.arange(2 * m)
+        hc = hc[perm]
+        hq = hq[perm]
+        self.h = 2 * m
+        self.hc = hc
+        self.hcat = np.concatenate((hq, hc))  # D = z[hq] - z[hc] from one take
+        # The twin of original half-edge k is k +/- m; map it through the permutation.
+        self.twin = inv[(perm + m) % (2 * m)] if m else _EMPTY
+        deg = np.bincount(hc, minlength=n)
+        starts = np.zeros(n, dtype=np.intp)
+        np.cumsum(deg[:-1], out=starts[1:])
+        self.starts = starts
+        self.all_have_edges = bool(m) and bool((deg > 0).all())
+        gdeg = deg[hc]
+        gstart = starts[hc]
+        rank = np.arange(2 * m) - gstart
+        one = np.maximum(gdeg, 1)
+        self.prevnext = np.concatenate((gstart + (rank - 1) % one, gstart + (rank + 1) % one))
+        # Sorted bearings lie in [-pi, pi] within a group: the previous neighbour of a group's
+        # first element is its last, 2*pi lower once unwrapped; the next of the last is the first,
+        # 2*pi higher. Twice the bisector is prev + next + shift2 with this static shift.
+        first = (rank == 0).astype(np.float64)
+        last = (rank == gdeg - 1).astype(np.float64)
+        self.shift2 = 2 * _PI * (last - first)
+        self.key_off = hc.astype(np.float64) * 8.0  # separates groups: bearings span 2*pi < 8
+        # -0.5 * k_bearing * R_mission: 0.5 because shift2 gives twice the error, the sign puts
+        # the push on the far end as -1j * D[twin] (see command); leaves (degree 1) spread nothing.
+        self.kw = np.where(gdeg >= 2, -0.5 * p.k_bearing * p.R_mission, 0.0)
+        self.hkey = hc.astype(np.int64) * n + hq  # sorted: half-edge lookup by searchsorted
+        self._D = np.empty(2 * m, dtype=np.complex128)
+        self._coef = np.empty(2 * m, dtype=np.complex128)
+        self._coef_re = self._coef.real
+        self._coef_im = self._coef.imag
+        self._inv = np.empty(2 * m)
+        self._berr = np.empty(2 * m)
+        self.set_attraction(self.au, self.aa)
+
+    def set_attraction(self, au: NDArray[np.intp], aa: NDArray[np.intp]) -> None:
+        """Set the attraction pairs ``au[k] -> aa[k]`` (validated upstream) and the tethers."""
+        p = self.p
+        self.au = au
+        self.aa = aa
+        kt = np.full(self.h, p.k_spring * p.R_mission)
+        floor = np.full(self.h, -np.inf)
+        on_edge = np.zeros(au.size, dtype=bool)
+        ha = _EMPTY
+        if au.size and self.h:
+
+            def lookup(a: NDArray[np.intp], c: NDArray[np.intp]) -> NDArray[np.intp]:
+                key = a.astype(np.int64) * self.n + c
+                k = np.minimum(np.searchsorted(self.hkey, key), self.h - 1)
+                return np.where(self.hkey[k] == key, k, -1)
+
+            ha = lookup(au, aa)
+            on_edge = ha >= 0
+            ha = ha[on_edge]
+            for k in (ha, lookup(aa[on_edge], au[on_edge])):
+                kt[k] = p.k_spring * p.R_transfer
+                floor[k] = 0.0
+        self._kt = kt
+        self._floor = floor if ha.size else None
+        self._ha = ha  # attraction along tree edges: folded into the half-edge coefficients
+        self._acat = np.concatenate((aa[~on_edge], au[~on_edge]))  # the other pairs
+        self._ma = int(np.count_nonzero(~on_edge))
+        self._au_off = np.ascontiguousarray(au[~on_edge])
+
+    # ------------------------------------------------------------------ per-tick command
+    def command(
+        self, z: NDArray[np.complex128], pairs: CandidatePairs, out: NDArray[np.complex128]
+    ) -> NDArray[np.complex128]:
+        """Write the commanded velocities (speed ``<= v_max``) for positions ``z`` into ``out``."""
+        p = self.p
+        n = self.n
+        h = self.h
+        vmax = p.v_max
+        if h:
+            zz = z.take(self.hcat)
+            D = self._D
+            np.subtract(zz[:h], zz[h:], out=D)
+            inv = self._inv
+            np.abs(D, out=inv)
+            np.divide(1.0, inv, out=inv)
+            # Bearing spreading, in (centre, bearing) order.
+            theta = np.arctan2(D.imag, D.real)
+            order = np.argsort(theta + self.key_off)
+            ts = theta.take(order)
+            ab = ts.take(self.prevnext)
+            e2 = ab[:h] + ab[h:]
+            ts *= 2.0
+            e2 -= ts
+            e2 += self.shift2
+            berr = self._berr
+            berr[order] = e2
+            berr *= self.kw
+            berr *= inv
+            # coef * D is the velocity contribution to the centre of each half-edge: real part the
+            # spring, imaginary part the bearing push received from the twin (-1j * berr[twin]
+            # relative to D) plus the reaction of the push given (-1j * berr).
+            np.add(berr.take(self.twin), berr, out=self._coef_im)
+            re = self._coef_re
+            np.multiply(self._kt, inv, out=re)
+            np.subtract(p.k_spring, re, out=re)
+            if self._floor is not None:
+                np.maximum(re, self._floor, out=re)
+                fa = inv.take(self._ha)
+                fa *= -p.k_attract * p.attract_target
+                fa += p.k_attract
+                np.maximum(fa, 0.0, out=fa)
+                np.add.at(re, self._ha, fa)
+            coef = self._coef
+            coef *= D
+            if self.all_have_edges:
+                np.add.reduceat(coef, self.starts, out=out)
+            else:
+                out.real = np.bincount(self.hc, coef.real, n)
+                out.imag = np.bincount(self.hc, coef.imag, n)
+        else:
+            out[:] = 0.0
+        if self._ma:
+            m = self._ma
+            zz = z.take(self._acat)
+            dz = zz[:m] - zz[m:]
+            f = np.abs(dz)
+            np.divide(-p.k_attract * p.attract_target, f, out=f)
+            f += p.k_attract
+            np.maximum(f, 0.0, out=f)
+            dz *= f
+            np.add.at(out, self._au_off, dz)
+        c = pairs.c
+        if c:
+            zz = z.take(pairs.pcat)
+            dz = zz[:c] - zz[c:]
+            d = np.abs(dz)
+            self.pair_dist = d
+            if d.min() < self._rep_r:
+                _clip(out, vmax)
+                f = self._rep_r - d
+                np.maximum(f, 0.0, out=f)
+                f *= self._rep_gain
+                f /= d
+                dz *= f
+                w = np.concatenate((dz, -dz))
+                out.real += np.bincount(pairs.pcat, w.real, n)
+                out.imag += np.bincount(pairs.pcat, w.imag, n)
+        else:
+            self.pair_dist = np.zeros(0)
+        _clip(out, vmax)
+        return out
+
+
+def _clip(v: NDArray[np.complex128], vmax: float) -> None:
+    """Scale each entry of ``v`` down to modulus ``<= vmax`` (in place, direction kept)."""
+    sp = np.abs(v)
+    np.maximum(sp, vmax, out=sp)
+    np.divide(vmax, sp, out=sp)
+    v *= sp

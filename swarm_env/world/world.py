@@ -1,0 +1,258 @@
+"""The kinematic world: single-integrator robots on a spanning tree that never loses a link.
+
+Contract
+--------
+* :class:`World` owns the positions ``(N, 2)`` float64 (m) and the current tree edges ``(E, 2)``.
+  It knows nothing of operations or rewards: the environment changes the edges with
+  :meth:`World.set_edges` and says who is drawn to whom with ``tick(attract_pairs)``.
+* :meth:`World.tick` advances one ``dt``: controller (:mod:`swarm_env.world.controller`) ->
+  safety filter with collision guard (:mod:`swarm_env.world.safety`) -> integrate -> check. The
+  check raises :class:`~swarm_env.world.safety.ConnectivityViolation` if any tree edge exceeds
+  ``R_range``; by construction of the filter that is a bug, never an outcome of control.
+* Invariants after every tick: every tree edge ``<= R_range``; every speed ``<= v_max`` (up to
+  the rounding of one scaling); no pair of robots is closer than ``min(r_collision, its distance
+  before the tick)``, so the minimum pairwise distance never drops below ``min(r_collision, the
+  initial minimum)`` (the collision guard; see :class:`~swarm_env.world.params.WorldParams` for
+  the rule that makes its candidate list complete).
+* :attr:`World.positions` is a read-only view that ``tick`` updates in place; copy it to keep a
+  snapshot. :meth:`World.set_positions` teleports (validated).
+* Cost per tick: O(N + E + P) numpy work (P the Verlet candidate pairs) plus a pair-list
+  rebuild every :attr:`WorldParams.rebuild_period` ticks; ``set_edges`` costs O(E log E) once per
+  topology change.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarm_env.world.controller import CandidatePairs, TreeController
+from swarm_env.world.params import WorldParams
+from swarm_env.world.safety import (
+    MAX_HALVINGS,
+    ConnectivityViolation,
+    _as_points,
+    as_index_pairs,
+    edges_within,
+    filter_inplace,
+    pair_lengths,
+)
+
+__all__ = ["World"]
+
+
+def _require_distinct(pos: NDArray[np.float64]) -> None:
+    """Raise ``ValueError`` if two robots share a position (bearings would be undefined)."""
+    if pos.shape[0] > 1 and np.unique(pos, axis=0).shape[0] < pos.shape[0]:
+        raise ValueError("positions: two robots are at exactly the same point")
+
+
+class World:
+    """Kinematic world of ``N`` single-integrator robots linked by tree edges.
+
+    Parameters
+    ----------
+    params : WorldParams
+        Distances, speeds and gains.
+    positions : array_like, shape (N, 2)
+        Initial positions (m), finite, ``N >= 1``.
+    edges : array_like, shape (E, 2)
+        Tree edges as robot index pairs (any simple graph is accepted; the environment passes
+        spanning trees). Every edge must be ``<= R_range`` long.
+
+    Raises
+    ------
+    ValueError
+        On malformed positions or edges (shape, dtype, non-finite, index out of range, self-loop,
+        duplicate edge) or an edge longer than ``R_range``; the message names the fault.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> w = World(WorldParams(), np.array([[0.0, 0.0], [2.0, 0.0]]), [[0, 1]])
+    >>> for _ in range(100):
+    ...     w.tick()
+    >>> round(float(np.linalg.norm(w.positions[1] - w.positions[0])), 3)
+    1.5
+    """
+
+    def __init__(self, params: WorldParams, positions: ArrayLike, edges: ArrayLike) -> None:
+        if not isinstance(params, WorldParams):
+            raise TypeError(f"params must be a WorldParams, got {type(params).__name__}")
+        pos = _as_points("positions", positions)
+        n = pos.shape[0]
+        if n < 1:
+            raise ValueError("positions must hold at least one robot (N >= 1)")
+        self.params = params
+        self.n = n
+        _require_distinct(pos)
+        self._R = params.R_range
+        self._pos = pos.copy()
+        self._z = self._pos.view(np.complex128)[:, 0]
+        self._new = np.empty(n, dtype=np.complex128)
+        self._vel = np.zeros(n, dtype=np.complex128)
+        self._pos_ro = self._pos.view()
+        self._pos_ro.flags.writeable = False
+        self._vel_ro = self._vel.view(np.float64).reshape(n, 2).view()
+        self._vel_ro.flags.writeable = False
+        self._pairs = CandidatePairs(params)
+        self._ctrl = TreeController(params, n)
+        self._attract: NDArray[np.intp] | None = None
+        self.ticks = 0
+        self.last_slowed = 0
+        self._set_edges(edges, error=ValueError)
+
+    # ------------------------------------------------------------------ state
+    @property
+    def positions(self) -> NDArray[np.float64]:
+        """Read-only ``(N, 2)`` view of the positions (m), updated in place by :meth:`tick`."""
+        return self._pos_ro
+
+    @property
+    def velocities(self) -> NDArray[np.float64]:
+        """Read-only ``(N, 2)`` view of the velocities (m/s) applied in the last tick."""
+        return self._vel_ro
+
+    @property
+    def edges(self) -> NDArray[np.intp]:
+        """Read-only ``(E, 2)`` array of the current tree edges."""
+        return self._edges
+
+    @property
+    def time(self) -> float:
+        """Simulated time (s): ``ticks * dt``."""
+        return self.ticks * self.params.dt
+
+    def set_positions(self, positions: ArrayLike) -> None:
+        """Teleport every robot (e.g. on reset); every current edge must stay ``<= R_range``.
+
+        Raises
+        ------
+        ValueError
+            On a shape other than ``(N, 2)``, non-finite values, or an edge longer than
+            ``R_range`` at the new positions.
+        """
+        pos = _as_points("positions", positions)
+        if pos.shape != self._pos.shape:
+            raise ValueError(f"positions must have shape {self._pos.shape}, got {pos.shape}")
+        _require_distinct(pos)
+        z = pos.view(np.complex128)[:, 0]
+        self._require_within(z, self._ecat, ValueError, "set_positions")
+        self._pos[...] = pos
+        self._pairs.invalidate()
+
+    def set_edges(self, edges: ArrayLike) -> None:
+        """Replace the tree edges after a topology change and precompute the controller's tables.
+
+        The caller guarantees every new edge is ``<= R_range`` at the current positions; if one
+        is not, :class:`ConnectivityViolation` is raised (a bug upstream) and nothing changes.
+        Malformed edges raise ``ValueError``.
+        """
+        self._set_edges(edges, error=ConnectivityViolation)
+
+    def _set_edges(self, edges: ArrayLike, error: type[Exception]) -> None:
+        e = as_index_pairs("edges", edges, self.n)
+        if e.shape[0]:
+            lo = np.minimum(e[:, 0], e[:, 1]).astype(np.int64)
+            hi = np.maximum(e[:, 0], e[:, 1]).astype(np.int64)
+            key = np.sort(lo * self.n + hi)
+            dup = np.flatnonzero(key[1:] == key[:-1])
+            if dup.size:
+                k = int(key[dup[0]])
+                raise ValueError(f"edges: duplicate edge {[k // self.n, k % self.n]}")
+        ecat = np.ascontiguousarray(e.T).reshape(-1)
+        self._require_within(self._z, ecat, error, "edges")
+        self._ecat = ecat
+        self._edges = e.copy()
+        self._edges.flags.writeable = False
+        self._ctrl.set_edges(np.ascontiguousarray(e[:, 0]), np.ascontiguousarray(e[:, 1]))
+
+    def _require_within(
+        self, z: NDArray[np.complex128], ecat: NDArray[np.intp], error: type[Exception], what: str
+    ) -> None:
+        if edges_within(z, ecat, self._R):
+            return
+        d = pair_lengths(z, ecat)
+        k = int(np.argmax(~(d <= self._R)))
+        m = ecat.size // 2
+        raise error(
+            f"{what}: edge {[int(ecat[k]), int(ecat[m + k])]} has length {float(d[k])!r} > "
+            f"R_range = {self._R!r}"
+        )
+
+    # ------------------------------------------------------------------ dynamics
+    def _set_attraction(self, attract_pairs: ArrayLike | None) -> None:
+        """Install attraction pairs, re-deriving the controller's tables only when they change."""
+        if attract_pairs is None:
+            if self._attract is not None:
+                self._attract = None
+                empty = np.zeros(0, dtype=np.intp)
+                self._ctrl.set_attraction(empty, empty)
+            return
+        a = np.asarray(attract_pairs)
+        last = self._attract
+        if last is not None and a.shape == last.shape and np.array_equal(a, last):
+            return
+        pairs = as_index_pairs("attract_pairs", a, self.n)
+        if pairs.shape[0] == 0:
+            self._set_attraction(None)
+            return
+        self._attract = pairs.copy()
+        self._ctrl.set_attraction(
+            np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
+        )
+
+    def command(self, attract_pairs: ArrayLike | None = None) -> NDArray[np.float64]:
+        """The controller's speed-limited command ``(N, 2)`` now, before the safety filter.
+
+        Does not advance time (the repulsion candidate list may be rebuilt).
+        """
+        self._set_attraction(attract_pairs)
+        if self._pairs.age >= self._pairs.period:
+            self._pairs.update(self._pos)
+            self._pairs.age -= 1  # a look, not a tick
+        out = np.empty(self.n, dtype=np.complex128)
+        self._ctrl.command(self._z, self._pairs, out)
+        return out.view(np.float64).reshape(self.n, 2)
+
+    def tick(self, attract_pairs: ArrayLike | None = None) -> None:
+        """Advance one ``dt``: controller -> safety filter -> integrate -> check.
+
+        Parameters
+        ----------
+        attract_pairs : array_like of int, shape (M, 2), optional
+            Rows ``(robot, anchor)``: ``robot`` is drawn to within ``R_transfer`` of ``anchor``
+            (to ``attract_ratio * R_transfer``), and a tree edge ``robot - anchor`` becomes a
+            tether (see :mod:`swarm_env.world.controller`). ``None`` or empty: nobody is
+            attracted. Tables are re-derived only when the pairs change.
+
+        Raises
+        ------
+        ValueError
+            On malformed ``attract_pairs``.
+        ConnectivityViolation
+            If a tree edge exceeds ``R_range`` after the step (a bug).
+        """
+        self._set_attraction(attract_pairs)
+        self._pairs.update(self._pos)
+        v = self._ctrl.command(self._z, self._pairs, self._vel)
+        self.last_slowed = filter_inplace(
+            self._z,
+            v,
+            self._ecat,
+            self._R,
+            self.params.dt,
+            self._new,
+            pcat=self._pairs.pcat,
+            old_pair_dist=self._ctrl.pair_dist,
+            r_min=self.params.r_collision,
+            max_halvings=MAX_HALVINGS,
+        )
+        self._z[...] = self._new
+        self.ticks += 1
+        self.check()
+
+    def check(self) -> None:
+        """Raise :class:`ConnectivityViolation` if any tree edge is longer than ``R_range`` now."""
+        if not edges_within(self._z, self._ecat, self._R):
+            self._require_within(self._z, self._ecat, ConnectivityViolation, "check")
