@@ -1,0 +1,183 @@
+"""Environment ids and presets, registered with PettingZoo's registry on ``import swarm_env``.
+
+Contract
+--------
+* :func:`register_envs` registers every id of :data:`ENV_IDS` in PettingZoo 1.27's parallel
+  registry (``pettingzoo.make("parallel", id, **kwargs)`` gives a
+  :class:`~swarm_env.env.parallel_env.SwarmEnv`) and its AEC registry
+  (``pettingzoo.make("aec", id, **kwargs)`` gives :func:`swarm_env.topology_v0.env`). It runs
+  when this module is imported and is idempotent: an id already registered with the same
+  entry point and preset is left alone, so re-importing or reloading never warns.
+* Entry points are ``"module:function"`` strings, so registering imports nothing of the env.
+* Keyword arguments given to ``make`` override the preset's: ``pettingzoo.make("parallel",
+  "SwarmTopo/Star-v0", n_robots=30)`` is the star task with 30 robots. Any
+  :class:`~swarm_env.env.config.SwarmConfig` field may be passed.
+* Unknown ids raise PettingZoo's own errors (``NameNotFound``, ``VersionNotFound``, ...,
+  subclasses of ``pettingzoo.env_registry.exceptions.PettingZooRegistryError``).
+
+Ids
+---
+================================  ===============================================================
+id                                preset (on top of the :class:`SwarmConfig` defaults)
+================================  ===============================================================
+``SwarmTopo/Topology-v0``         none: every option at its default, all configurable
+``SwarmTopo/Star-v0``             ``objective="lambda2", target="max"``
+``SwarmTopo/Line-v0``             ``objective="lambda2", target="min", lambda2_tol=1e-9``
+``SwarmTopo/Coverage-v0``         ``objective="coverage", target="max"``
+``SwarmTopo/StarScaled-v0``       Star-v0 with :func:`paper_distances` ``(n_robots)``
+================================  ===============================================================
+
+``Line-v0`` tightens ``lambda2_tol``: the λ2 of the path and of the nearest other tree (a path
+with one leaf moved next to the middle) differ by about ``60 / N³`` relative (1.6 % at
+``N = 15``, 0.027 % at 60, 6e-8 at 1000), so the default ``1e-3`` would accept near-paths from
+``N = 39`` on; at ``1e-9`` (λ2 is computed to ~1e-13) only the path counts, up to
+``N ≈ 3900``. ``"max"`` needs no such care (no other tree has λ2 above 0.52).
+
+``StarScaled-v0`` is the paper's star setting for larger swarms: every distance grows with
+``N / 15`` (from ``N = 15`` up) so that the hub's ``N - 1`` leaves fit around it at
+``R_mission`` (at the 15-robot distances 59 leaves would stand 0.16 m apart). Explicit
+``R_range`` / ``R_mission`` / ``R_transfer`` kwargs still override the scaled values.
+
+Why not ``gymnasium.register``
+------------------------------
+Gymnasium's registry makes single-agent ``gymnasium.Env`` objects: ``gymnasium.make`` raises
+``TypeError`` for anything else and wraps the result in single-agent wrappers (passive env
+checker, order enforcing, time limit) that do not apply to a multi-agent ``ParallelEnv``.
+The ids therefore live in PettingZoo's registry only; single-agent views (e.g. the training
+VecEnv) are built on top of the parallel env, not registered here.
+"""
+
+from __future__ import annotations
+
+import operator
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any
+
+import pettingzoo
+
+__all__ = [
+    "ENV_IDS",
+    "PRESETS",
+    "paper_distances",
+    "register_envs",
+    "star_scaled_env",
+    "star_scaled_parallel_env",
+]
+
+_PARALLEL_ENTRY = "swarm_env.topology_v0:parallel_env"
+_AEC_ENTRY = "swarm_env.topology_v0:env"
+
+#: Preset keyword arguments of every id (read-only).
+PRESETS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
+    {
+        "SwarmTopo/Topology-v0": MappingProxyType({}),
+        "SwarmTopo/Star-v0": MappingProxyType({"objective": "lambda2", "target": "max"}),
+        "SwarmTopo/Line-v0": MappingProxyType(
+            {"objective": "lambda2", "target": "min", "lambda2_tol": 1e-9}
+        ),
+        "SwarmTopo/Coverage-v0": MappingProxyType({"objective": "coverage", "target": "max"}),
+        "SwarmTopo/StarScaled-v0": MappingProxyType({"objective": "lambda2", "target": "max"}),
+    }
+)
+
+#: Every id this package registers.
+ENV_IDS: tuple[str, ...] = tuple(PRESETS)
+
+_ENTRY_POINTS: Mapping[str, tuple[str, str]] = MappingProxyType(
+    {
+        **{i: (_PARALLEL_ENTRY, _AEC_ENTRY) for i in ENV_IDS},
+        "SwarmTopo/StarScaled-v0": (
+            "swarm_env.registry:star_scaled_parallel_env",
+            "swarm_env.registry:star_scaled_env",
+        ),
+    }
+)
+
+# The paper's 15-robot distances (metres); larger swarms scale them by N / 15.
+_BASE_N = 15
+_BASE_DISTANCES = {"R_range": 2.5, "R_transfer": 1.0, "R_mission": 1.5}
+
+
+def paper_distances(n: int) -> dict[str, float]:
+    """The paper's distances for ``n`` robots: the 15-robot ones times ``max(n, 15) / 15``.
+
+    Parameters
+    ----------
+    n : int
+        Swarm size, ``>= 2``.
+
+    Returns
+    -------
+    dict
+        ``{"R_range": 2.5 s, "R_transfer": s, "R_mission": 1.5 s}`` with
+        ``s = max(n, 15) / 15`` -- 2.5 / 1 / 1.5 m at 15 robots, 5 / 2 / 3 at 30, 10 / 4 / 6
+        at 60, as in the paper's star experiments. Smaller swarms keep the 15-robot distances
+        (the paper's smallest swarm; shrinking them would push them below the fixed speed and
+        collision scales). Ready to pass as keyword arguments to ``parallel_env`` or
+        ``pettingzoo.make``.
+
+    Raises
+    ------
+    ValueError
+        If ``n`` is not an integer ``>= 2``.
+
+    Examples
+    --------
+    >>> paper_distances(30)
+    {'R_range': 5.0, 'R_transfer': 2.0, 'R_mission': 3.0}
+    """
+    if isinstance(n, bool):
+        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+    try:
+        n = operator.index(n)
+    except TypeError:
+        raise ValueError(f"n must be an integer >= 2, got {n!r}") from None
+    if n < 2:
+        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+    scale = max(n, _BASE_N) / _BASE_N
+    return {k: v * scale for k, v in _BASE_DISTANCES.items()}
+
+
+def _scaled_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
+    n = kwargs.get("n_robots", _BASE_N)
+    return {**paper_distances(n), **kwargs}
+
+
+def star_scaled_parallel_env(**kwargs: Any) -> Any:
+    """``SwarmTopo/StarScaled-v0``: the star task with distances scaled by ``n_robots / 15``."""
+    from swarm_env.topology_v0 import parallel_env
+
+    return parallel_env(**_scaled_kwargs(kwargs))
+
+
+def star_scaled_env(**kwargs: Any) -> Any:
+    """AEC form of :func:`star_scaled_parallel_env`, wrapped like ``topology_v0.env``."""
+    from swarm_env.topology_v0 import env
+
+    return env(**_scaled_kwargs(kwargs))
+
+
+def _register(env_type: str, env_id: str, entry_point: str, kwargs: Mapping[str, Any]) -> None:
+    registry = pettingzoo.aec_registry if env_type == "aec" else pettingzoo.parallel_registry
+    existing = registry.get(env_id)
+    if (
+        existing is not None
+        and existing.entry_point == entry_point
+        and existing.kwargs == dict(kwargs)
+        and existing.max_cycles is None
+    ):
+        return
+    # The registry deep-copies kwargs into every make; give it a plain dict of its own.
+    pettingzoo.register(env_type, env_id, entry_point=entry_point, kwargs=dict(kwargs))
+
+
+def register_envs() -> None:
+    """Register every id of :data:`ENV_IDS` (parallel and AEC); a no-op when already done."""
+    for env_id in ENV_IDS:
+        parallel_entry, aec_entry = _ENTRY_POINTS[env_id]
+        _register("parallel", env_id, parallel_entry, PRESETS[env_id])
+        _register("aec", env_id, aec_entry, PRESETS[env_id])
+
+
+register_envs()

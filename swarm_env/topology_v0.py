@@ -1,0 +1,74 @@
+# ruff: noqa: E501
+"""
+# Swarm topology (v0)
+
+| Import               | `from swarm_env import topology_v0`  or  `pettingzoo.make("parallel", "SwarmTopo/Topology-v0")` |
+|----------------------|-------------------------------------------------------------------------------------------------|
+| Actions              | Discrete (masked)                                                                               |
+| Parallel API         | Yes (native)                                                                                    |
+| Manual Control       | No                                                                                              |
+| Agents               | `agents = ['robot_0', 'robot_1', ..., 'robot_{N-1}']`                                           |
+| Agents               | `N = n_robots` (default 15)                                                                     |
+| Action Shape         | `()` -- `Discrete(1 + K + 3 K (K - 1))`, 177 at `K = max_neighbors = 8`                         |
+| Action Values        | `0 .. 176`: no-op, L(k), LT(l, k), SL(m, k), SLT(l, k) in neighbour-slot terms                  |
+| Observation Shape    | `Dict(observation=(4 + 6 K + 5 K (K - 1) + 4,), action_mask=(177,))`: `(336,)` and `(177,)` at K = 8 |
+| Observation Values   | `observation` float32, bounded (see `docs/spaces.md`); `action_mask` int8 in {0, 1}           |
+| State Shape          | `env.state()`: global float32 vector for centralised critics                                   |
+
+N robots hold a spanning tree of communication links that never breaks (every link at most
+`R_range` long at every tick) and reshape it through the four connectivity-preserving local
+operations of Khateri, Soma et al. (leafization, leaf transfer, super leafization, super leaf
+transfer). Each robot sees its 2-hop neighbourhood and initiates operations; the team is
+rewarded on a target algebraic connectivity λ2 of the tree (star: max, path: min, or a value in
+between) or on the area its sensing disks cover. The full contract -- action segments,
+observation index table, rewards, starting state, episode end, arguments, infos -- is the
+docstring of :class:`swarm_env.env.parallel_env.SwarmEnv`; `docs/spaces.md` and
+`docs/rewards.md` expand it.
+
+This module is the versioned face of the environment, after PettingZoo's own env modules:
+
+* `parallel_env(**kwargs)` -- the native :class:`~pettingzoo.ParallelEnv`
+  (:class:`~swarm_env.env.parallel_env.SwarmEnv`);
+* `raw_env(**kwargs)` -- the AEC form, `parallel_to_aec_wrapper(parallel_env(...))`;
+* `env(**kwargs)` -- `raw_env` wrapped as PettingZoo wraps its envs:
+  `OrderEnforcingWrapper(AssertOutOfBoundsWrapper(raw_env(...)))`.
+
+Keyword arguments are the fields of :class:`~swarm_env.env.config.SwarmConfig`. The version
+is bumped (`topology_v1`, ids `*-v1`) whenever dynamics, spaces or rewards change, so that
+published results stay reproducible.
+
+### Version History
+
+* v0: initial version.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pettingzoo.utils import wrappers
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.env import AECEnv
+
+from swarm_env.env.parallel_env import SwarmEnv
+from swarm_env.env.parallel_env import parallel_env as _make_parallel
+
+__all__ = ["env", "parallel_env", "raw_env"]
+
+
+def parallel_env(**kwargs: Any) -> SwarmEnv:
+    """The native parallel environment; ``kwargs`` are :class:`SwarmConfig` fields."""
+    return _make_parallel(**kwargs)
+
+
+def raw_env(**kwargs: Any) -> AECEnv:
+    """The AEC form of :func:`parallel_env`, without PettingZoo's checking wrappers."""
+    return parallel_to_aec_wrapper(parallel_env(**kwargs))
+
+
+def env(**kwargs: Any) -> AECEnv:
+    """The AEC environment wrapped as PettingZoo's own envs are (bounds and order checks)."""
+    aec = raw_env(**kwargs)
+    aec = wrappers.AssertOutOfBoundsWrapper(aec)
+    aec = wrappers.OrderEnforcingWrapper(aec)
+    return aec
