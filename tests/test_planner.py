@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from strategies import decode_prufer, trees
 
 from swarm_env.topology import prufer as prufer_module
+from swarm_env.topology.bounds import excess_degree, internal_nodes
 from swarm_env.topology.operations import (
     Leafization,
     LeafTransfer,
@@ -72,8 +73,13 @@ def test_plan_reaches_random_target(pair: tuple[Tree, Tree]) -> None:
 def test_plan_reaches_star_and_path(source: Tree, data: st.DataObject) -> None:
     n = source.n
     center = data.draw(st.integers(0, n - 1))
-    for target in (Tree.star(n, center), Tree.path(n)):
-        assert replay(source, plan(source, target)) == target
+    star, path = Tree.star(n, center), Tree.path(n)
+    to_star, to_path = plan(source, star), plan(source, path)
+    assert replay(source, to_star) == star
+    assert replay(source, to_path) == path
+    # Any legal sequence respects the operation lower bounds, the planner's included.
+    assert len(to_star) >= internal_nodes(source) - 1
+    assert len(to_path) >= excess_degree(source)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
