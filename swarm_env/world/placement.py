@@ -43,7 +43,7 @@ from swarm_env.world.safety import _as_points
 
 __all__ = ["random_connected_positions", "random_spanning_tree", "realise_tree"]
 
-_BATCH = 32  # candidates drawn and tested together (vectorised rejection sampling)
+_BATCH = 8  # candidates drawn and tested together (vectorised rejection sampling)
 
 
 def _check_common(n: object, rng: object, params: object) -> int:
@@ -72,12 +72,42 @@ def _separation(value: float | None, default: float, params: WorldParams) -> flo
     return s
 
 
-def _first_free(cand: NDArray[np.float64], placed: NDArray[np.float64], s2: float) -> int:
-    """Index of the first candidate at squared distance ``>= s2`` from every placed point, or -1."""
-    d = cand[:, None, :] - placed[None, :, :]
-    ok = ((d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) >= s2).all(axis=1)
-    hit = np.flatnonzero(ok)
-    return int(hit[0]) if hit.size else -1
+class _Grid:
+    """Placed points hashed into square cells of side ``s`` (the separation).
+
+    Any point closer than ``s`` to ``(x, y)`` lies in the 3 x 3 cells around it, so a separation
+    test looks at a handful of points instead of all of them.
+    """
+
+    def __init__(self, s: float) -> None:
+        self.s = s
+        self.s2 = s * s
+        self.cells: dict[tuple[int, int], list[tuple[float, float]]] = {}
+
+    def add(self, x: float, y: float) -> None:
+        key = (math.floor(x / self.s), math.floor(y / self.s))
+        self.cells.setdefault(key, []).append((x, y))
+
+    def free(self, x: float, y: float) -> bool:
+        """Whether ``(x, y)`` is at squared distance ``>= s**2`` from every point added."""
+        cx, cy = math.floor(x / self.s), math.floor(y / self.s)
+        s2 = self.s2
+        cells = self.cells
+        for i in (cx - 1, cx, cx + 1):
+            for j in (cy - 1, cy, cy + 1):
+                for px, py in cells.get((i, j), ()):
+                    dx = x - px
+                    dy = y - py
+                    if dx * dx + dy * dy < s2:
+                        return False
+        return True
+
+    def first_free(self, cand: NDArray[np.float64]) -> int:
+        """Index of the first free row of ``cand`` (shape ``(b, 2)``), or -1."""
+        for k, (x, y) in enumerate(cand.tolist()):
+            if self.free(x, y):
+                return k
+        return -1
 
 
 def random_connected_positions(
@@ -121,7 +151,8 @@ def random_connected_positions(
         raise ValueError(f"max_tries must be an integer >= 1, got {max_tries!r}")
     R = params.R_mission
     pos = np.zeros((n, 2))
-    s2 = s * s
+    grid = _Grid(s)
+    grid.add(0.0, 0.0)
     for i in range(1, n):
         tries = 0
         while True:
@@ -138,10 +169,11 @@ def random_connected_positions(
             phi = rng.random(b) * (2 * np.pi)
             cand = pos[parent] + np.stack((r * np.cos(phi), r * np.sin(phi)), axis=1)
             dp = cand - pos[parent]
-            inside = np.hypot(dp[:, 0], dp[:, 1]) <= R  # exact check, not the sampled radius
-            k = _first_free(cand[inside], pos[:i], s2)
+            cand = cand[np.hypot(dp[:, 0], dp[:, 1]) <= R]  # exact check, not the sampled radius
+            k = grid.first_free(cand)
             if k >= 0:
-                pos[i] = cand[inside][k]
+                pos[i] = cand[k]
+                grid.add(*cand[k].tolist())
                 break
     return pos
 
@@ -238,10 +270,11 @@ def realise_tree(
 
     Breadth-first from a node of maximum degree (placed at the origin): a node's unplaced
     neighbours are spread evenly with the node's parent around it (the even star the controller
-    holds), at radius ``0.8..0.97 * R_mission`` with random jitter of angle and radius; a
-    candidate that is too close to a placed robot is redrawn, first near its nominal direction,
-    then anywhere in the annulus ``[min_separation, 0.97 * R_mission]`` around the node. If a
-    robot cannot be placed the whole placement restarts (same generator, so still seeded).
+    holds), at radius ``0.8..0.97 * R_mission`` with random jitter of angle and radius, or, for a
+    hub too crowded for one ring, on concentric rings ``1.05 * min_separation`` apart. A candidate
+    too close to a placed robot is redrawn, first near its nominal slot, then anywhere in the
+    annulus ``[min_separation, 0.97 * R_mission]`` around the node. If a robot cannot be placed
+    the whole placement restarts (same generator, so still seeded).
 
     Parameters
     ----------
@@ -300,16 +333,37 @@ def realise_tree(
     )
 
 
+def _ring_slots(k_needed: int, R: float, s: float) -> NDArray[np.float64]:
+    """Polar slots ``(radius, angle)`` on concentric rings inside ``0.97 R``, outermost first.
+
+    Ring radii step inward by ``1.05 s`` down to ``s``; a ring of radius ``r`` holds
+    ``floor(2 pi r / (1.05 s))`` evenly spaced slots, alternate rings staggered by half a slot.
+    Slots on one ring are ``>= 1.05 s`` apart along the arc, slightly less along the chord, so
+    the caller still checks every distance exactly.
+    """
+    out = []
+    r = 0.97 * R
+    j = 0
+    while r >= s and sum(len(x) for x in out) < 4 * k_needed:
+        m = int(2 * np.pi * r / (1.05 * s))
+        if m >= 1:
+            ang = (np.arange(m) + 0.5 * (j % 2)) * (2 * np.pi / m)
+            out.append(np.stack((np.full(m, r), ang), axis=1))
+        r -= 1.05 * s
+        j += 1
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
 def _try_realise(
     tree: Tree, root: int, rng: np.random.Generator, R: float, s: float, tries: int
 ) -> NDArray[np.float64] | None:
     n = tree.n
     pos = np.zeros((n, 2))
+    grid = _Grid(s)
+    grid.add(0.0, 0.0)
     placed = np.zeros(n, dtype=bool)
     placed[root] = True
-    order = [root]  # placed robots in placement order; pos[order] are the obstacles
     parent = [-1] * n
-    s2 = s * s
     queue = deque([root])
     while queue:
         c = queue.popleft()
@@ -317,39 +371,59 @@ def _try_realise(
         if not children:
             continue
         k = len(children)
-        if parent[c] < 0:
-            base = rng.random() * 2 * np.pi
-            spacing = 2 * np.pi / k
-            nominal = base + spacing * np.arange(k)
+        pc = pos[c]
+        slots = k + (parent[c] >= 0)  # the parent takes one of the evenly spread directions
+        if 2 * 0.8 * R * math.sin(math.pi / slots) >= 1.2 * s:
+            # One ring: the children spread evenly with the parent around c, jittered.
+            spacing = 2 * np.pi / slots
+            if parent[c] < 0:
+                phi0 = rng.random() * 2 * np.pi + spacing * np.arange(k)
+            else:
+                d = pos[parent[c]] - pc
+                phi0 = math.atan2(d[1], d[0]) + spacing * np.arange(1, k + 1)
+            r0 = np.full(k, np.nan)  # radius drawn per try
+            jit_phi = 0.25 * spacing
         else:
-            d = pos[parent[c]] - pos[c]
-            spacing = 2 * np.pi / (k + 1)
-            nominal = math.atan2(d[1], d[0]) + spacing * np.arange(1, k + 1)
-        for q, phi0 in zip(children, nominal, strict=True):
-            obstacles = pos[order]
+            # Crowded hub: concentric rings, randomly rotated; slots near the parent are skipped.
+            ring = _ring_slots(k + 8, R, s)
+            rot = rng.random() * 2 * np.pi
+            if parent[c] >= 0:
+                ang = ring[:, 1] + rot
+                xy = pc + ring[:, :1] * np.stack((np.cos(ang), np.sin(ang)), axis=1)
+                dp = xy - pos[parent[c]]
+                ring = ring[(dp[:, 0] * dp[:, 0] + dp[:, 1] * dp[:, 1]) >= s * s]
+            if ring.shape[0] < k:
+                return None
+            r0 = ring[:k, 0]
+            phi0 = ring[:k, 1] + rot
+            jit_phi = 0.02 * s / R
+        for idx, q in enumerate(children):
             got = False
             for attempt in range(0, tries, _BATCH):
                 b = min(_BATCH, tries - attempt)
                 if attempt < tries // 2:
-                    phi = phi0 + spacing * 0.25 * (2 * rng.random(b) - 1)
-                    r = R * (0.8 + 0.17 * rng.random(b))
+                    phi = phi0[idx] + jit_phi * (2 * rng.random(b) - 1)
+                    if np.isnan(r0[idx]):
+                        r = R * (0.8 + 0.17 * rng.random(b))
+                    else:
+                        r = r0[idx] + 0.02 * s * (2 * rng.random(b) - 1)
                 else:
                     phi = rng.random(b) * 2 * np.pi
                     lo = (s / R) ** 2
                     r = R * np.sqrt(lo + (0.97**2 - lo) * rng.random(b))
-                cand = pos[c] + np.stack((r * np.cos(phi), r * np.sin(phi)), axis=1)
-                dc = cand - pos[c]
-                inside = np.hypot(dc[:, 0], dc[:, 1]) <= R
-                j = _first_free(cand[inside], obstacles, s2)
+                cand = pc + np.stack((r * np.cos(phi), r * np.sin(phi)), axis=1)
+                dc = cand - pc
+                cand = cand[np.hypot(dc[:, 0], dc[:, 1]) <= R]
+                j = grid.first_free(cand)
                 if j >= 0:
-                    pos[q] = cand[inside][j]
+                    pos[q] = cand[j]
+                    grid.add(*cand[j].tolist())
                     got = True
                     break
             if not got:
                 return None
             placed[q] = True
             parent[q] = c
-            order.append(q)
             queue.append(q)
     return pos
 
