@@ -1,0 +1,740 @@
+"""Tests of the kinematic world: parameters, controller, safety filter, World, placement.
+
+Distances are measured as the world measures them (:func:`swarm_env.world.safety.edge_lengths`,
+numpy's complex modulus); where a test uses another formula it says so.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import Counter
+
+import networkx as nx
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial.distance import pdist
+from scipy.stats import chisquare
+from strategies import trees
+
+from swarm_env.topology.tree import Tree
+from swarm_env.world import world as world_module
+from swarm_env.world.controller import DENSE_PAIRS_MAX_N, close_pairs
+from swarm_env.world.params import WorldParams
+from swarm_env.world.placement import (
+    random_connected_positions,
+    random_spanning_tree,
+    realise_tree,
+)
+from swarm_env.world.safety import (
+    MAX_HALVINGS,
+    ConnectivityViolation,
+    advance,
+    edge_lengths,
+    filter_inplace,
+    safety_filter,
+)
+from swarm_env.world.world import World
+
+P = WorldParams()
+FAST = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+# ---------------------------------------------------------------------------- helpers
+def caterpillar(spine: int, legs: int) -> Tree:
+    edges = [(i, i + 1) for i in range(spine - 1)]
+    k = spine
+    for i in range(spine):
+        for _ in range(legs):
+            edges.append((i, k))
+            k += 1
+    return Tree(k, edges)
+
+
+def broom(handle: int, bristles: int) -> Tree:
+    edges = [(i, i + 1) for i in range(handle - 1)]
+    edges += [(handle - 1, handle + j) for j in range(bristles)]
+    return Tree(handle + bristles, edges)
+
+
+def binary_tree(n: int) -> Tree:
+    return Tree(n, [(i, (i - 1) // 2) for i in range(1, n)])
+
+
+def tree_positions(tree: Tree, fractions: list[float], angles: list[float]) -> np.ndarray:
+    """Positions with tree edge e of length fractions[e] * R_range (BFS from node 0)."""
+    pos = np.zeros((tree.n, 2))
+    seen = {0}
+    order = [0]
+    k = 0
+    for c in order:
+        for q in tree.neighbors(c):
+            if q not in seen:
+                r = fractions[k % len(fractions)] * P.R_range
+                a = angles[k % len(angles)]
+                pos[q] = pos[c] + r * np.array([math.cos(a), math.sin(a)])
+                seen.add(q)
+                order.append(q)
+                k += 1
+    return pos
+
+
+def bent_path(n: int, rng: np.random.Generator, bend: float = 1.2) -> np.ndarray:
+    pos = np.zeros((n, 2))
+    ang = 0.0
+    for i in range(1, n):
+        ang += rng.uniform(-bend, bend)
+        pos[i] = pos[i - 1] + rng.uniform(1.1, 1.9) * np.array([math.cos(ang), math.sin(ang)])
+    return pos
+
+
+def random_world(n: int, seed: int, params: WorldParams = P) -> tuple[World, Tree]:
+    rng = np.random.default_rng(seed)
+    pos = random_connected_positions(n, rng, params)
+    tree = random_spanning_tree(pos, params.R_mission, rng)
+    return World(params, pos, tree.edge_array()), tree
+
+
+def hub_gaps(pos: np.ndarray, hub: int, nbrs: list[int]) -> np.ndarray:
+    d = pos[nbrs] - pos[hub]
+    th = np.sort(np.arctan2(d[:, 1], d[:, 0]))
+    return np.diff(np.r_[th, th[0] + 2 * np.pi])
+
+
+def path_angles_deg(pos: np.ndarray) -> np.ndarray:
+    """Interior angles (degrees) at the middle nodes of a path 0-1-...-(n-1)."""
+    a = pos[:-2] - pos[1:-1]
+    b = pos[2:] - pos[1:-1]
+    cos = (a * b).sum(1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+    return np.degrees(np.arccos(np.clip(cos, -1, 1)))
+
+
+# ---------------------------------------------------------------------------- params
+def test_params_defaults_are_the_paper_setting() -> None:
+    assert (P.R_range, P.R_mission, P.R_transfer, P.v_max, P.dt) == (2.5, 1.5, 1.0, 0.5, 0.1)
+    assert P.r_collision == 0.25 * P.R_transfer
+    assert P.commit_margin == 0.05 * P.R_range
+    assert P.attract_target < P.R_transfer
+    # Every robot moves <= v_max * dt per tick; the list must outlive no more than the skin.
+    assert P.rebuild_period * 2 * P.v_max * P.dt <= P.pair_skin
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"R_range": 0.0}, "R_range"),
+        ({"v_max": -1.0}, "v_max"),
+        ({"dt": float("nan")}, "dt"),
+        ({"k_spring": float("inf")}, "k_spring"),
+        ({"R_mission": True}, "R_mission"),
+        ({"R_mission": "1.5"}, "R_mission"),
+        ({"R_mission": 2.5}, "R_mission must be < R_range"),
+        ({"R_transfer": 1.25}, "R_transfer must be < R_range / 2"),
+        ({"commit_margin": 0.6}, "commit_margin must be < R_range - 2 * R_transfer"),
+        ({"r_collision": 1.0, "r_repulsion": 1.5}, "r_collision must be < R_transfer"),
+        ({"r_repulsion": 0.3}, "r_repulsion must be > r_collision + 2 * v_max * dt"),
+        ({"r_repulsion": 0.85}, "r_repulsion must be < attract_ratio * R_transfer"),
+        ({"k_repulsion": 0.5}, "k_repulsion must be > v_max"),
+        ({"attract_ratio": 1.0}, "attract_ratio must be < 1"),
+    ],
+)
+def test_params_validation_names_field_and_rule(kwargs: dict, field: str) -> None:
+    with pytest.raises(ValueError, match=re.escape(field)):
+        WorldParams(**kwargs)
+
+
+def test_params_from_ranges_scales_derived_lengths() -> None:
+    q = WorldParams.from_ranges(5.0, 3.0, 2.0)
+    assert (q.r_collision, q.r_repulsion, q.pair_skin, q.commit_margin) == (0.5, 1.0, 1.0, 0.25)
+    assert WorldParams.from_ranges(2.5, 1.5, 1.0) == P
+    with pytest.raises(ValueError, match="R_transfer"):
+        WorldParams.from_ranges(2.5, 1.5, 1.3)
+
+
+# ---------------------------------------------------------------------------- safety filter
+@st.composite
+def stretched_states(draw: st.DrawFn) -> tuple[Tree, np.ndarray, np.ndarray, float]:
+    tree = draw(trees(min_n=2, max_n=25))
+    m = tree.n - 1
+    fr = draw(st.lists(st.floats(0.05, 1.0), min_size=m, max_size=m))
+    ang = draw(st.lists(st.floats(-math.pi, math.pi), min_size=m, max_size=m))
+    pos = tree_positions(tree, fr, ang)
+    big = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+    comp = st.one_of(big, st.floats(-3.0, 3.0), st.just(0.0))
+    vel = np.array(
+        draw(st.lists(st.tuples(comp, comp), min_size=tree.n, max_size=tree.n)), dtype=float
+    )
+    dt = draw(st.sampled_from([0.1, 1.0]))
+    return tree, pos, vel, dt
+
+
+@FAST
+@given(stretched_states())
+def test_safety_filter_keeps_edges_and_is_local(state) -> None:
+    tree, pos, vel, dt = state
+    e = tree.edge_array()
+    R = P.R_range
+    # Edges of length exactly R_range may come out an ulp longer from cos/sin: that input breaks
+    # the precondition and must be refused.
+    if not (edge_lengths(pos, e) <= R).all():
+        with pytest.raises(ValueError, match="precondition"):
+            safety_filter(pos, vel, e, R, dt)
+        return
+    out = safety_filter(pos, vel, e, R, dt)
+    after = pos + out * dt  # the test's own integration, same IEEE operations as the world's
+    assert (edge_lengths(after, e) <= R).all()
+    # Robots whose move changed were shrunk by a power of two (at most MAX_HALVINGS) or stopped.
+    changed = np.flatnonzero((out != vel).any(axis=1))
+    for i in changed:
+        if (out[i] == 0).all():
+            continue
+        nz = vel[i] != 0
+        ratio = out[i][nz] / vel[i][nz]
+        assert np.all(ratio == ratio[0]) and ratio[0] in [2.0**-k for k in range(MAX_HALVINGS + 1)]
+    # Locality: every component (in the tree) of the changed robots touches an edge that the
+    # unfiltered command would have violated; robots elsewhere keep their exact velocity.
+    raw = edge_lengths(pos + vel * dt, e) > R
+    touched = set(e[raw].ravel().tolist())
+    if not touched:
+        assert np.array_equal(out, vel)
+        return
+    cs = set(changed.tolist())
+    g = tree.to_networkx().subgraph(cs)
+    for comp in nx.connected_components(g):
+        assert comp & touched, f"robots {sorted(comp)} slowed far from any violating edge"
+
+
+def test_safety_filter_one_stretched_edge_does_not_freeze_the_swarm() -> None:
+    n = 12
+    pos = np.stack((np.arange(n) * 2.0, np.zeros(n)), axis=1)
+    e = np.array([(i, i + 1) for i in range(n - 1)])
+    vel = np.tile([0.0, 0.3], (n, 1))  # everyone drifts sideways ...
+    vel[0] = [-10.0, 0.0]  # ... and robot 0 bolts away from robot 1
+    out = safety_filter(pos, vel, e, P.R_range, P.dt)
+    assert (edge_lengths(pos + out * P.dt, e) <= P.R_range).all()
+    assert np.array_equal(out[2:], vel[2:])  # nobody beyond the stretched edge is touched
+    assert out[0, 0] < 0  # robot 0 still moves away, just less
+
+
+def test_safety_filter_zeroes_after_bounded_halvings_and_validates() -> None:
+    pos = np.array([[0.0, 0.0], [2.5, 0.0]])  # edge exactly at R_range
+    vel = np.array([[-1e300, 0.0], [1e300, 0.0]])
+    out = safety_filter(pos, vel, [[0, 1]], 2.5, 0.1)
+    assert np.array_equal(out, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="precondition"):
+        safety_filter(np.array([[0.0, 0], [3.0, 0]]), np.zeros((2, 2)), [[0, 1]], 2.5, 0.1)
+    with pytest.raises(ValueError, match="shape"):
+        safety_filter(np.zeros((3, 3)), np.zeros((3, 3)), [[0, 1]], 2.5, 0.1)
+    with pytest.raises(ValueError, match="finite"):
+        safety_filter(pos, np.array([[np.nan, 0], [0, 0]]), [[0, 1]], 2.5, 0.1)
+    with pytest.raises(ValueError, match="outside"):
+        safety_filter(pos, vel, [[0, 2]], 2.5, 0.1)
+    with pytest.raises(ValueError, match="itself"):
+        safety_filter(pos, vel, [[1, 1]], 2.5, 0.1)
+    with pytest.raises(ValueError, match="dt"):
+        safety_filter(pos, vel, [[0, 1]], 2.5, 0.0)
+
+
+def test_world_metric_is_the_complex_modulus_and_agrees_with_hypot() -> None:
+    rng = np.random.default_rng(3)
+    pos = rng.normal(size=(200, 2)) * 3
+    e = np.stack((np.arange(199), np.arange(1, 200)), axis=1)
+    d = pos[e[:, 0]] - pos[e[:, 1]]
+    ours = edge_lengths(pos, e)
+    assert np.array_equal(ours, np.abs(d[:, 0] + 1j * d[:, 1]))
+    np.testing.assert_allclose(ours, np.hypot(d[:, 0], d[:, 1]), rtol=4e-16, atol=0)
+
+
+def test_collision_guard_stops_a_head_on_approach() -> None:
+    z = np.array([0.0 + 0j, 1.0 + 0j])
+    v = np.array([5.0 + 0j, -5.0 + 0j])  # would cross
+    new = np.empty(2, dtype=complex)
+    pcat = np.array([0, 1])
+    slowed = filter_inplace(z, v, np.zeros(0, dtype=np.intp), 2.5, 0.1, new, pcat=pcat, r_min=0.25)
+    assert slowed == 2
+    assert abs(new[1] - new[0]) >= 0.25
+    # A pair already closer than the floor may not get closer, but may separate.
+    z = np.array([0.0 + 0j, 0.1 + 0j])
+    v = np.array([1.0 + 0j, -1.0 + 0j])
+    filter_inplace(z, v, np.zeros(0, dtype=np.intp), 2.5, 0.1, new, pcat=pcat, r_min=0.25)
+    assert abs(new[1] - new[0]) >= 0.1
+    v = np.array([-1.0 + 0j, 1.0 + 0j])
+    assert (
+        filter_inplace(z, v, np.zeros(0, dtype=np.intp), 2.5, 0.1, new, pcat=pcat, r_min=0.25) == 0
+    )
+
+
+# ---------------------------------------------------------------------------- controller
+def reference_command(
+    params: WorldParams, pos: np.ndarray, edges: np.ndarray, attract: np.ndarray
+) -> np.ndarray:
+    """The control law of swarm_env.world.controller, written robot by robot."""
+    n = pos.shape[0]
+    v = np.zeros((n, 2))
+    nbrs: list[list[int]] = [[] for _ in range(n)]
+    for a, b in edges.tolist():
+        nbrs[a].append(b)
+        nbrs[b].append(a)
+    edge_set = {frozenset(x) for x in edges.tolist()}
+    tethers = {frozenset(x) for x in attract.tolist() if frozenset(x) in edge_set}
+    for a, b in edges.tolist():
+        d = pos[b] - pos[a]
+        L = float(np.hypot(*d))
+        if frozenset((a, b)) in tethers:
+            s = max(L - params.R_transfer, 0.0)
+        else:
+            s = L - params.R_mission
+        v[a] += params.k_spring * s * d / L
+        v[b] -= params.k_spring * s * d / L
+    for i in range(n):
+        if len(nbrs[i]) < 2:
+            continue
+        th = {q: math.atan2(*(pos[q] - pos[i])[::-1]) for q in nbrs[i]}
+        ring = sorted(nbrs[i], key=lambda q: th[q])
+        k = len(ring)
+        for m, q in enumerate(ring):
+            a, b = th[ring[m - 1]], th[ring[(m + 1) % k]]
+            gap = 2 * math.pi if k == 2 else (b - a) % (2 * math.pi)
+            err = (a + gap / 2 - th[q] + math.pi) % (2 * math.pi) - math.pi
+            d = pos[q] - pos[i]
+            push = (
+                params.k_bearing * params.R_mission * err * np.array([-d[1], d[0]]) / np.hypot(*d)
+            )
+            v[q] += push
+            v[i] -= push
+    for a, c in attract.tolist():
+        d = pos[c] - pos[a]
+        L = float(np.hypot(*d))
+        v[a] += params.k_attract * max(L - params.attract_target, 0.0) * d / L
+
+    def clip(v: np.ndarray) -> np.ndarray:
+        sp = np.hypot(v[:, 0], v[:, 1])
+        return v * (params.v_max / np.maximum(sp, params.v_max))[:, None]
+
+    close = [
+        (i, j)
+        for i in range(n)
+        for j in range(i + 1, n)
+        if np.hypot(*(pos[i] - pos[j])) < params.r_repulsion
+    ]
+    if close:
+        v = clip(v)
+        for i, j in close:
+            d = pos[i] - pos[j]
+            L = float(np.hypot(*d))
+            mag = (
+                params.k_repulsion
+                * (params.r_repulsion - L)
+                / (params.r_repulsion - params.r_collision)
+            )
+            v[i] += mag * d / L
+            v[j] -= mag * d / L
+    return clip(v)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_controller_matches_robot_by_robot_reference(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = 25
+    tree = Tree(n, [(i, int(rng.integers(i))) for i in range(1, n)])
+    edges = tree.edge_array()
+    # Realised, then shaken so that every term (spring, bearing, repulsion) is active.
+    pos = realise_tree(tree, rng, P, min_separation=0.3) + rng.normal(scale=0.15, size=(n, 2))
+    # Attraction: three along tree edges (tethers) and one across the tree.
+    a = int(edges[5, 0])
+    attract = np.concatenate((edges[:3], [[a, (a + 7) % n]]))
+    w = World(P, pos, edges)
+    got = w.command(attract)
+    want = reference_command(P, pos, edges, attract)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    assert w.ticks == 0  # command() does not advance time
+    assert np.array_equal(w.positions, pos)
+
+
+def test_controller_reference_exercises_repulsion() -> None:
+    pos = np.array([[0.0, 0.0], [1.5, 0.0], [1.5, 0.3], [3.0, 0.0]])
+    edges = np.array([[0, 1], [1, 3], [2, 3]])
+    w = World(P, pos, edges)
+    got = w.command()
+    np.testing.assert_allclose(got, reference_command(P, pos, edges, np.zeros((0, 2), int)))
+    assert got[1, 1] < 0 and got[2, 1] > 0  # robots 1 and 2 (0.3 m apart) push apart
+
+
+def test_tether_only_pulls_and_attraction_stops_at_its_target() -> None:
+    # Inside the attraction target: neither the attraction nor the tether acts.
+    w = World(P, np.array([[0.0, 0.0], [0.7, 0.0]]), [[0, 1]])
+    assert np.array_equal(w.command([[0, 1]]), np.zeros((2, 2)))
+    # Without attraction the spring pushes the pair apart toward R_mission.
+    assert w.command()[0, 0] < 0 < w.command()[1, 0]
+    # Between the target and R_transfer: the robot is drawn in, the anchor is not pushed away.
+    w = World(P, np.array([[0.0, 0.0], [0.9, 0.0]]), [[0, 1]])
+    v = w.command([[0, 1]])
+    assert v[0, 0] == pytest.approx(min(P.k_attract * (0.9 - P.attract_target), P.v_max))
+    assert v[1, 0] == 0.0
+    # Beyond R_transfer the tether pulls the anchor too.
+    w = World(P, np.array([[0.0, 0.0], [1.2, 0.0]]), [[0, 1]])
+    assert w.command([[0, 1]])[1, 0] == pytest.approx(-P.k_spring * (1.2 - P.R_transfer))
+
+
+@pytest.mark.parametrize("n", [40, DENSE_PAIRS_MAX_N + 100])
+def test_close_pairs_matches_brute_force(n: int) -> None:
+    pos = random_connected_positions(n, np.random.default_rng(n), P, min_separation=0.3)
+    r = 1.0
+    got = {tuple(x) for x in close_pairs(pos, r).tolist()}
+    iu, ju = np.triu_indices(n, 1)
+    d = pdist(pos)
+    assert got == set(zip(iu[d <= r].tolist(), ju[d <= r].tolist(), strict=True))
+
+
+# ---------------------------------------------------------------------------- world dynamics
+def test_two_robots_settle_at_r_mission() -> None:
+    w = World(P, np.array([[0.0, 0.0], [2.4, 0.0]]), [[0, 1]])
+    for _ in range(200):
+        w.tick()
+    assert abs(edge_lengths(w.positions, w.edges)[0] - P.R_mission) < 1e-6
+    assert w.time == pytest.approx(20.0)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_path_straightens_and_holds_r_mission(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = 8
+    w = World(P, bent_path(n, rng), [(i, i + 1) for i in range(n - 1)])
+    for _ in range(600):  # 60 s
+        w.tick()
+    # Tolerances: 0.01 m on every edge, 1 degree at every middle robot.
+    assert np.abs(edge_lengths(w.positions, w.edges) - P.R_mission).max() < 0.01
+    assert path_angles_deg(w.positions).min() > 179.0
+
+
+@pytest.mark.parametrize(("k", "seed"), [(3, 0), (4, 1), (5, 2), (6, 3), (8, 4)])
+def test_star_gaps_even_out(k: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    while True:  # a random start with no two robots inside each other's repulsion radius
+        th = rng.uniform(0, 2 * np.pi, k)
+        r = rng.uniform(0.8, 2.2, k)
+        pos = np.concatenate(([[0.0, 0.0]], np.stack((r * np.cos(th), r * np.sin(th)), axis=1)))
+        if pdist(pos).min() >= P.r_repulsion:
+            break
+    w = World(P, pos, [(0, i) for i in range(1, k + 1)])
+    for _ in range(600):  # 60 s
+        w.tick()
+    gaps = hub_gaps(w.positions, 0, list(range(1, k + 1)))
+    # Tolerances: every angular gap within 1 degree of 360/k, every edge within 0.01 m of R_mission.
+    assert np.degrees(np.abs(gaps - 2 * np.pi / k)).max() < 1.0
+    assert np.abs(edge_lengths(w.positions, w.edges) - P.R_mission).max() < 0.01
+
+
+def test_caterpillar_settles_at_r_mission() -> None:
+    tree = caterpillar(4, 2)
+    rng = np.random.default_rng(5)
+    pos = realise_tree(tree, rng, P) * rng.uniform(0.7, 1.3)
+    w = World(P, pos, tree.edge_array())
+    for _ in range(1200):  # 120 s
+        w.tick()
+    assert np.abs(edge_lengths(w.positions, w.edges) - P.R_mission).max() < 0.02
+
+
+def test_leaf_transfer_attraction_reaches_r_transfer_quickly() -> None:
+    # Path l - j - k plus a branch on k: LT(l, j, k) draws l and k to within R_transfer of j.
+    pos = np.array([[-1.5, 0.0], [0.0, 0.0], [1.5, 0.0], [3.0, 0.0], [3.0, 1.5]])
+    edges = [(0, 1), (1, 2), (2, 3), (2, 4)]
+    w = World(P, pos, edges)
+    attract = np.array([[0, 1], [2, 1]])
+    ticks = 0
+    d = np.full(2, np.inf)
+    while ticks < 50 and not (d <= P.R_transfer).all():  # at most 5 s
+        w.tick(attract)
+        ticks += 1
+        d = np.hypot(*(w.positions[[0, 2]] - w.positions[1]).T)
+    assert (d <= P.R_transfer).all(), f"not within R_transfer after {ticks} ticks: {d}"
+    for _ in range(50):  # held there, at the attraction target, no drift back to R_mission
+        w.tick(attract)
+    d = np.hypot(*(w.positions[[0, 2]] - w.positions[1]).T)
+    assert (d <= P.R_transfer).all()
+    # Released: the springs take the pairs back toward R_mission.
+    for _ in range(100):
+        w.tick()
+    assert np.abs(edge_lengths(w.positions, w.edges) - P.R_mission).max() < 0.05
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_attracting_all_neighbours_of_a_robot_finishes_in_bounded_time(seed: int) -> None:
+    # As a pending leafization does: every neighbour of j is drawn toward j.
+    w, tree = random_world(30, seed)
+    for _ in range(50):
+        w.tick()
+    rng = np.random.default_rng(100 + seed)
+    j = int(rng.integers(30))
+    nb = np.array(tree.neighbors(j))
+    attract = np.stack((nb, np.full(nb.size, j)), axis=1)
+    for _ in range(300):  # bound: 30 s
+        w.tick(attract)
+        if (np.hypot(*(w.positions[nb] - w.positions[j]).T) <= P.R_transfer).all():
+            break
+    assert (np.hypot(*(w.positions[nb] - w.positions[j]).T) <= P.R_transfer).all()
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_random_tree_run_no_collision_speed_limit_connectivity(seed: int) -> None:
+    w, tree = random_world(60, seed)
+    e = tree.edge_array()
+    rng = np.random.default_rng(seed)
+    pick = e[rng.choice(e.shape[0], 6, replace=False)]
+    attract = pick[np.unique(pick[:, 0], return_index=True)[1]]
+    floor = min(P.r_collision, pdist(w.positions).min())
+    assert floor == P.r_collision  # placements keep r_repulsion apart, so the floor is r_collision
+    prev = w.positions.copy()
+    for t in range(400):
+        w.tick(attract if t < 250 else None)
+        x = w.positions
+        assert pdist(x).min() >= floor
+        assert np.hypot(*w.velocities.T).max() <= P.v_max * (1 + 1e-12)
+        assert np.array_equal(x, prev + w.velocities * P.dt)  # x + v * dt, bit for bit
+        assert (edge_lengths(x, e) <= P.R_range).all()
+        # The Verlet list is complete: every pair within r_repulsion is a candidate.
+        cand = w._pairs.pcat.reshape(2, -1).T
+        have = set(map(tuple, cand.tolist()))
+        iu, ju = np.triu_indices(w.n, 1)
+        close = pdist(x) < P.r_repulsion
+        assert set(zip(iu[close].tolist(), ju[close].tolist(), strict=True)) <= have
+        prev = x.copy()
+
+
+def test_safety_filter_engages_in_the_world_and_keeps_range() -> None:
+    # Two robots pulled hard in opposite directions along a path: edges hit R_range and hold.
+    n = 6
+    pos = np.stack((np.arange(n) * 2.2, np.zeros(n)), axis=1)
+    w = World(P, pos, [(i, i + 1) for i in range(n - 1)])
+    far = np.array([[0, 5], [5, 0]])  # not edges: pure attraction across the path
+    engaged = 0
+    for _ in range(100):
+        w.tick(far)
+        engaged += w.last_slowed > 0
+        assert (edge_lengths(w.positions, w.edges) <= P.R_range).all()
+    # Robots 0 and 5 are drawn toward each other; the path must fold, not break.
+    assert np.hypot(*(w.positions[0] - w.positions[5])) < 11.0
+
+
+def test_world_with_one_robot_and_with_isolated_robots() -> None:
+    w = World(P, np.zeros((1, 2)), np.zeros((0, 2), dtype=int))
+    w.tick()
+    assert np.array_equal(w.positions, np.zeros((1, 2)))
+    # A forest: robot 2 has no edge (the world accepts any simple graph).
+    w = World(P, np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 5.0]]), [[0, 1]])
+    for _ in range(100):
+        w.tick()
+    assert abs(edge_lengths(w.positions, w.edges)[0] - P.R_mission) < 1e-3
+    assert np.array_equal(w.positions[2], [5.0, 5.0])
+
+
+# ---------------------------------------------------------------------------- violations, input
+def test_connectivity_violation_when_the_filter_is_broken(monkeypatch) -> None:
+    w = World(P, np.array([[0.0, 0.0], [1.5, 0.0], [3.0, 0.0]]), [[0, 1], [1, 2]])
+    runaway = np.array([-100.0 + 0j, 0j, 100.0 + 0j])  # the ends bolt apart
+
+    def no_filter(z, v, ecat, R, dt, new, **kw):  # a "filter" that lets anything through
+        v[:] = runaway
+        advance(z, v, dt, new)
+        return 0
+
+    monkeypatch.setattr(world_module, "filter_inplace", no_filter)
+    with pytest.raises(ConnectivityViolation, match="R_range"):
+        w.tick()
+    assert isinstance(ConnectivityViolation("x"), AssertionError)
+
+
+def test_connectivity_violation_on_forced_bad_state_and_bad_set_edges() -> None:
+    w = World(P, np.array([[0.0, 0.0], [1.5, 0.0], [3.0, 0.0]]), [[0, 1], [1, 2]])
+    with pytest.raises(ConnectivityViolation, match="edge"):
+        w.set_edges([[0, 2], [0, 1]])  # 3 m > R_range
+    assert w.edges.tolist() == [[0, 1], [1, 2]]  # unchanged
+    with pytest.raises(ValueError, match="read-only"):
+        w.positions[2, 0] = 9.0
+    w._pos[2, 0] = 9.0  # someone forces a broken state behind the world's back
+    with pytest.raises(ConnectivityViolation, match="check"):
+        w.check()
+    with pytest.raises(ConnectivityViolation):
+        w.tick(np.array([[2, 0]]))  # the broken edge cannot be repaired by standing still
+
+
+def test_world_input_validation() -> None:
+    two = np.array([[0.0, 0.0], [1.0, 0.0]])
+    with pytest.raises(ValueError, match="R_range"):
+        World(P, np.array([[0.0, 0.0], [3.0, 0.0]]), [[0, 1]])
+    with pytest.raises(ValueError, match="duplicate"):
+        World(P, two, [[0, 1], [1, 0]])
+    with pytest.raises(ValueError, match="itself"):
+        World(P, two, [[1, 1]])
+    with pytest.raises(ValueError, match="outside"):
+        World(P, two, [[0, 2]])
+    with pytest.raises(ValueError, match="integer"):
+        World(P, two, [[0.0, 1.0]])
+    with pytest.raises(ValueError, match="same point"):
+        World(P, np.zeros((2, 2)), [[0, 1]])
+    with pytest.raises(ValueError, match="shape"):
+        World(P, np.zeros((2, 3)), [[0, 1]])
+    with pytest.raises(TypeError, match="WorldParams"):
+        World({}, two, [[0, 1]])  # type: ignore[arg-type]
+    w = World(P, two, [[0, 1]])
+    with pytest.raises(ValueError, match="attract_pairs"):
+        w.tick(np.array([[0, 5]]))
+    with pytest.raises(ValueError, match="attract_pairs"):
+        w.tick(np.array([0, 1]))
+    with pytest.raises(ValueError, match="R_range"):
+        w.set_positions([[0.0, 0.0], [4.0, 0.0]])
+    w.set_positions([[0.0, 0.0], [2.0, 0.0]])
+    assert w.positions[1, 0] == 2.0
+
+
+# ---------------------------------------------------------------------------- placement
+@pytest.mark.parametrize("n", [1, 2, 15, 80])
+def test_random_connected_positions(n: int) -> None:
+    pos = random_connected_positions(n, np.random.default_rng(n), P)
+    assert pos.shape == (n, 2) and pos.dtype == np.float64
+    for i in range(1, n):
+        assert np.hypot(*(pos[:i] - pos[i]).T).min() <= P.R_mission
+    if n > 1:
+        assert pdist(pos).min() >= P.r_repulsion
+        iu, ju = np.triu_indices(n, 1)
+        close = pdist(pos) <= P.R_mission
+        g = nx.Graph(list(zip(iu[close].tolist(), ju[close].tolist(), strict=True)))
+        g.add_nodes_from(range(n))
+        assert nx.is_connected(g)
+
+
+def test_placement_is_seeded() -> None:
+    a = random_connected_positions(40, np.random.default_rng(7), P)
+    b = random_connected_positions(40, np.random.default_rng(7), P)
+    c = random_connected_positions(40, np.random.default_rng(8), P)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    ta = random_spanning_tree(a, P.R_mission, np.random.default_rng(1))
+    tb = random_spanning_tree(a, P.R_mission, np.random.default_rng(1))
+    assert ta == tb
+    assert any(
+        random_spanning_tree(a, P.R_mission, np.random.default_rng(s)) != ta for s in range(2, 5)
+    )
+    t = broom(6, 9)
+    ra = realise_tree(t, np.random.default_rng(3), P)
+    assert np.array_equal(ra, realise_tree(t, np.random.default_rng(3), P))
+    assert not np.array_equal(ra, realise_tree(t, np.random.default_rng(4), P))
+
+
+def test_random_connected_positions_errors() -> None:
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match="could not place"):
+        random_connected_positions(300, rng, P, min_separation=1.4, max_tries=20)
+    with pytest.raises(ValueError, match="min_separation"):
+        random_connected_positions(5, rng, P, min_separation=0.1)  # below r_collision
+    with pytest.raises(ValueError, match="n must"):
+        random_connected_positions(0, rng, P)
+    with pytest.raises(ValueError, match="Generator"):
+        random_connected_positions(5, np.random.RandomState(0), P)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_spanning_tree_is_a_spanning_tree_of_the_disk_graph(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = 50
+    pos = random_connected_positions(n, rng, P)
+    radius = P.R_range if seed % 2 else P.R_mission
+    t = random_spanning_tree(pos, radius, rng)
+    assert t.n == n and len(t.edges()) == n - 1
+    disk = nx.Graph()
+    disk.add_nodes_from(range(n))
+    disk.add_edges_from(
+        (i, j) for i in range(n) for j in range(i + 1, n) if np.hypot(*(pos[i] - pos[j])) <= radius
+    )
+    assert all(disk.has_edge(u, v) for u, v in t.edges())
+    assert nx.is_tree(t.to_networkx())
+
+
+@pytest.mark.parametrize(
+    ("pos", "radius", "n_trees"),
+    [
+        # K4 minus the edge 2-3: 8 spanning trees.
+        (np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 0.8], [0.5, -0.8]]), 1.2, 8),
+        # K4 (unit square, diagonals 1.414 < 1.5): 16 spanning trees.
+        (np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]), 1.5, 16),
+    ],
+)
+def test_wilson_is_uniform(pos: np.ndarray, radius: float, n_trees: int) -> None:
+    g = nx.Graph()
+    g.add_edges_from(
+        (i, j) for i in range(4) for j in range(i + 1, 4) if np.hypot(*(pos[i] - pos[j])) <= radius
+    )
+    all_trees = {frozenset(tuple(sorted(e)) for e in t.edges()) for t in nx.SpanningTreeIterator(g)}
+    assert len(all_trees) == n_trees
+    rng = np.random.default_rng(2024)
+    samples = 200 * n_trees
+    counts = Counter(
+        frozenset(random_spanning_tree(pos, radius, rng).edges()) for _ in range(samples)
+    )
+    assert set(counts) == all_trees
+    # Chi-square against the uniform distribution (fixed seed, so the outcome is deterministic).
+    assert chisquare([counts[t] for t in all_trees]).pvalue > 1e-3
+
+
+def test_random_spanning_tree_errors() -> None:
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match="disconnected"):
+        random_spanning_tree(np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 0.0]]), 1.5, rng)
+    with pytest.raises(ValueError, match="radius"):
+        random_spanning_tree(np.zeros((3, 2)), 0.0, rng)
+    assert random_spanning_tree(np.zeros((1, 2)), 1.0, rng) == Tree(1, [])
+
+
+def _check_realised(tree: Tree, pos: np.ndarray, sep: float = P.r_collision) -> None:
+    assert pos.shape == (tree.n, 2)
+    e = tree.edge_array()
+    if tree.n > 1:
+        assert (edge_lengths(pos, e) <= P.R_mission).all()
+        d = pos[e[:, 0]] - pos[e[:, 1]]
+        assert (np.hypot(d[:, 0], d[:, 1]) <= P.R_mission).all()
+        assert pdist(pos).min() >= sep
+    World(P, pos, e)  # a valid initial state
+
+
+@pytest.mark.parametrize(
+    "tree",
+    [
+        Tree(1, []),
+        Tree.path(2),
+        Tree.path(40),
+        Tree.star(15),
+        Tree.star(60),
+        Tree.star(100),
+        caterpillar(8, 3),
+        broom(5, 25),
+        binary_tree(63),
+        binary_tree(255),
+    ],
+    ids=lambda t: f"n{t.n}-maxdeg{int(t.degrees().max()) if t.n > 1 else 0}",
+)
+def test_realise_tree_shapes(tree: Tree) -> None:
+    _check_realised(tree, realise_tree(tree, np.random.default_rng(tree.n), P))
+
+
+@FAST
+@given(trees(min_n=2, max_n=60), st.integers(0, 2**32 - 1))
+def test_realise_tree_any_tree(tree: Tree, seed: int) -> None:
+    _check_realised(tree, realise_tree(tree, np.random.default_rng(seed), P))
+
+
+def test_realise_tree_capacity_rule_and_errors() -> None:
+    rng = np.random.default_rng(0)
+    s, R = P.r_collision, P.R_mission
+    cap = 4 * R * (R + s) / s**2  # 168 with the defaults
+    assert math.floor(cap) == 168
+    with pytest.raises(ValueError, match="cannot be realised: node 0 has degree 169"):
+        realise_tree(Tree.star(170), rng, P)
+    with pytest.raises(ValueError, match="cannot be realised"):
+        realise_tree(Tree.star(20), rng, P, min_separation=1.4)  # 4*1.5*2.9/1.96 = 8.9 < 19
+    with pytest.raises(ValueError, match="could not realise"):
+        realise_tree(Tree.star(150), rng, P, max_restarts=1)  # below the bound, too crowded
+    with pytest.raises(ValueError, match="Tree"):
+        realise_tree([(0, 1)], rng, P)  # type: ignore[arg-type]
+    pos = realise_tree(Tree.star(9), rng, P, min_separation=0.6)
+    assert pdist(pos).min() >= 0.6
