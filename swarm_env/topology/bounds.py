@@ -29,9 +29,8 @@ other node is untouched; at least one node is moved (``deg(j) > 1`` for a leafiz
 * a node stops being a leaf only by gaining links, so at most one node (``k``) does per
   operation, and the number of leaves drops by at most one. For ``n >= 2``, ``Σ deg = 2(n - 1)``
   gives ``excess_degree = #leaves - 2``, and a path has exactly two leaves.
-
-(``excess_degree`` itself can drop by more than one in a single operation -- a leafization of a
-hub removes all of its excess -- which is why the bound is argued through the leaves.)
+  (Argued through the leaves because a degree-by-degree view hides it: a leafization takes all
+  of ``j``'s excess away, but ``k`` gains the same amount.)
 """
 
 from __future__ import annotations
