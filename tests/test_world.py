@@ -161,7 +161,7 @@ def stretched_states(draw: st.DrawFn) -> tuple[Tree, np.ndarray, np.ndarray, flo
     fr = draw(st.lists(st.floats(0.05, 1.0), min_size=m, max_size=m))
     ang = draw(st.lists(st.floats(-math.pi, math.pi), min_size=m, max_size=m))
     pos = tree_positions(tree, fr, ang)
-    big = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+    big = st.floats(-1e300, 1e300, allow_nan=False, allow_infinity=False)
     comp = st.one_of(big, st.floats(-3.0, 3.0), st.just(0.0))
     vel = np.array(
         draw(st.lists(st.tuples(comp, comp), min_size=tree.n, max_size=tree.n)), dtype=float

@@ -39,7 +39,7 @@ from scipy.spatial.distance import pdist
 from swarm_env.topology.tree import Tree
 from swarm_env.world.controller import close_pairs
 from swarm_env.world.params import WorldParams
-from swarm_env.world.safety import _as_points
+from swarm_env.world.safety import _as_points, pair_lengths
 
 __all__ = ["random_connected_positions", "random_spanning_tree", "realise_tree"]
 
@@ -194,7 +194,7 @@ def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Gen
     -------
     Tree
         Every spanning tree of the disk graph is returned with equal probability; every edge is
-        ``<= radius`` long.
+        ``<= radius`` long in the world's metric (:func:`swarm_env.world.safety.edge_lengths`).
 
     Raises
     ------
@@ -219,7 +219,11 @@ def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Gen
         raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     if n == 1:
         return Tree(1, [])
-    pairs = close_pairs(pos, float(radius))
+    # Candidates with a little slack, then the exact test in the world's own metric, so that every
+    # returned edge passes the world's check at this radius (pdist may round the other way).
+    pairs = close_pairs(pos, float(radius) * (1 + 1e-12))
+    z = pos.view(np.complex128)[:, 0]
+    pairs = pairs[pair_lengths(z, np.ascontiguousarray(pairs.T).reshape(-1)) <= radius]
     a = np.concatenate((pairs[:, 0], pairs[:, 1]))
     b = np.concatenate((pairs[:, 1], pairs[:, 0]))
     adj = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n)).tocsr()

@@ -60,11 +60,29 @@ class World:
         Tree edges as robot index pairs (any simple graph is accepted; the environment passes
         spanning trees). Every edge must be ``<= R_range`` long.
 
+    Attributes
+    ----------
+    params : WorldParams
+    n : int
+        Number of robots.
+    ticks : int
+        Ticks advanced so far (``time = ticks * dt``).
+    last_slowed : int
+        Robots the safety filter or the collision guard slowed in the last tick (0 in the common
+        case; a diagnostic, e.g. for ``infos``).
+
     Raises
     ------
     ValueError
         On malformed positions or edges (shape, dtype, non-finite, index out of range, self-loop,
-        duplicate edge) or an edge longer than ``R_range``; the message names the fault.
+        duplicate edge), two robots at the same point, or an edge longer than ``R_range``; the
+        message names the fault.
+
+    Notes
+    -----
+    An environment commits an operation when its new links are within ``R_range -
+    commit_margin``, measured with :func:`swarm_env.world.safety.edge_lengths` (the world's own
+    metric), then calls :meth:`set_edges`.
 
     Examples
     --------
