@@ -154,7 +154,7 @@ class TreeController:
         Half-edges ``h = (c -> q)`` are stored grouped by centre ``c`` (CSR order), so the sum over
         a robot's half-edges is one ``add.reduceat``. Sorting the half-edges by ``(centre,
         bearing)`` keeps each group in its index range, so the positions of a half-edge's previous
-        and next neighour in that order, and the unwrapping shift at each group's ends, are
+        and next neighbour in that order, and the unwrapping shift at each group's ends, are
         static; only the sort itself is per tick.
         """
         n = self.n
