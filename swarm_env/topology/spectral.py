@@ -395,7 +395,7 @@ def _make_solver(sweep: Callable[..., tuple[int, int, float]]) -> Callable[..., 
         # result is certified exactly as by bisection; |g| only steers the interpolation, and a
         # missing |g| (nan: the J&T rule fired) forces a bisection step.
         tol = rtol * lo
-        lref = glo if glo == glo else 0.0  # a common scale for exp(log|g|)
+        lref = glo if math.isfinite(glo) else 0.0  # a common scale for exp(log|g|)
         a, b = lo, hi
         fa, ka = _scaled(1.0, glo, lref)  # k*: whether |f*| is known
         fb, kb = _scaled(-1.0, ghi, lref)
@@ -600,7 +600,8 @@ def _sweep_levels_careful(
             ch[small_i] = 2.0
             ce = np.where(live, negsig - 1.0 / np.where(live, ch, 1.0), negsig)
             ce[small_i] = -0.5
-            small_e = live & (np.abs(ce) < pivmin)  # J&T at the parent p
+            # J&T at the parent p (a cut child's edge pivot is -σ, zero only at σ = 0)
+            small_e = ~small_i & (np.abs(ce) < pivmin)
             cs = np.cumsum(small_e, axis=0)
             before = np.repeat(cs[gstart] - small_e[gstart], sizes, axis=0)
             first = small_e & (cs - before == 1)
