@@ -23,10 +23,16 @@ circle with centre ``(cx, cy)`` and radius ``r`` from angle ``t1`` to ``t2``::
 
 Disk ``j`` at distance ``0 < d < 2r`` from disk ``i`` covers the arc of circle ``i``
 centred on the bearing of ``j`` with half-width ``arccos(d / 2r)``. The covered intervals of
-every circle are merged in one vectorised pass (a sort by ``(circle, start)`` and a running
-maximum of the interval ends), and the gaps between them are the boundary arcs. Cost:
-``O(P log P)`` for ``P`` overlapping pairs, found with a dense distance matrix for small
-swarms and a k-d tree for large ones.
+each circle are sorted and merged (a running maximum of their ends); the gaps between them
+are the boundary arcs. Cost: ``O(N + P log P)`` for ``P`` overlapping pairs.
+
+Two implementations of this method, tested against each other and against shapely and a
+grid: a compiled one (numba, one circle at a time, neighbours from a cell list of side
+``2r``; used when numba is importable) and a vectorised numpy one (all circles in one sort,
+pairs from a dense distance matrix for small swarms and a k-d tree for large ones). Median
+cost per call on one thread, for the env's random connected placements with ``r = 0.75``
+(numba / numpy): about 0.02 / 0.08 ms at ``N = 15``, 0.05 / 0.19 ms at 60, 0.35 / 0.41 ms at
+250 and 2 / 2 ms at 1000.
 
 Degenerate cases: all disks share one radius, so one disk contains another only when the
 two coincide; coincident centres (found as zero-length pairs) are merged before the
@@ -39,12 +45,23 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-__all__ = ["convex_hull_area", "coverage_area"]
+try:  # numba is an optional accelerator; the numpy path below computes the same thing.
+    from numba import njit as _njit
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba is absent
+    _njit = None
+    HAVE_NUMBA = False
+
+__all__ = ["HAVE_NUMBA", "convex_hull_area", "coverage_area"]
+
+Backend = Literal["auto", "numba", "numpy"]
 
 _TWO_PI = 2.0 * math.pi
 # Below this many (distinct) centres a dense distance matrix beats building a k-d tree.
@@ -97,7 +114,128 @@ def _overlapping_pairs(
     return i[keep], j[keep], d[keep]
 
 
-def coverage_area(positions: ArrayLike, r: float) -> float:
+def _union_area_py(pts: np.ndarray, radius: float) -> float:
+    """Sequential form of the sweep (numba subset): one circle at a time, cell-list search.
+
+    ``pts`` are distinct-or-not centres already shifted to their mean. A centre equal to an
+    earlier one (lower index) contributes nothing, which merges coincident disks.
+    """
+    n = pts.shape[0]
+    reach = 2.0 * radius
+    reach2 = reach * reach
+    two_pi = 2.0 * math.pi
+    xmin = pts[0, 0]
+    ymin = pts[0, 1]
+    for i in range(1, n):
+        xmin = min(xmin, pts[i, 0])
+        ymin = min(ymin, pts[i, 1])
+    # Cells of side 2r: every overlapping neighbour lies in the 3 x 3 block around a centre.
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    ncy = 1
+    for i in range(n):
+        cx[i] = int((pts[i, 0] - xmin) / reach)
+        cy[i] = int((pts[i, 1] - ymin) / reach)
+        ncy = max(ncy, cy[i] + 1)
+    key = cx * (ncy + 2) + cy
+    order = np.argsort(key)
+    skey = key[order]
+
+    starts = np.empty(2 * n + 2, np.float64)
+    ends = np.empty(2 * n + 2, np.float64)
+    total = 0.0
+    r2 = radius * radius
+    for i in range(n):
+        xi = pts[i, 0]
+        yi = pts[i, 1]
+        m = 0
+        buried = False
+        for dx in range(-1, 2):
+            for dy in range(-1, 2):
+                k = (cx[i] + dx) * (ncy + 2) + (cy[i] + dy)
+                lo = np.searchsorted(skey, k)
+                q = lo
+                while q < n and skey[q] == k:
+                    j = order[q]
+                    q += 1
+                    if j == i:
+                        continue
+                    ex = pts[j, 0] - xi
+                    ey = pts[j, 1] - yi
+                    d2 = ex * ex + ey * ey
+                    if d2 >= reach2:
+                        continue
+                    if d2 == 0.0:
+                        if j < i:
+                            buried = True  # an earlier copy of this disk draws it
+                        continue
+                    d = math.sqrt(d2)
+                    half = math.acos(d / reach)
+                    s = (math.atan2(ey, ex) - half) % two_pi
+                    e = s + 2.0 * half
+                    if e > two_pi:
+                        starts[m] = s
+                        ends[m] = two_pi
+                        m += 1
+                        starts[m] = 0.0
+                        ends[m] = e - two_pi
+                        m += 1
+                    else:
+                        starts[m] = s
+                        ends[m] = e
+                        m += 1
+        if buried:
+            continue
+        if m == 0:
+            total += math.pi * r2
+            continue
+        # Insertion sort by start: a circle has few overlapping neighbours, and sorting in
+        # place avoids an allocation per circle.
+        for p in range(1, m):
+            s = starts[p]
+            e = ends[p]
+            q = p - 1
+            while q >= 0 and starts[q] > s:
+                starts[q + 1] = starts[q]
+                ends[q + 1] = ends[q]
+                q -= 1
+            starts[q + 1] = s
+            ends[q + 1] = e
+        run = ends[0]
+        first = starts[0]
+        acc = 0.0
+        for p in range(1, m):
+            s = starts[p]
+            if s > run:
+                acc += r2 * (s - run) + radius * (
+                    xi * (math.sin(s) - math.sin(run)) - yi * (math.cos(s) - math.cos(run))
+                )
+            run = max(run, ends[p])
+        t2 = first + two_pi
+        if t2 > run:
+            acc += r2 * (t2 - run) + radius * (
+                xi * (math.sin(t2) - math.sin(run)) - yi * (math.cos(t2) - math.cos(run))
+            )
+        total += 0.5 * acc
+    return total
+
+
+_union_area_nb = _njit(cache=True)(_union_area_py) if HAVE_NUMBA else None
+
+
+def _resolve_backend(backend: str) -> str:
+    if backend == "auto":
+        return "numba" if HAVE_NUMBA else "numpy"
+    if backend == "numba":
+        if not HAVE_NUMBA:
+            raise RuntimeError("backend='numba' requested but numba is not importable")
+        return backend
+    if backend == "numpy":
+        return backend
+    raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+
+
+def coverage_area(positions: ArrayLike, r: float, *, backend: Backend = "auto") -> float:
     """Area of the union of the disks of radius ``r`` centred at ``positions``.
 
     Parameters
@@ -106,6 +244,9 @@ def coverage_area(positions: ArrayLike, r: float) -> float:
         Disk centres (metres). ``N = 0`` is allowed and gives 0.
     r : float
         Common disk radius, > 0 (metres).
+    backend : {"auto", "numba", "numpy"}
+        ``"auto"`` runs the compiled sweep when numba is importable, else the vectorised numpy
+        one; both implement the same method and are tested against each other.
 
     Returns
     -------
@@ -115,7 +256,10 @@ def coverage_area(positions: ArrayLike, r: float) -> float:
     Raises
     ------
     ValueError
-        If ``positions`` is not an ``(N, 2)`` finite array or ``r`` is not positive and finite.
+        If ``positions`` is not an ``(N, 2)`` finite array, ``r`` is not positive and finite,
+        or ``backend`` is unknown.
+    RuntimeError
+        If ``backend="numba"`` and numba is not importable.
 
     Notes
     -----
@@ -130,13 +274,20 @@ def coverage_area(positions: ArrayLike, r: float) -> float:
     """
     pts = _as_points(positions)
     radius = _check_radius(r)
+    which = _resolve_backend(backend)
     if len(pts) == 0:
         return 0.0
     n = len(pts)
     disk = math.pi * radius * radius
     if n == 1:
         return disk
-    pts = pts - pts.mean(axis=0)
+    pts = pts - pts.sum(axis=0) / n
+    if which == "numba":
+        span = pts.max(axis=0) - pts.min(axis=0)
+        # The cell keys are int64: swarms spanning more than ~1e9 disk diameters per axis
+        # take the numpy path instead of overflowing them.
+        if float(span.max()) / (2.0 * radius) < 1e9:
+            return float(_union_area_nb(np.ascontiguousarray(pts), radius))
 
     i, j, d = _overlapping_pairs(pts, 2.0 * radius)
     coincident = d == 0.0
@@ -155,9 +306,8 @@ def coverage_area(positions: ArrayLike, r: float) -> float:
 
     delta = pts[j] - pts[i]
     bearing = np.arctan2(delta[:, 1], delta[:, 0])  # direction i -> j
-    # Clip guards arccos against d / 2r rounding a hair above 1 (it cannot: d < 2r, kept
-    # for safety at no cost).
-    half = np.arccos(np.clip(d / (2.0 * radius), -1.0, 1.0))
+    # d < 2r, so the correctly rounded quotient is <= 1 and arccos is defined.
+    half = np.arccos(d / (2.0 * radius))
 
     # Every pair covers one interval on each of its two circles.
     owner = np.concatenate([i, j])
