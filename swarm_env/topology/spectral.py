@@ -81,15 +81,16 @@ few 1e-14 at ``n = 2000``. The computed count need not be monotone in ``x`` insi
 the search only ever moves an end of the bracket to a shift whose count puts it on that side,
 so it keeps a valid bracket regardless.
 
-*Costs (one thread, median).* Compiled: about 0.003 / 0.008 / 0.02 / 0.09 ms for random trees
-with ``n = 15 / 60 / 250 / 1000`` (0.15 ms for the path at ``n = 1000``); the first call in a fresh
-environment compiles for ~2 s, later processes load numba's on-disk cache. The numpy fallback
-returns the star's closed form, sends a path to LAPACK's bisection ``dstebz`` on the zero-diagonal
-tridiagonal ``A(S)`` (``scipy.linalg.eigvalsh_tridiagonal`` with the tolerance at the underflow
-threshold, where it attains full relative accuracy), uses a dense ``eigh`` of ``L`` up to 320
-nodes (error ~ε‖L‖/λ2, at worst ~1e-11 relative there), and above that eliminates one BFS level at a
-time for 16 shifts at once from a tree centre (so the number of levels is the radius): about
-8 ms at ``n = 1000``.
+*Costs (one thread, median, on a shared 2-core machine).* Compiled: about 0.004 / 0.006 / 0.015 /
+0.06-0.09 ms for random trees with ``n = 15 / 60 / 250 / 1000`` (0.13 ms for the path at
+``n = 1000``; ~15 sweeps, ~50 when λ2 is multiple); the first call in a fresh environment compiles
+for 2-5 s, later processes load numba's on-disk cache (~0.5 s). The numpy fallback returns the
+star's closed form, sends a path to LAPACK's bisection ``dstebz`` on the zero-diagonal tridiagonal
+``A(S)`` (``scipy.linalg.eigvalsh_tridiagonal`` with the tolerance at the underflow threshold,
+where it attains full relative accuracy; ~1 ms at ``n = 1000``), uses a dense ``eigh`` of ``L`` up
+to 320 nodes (~0.1 ms at 15, ~2 ms at 250; error ~ε‖L‖/λ2, at worst ~1e-11 relative there), and
+above that eliminates one BFS level at a time for 16 shifts at once from a tree centre (so the
+number of levels is the radius): 8-15 ms at ``n = 1000``.
 
 References
 ----------
