@@ -1,0 +1,52 @@
+"""Pure tree algebra: labelled spanning trees, the paper's four local operations, Prüfer
+planning and algebraic connectivity.
+
+No positions and no time live here; :mod:`swarm_env.world` and :mod:`swarm_env.env` build on it.
+
+>>> from swarm_env.topology import Tree, Leafization, algebraic_connectivity
+>>> t = Tree(4, [(0, 1), (1, 2), (2, 3)])
+>>> star = Leafization(1, 2).apply(t)
+>>> star.edges()
+((0, 2), (1, 2), (2, 3))
+>>> round(algebraic_connectivity(star), 12)
+1.0
+"""
+
+from swarm_env.topology.bounds import excess_degree, internal_nodes
+from swarm_env.topology.errors import InvalidNodeError, InvalidOperationError, InvalidTreeError
+from swarm_env.topology.operations import (
+    Leafization,
+    LeafTransfer,
+    Operation,
+    SuperLeafization,
+    SuperLeafTransfer,
+)
+from swarm_env.topology.prufer import plan, prufer_sequence, tree_from_prufer
+from swarm_env.topology.spectral import (
+    HAVE_NUMBA,
+    algebraic_connectivity,
+    algebraic_connectivity_of,
+    path_lambda2,
+)
+from swarm_env.topology.tree import Tree
+
+__all__ = [
+    "HAVE_NUMBA",
+    "InvalidNodeError",
+    "InvalidOperationError",
+    "InvalidTreeError",
+    "LeafTransfer",
+    "Leafization",
+    "Operation",
+    "SuperLeafTransfer",
+    "SuperLeafization",
+    "Tree",
+    "algebraic_connectivity",
+    "algebraic_connectivity_of",
+    "excess_degree",
+    "internal_nodes",
+    "path_lambda2",
+    "plan",
+    "prufer_sequence",
+    "tree_from_prufer",
+]
