@@ -281,3 +281,14 @@ def test_make_objective_resolves_missing_r_sense_and_rejects_bad_configs() -> No
     bad = {**base, "target": "min"}
     with pytest.raises(ValueError, match="coverage"):
         make_objective(SimpleNamespace(objective="coverage", r_sense=None, **bad))
+
+
+def test_line_preset_tolerance_separates_near_paths_that_the_default_admits() -> None:
+    # A path with one leaf moved next to the middle: the tree nearest the path in λ2.
+    n = 60
+    near = Tree(n, [(i, i + 1) for i in range(n - 2)] + [(n // 2 - 1, n - 1)])
+    lam, lam_path = algebraic_connectivity(near), path_lambda2(n)
+    assert 0 < lam / lam_path - 1 < 1e-3
+    assert Lambda2Objective("min", n=n, tol=1e-3).target_met(state(near))
+    assert not Lambda2Objective("min", n=n, tol=1e-9).target_met(state(near))
+    assert Lambda2Objective("min", n=n, tol=1e-9).target_met(state(Tree.path(n)))
