@@ -284,9 +284,10 @@ def test_make_objective_resolves_missing_r_sense_and_rejects_bad_configs() -> No
 
 
 def test_line_preset_tolerance_separates_near_paths_that_the_default_admits() -> None:
-    # A path with one leaf moved next to the middle: the tree nearest the path in λ2.
+    # The path with one end forked (end leaf moved onto the second node): the tree nearest
+    # the path in λ2.
     n = 60
-    near = Tree(n, [(i, i + 1) for i in range(n - 2)] + [(n // 2 - 1, n - 1)])
+    near = Tree(n, [(i, i + 1) for i in range(n - 2)] + [(1, n - 1)])
     lam, lam_path = algebraic_connectivity(near), path_lambda2(n)
     assert 0 < lam / lam_path - 1 < 1e-3
     assert Lambda2Objective("min", n=n, tol=1e-3).target_met(state(near))
