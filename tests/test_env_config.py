@@ -235,3 +235,17 @@ def test_factory_builds_config_and_rejects_unknown_options() -> None:
         SwarmEnv({"n_robots": 3})  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"n_robots = 1 is invalid"):
         parallel_env(n_robots=1)
+
+
+def test_config_pickles_and_copies() -> None:
+    import copy
+    import pickle
+
+    c = SwarmConfig(
+        n_robots=4,
+        positions=_line(4, 2.0),
+        initial_tree="path",
+        world_options={"commit_margin": 0.2},
+    )
+    for d in (pickle.loads(pickle.dumps(c)), copy.deepcopy(c)):
+        assert d == c and d.world_params() == c.world_params()

@@ -113,7 +113,6 @@ class ActionCodec:
         # Row-major over the first slot, then the second, diagonal skipped: p(a, b) above.
         self.pair_first = a[off].astype(np.int64)
         self.pair_second = b[off].astype(np.int64)
-        self._pair_flat = self.pair_first * K + self.pair_second
         for arr in (self.pair_first, self.pair_second):
             arr.setflags(write=False)
 
@@ -251,42 +250,33 @@ class ActionCodec:
         N, K = slots.shape
         if K != self.K:
             raise ValueError(f"slot array has {K} columns, the codec {self.K}")
+        # Per-robot facts, with a sentinel row N that is busy (so empty slots are refused).
         deg_ext = np.zeros(N + 1, np.int64)
         deg_ext[:N] = degrees
-        lock_ext = np.ones(N + 1, bool)  # the sentinel counts as busy, so empty slots are refused
-        lock_ext[:N] = locked
-
-        present = slots < N
+        free_ext = np.zeros(N + 1, bool)
+        free_ext[:N] = ~locked
         nbr_deg = deg_ext[slots]
-        nbr_lock = lock_ext[slots]
-        nbr_free = ~nbr_lock
-        free = ~locked
-        none_locked = n_locked_neighbors == 0
+        nbr_free = free_ext[slots]
+        free = free_ext[:N]
 
         out = np.empty((N, self.n_actions), np.int8)
         out[:, 0] = 1
-        o = self.offsets
-        P = self.n_pairs
-        pf = self._pair_flat
-
         # L(k): j and all of N_j free (so k, which is in N_j, too), deg(j) > 1.
-        out[:, o["L"] : o["L"] + K] = (free & (degrees > 1) & none_locked)[:, None] & present
+        out[:, 1 : 1 + K] = (free & (degrees > 1) & (n_locked_neighbors == 0))[:, None] & nbr_free
 
-        # Pair segments: (N, K, K) boolean over (first slot, second slot), then the off-diagonal.
-        second_free = nbr_free[:, None, :]
-        lt = (nbr_free & (nbr_deg == 1) & free[:, None])[:, :, None] & second_free
-        out[:, o["LT"] : o["LT"] + P] = lt.reshape(N, K * K)[:, pf]
-
-        # SL(m, k): the moved set N_j \ {m, k} is free iff the locked count, less m's lock, is 0
-        # (k's own lock is excluded by second_free).
-        m_ok = (
-            present & (n_locked_neighbors[:, None] == nbr_lock) & (free & (degrees >= 3))[:, None]
-        )
-        sl = m_ok[:, :, None] & second_free
-        out[:, o["SL"] : o["SL"] + P] = sl.reshape(N, K * K)[:, pf]
-
-        slt = (nbr_free & (nbr_deg >= 2) & free[:, None])[:, :, None] & second_free
-        out[:, o["SLT"] : o["SLT"] + P] = slt.reshape(N, K * K)[:, pf]
+        # The pair segments LT, SL, SLT: a condition on the first slot (l or m) and, for all
+        # three, "the second slot k holds a free robot"; j itself must be free.
+        firsts = np.empty((N, 3, K), bool)
+        firsts[:, 0] = nbr_free & (nbr_deg == 1)  # LT: l a free leaf
+        # SL: m occupied and the moved set N_j \ {m, k} free, i.e. the locked neighbours are at
+        # most m (k's own lock is excluded by the second-slot condition); deg(j) >= 3.
+        locked_m = (slots < N) & ~nbr_free
+        firsts[:, 1] = (slots < N) & (n_locked_neighbors[:, None] == locked_m)
+        firsts[:, 1] &= (degrees >= 3)[:, None]
+        firsts[:, 2] = nbr_free & (nbr_deg >= 2)  # SLT: l a free non-leaf
+        firsts &= free[:, None, None]
+        pairs = firsts[:, :, self.pair_first] & nbr_free[:, None, self.pair_second]
+        out[:, 1 + K :] = pairs.reshape(N, 3 * self.n_pairs)
         return out
 
     def refusal_reason(

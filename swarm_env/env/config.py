@@ -386,6 +386,17 @@ class SwarmConfig:
     def __hash__(self) -> int:
         return hash(self._key())
 
+    def __reduce__(self) -> tuple[Any, tuple[dict[str, Any]]]:
+        # The read-only mapping cannot be pickled itself; rebuild (and re-validate) from fields.
+        kwargs = {f.name: getattr(self, f.name) for f in fields(self)}
+        kwargs["world_options"] = dict(self.world_options or {})
+        return (_rebuild, (kwargs,))
+
+
+def _rebuild(kwargs: dict[str, Any]) -> SwarmConfig:
+    """Unpickling hook (module level so that pickle can find it)."""
+    return SwarmConfig(**kwargs)
+
 
 def _component_of_zero(adj: np.ndarray) -> np.ndarray:
     """Boolean mask of the nodes reachable from node 0 in the dense adjacency ``adj``."""

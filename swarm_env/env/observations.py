@@ -1,0 +1,361 @@
+"""Neighbour slots and the 2-hop local observation, built for every robot at once.
+
+Contract
+--------
+**Slot order** (shared by observation and action; depends on geometry only, never on robot ids):
+
+1. If robot ``i`` has more than ``K`` tree neighbours, the ``K`` visible ones are the nearest,
+   ties broken by bearing; the others are *hidden*: counted, not observed, not addressable.
+2. The visible neighbours fill slots ``0..deg-1`` by **bearing** ``atan2(dy, dx)`` taken in
+   ``[0, 2π)``, i.e. counter-clockwise from the world ``+x`` axis; equal bearings are ordered by
+   distance. Slots ``deg..K-1`` are empty.
+3. The **2-hop slots** of neighbour slot ``k`` (robot ``n``) are ``n``'s own slot list with ``i``
+   removed, truncated to ``K - 1`` entries: the same rule seen from ``n``. (When ``i`` is hidden
+   from ``n``, ``n``'s last visible neighbour is the one dropped.)
+
+Two distinct neighbours cannot share both bearing and distance (they would coincide), so the
+order is total and id-free. Internally the slot array is ``(N, K)`` int64 with the sentinel ``N``
+in empty slots.
+
+**Observation** (``float32``): the fields of :class:`ObservationLayout`, each a contiguous slice
+of the vector, in this order (``K = max_neighbors``, ``D = K`` normalises degrees, positions are
+relative to the observing robot in units of ``R_range``; absent slots are all zero):
+
+================  ==================  ==============================================  ==========
+field             shape               meaning                                         range
+================  ==================  ==============================================  ==========
+``self_degree``   ``()``              own tree degree / K                             [0, (N-1)/K]
+``self_locked``   ``()``              1 if locked in a pending operation              {0, 1}
+``self_leaf``     ``()``              1 if degree 1                                   {0, 1}
+``self_hidden``   ``()``              neighbours beyond the K slots / K               [0, (N-1)/K]
+``nbr_present``   ``(K,)``            1 if the slot holds a neighbour                 {0, 1}
+``nbr_degree``    ``(K,)``            neighbour's degree / K                          [0, (N-1)/K]
+``nbr_locked``    ``(K,)``            neighbour locked                                {0, 1}
+``nbr_leaf``      ``(K,)``            neighbour is a leaf                             {0, 1}
+``nbr_rel_pos``   ``(K, 2)``          (x, y) of neighbour - own, / R_range            [-1, 1]
+``hop2_present``  ``(K, K-1)``        2-hop slot holds a robot                        {0, 1}
+``hop2_degree``   ``(K, K-1)``        2-hop robot's degree / K                        [0, (N-1)/K]
+``hop2_locked``   ``(K, K-1)``        2-hop robot locked                              {0, 1}
+``hop2_rel_pos``  ``(K, K-1, 2)``     (x, y) of 2-hop robot - own, / R_range          [-2, 2]
+``task``          ``(T,)``            the objective's task features                   per task
+================  ==================  ==============================================  ==========
+
+Multi-dimensional fields are stored C-order: ``nbr_rel_pos`` is ``x0, y0, x1, y1, ...`` and
+``hop2_*`` iterate the neighbour slot first, then its 2-hop slot (and x, y last).
+``ObservationLayout.get(obs, name)`` undoes this.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from swarm_env.topology.tree import Tree
+
+__all__ = ["ObservationLayout", "TreeArrays", "neighbor_slots", "two_hop_slots"]
+
+_TWO_PI = 2.0 * np.pi
+
+
+@dataclass(frozen=True)
+class TreeArrays:
+    """Array views of a tree that only change when the tree does (cached by the env).
+
+    It also satisfies the tree protocol of
+    :func:`~swarm_env.topology.spectral.algebraic_connectivity` (``n``, ``edge_array()``).
+
+    Attributes
+    ----------
+    n : int
+    edges : (N-1, 2) int64
+        The tree's edges, in any order.
+    src, dst : (2(N-1),) int64
+        Both orientations of every edge, forward ones first: ``dst[e]`` is a neighbour of
+        ``src[e]`` and directed edge ``e``'s reverse is ``(e + N - 1) % (2 (N - 1))``.
+    degrees : (N,) int64
+    max_degree : int
+    """
+
+    n: int
+    edges: np.ndarray
+    src: np.ndarray
+    dst: np.ndarray
+    degrees: np.ndarray
+    max_degree: int
+
+    @classmethod
+    def from_edges(cls, n: int, edges: np.ndarray) -> TreeArrays:
+        """From the ``(n - 1, 2)`` edge array of a tree on ``n`` nodes (kept, not copied)."""
+        e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        src = np.concatenate((e[:, 0], e[:, 1]))
+        dst = np.concatenate((e[:, 1], e[:, 0]))
+        deg = np.bincount(src, minlength=n)
+        return cls(n, e, src, dst, deg, int(deg.max()) if n else 0)
+
+    @classmethod
+    def from_tree(cls, tree: Tree) -> TreeArrays:
+        return cls.from_edges(tree.n, tree.edge_array())
+
+    def edge_array(self) -> np.ndarray:
+        """The edges (any order), for the tree protocol of the spectral functions."""
+        return self.edges
+
+
+def neighbor_slots(
+    arrays: TreeArrays, positions: np.ndarray, K: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Slots by the module's rule: ``(slots, back)``, both ``(N, K)`` int64.
+
+    ``slots[i, k]`` is the robot in ``i``'s slot ``k`` (sentinel ``N`` if empty); ``back[i, k]``
+    is the slot in which that robot sees ``i`` (``K`` if ``i`` is hidden from it or the slot is
+    empty), which :func:`two_hop_slots` uses to drop ``i`` from its neighbours' lists.
+    """
+    N = len(positions)
+    src, dst, deg = arrays.src, arrays.dst, arrays.degrees
+    slots = np.full((N, K), N, np.int64)
+    back = np.full((N, K), K, np.int64)
+    E2 = len(src)
+    if E2 == 0:
+        return slots, back
+    d = np.take(positions, dst, axis=0) - np.take(positions, src, axis=0)
+    dist = np.hypot(d[:, 0], d[:, 1])
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    ang[ang < 0] += _TWO_PI
+    rank = np.full(E2, K, np.int64)
+    if arrays.max_degree > K:
+        # Visible = the K nearest of each robot's neighbours, ties by bearing.
+        order = _group_sort(src, dist, ang)
+        start = np.cumsum(deg) - deg
+        vis = order[np.arange(E2) - start[src[order]] < K]
+        nvis = np.minimum(deg, K)
+        order = vis[_group_sort(src[vis], ang[vis], dist[vis])]
+    else:
+        nvis = deg
+        order = _group_sort(src, ang, dist)
+    s = src[order]
+    start = np.cumsum(nvis) - nvis
+    rank[order] = np.arange(len(order)) - start[s]
+    vis = order  # the visible directed edges, now with their ranks
+    r = rank[vis]
+    slots[s, r] = dst[vis]
+    half = E2 // 2
+    back[s, r] = rank[(vis + half) % E2]
+    return slots, back
+
+
+def _group_sort(group: np.ndarray, primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
+    """``np.lexsort((secondary, primary, group))`` for integer groups and ``primary >= 0``.
+
+    Fast path: one stable argsort of the float key ``group * span + primary``. Rounding is
+    monotone, so the key can only merge nearly equal primaries into ties, never swap them; if
+    any two entries of a group share a key the exact three-key lexsort decides instead.
+    """
+    span = float(primary.max()) * 2.0 + 1.0
+    key = group * span + primary
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    if np.any(ks[1:] == ks[:-1]):
+        return np.lexsort((secondary, primary, group))
+    return order
+
+
+@lru_cache(maxsize=16)
+def _skip_table(K: int) -> np.ndarray:
+    """``SKIP[p]``: the ``K - 1`` slot indices of a list of ``K`` with index ``p`` removed."""
+    q = np.arange(K - 1)
+    p = np.arange(K + 1)[:, None]
+    return q + (q >= p)  # row K (self hidden) equals row K - 1: the last entry is dropped
+
+
+def two_hop_slots(slots: np.ndarray, back: np.ndarray) -> np.ndarray:
+    """``(N, K, K-1)`` 2-hop slots: for each neighbour slot, that neighbour's slots minus self.
+
+    ``back`` is the second result of :func:`neighbor_slots`.
+    """
+    N, K = slots.shape
+    ext = np.empty((N + 1, K), np.int64)
+    ext[:N] = slots
+    ext[N] = N
+    idx = np.take(_skip_table(K), back, axis=0)  # (N, K, K-1) positions in the neighbour's list
+    idx += slots[:, :, None] * K
+    return np.take(ext, idx)
+
+
+class ObservationLayout:
+    """Named, contiguous fields of the observation vector, and its vectorised builder.
+
+    Parameters
+    ----------
+    max_neighbors : int
+        ``K``.
+    task_dim : int
+        Length ``T`` of the objective's task features.
+
+    Attributes
+    ----------
+    fields : dict[str, tuple[slice, tuple[int, ...]]]
+        ``name -> (slice into the vector, shape of the field)``, in vector order.
+    size : int
+        Length of the observation vector.
+
+    Examples
+    --------
+    >>> lay = ObservationLayout(8, task_dim=3)
+    >>> lay.size
+    335
+    >>> lay.slice("nbr_rel_pos"), lay.shape("nbr_rel_pos")
+    (slice(36, 52, None), (8, 2))
+    """
+
+    #: (name, shape builder, meaning) in vector order; shapes are functions of K and T.
+    _SPEC = (
+        ("self_degree", lambda K, T: (), "own tree degree / K"),
+        ("self_locked", lambda K, T: (), "1 if locked in a pending operation"),
+        ("self_leaf", lambda K, T: (), "1 if a leaf (degree 1)"),
+        ("self_hidden", lambda K, T: (), "neighbours beyond the K slots / K"),
+        ("nbr_present", lambda K, T: (K,), "1 if the neighbour slot is occupied"),
+        ("nbr_degree", lambda K, T: (K,), "neighbour degree / K"),
+        ("nbr_locked", lambda K, T: (K,), "1 if the neighbour is locked"),
+        ("nbr_leaf", lambda K, T: (K,), "1 if the neighbour is a leaf"),
+        ("nbr_rel_pos", lambda K, T: (K, 2), "neighbour position - own, / R_range"),
+        ("hop2_present", lambda K, T: (K, K - 1), "1 if the 2-hop slot is occupied"),
+        ("hop2_degree", lambda K, T: (K, K - 1), "2-hop robot degree / K"),
+        ("hop2_locked", lambda K, T: (K, K - 1), "1 if the 2-hop robot is locked"),
+        ("hop2_rel_pos", lambda K, T: (K, K - 1, 2), "2-hop robot position - own, / R_range"),
+        ("task", lambda K, T: (T,), "task features of the objective"),
+    )
+
+    def __init__(self, max_neighbors: int, task_dim: int) -> None:
+        if max_neighbors < 2:
+            raise ValueError(f"max_neighbors must be >= 2, got {max_neighbors}")
+        if task_dim < 0:
+            raise ValueError(f"task_dim must be >= 0, got {task_dim}")
+        self.K = int(max_neighbors)
+        self.task_dim = int(task_dim)
+        self.fields: dict[str, tuple[slice, tuple[int, ...]]] = {}
+        self.meanings: dict[str, str] = {}
+        off = 0
+        for name, shape_of, meaning in self._SPEC:
+            shape = shape_of(self.K, self.task_dim)
+            size = int(np.prod(shape, dtype=np.int64))
+            self.fields[name] = (slice(off, off + size), shape)
+            self.meanings[name] = meaning
+            off += size
+        self.size = off
+        self._sl = {name: s for name, (s, _) in self.fields.items()}
+
+    def __repr__(self) -> str:
+        return f"ObservationLayout(max_neighbors={self.K}, task_dim={self.task_dim})"
+
+    def slice(self, name: str) -> slice:
+        """Slice of field ``name`` in the vector."""
+        return self._field(name)[0]
+
+    def shape(self, name: str) -> tuple[int, ...]:
+        """Shape of field ``name``."""
+        return self._field(name)[1]
+
+    def _field(self, name: str) -> tuple[slice, tuple[int, ...]]:
+        try:
+            return self.fields[name]
+        except KeyError:
+            raise KeyError(f"no observation field {name!r}; fields: {list(self.fields)}") from None
+
+    def get(self, obs: np.ndarray, name: str) -> np.ndarray:
+        """Field ``name`` of one observation ``(size,)`` or a batch ``(..., size)``, reshaped."""
+        s, shape = self._field(name)
+        return obs[..., s].reshape(obs.shape[:-1] + shape)
+
+    def unflatten(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """All fields of ``obs`` by name (views where possible)."""
+        return {name: self.get(obs, name) for name in self.fields}
+
+    def bounds(
+        self, n_robots: int, task_low: np.ndarray, task_high: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(low, high)`` float32 vectors of the observation Box for a swarm of ``n_robots``."""
+        K = self.K
+        dmax = (n_robots - 1) / K
+        low = np.zeros(self.size, np.float32)
+        high = np.ones(self.size, np.float32)
+        for name in ("self_degree", "self_hidden", "nbr_degree", "hop2_degree"):
+            high[self._sl[name]] = dmax
+        low[self._sl["nbr_rel_pos"]] = -1.0
+        low[self._sl["hop2_rel_pos"]] = -2.0
+        high[self._sl["hop2_rel_pos"]] = 2.0
+        low[self._sl["task"]] = task_low
+        high[self._sl["task"]] = task_high
+        return low, high
+
+    def table(self, n_robots: int | str = "N") -> list[tuple[str, str, str, str]]:
+        """Rows ``(indices, field, meaning, shape)`` documenting the layout (for ``docs/``)."""
+        rows = []
+        for name, (s, shape) in self.fields.items():
+            idx = f"{s.start}" if s.stop - s.start == 1 else f"{s.start}-{s.stop - 1}"
+            rows.append((idx, name, self.meanings[name], str(shape)))
+        return rows
+
+    def build(
+        self,
+        positions: np.ndarray,
+        slots: np.ndarray,
+        hop2: np.ndarray,
+        degrees: np.ndarray,
+        locked: np.ndarray,
+        task: np.ndarray,
+        R_range: float,
+    ) -> np.ndarray:
+        """Observations of all robots, ``(N, size)`` float32.
+
+        Parameters
+        ----------
+        positions : (N, 2) float array
+        slots : (N, K) int array, sentinel ``N`` for empty slots (:func:`neighbor_slots`)
+        hop2 : (N, K, K-1) int array (:func:`two_hop_slots`)
+        degrees : (N,) int array
+        locked : (N,) bool array
+        task : (T,) float array
+        R_range : float
+        """
+        N, K = slots.shape
+        M = K * (K - 1)
+        sl = self._sl
+        out = np.empty((N, self.size), np.float32)
+        # One table row per robot, [present, degree / K, locked, leaf], gathered once per slot
+        # kind; the sentinel row N is all zero, so empty slots read as absent.
+        tab = np.zeros((N + 1, 4), np.float32)
+        tab[:N, 0] = 1.0
+        tab[:N, 1] = degrees * (1.0 / K)
+        tab[:N, 2] = locked
+        tab[:N, 3] = degrees == 1
+        out[:, sl["self_degree"].start : sl["self_leaf"].stop] = tab[:N, 1:4]
+        out[:, sl["self_hidden"]] = (np.maximum(degrees - K, 0) * (1.0 / K))[:, None]
+
+        # Relative positions in complex128 (x + iy), so that |rel| <= 1 (2 for 2-hop) survives
+        # rounding and the x, y pairs come out interleaved by a float64 view. Empty slots
+        # gather the observer itself, which gives an exact zero.
+        z = np.empty(N, np.complex128)
+        z.real = positions[:, 0]
+        z.imag = positions[:, 1]
+        z *= 1.0 / R_range
+        me = np.arange(N)[:, None]
+
+        nb = np.take(tab, slots, axis=0)  # (N, K, 4); np.take beats fancy indexing here
+        a = sl["nbr_present"].start
+        out[:, a : a + 4 * K].reshape(N, 4, K)[...] = nb.transpose(0, 2, 1)
+        rel = np.take(z, np.where(slots == N, me, slots))
+        rel -= z[:, None]
+        out[:, sl["nbr_rel_pos"]] = rel.view(np.float64)
+
+        h2 = hop2.reshape(N, M)
+        h = np.take(tab, h2, axis=0)  # (N, M, 4)
+        b = sl["hop2_present"].start
+        out[:, b : b + 3 * M].reshape(N, 3, M)[...] = h[:, :, :3].transpose(0, 2, 1)
+        rel2 = np.take(z, np.where(h2 == N, me, h2))
+        rel2 -= z[:, None]
+        out[:, sl["hop2_rel_pos"]] = rel2.view(np.float64)
+
+        out[:, sl["task"]] = task
+        return out

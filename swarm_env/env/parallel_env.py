@@ -1,0 +1,691 @@
+"""The PettingZoo parallel environment :class:`SwarmEnv` and its factory :func:`parallel_env`."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from swarm_env.env.actions import ActionCodec
+from swarm_env.env.config import SwarmConfig
+from swarm_env.env.coverage import convex_hull_area, coverage_area
+from swarm_env.env.objectives import TASK_DIM, TaskState, make_objective
+from swarm_env.env.observations import (
+    ObservationLayout,
+    TreeArrays,
+    neighbor_slots,
+    two_hop_slots,
+)
+from swarm_env.env.scheduler import Scheduler
+from swarm_env.topology.operations import Operation
+from swarm_env.topology.spectral import algebraic_connectivity, algebraic_connectivity_of
+from swarm_env.topology.tree import Tree
+from swarm_env.world.placement import (
+    random_connected_positions,
+    random_spanning_tree,
+    realise_tree,
+)
+from swarm_env.world.world import World
+
+__all__ = ["SwarmEnv", "observe_swarm", "parallel_env"]
+
+_RESET_OPTIONS = ("initial_tree", "positions")
+_COUNTERS = ("started", "committed", "aborted", "rejected", "illegal")
+
+
+class SwarmEnv(ParallelEnv):
+    """Connectivity-aware topology control of a robot swarm, as a PettingZoo ``ParallelEnv``.
+
+    ## Description
+
+    ``N`` robots move in the plane, linked by a **spanning tree** of communication links that
+    never breaks: every tree edge is at most ``R_range`` long at every tick, enforced by a safety
+    filter in the world and checked every tick. The tree changes only through the four local
+    operations of Khateri, Soma et al., *A Complete Set of Connectivity-aware Local Topology
+    Manipulation Operations for Robot Swarms* -- leafization L, leaf transfer LT, super
+    leafization SL and super leaf transfer SLT -- which together reach every labelled tree. Each
+    robot sees its 2-hop neighbourhood and requests operations it initiates; accepted ones lock
+    their robots, draw them toward the initiator until the new links are in range, then switch
+    the links in one tick. The team is rewarded on a target λ2 of the tree (star: maximum,
+    path: minimum) or on coverage.
+
+    ## Action Space
+
+    ``Discrete(1 + K + 3 K (K - 1))`` per robot (``K = max_neighbors``, 177 for ``K = 8``); the
+    acting robot ``j`` is the initiator and ``s[k]`` the robot in its neighbour slot ``k``:
+
+    | segment   | indices                    | operation                               |
+    |-----------|----------------------------|-----------------------------------------|
+    | no-op     | 0                          | --                                      |
+    | L(k)      | 1 .. K                     | ``Leafization(j, s[k])``                |
+    | LT(l, k)  | 1 + K + p(l, k)            | ``LeafTransfer(s[l], j, s[k])``         |
+    | SL(m, k)  | 1 + K + P + p(m, k)        | ``SuperLeafization(j, s[k], (s[m],))``  |
+    | SLT(l, k) | 1 + K + 2P + p(l, k)       | ``SuperLeafTransfer(s[l], j, s[k])``    |
+
+    with ``P = K (K - 1)`` and ``p(a, b) = a (K - 1) + (b if b < a else b - 1)`` (ordered pairs
+    ``a != b``, row-major). The observation's ``action_mask`` (``int8``) is 1 exactly for the
+    actions that would be accepted if they were the step's only request; see
+    :mod:`swarm_env.env.actions` and ``docs/spaces.md``.
+
+    ## Observation Space
+
+    ``Dict({"observation": Box(float32, (D,)), "action_mask": Box(0, 1, (A,), int8)})`` with
+    ``D = 4 + 6 K + 5 K (K - 1) + T`` (``T`` task features; 335 for ``K = 8, T = 3``): own
+    degree, lock, leaf flag and hidden-neighbour count; per neighbour slot presence, relative
+    position / ``R_range``, degree, lock, leaf; per 2-hop slot presence, relative position,
+    degree, lock; the task. Degrees are divided by ``K``. No ids, no global quantities. Slots are
+    ordered counter-clockwise by bearing from ``+x`` (ties by distance); the index table is in
+    :mod:`swarm_env.env.observations` and ``docs/spaces.md``, and ``env.layout`` decodes by name.
+
+    ## Rewards
+
+    One team reward, the same for every robot, per step::
+
+        potential_scale * (Φ_after - Φ_before)
+        - op_cost * started - reject_cost * rejected - illegal_cost * illegal - abort_cost * aborted
+
+    where Φ is the objective's potential (:mod:`swarm_env.env.objectives`) and the counts are
+    team totals for the step. Shaping by a potential difference leaves the optimum unchanged.
+
+    ## Starting State
+
+    Random (default): robots placed one by one within ``R_mission`` of an earlier robot with no
+    collisions, and a uniformly random spanning tree of the ``R_range`` disk graph. An explicit
+    ``initial_tree`` is realised by a seeded placement; explicit ``positions`` are used as given.
+    ``reset(options={"initial_tree": ..., "positions": ...})`` overrides both for one episode.
+    Everything random is drawn from ``env.np_random``, seeded by ``reset(seed=...)``.
+
+    ## Episode End
+
+    1. Termination: the objective's target is met (``objective.done``) and no operation is
+       pending. All robots terminate together.
+    2. Truncation: ``max_steps`` steps have passed without termination.
+
+    After either, ``env.agents`` is empty; call ``reset``.
+
+    ## Arguments
+
+    ``parallel_env(**options)`` or ``SwarmEnv(config=None, **options)``: every option is a field of
+    :class:`~swarm_env.env.config.SwarmConfig` (defaults: 15 robots, ``R_range = 2.5``,
+    ``R_mission = 1.5``, ``R_transfer = 1.0`` m, ``dt = 0.1`` s, 5 ticks per step, ``K = 8``,
+    ``op_timeout = 10`` s, 500 steps, objective ``"lambda2"`` with target ``"max"``). An unknown
+    option raises ``TypeError``; a bad value ``ValueError`` naming the field and the rule.
+
+    Illegal (masked-out) actions: ``illegal_action="noop"`` ignores them, counts them in
+    ``infos`` and charges ``illegal_cost``; ``"raise"`` raises ``ValueError`` naming robot,
+    action and reason. Unknown agent names, non-integer or out-of-range actions always raise.
+    Agents missing from the action dict do nothing.
+
+    ``infos[agent]``: ``lambda2_tree``, ``lambda2_graph``, ``coverage``, ``hull_area`` (the
+    latter three NaN with ``info_metrics="basic"``, except ``coverage`` under the coverage
+    objective), ``potential``, ``ops_<c>`` and ``ops_<c>_total`` for ``c`` in started,
+    committed, aborted, rejected, illegal (this step / cumulative), ``n_pending``,
+    ``degree_histogram`` (``h[d]`` robots of degree ``d``, length ``N``, read-only), ``time``
+    (s), ``step``, and ``accepted`` (this robot's request was accepted this step).
+
+    ## Example
+
+    >>> from swarm_env.env.parallel_env import parallel_env
+    >>> env = parallel_env(n_robots=15, target="max")
+    >>> obs, infos = env.reset(seed=42)
+    >>> len(env.agents), obs["robot_0"]["action_mask"].dtype
+    (15, dtype('int8'))
+    >>> actions = {a: 0 for a in env.agents}
+    >>> obs, rewards, terminations, truncations, infos = env.step(actions)
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {
+        "name": "swarm_topology_v0",
+        "is_parallelizable": True,
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 2,  # one frame per env step at the default 5 ticks of 0.1 s
+    }
+
+    def __init__(self, config: SwarmConfig | None = None, **options: Any) -> None:
+        if config is None:
+            config = _config_from(options)
+        else:
+            if not isinstance(config, SwarmConfig):
+                raise TypeError(f"config must be a SwarmConfig, got {type(config).__name__}")
+            if options:
+                _check_option_names(options)
+                config = dataclasses.replace(config, **options)
+        self.config = config
+        self.render_mode = config.render_mode
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / config.step_duration}
+        N, K = config.n_robots, config.max_neighbors
+        self.n = N
+        self.K = K
+        self.possible_agents = [f"robot_{i}" for i in range(N)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+
+        self.codec = ActionCodec(K)
+        self.layout = ObservationLayout(K, TASK_DIM)
+        self.objective = make_objective(config)
+        task = np.asarray(self.objective.task_features(), dtype=np.float32)
+        if task.shape != (TASK_DIM,):
+            raise ValueError(f"objective task features have shape {task.shape}, not ({TASK_DIM},)")
+        self._task = task
+        task_low = np.minimum(task, 0).astype(np.float32)
+        task_high = np.maximum(task, 1).astype(np.float32)
+        low, high = self.layout.bounds(N, task_low, task_high)
+        A = self.codec.n_actions
+        self.observation_spaces = {
+            a: spaces.Dict(
+                {
+                    "observation": spaces.Box(low, high, dtype=np.float32),
+                    "action_mask": spaces.Box(0, 1, (A,), dtype=np.int8),
+                }
+            )
+            for a in self.possible_agents
+        }
+        self.action_spaces = {a: spaces.Discrete(A) for a in self.possible_agents}
+        self.state_space = self._make_state_space(task_low, task_high)
+
+        self.world_params = config.world_params()
+        self._scheduler = Scheduler(
+            N, config.timeout_ticks, self.world_params.R_range - self.world_params.commit_margin
+        )
+        self._np_random: np.random.Generator | None = None
+        self._np_random_seed: int | None = None
+        self._world: World | None = None
+        self._viewer: Any = None
+
+    # ------------------------------------------------------------------ PettingZoo API
+    def observation_space(self, agent: str) -> spaces.Dict:
+        try:
+            return self.observation_spaces[agent]
+        except KeyError:
+            raise KeyError(self._unknown(agent)) from None
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        try:
+            return self.action_spaces[agent]
+        except KeyError:
+            raise KeyError(self._unknown(agent)) from None
+
+    def _unknown(self, agent: Any) -> str:
+        return f"unknown agent {agent!r}; agents are robot_0 .. robot_{self.n - 1}"
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The env's random generator (seeded by ``reset(seed=...)``; lazily if never seeded)."""
+        if self._np_random is None:
+            self._np_random, self._np_random_seed = seeding.np_random()
+        return self._np_random
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self._np_random = value
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, Any]]]:
+        """Start an episode; ``options`` may set ``initial_tree`` and ``positions`` for it."""
+        if seed is not None:
+            self._np_random, self._np_random_seed = seeding.np_random(seed)
+        rng = self.np_random
+        cfg = self.config
+        if options:
+            unknown = sorted(set(options) - set(_RESET_OPTIONS))
+            if unknown:
+                warnings.warn(
+                    f"reset options {unknown} are not recognised and were ignored "
+                    f"(recognised: {list(_RESET_OPTIONS)})",
+                    stacklevel=2,
+                )
+            over = {k: options[k] for k in _RESET_OPTIONS if k in options}
+            if over:
+                cfg = dataclasses.replace(cfg, **over)
+        tree, positions = self._initial_state(cfg, rng)
+
+        self._edges = np.array(tree.edge_array(), dtype=np.int64)
+        self._edge_rows = {(int(u), int(v)): i for i, (u, v) in enumerate(self._edges)}
+        self._world = World(self.world_params, positions, self._edges)
+        self._scheduler.reset()
+        self._steps = 0
+        self._totals = dict.fromkeys(_COUNTERS, 0)
+        self._counts = dict.fromkeys(_COUNTERS, 0)
+        self._last_commits: tuple[Operation, ...] = ()
+        self._last_aborts: tuple[Operation, ...] = ()
+        self._accepted = np.zeros(self.n, bool)
+        self._set_tree(tree)
+        self._observe()
+        self._potential = self.objective.potential(self._task_state())
+        self.agents = self.possible_agents[:]
+        infos = self._infos()
+        if self.render_mode == "human":
+            self.render()
+        return self._obs_dict(), infos
+
+    def step(
+        self, actions: Mapping[str, Any]
+    ) -> tuple[
+        dict[str, dict[str, np.ndarray]],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """Advance one step (``ticks_per_step`` ticks); see the class docstring."""
+        if self._world is None:
+            raise RuntimeError("step() called before reset()")
+        if not self.agents:
+            raise RuntimeError("step() called after the episode ended; call reset() first")
+        cfg = self.config
+        codec = self.codec
+        act = self._parse_actions(actions)
+
+        # Illegal (masked-out) requests: refused before scheduling.
+        legal = self._mask[np.arange(self.n), act].astype(bool)
+        n_illegal = int(self.n - np.count_nonzero(legal))
+        if n_illegal:
+            if cfg.illegal_action == "raise":
+                j = int(np.argmin(legal))
+                raise ValueError(self._illegal_message(j, int(act[j])))
+            act[~legal] = 0
+
+        # Requests in a seeded random order; the scheduler accepts those whose robots are free.
+        req = np.flatnonzero(act)
+        req = req[self.np_random.permutation(len(req))]
+        a = act[req]
+        slots = self._slots
+        accepted = self._scheduler.submit(
+            self._tree, req, codec.kind[a], slots[req, codec.first[a]], slots[req, codec.second[a]]
+        )
+        n_started = int(np.count_nonzero(accepted))
+        self._accepted = np.zeros(self.n, bool)
+        self._accepted[req[accepted]] = True
+
+        tree = self._tree
+        commits: list[Operation] = []
+        aborts: list[Operation] = []
+        world, sched = self._world, self._scheduler
+        edges, rows = self._edges, self._edge_rows
+        for _ in range(cfg.ticks_per_step):
+            world.tick(sched.attract_pairs())
+            tree, com, ab = sched.after_tick(tree, world.positions)
+            if com:
+                # The edge list is updated row by row (O(involved)), not rebuilt from the tree.
+                for p in com:
+                    for old, new in zip(p.removed, p.added, strict=True):
+                        r = rows.pop(old)
+                        edges[r] = new
+                        rows[new] = r
+                    commits.append(p.op)
+                world.set_edges(edges)
+            aborts.extend(p.op for p in ab)
+        if commits:
+            self._set_tree(tree)
+        self._last_commits = tuple(commits)
+        self._last_aborts = tuple(aborts)
+        self._steps += 1
+
+        counts = self._counts
+        counts["started"] = n_started
+        counts["committed"] = len(commits)
+        counts["aborted"] = len(aborts)
+        counts["rejected"] = len(req) - n_started
+        counts["illegal"] = n_illegal
+        for k in _COUNTERS:
+            self._totals[k] += counts[k]
+
+        self._observe()
+        state = self._task_state()
+        phi = self.objective.potential(state)
+        reward = cfg.potential_scale * (phi - self._potential) - (
+            cfg.op_cost * n_started
+            + cfg.reject_cost * counts["rejected"]
+            + cfg.illegal_cost * n_illegal
+            + cfg.abort_cost * len(aborts)
+        )
+        self._potential = phi
+        terminated = bool(self.objective.done(state)) and not sched.pending
+        truncated = not terminated and self._steps >= cfg.max_steps
+
+        agents = self.agents
+        obs = self._obs_dict()
+        infos = self._infos()
+        rewards = dict.fromkeys(agents, float(reward))
+        terminations = dict.fromkeys(agents, terminated)
+        truncations = dict.fromkeys(agents, truncated)
+        if terminated or truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """Global state for centralised critics (float32; layout in ``docs/spaces.md``).
+
+        ``[(positions - centroid) / R_range (2N, x y interleaved), degree / K (N), locked (N),
+        sorted tree edge list / (N - 1) (2(N - 1)), λ2 of the tree, step / max_steps, task (T)]``.
+        """
+        if self._world is None:
+            raise RuntimeError("state() called before reset()")
+        pos = self._positions
+        parts = [
+            ((pos - pos.mean(axis=0)) / self.config.R_range).ravel(),
+            self._arrays.degrees / self.K,
+            self._scheduler.locked,
+            self._tree.edge_array().ravel() / (self.n - 1),
+            [self._lambda2, self._steps / self.config.max_steps],
+            self._task,
+        ]
+        return np.concatenate(parts).astype(np.float32)
+
+    def _make_state_space(self, task_low: np.ndarray, task_high: np.ndarray) -> spaces.Box:
+        N, K = self.n, self.K
+        lows = [np.full(2 * N, -(N - 1.0)), np.zeros(N), np.zeros(N), np.zeros(2 * (N - 1))]
+        highs = [np.full(2 * N, N - 1.0), np.full(N, (N - 1) / K), np.ones(N), np.ones(2 * (N - 1))]
+        lows += [np.zeros(2), task_low]
+        highs += [np.array([2.0, 1.0]), task_high]
+        return spaces.Box(
+            np.concatenate(lows).astype(np.float32),
+            np.concatenate(highs).astype(np.float32),
+            dtype=np.float32,
+        )
+
+    def render(self) -> np.ndarray | None:
+        """``"rgb_array"``: an ``uint8`` ``H x W x 3`` frame; ``"human"``: draw in a window."""
+        if self.render_mode is None:
+            warnings.warn(
+                "render() called without a render_mode; pass render_mode='rgb_array' or 'human'",
+                stacklevel=2,
+            )
+            return None
+        if self._world is None:
+            raise RuntimeError("render() called before reset()")
+        from swarm_env.env.render import HumanViewer, render_frame
+
+        if self.render_mode == "rgb_array":
+            return render_frame(self)
+        if self._viewer is None:
+            self._viewer = HumanViewer()
+        self._viewer.show(render_frame(self))
+        return None
+
+    def close(self) -> None:
+        """Release the render window, if any."""
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    # ------------------------------------------------------------------ introspection
+    @property
+    def tree(self) -> Tree:
+        """The current communication tree."""
+        self._require_reset()
+        return self._tree
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Copy of the ``(N, 2)`` robot positions (m)."""
+        self._require_reset()
+        return self._positions.copy()
+
+    @property
+    def locked(self) -> np.ndarray:
+        """Copy of the ``(N,)`` bool array of robots locked by pending operations."""
+        self._require_reset()
+        return self._scheduler.locked.copy()
+
+    @property
+    def pending(self) -> tuple[Operation, ...]:
+        """The pending operations, oldest first."""
+        self._require_reset()
+        return tuple(p.op for p in self._scheduler.pending)
+
+    @property
+    def slots(self) -> np.ndarray:
+        """Copy of the ``(N, K)`` neighbour-slot array (sentinel ``N`` for empty slots)."""
+        self._require_reset()
+        return self._slots.copy()
+
+    @property
+    def last_commits(self) -> tuple[Operation, ...]:
+        """Operations committed during the last step, in commit order."""
+        self._require_reset()
+        return self._last_commits
+
+    @property
+    def last_aborts(self) -> tuple[Operation, ...]:
+        """Operations aborted during the last step."""
+        self._require_reset()
+        return self._last_aborts
+
+    @property
+    def time(self) -> float:
+        """Simulated time (s) since reset."""
+        self._require_reset()
+        return self._world.time
+
+    @property
+    def world(self) -> World:
+        """The kinematic world (for tools and tests; mutate it at your own risk)."""
+        self._require_reset()
+        return self._world
+
+    def _require_reset(self) -> None:
+        if self._world is None:
+            raise RuntimeError("the environment has not been reset yet")
+
+    # ------------------------------------------------------------------ internals
+    @staticmethod
+    def _initial_state(cfg: SwarmConfig, rng: np.random.Generator) -> tuple[Tree, np.ndarray]:
+        params = cfg.world_params()
+        n, spec, pos = cfg.n_robots, cfg.initial_tree, cfg.positions
+        tree: Tree | None
+        if isinstance(spec, Tree):
+            tree = spec
+        elif spec == "path":
+            tree = Tree.path(n)
+        elif spec == "star":
+            tree = Tree.star(n)
+        else:
+            tree = None
+        if pos is None:
+            if tree is None:
+                pos = random_connected_positions(n, rng, params)
+                tree = random_spanning_tree(pos, cfg.R_range, rng)
+            else:
+                pos = realise_tree(tree, rng, params)
+        elif tree is None:
+            tree = random_spanning_tree(pos, cfg.R_range, rng)
+        return tree, np.array(pos, dtype=np.float64)
+
+    def _set_tree(self, tree: Tree) -> None:
+        """Refresh everything that changes only with the tree (whose edges are the edge list)."""
+        self._tree = tree
+        self._arrays = TreeArrays.from_edges(self.n, self._edges.copy())
+        self._lambda2 = float(algebraic_connectivity(self._arrays))
+        hist = np.bincount(self._arrays.degrees, minlength=self.n)
+        hist.setflags(write=False)
+        self._degree_hist = hist
+
+    def _observe(self) -> None:
+        """Recompute the positions snapshot, slots, masks and observations after a change."""
+        self._positions = np.array(self._world.positions)
+        self._slots, self._mask, self._obs = observe_swarm(
+            self.codec,
+            self.layout,
+            self._arrays,
+            self._positions,
+            self._scheduler.locked,
+            self._task,
+            self.config.R_range,
+        )
+
+    def _obs_dict(self) -> dict[str, dict[str, np.ndarray]]:
+        # The returned masks are a copy: a caller writing into them cannot change legality.
+        masks = self._mask.copy()
+        return {
+            a: {"observation": o, "action_mask": m}
+            for a, o, m in zip(self.possible_agents, list(self._obs), list(masks), strict=True)
+        }
+
+    def _task_state(self) -> TaskState:
+        return TaskState(
+            tree=self._tree,
+            positions=self._positions,
+            lambda2=self._lambda2,
+            n_pending=len(self._scheduler.pending),
+            n=self.n,
+        )
+
+    def _infos(self) -> dict[str, dict[str, Any]]:
+        cfg = self.config
+        pos = self._positions
+        full = cfg.info_metrics == "full"
+        nan = float("nan")
+        shared: dict[str, Any] = {
+            "lambda2_tree": self._lambda2,
+            "lambda2_graph": _disk_graph_lambda2(pos, cfg.R_range) if full else nan,
+            "coverage": (
+                coverage_area(pos, cfg.r_sense) if full or cfg.objective == "coverage" else nan
+            ),
+            "hull_area": convex_hull_area(pos) if full else nan,
+            "potential": self._potential,
+        }
+        for k in _COUNTERS:
+            shared[f"ops_{k}"] = self._counts[k]
+            shared[f"ops_{k}_total"] = self._totals[k]
+        shared["n_pending"] = len(self._scheduler.pending)
+        shared["degree_histogram"] = self._degree_hist
+        shared["time"] = self._world.time
+        shared["step"] = self._steps
+        return {
+            a: dict(shared, accepted=acc)
+            for a, acc in zip(self.possible_agents, self._accepted.tolist(), strict=True)
+        }
+
+    def _parse_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
+        """Actions as an ``(N,)`` int64 array (missing agents: no-op); raise on bad input."""
+        act = np.zeros(self.n, np.int64)
+        if not isinstance(actions, Mapping):
+            raise TypeError(f"actions must be a dict agent -> int, got {type(actions).__name__}")
+        if not actions:
+            return act
+        names = list(actions)
+        if names == self.possible_agents:
+            idx: Any = slice(None)
+        else:
+            index = self._index
+            try:
+                idx = [index[a] for a in names]
+            except (KeyError, TypeError):
+                bad = next(a for a in names if not isinstance(a, str) or a not in index)
+                raise ValueError(self._unknown(bad)) from None
+        vals = np.asarray(list(actions.values()))
+        if vals.shape != (len(names),) or vals.dtype.kind not in "iu":
+            # Slow path only to name the offending robot.
+            for name, v in actions.items():
+                try:
+                    self.codec.check_index(v)
+                except (TypeError, ValueError) as e:
+                    raise type(e)(f"{name}: {e}") from None
+            vals = vals.astype(np.int64)
+        bad = (vals < 0) | (vals >= self.codec.n_actions)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"{names[i]}: action {int(vals[i])} is out of range 0..{self.codec.n_actions - 1}"
+            )
+        act[idx] = vals
+        return act
+
+    def _illegal_message(self, j: int, action: int) -> str:
+        reason = self.codec.refusal_reason(
+            action,
+            j,
+            self._slots[j],
+            self._arrays.degrees,
+            self._scheduler.locked,
+            self._tree.adjacency[j],
+        )
+        return (
+            f"robot_{j}: illegal action {action} = {self.codec.describe(action)}: "
+            f"{reason or 'masked out'}"
+        )
+
+
+def observe_swarm(
+    codec: ActionCodec,
+    layout: ObservationLayout,
+    arrays: TreeArrays,
+    positions: np.ndarray,
+    locked: np.ndarray,
+    task: np.ndarray,
+    R_range: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(slots, masks, observations)`` of every robot: a pure function of the local state.
+
+    ``slots`` ``(N, K)`` (:func:`~swarm_env.env.observations.neighbor_slots`), ``masks``
+    ``(N, A)`` int8 (:meth:`ActionCodec.masks`), ``observations`` ``(N, D)`` float32
+    (:meth:`ObservationLayout.build`).
+    """
+    n = len(positions)
+    slots, back = neighbor_slots(arrays, positions, codec.K)
+    n_locked = np.bincount(arrays.src[locked[arrays.dst]], minlength=n)
+    masks = codec.masks(slots, arrays.degrees, locked, n_locked)
+    obs = layout.build(
+        positions, slots, two_hop_slots(slots, back), arrays.degrees, locked, task, R_range
+    )
+    return slots, masks, obs
+
+
+def _disk_graph_lambda2(positions: np.ndarray, radius: float) -> float:
+    """λ2 of the unit-weight disk graph (all pairs within ``radius``)."""
+    n = len(positions)
+    if n <= 300:
+        d = positions[:, None, :] - positions[None, :, :]
+        adj = (np.einsum("ijk,ijk->ij", d, d) <= radius * radius).astype(np.float64)
+        np.fill_diagonal(adj, 0.0)
+        return float(algebraic_connectivity_of(adj))
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
+    w = sp.coo_array(
+        (
+            np.ones(2 * len(pairs)),
+            (np.r_[pairs[:, 0], pairs[:, 1]], np.r_[pairs[:, 1], pairs[:, 0]]),
+        ),
+        shape=(n, n),
+    ).tocsr()
+    return float(algebraic_connectivity_of(w))
+
+
+def _check_option_names(options: Mapping[str, Any]) -> None:
+    names = {f.name for f in dataclasses.fields(SwarmConfig)}
+    unknown = sorted(set(options) - names)
+    if unknown:
+        raise TypeError(
+            f"unknown SwarmConfig option(s) {unknown}; valid options are {sorted(names)}"
+        )
+
+
+def _config_from(options: Mapping[str, Any]) -> SwarmConfig:
+    _check_option_names(options)
+    return SwarmConfig(**options)
+
+
+def parallel_env(config: SwarmConfig | None = None, **options: Any) -> SwarmEnv:
+    """Build a :class:`SwarmEnv` from a :class:`SwarmConfig` and/or its fields as keywords.
+
+    ``parallel_env(n_robots=30, target="min")`` builds ``SwarmConfig(n_robots=30,
+    target="min")``; ``parallel_env(config=cfg, max_steps=100)`` overrides fields of ``cfg``.
+    An unknown keyword raises ``TypeError`` naming it.
+    """
+    return SwarmEnv(config, **options)
