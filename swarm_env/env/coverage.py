@@ -270,7 +270,7 @@ def coverage_area(positions: ArrayLike, r: float, *, backend: Backend = "auto") 
     Examples
     --------
     >>> round(coverage_area([[0.0, 0.0], [1.0, 0.0]], 1.0), 6)  # two unit disks, 1 apart
-    5.054815
+    5.054816
     """
     pts = _as_points(positions)
     radius = _check_radius(r)
