@@ -1,0 +1,329 @@
+"""The benchmark command: every policy × swarm size × seed, in parallel processes.
+
+Usage
+-----
+::
+
+    python -m evaluation.benchmark --policies star line planner random noop \\
+        --sizes 15 30 60 --seeds 5 --out results/
+    python -m evaluation.benchmark --quick          # the README's < 2 minute run
+
+Writes into ``--out``: ``results.csv`` (one row per episode: :meth:`EpisodeRecord.row`),
+``summary.md`` (mean ± std per policy × size, :mod:`evaluation.summary`) and the PNG plots
+of :mod:`evaluation.plots` under ``plots/``; prints the summary table and the plot paths.
+
+Contract
+--------
+* Episodes are :class:`~evaluation.runner.EpisodeSpec` values run by
+  :func:`~evaluation.runner.run_episode` in a ``spawn`` process pool (``--workers``, default
+  the CPU count; ``1`` runs in this process). Seeds are ``seed_base .. seed_base + seeds - 1``;
+  the same seed gives every policy the same initial positions and tree. Only the lowest seed's
+  episodes keep their trajectories (for the pictures).
+* Worker processes get one BLAS / OpenMP / numba thread each (unless the caller set the
+  variables), so ``workers`` processes use ``workers`` cores.
+* An episode that raises is reported on stderr with its traceback, gets a row with ``error``
+  set, and makes the command exit with status 1 after writing everything else.
+* :func:`run_benchmark` is the same as a function (returns the records and the paths).
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import multiprocessing as mp
+import os
+import sys
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from evaluation.metrics import ArrangementCriteria, EpisodeRecord
+from evaluation.runner import (
+    DISTANCES,
+    PLANNER_TARGETS,
+    EpisodeSpec,
+    resolve_policy,
+    run_episode,
+)
+from evaluation.summary import write_csv, write_summary
+
+__all__ = ["QUICK", "BenchmarkResult", "main", "run_benchmark"]
+
+DEFAULT_POLICIES = ("star", "line", "planner", "random", "noop")
+DEFAULT_SIZES = (15, 30, 60)
+#: What ``--quick`` sets (each only where the option was not given explicitly).
+QUICK: dict[str, Any] = {"sizes": [8, 15], "seeds": 2, "max_steps": 300}
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+@dataclass
+class BenchmarkResult:
+    """What :func:`run_benchmark` produced."""
+
+    records: list[EpisodeRecord]
+    rows: list[dict[str, Any]]
+    errors: list[tuple[EpisodeSpec, str]]
+    csv_path: Path
+    summary_path: Path
+    table: str
+    plot_paths: list[Path] = field(default_factory=list)
+    wall_time: float = 0.0
+
+
+def _job(spec: EpisodeSpec) -> tuple[EpisodeSpec, EpisodeRecord | None, str]:
+    """Worker entry point (module level, so ``spawn`` can import it)."""
+    try:
+        return spec, run_episode(spec), ""
+    except Exception:  # reported by the parent, which also writes an error row
+        return spec, None, traceback.format_exc()
+
+
+class _Progress:
+    """tqdm when importable, else a plain ``k/m`` counter on stderr."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.done, self.enabled = total, 0, enabled
+        self._bar: Any = None
+        if enabled:
+            try:
+                from tqdm import tqdm
+
+                self._bar = tqdm(total=total, unit="episode", file=sys.stderr)
+            except ImportError:
+                self._bar = None
+
+    def update(self, label: str) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        if self._bar is not None:
+            self._bar.set_postfix_str(label, refresh=False)
+            self._bar.update(1)
+        else:
+            print(f"[{self.done}/{self.total}] {label}", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _run_all(
+    specs: Sequence[EpisodeSpec],
+    workers: int,
+    on_done: Callable[[EpisodeSpec, EpisodeRecord | None, str], None],
+) -> None:
+    if workers == 1:
+        for spec in specs:
+            on_done(*_job(spec))
+        return
+    for var in _THREAD_VARS:
+        os.environ.setdefault(var, "1")  # inherited by the spawned workers
+    ctx = mp.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futures = [pool.submit(_job, s) for s in specs]
+        for fut in cf.as_completed(futures):
+            on_done(*fut.result())
+
+
+def run_benchmark(
+    policies: Sequence[str] = DEFAULT_POLICIES,
+    sizes: Sequence[int] = DEFAULT_SIZES,
+    seeds: int = 5,
+    out: str | Path = "results",
+    *,
+    distances: str = "default",
+    planner_target: str = "star",
+    max_steps: int | None = None,
+    workers: int | None = None,
+    seed_base: int = 0,
+    criteria: ArrangementCriteria | None = None,
+    plots: bool = True,
+    progress: bool = True,
+) -> BenchmarkResult:
+    """Run the benchmark and write ``results.csv``, ``summary.md`` and ``plots/*.png``.
+
+    Raises
+    ------
+    ValueError, KeyError
+        On an unknown policy, distance preset or planner target, or a non-positive size,
+        seed count, step cap or worker count (before anything runs).
+    """
+    for p in policies:
+        resolve_policy(p)  # fail fast on an unknown name
+    if distances not in DISTANCES:
+        raise ValueError(f"distances = {distances!r} is invalid: must be one of {DISTANCES}")
+    if planner_target not in PLANNER_TARGETS:
+        raise ValueError(
+            f"planner_target = {planner_target!r} is invalid: must be one of {PLANNER_TARGETS}"
+        )
+    if not policies or not sizes:
+        raise ValueError("need at least one policy and one size")
+    if any(int(n) < 2 for n in sizes):
+        raise ValueError(f"sizes must be >= 2, got {list(sizes)}")
+    if seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds}")
+    if max_steps is not None and max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    criteria = ArrangementCriteria() if criteria is None else criteria
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    specs = [
+        EpisodeSpec(
+            policy=p,
+            n=int(n),
+            seed=seed_base + s,
+            distances=distances,
+            max_steps=max_steps,
+            planner_target=planner_target,
+            criteria=criteria,
+            record_trajectory=s == 0,
+        )
+        for p in policies
+        for n in sizes
+        for s in range(seeds)
+    ]
+    order = {(s.policy, s.n, s.seed): i for i, s in enumerate(specs)}
+    # Largest swarms first: the pool's tail is then short episodes.
+    run_order = sorted(specs, key=lambda s: -s.n)
+    workers = min(workers, len(specs))
+
+    done: dict[int, tuple[EpisodeRecord | None, str]] = {}
+    bar = _Progress(len(specs), progress)
+
+    def on_done(spec: EpisodeSpec, rec: EpisodeRecord | None, err: str) -> None:
+        done[order[(spec.policy, spec.n, spec.seed)]] = (rec, err)
+        if err:
+            print(f"\nepisode {spec} failed:\n{err}", file=sys.stderr, flush=True)
+        bar.update(f"{spec.policy} N={spec.n} seed={spec.seed}")
+
+    t0 = time.perf_counter()
+    try:
+        _run_all(run_order, workers, on_done)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - t0
+
+    records: list[EpisodeRecord] = []
+    rows: list[dict[str, Any]] = []
+    errors: list[tuple[EpisodeSpec, str]] = []
+    for i, spec in enumerate(specs):
+        rec, err = done[i]
+        if rec is not None:
+            records.append(rec)
+            rows.append({**rec.row(), "error": ""})
+        else:
+            errors.append((spec, err))
+            rows.append(
+                {
+                    "policy": spec.policy,
+                    "n": spec.n,
+                    "seed": spec.seed,
+                    "distances": spec.distances,
+                    "error": err.strip().splitlines()[-1] if err else "error",
+                }
+            )
+    csv_path = out / "results.csv"
+    write_csv(rows, csv_path)
+    summary_path = out / "summary.md"
+    preamble = (
+        f"policies {' '.join(policies)}; sizes {' '.join(map(str, sizes))}; {seeds} seed(s) "
+        f"from {seed_base}; distances {distances}; planner target {planner_target}; max steps "
+        f"{max_steps if max_steps is not None else 'default (400 + 20 N)'}; "
+        f"{len(specs)} episodes in {wall:.1f} s wall on {workers} worker(s)."
+    )
+    table = write_summary(rows, summary_path, preamble=preamble)
+    plot_paths: list[Path] = []
+    if plots and records:
+        from evaluation.plots import make_plots
+
+        plot_paths = make_plots(records, out / "plots")
+    return BenchmarkResult(
+        records, rows, errors, csv_path, summary_path, table, plot_paths, wall_time=wall
+    )
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="python -m evaluation.benchmark",
+        description="Run policies × swarm sizes × seeds in the swarm env; write results.csv, "
+        "summary.md and plots.",
+    )
+    ap.add_argument(
+        "--policies",
+        nargs="+",
+        default=list(DEFAULT_POLICIES),
+        help="policy names (star line planner random noop, or ppo:PATH once registered)",
+    )
+    ap.add_argument("--sizes", nargs="+", type=int, default=None, help="swarm sizes (15 30 60)")
+    ap.add_argument("--seeds", type=int, default=None, help="seeds per policy × size (5)")
+    ap.add_argument("--seed-base", type=int, default=0, help="first seed (0)")
+    ap.add_argument("--out", default="results", help="output directory (results)")
+    ap.add_argument(
+        "--distances",
+        choices=DISTANCES,
+        default="default",
+        help="default: 2.5/1.5/1.0 m at every size; paper: scaled by N/15",
+    )
+    ap.add_argument("--planner-target", choices=PLANNER_TARGETS, default="star")
+    ap.add_argument(
+        "--max-steps", type=int, default=None, help="episode cap in env steps (400 + 20 N)"
+    )
+    ap.add_argument("--workers", type=int, default=None, help="processes (CPU count)")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"small run for a first look: {QUICK} where not given explicitly",
+    )
+    ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI entry point; returns the exit status (1 if an episode failed)."""
+    args = _parser().parse_args(argv)
+    if args.quick:
+        for key, value in QUICK.items():
+            if getattr(args, key) is None:
+                setattr(args, key, value)
+    sizes = args.sizes if args.sizes is not None else list(DEFAULT_SIZES)
+    seeds = args.seeds if args.seeds is not None else 5
+    try:
+        res = run_benchmark(
+            args.policies,
+            sizes,
+            seeds,
+            args.out,
+            distances=args.distances,
+            planner_target=args.planner_target,
+            max_steps=args.max_steps,
+            workers=args.workers,
+            seed_base=args.seed_base,
+            plots=not args.no_plots,
+            progress=not args.no_progress,
+        )
+    except (ValueError, KeyError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(res.table)
+    print(f"\n{len(res.rows)} episodes in {res.wall_time:.1f} s")
+    print(f"results: {res.csv_path}\nsummary: {res.summary_path}")
+    if res.plot_paths:
+        print("plots:")
+        for p in res.plot_paths:
+            print(f"  {p}")
+    if res.errors:
+        print(f"{len(res.errors)} episode(s) failed (see stderr)", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,487 @@
+"""Run one episode of a policy in the swarm env and measure it (an :class:`EpisodeRecord`).
+
+Contract
+--------
+* :func:`run_policy` ``(env, policy, target, ...)`` resets ``env`` and ``policy`` with one seed,
+  steps until the measurements are complete or ``max_steps`` env steps have passed, and returns
+  the :class:`~evaluation.metrics.EpisodeRecord`. One sample is taken after ``reset`` and one
+  after every step.
+* :func:`run_episode` ``(spec)`` builds the env and the policy named by an
+  :class:`EpisodeSpec` (policy name, swarm size, seed, distance preset, ...) and calls
+  :func:`run_policy`. Specs are plain frozen values, so they pickle for worker processes.
+* Policies are looked up by name: :data:`POLICIES` maps a name to a :class:`PolicyEntry`
+  (which target it pursues and how to build it); :data:`PREFIX_HANDLERS` maps a prefix such as
+  ``"ppo"`` to a function of the rest of the string (``"ppo:PATH"`` -> handler(``"PATH"``)).
+  ``ppo`` is reserved for the learned policy; its handler is registered by the training code
+  (:func:`register_prefix`). :func:`resolve_policy` raises ``KeyError`` naming the known names.
+
+When does an episode stop, and how does the env's termination fit in
+--------------------------------------------------------------------
+The env terminates when its objective's target is met and nothing is pending (after which
+``env.step`` may not be called). "Arrangement finished" comes *after* the topology, once the
+robots have moved into formation, so the episode must outlive that termination:
+
+* The env is built with the objective of the policy's target -- ``lambda2``/``"max"`` for a
+  star, ``lambda2``/``"min"`` (``lambda2_tol = 1e-9``, as ``SwarmTopo/Line-v0``) for a path --
+  so a policy (a learned one included) sees the task features it was trained on. A given tree
+  or no target uses ``coverage``, which never terminates, so those episodes run to
+  ``max_steps`` unless the arrangement completes first.
+* After the env terminates, stepping continues as **no-op steps on the env's world**: with no
+  operation pending and every robot requesting a no-op, an env step is exactly
+  ``ticks_per_step`` world ticks with no attraction (the scheduler has nothing to commit or
+  abort, the tree is fixed); :func:`settle_step` does exactly that through ``env.world``
+  (``tests/test_evaluation.py`` checks it against stepping a non-terminating env with no-ops).
+* The loop ends when "arrangement finished" is seen (for a policy with a target), or after
+  ``max_steps`` steps. ``max_steps`` must not exceed the env's own ``max_steps``, so the env
+  never truncates an episode the runner would continue.
+* A :class:`~swarm_env.world.safety.ConnectivityViolation` raised by the world (a link loss) is
+  counted as one link loss and ends the episode; it is a bug upstream and must never happen.
+
+Operation rounds are derived from ``env.last_commits`` (the operations committed during the
+step, in commit order): replaying them on the tree before the step gives each operation's
+``involved`` set on the tree it was applied to, and the replay must end at ``env.tree``
+(checked; a mismatch raises ``RuntimeError``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time as _time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from evaluation.metrics import ArrangementCriteria, EpisodeRecord, EpisodeRecorder, Target
+from swarm_env.env.parallel_env import SwarmEnv, parallel_env
+from swarm_env.topology.prufer import tree_from_prufer
+from swarm_env.topology.tree import Tree
+from swarm_env.world.safety import ConnectivityViolation
+
+__all__ = [
+    "DISTANCES",
+    "PLANNER_TARGETS",
+    "POLICIES",
+    "PREFIX_HANDLERS",
+    "EpisodeSpec",
+    "Policy",
+    "PolicyContext",
+    "PolicyEntry",
+    "default_max_steps",
+    "distances_for",
+    "env_options_for",
+    "random_target_tree",
+    "register_prefix",
+    "resolve_policy",
+    "run_episode",
+    "run_policy",
+    "settle_step",
+]
+
+DISTANCES: tuple[str, ...] = ("default", "paper")
+PLANNER_TARGETS: tuple[str, ...] = ("star", "path", "random")
+_COUNTERS = ("started", "committed", "aborted", "rejected", "illegal")
+
+
+class Policy(Protocol):
+    """The protocol every policy implements (``baselines``)."""
+
+    name: str
+    centralised: bool
+
+    def reset(self, seed: int | None = None) -> None: ...
+
+    def act(self, observations: Mapping[str, Any]) -> Mapping[str, int]: ...
+
+
+@dataclass(frozen=True)
+class PolicyContext:
+    """What a policy factory gets, after ``env.reset``.
+
+    Attributes
+    ----------
+    env : SwarmEnv
+        The reset env (a centralised policy may read ``env.tree`` etc.; decentralised ones
+        must use only the observations).
+    target : Target or None
+        What the episode measures against (the planner's goal for a given tree).
+    seed : int
+    arg : str
+        The part after ``prefix:`` for prefix-handled names, else ``""``.
+    options : mapping
+        Extra options of the benchmark (e.g. ``planner_target``).
+    """
+
+    env: SwarmEnv
+    target: Target | None
+    seed: int
+    arg: str = ""
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class PolicyEntry:
+    """How to build a named policy and which target it pursues.
+
+    Attributes
+    ----------
+    target_kind : callable
+        ``options -> "star" | "path" | "tree" | None``, decided before the env is built (it
+        picks the env's objective).
+    make : callable
+        ``PolicyContext -> Policy``, called after ``env.reset``.
+    """
+
+    target_kind: Callable[[Mapping[str, Any]], str | None]
+    make: Callable[[PolicyContext], Policy]
+
+
+def _baseline(cls_name: str) -> Callable[[PolicyContext], Policy]:
+    def make(ctx: PolicyContext) -> Policy:
+        import baselines
+
+        return getattr(baselines, cls_name)()
+
+    return make
+
+
+def _planner_kind(options: Mapping[str, Any]) -> str:
+    t = options.get("planner_target", "star")
+    if t not in PLANNER_TARGETS:
+        raise ValueError(f"planner_target = {t!r} is invalid: must be one of {PLANNER_TARGETS}")
+    return "tree" if t == "random" else t
+
+
+def _make_planner(ctx: PolicyContext) -> Policy:
+    from baselines import PlannerPolicy
+
+    assert ctx.target is not None
+    goal = ctx.target.tree
+    if goal is None:
+        tree = ctx.env.tree
+        if ctx.target.kind == "star":
+            # Centre the star on the initial tree's highest-degree robot: its links stay.
+            goal = Tree.star(tree.n, center=int(np.argmax(tree.degrees())))
+        else:
+            goal = Tree.path(tree.n)
+    return PlannerPolicy(ctx.env, goal)
+
+
+#: Built-in policies by name (the baselines of ``baselines/``).
+POLICIES: dict[str, PolicyEntry] = {
+    "star": PolicyEntry(lambda o: "star", _baseline("StarPolicy")),
+    "line": PolicyEntry(lambda o: "path", _baseline("LinePolicy")),
+    "planner": PolicyEntry(_planner_kind, _make_planner),
+    "random": PolicyEntry(lambda o: None, _baseline("RandomPolicy")),
+    "noop": PolicyEntry(lambda o: None, _baseline("NoOpPolicy")),
+}
+
+#: Handlers of ``prefix:arg`` names: ``prefix -> (arg -> PolicyEntry)``. ``"ppo"`` is reserved.
+PREFIX_HANDLERS: dict[str, Callable[[str], PolicyEntry]] = {}
+_RESERVED_PREFIXES = ("ppo",)
+
+
+def register_prefix(prefix: str, handler: Callable[[str], PolicyEntry]) -> None:
+    """Register the handler of names ``"prefix:ARG"`` (e.g. ``"ppo"`` for learned policies)."""
+    if not prefix or ":" in prefix:
+        raise ValueError(f"prefix must be a non-empty string without ':', got {prefix!r}")
+    PREFIX_HANDLERS[prefix] = handler
+
+
+def resolve_policy(name: str) -> tuple[PolicyEntry, str]:
+    """The entry of a policy name and the argument after its prefix (``""`` for plain names).
+
+    Raises
+    ------
+    KeyError
+        If the name (or its prefix) is unknown; the message lists the known ones.
+    """
+    if not isinstance(name, str):
+        raise TypeError(f"policy name must be a string, got {type(name).__name__}")
+    if name in POLICIES:
+        return POLICIES[name], ""
+    prefix, sep, arg = name.partition(":")
+    if sep and prefix in PREFIX_HANDLERS:
+        return PREFIX_HANDLERS[prefix](arg), arg
+    if sep and prefix in _RESERVED_PREFIXES:
+        raise KeyError(
+            f"policy {name!r}: the {prefix!r} prefix is reserved for learned policies but no "
+            "handler is registered (evaluation.runner.register_prefix)"
+        )
+    raise KeyError(
+        f"unknown policy {name!r}; known: {sorted(POLICIES)} and prefixes "
+        f"{sorted(set(PREFIX_HANDLERS) | set(_RESERVED_PREFIXES))} as 'prefix:ARG'"
+    )
+
+
+# ---------------------------------------------------------------------------- env setup
+def distances_for(n: int, preset: str) -> dict[str, float]:
+    """``R_range``, ``R_mission``, ``R_transfer`` of a preset: ``"default"`` (the 15-robot
+    2.5 / 1.5 / 1.0 m at every size) or ``"paper"`` (:func:`swarm_env.registry.paper_distances`,
+    scaled by ``max(n, 15) / 15``)."""
+    if preset == "default":
+        return {"R_range": 2.5, "R_mission": 1.5, "R_transfer": 1.0}
+    if preset == "paper":
+        from swarm_env.registry import paper_distances
+
+        return dict(paper_distances(n))
+    raise ValueError(f"distances = {preset!r} is invalid: must be one of {DISTANCES}")
+
+
+def env_options_for(target_kind: str | None) -> dict[str, Any]:
+    """The env objective for a target kind (see the module docstring)."""
+    if target_kind == "star":
+        return {"objective": "lambda2", "target": "max"}
+    if target_kind == "path":
+        return {"objective": "lambda2", "target": "min", "lambda2_tol": 1e-9}
+    if target_kind in ("tree", None):
+        return {"objective": "coverage", "target": "max"}
+    raise ValueError(f"unknown target kind {target_kind!r}")
+
+
+def default_max_steps(n: int) -> int:
+    """The default episode cap for ``n`` robots: ``400 + 20 n`` steps (0.5 s each by default)."""
+    return 400 + 20 * int(n)
+
+
+def random_target_tree(n: int, seed: int) -> Tree:
+    """A uniformly random labelled tree on ``n`` nodes (a uniform Prüfer sequence), seeded."""
+    if n <= 2:
+        return Tree.path(n)
+    rng = np.random.default_rng([int(seed), int(n), 0x7A5])
+    return tree_from_prufer(rng.integers(0, n, size=n - 2).tolist(), n)
+
+
+# ---------------------------------------------------------------------------- the loop
+def settle_step(env: SwarmEnv) -> None:
+    """One no-op env step on the world of a terminated env: ``ticks_per_step`` free ticks.
+
+    Raises
+    ------
+    RuntimeError
+        If an operation is still pending (then a no-op step is not just world ticks).
+    """
+    if env.pending:
+        raise RuntimeError("settle_step needs an env with no pending operation")
+    world = env.world
+    for _ in range(env.config.ticks_per_step):
+        world.tick(None)
+
+
+def _commit_involved(before: Tree, env: SwarmEnv) -> list[frozenset[int]]:
+    tree = before
+    out = []
+    for op in env.last_commits:
+        out.append(op.involved(tree))
+        tree = op.apply(tree)
+    if tree != env.tree:
+        raise RuntimeError(
+            "replaying env.last_commits on the tree before the step does not give env.tree"
+        )
+    return out
+
+
+def run_policy(
+    env: SwarmEnv,
+    policy: Policy | Callable[[PolicyContext], Policy],
+    target: Target | None,
+    *,
+    seed: int,
+    max_steps: int | None = None,
+    criteria: ArrangementCriteria | None = None,
+    record_trajectory: bool = False,
+    meta: Mapping[str, Any] | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> EpisodeRecord:
+    """Run one measured episode.
+
+    Parameters
+    ----------
+    env : SwarmEnv
+        Not necessarily reset; it is reset with ``seed``.
+    policy : Policy or callable
+        A policy, or a factory ``PolicyContext -> Policy`` called after the reset (for
+        policies that need the initial tree, such as the planner). Its ``reset(seed)`` is
+        called after the env's.
+    target : Target or None
+    seed : int
+    max_steps : int, optional
+        Episode cap in env steps, at most (and by default) ``env.config.max_steps``.
+    criteria : ArrangementCriteria, optional
+    record_trajectory : bool
+        Keep every sample's positions in the record.
+    meta : mapping, optional
+        Extra ``meta`` entries for the record (policy name, ...).
+    options : mapping, optional
+        Passed to a policy factory as ``PolicyContext.options``.
+
+    Returns
+    -------
+    EpisodeRecord
+        ``meta`` also holds ``n``, ``seed``, ``target``, the distances, ``step_duration``,
+        ``max_steps``, ``env_terminated_step`` and ``violation``; ``measures`` also
+        ``wall_time`` (seconds).
+    """
+    cfg = env.config
+    cap = cfg.max_steps if max_steps is None else int(max_steps)
+    if not 1 <= cap <= cfg.max_steps:
+        raise ValueError(
+            f"max_steps = {max_steps} is invalid: must be in 1..env.config.max_steps "
+            f"({cfg.max_steps}), so that the env never truncates first"
+        )
+    criteria = ArrangementCriteria() if criteria is None else criteria
+    rec = EpisodeRecorder(
+        target,
+        R_range=cfg.R_range,
+        r_sense=float(cfg.r_sense),
+        step_duration=cfg.step_duration,
+        criteria=criteria,
+        record_trajectory=record_trajectory,
+    )
+    wall0 = _time.perf_counter()
+    obs, infos = env.reset(seed=seed)
+    if not (callable(getattr(policy, "act", None)) and callable(getattr(policy, "reset", None))):
+        policy = policy(PolicyContext(env, target, seed, options=dict(options or {})))
+    policy.reset(seed)
+    agent0 = env.possible_agents[0]
+
+    def counters(info: Mapping[str, Any]) -> dict[str, int]:
+        return {k: int(info[f"ops_{k}_total"]) for k in _COUNTERS}
+
+    last = counters(infos[agent0])
+    rec.record(
+        time=env.time, step=0, tree=env.tree, positions=env.positions, counters=last, n_pending=0
+    )
+    terminated_at: float = math.nan
+    violation = False
+    step = 0
+    while step < cap and not rec.finished:
+        step += 1
+        if math.isnan(terminated_at):
+            before = env.tree
+            actions = policy.act(obs)
+            try:
+                obs, _, terms, truncs, infos = env.step(actions)
+            except ConnectivityViolation:
+                rec.add_violation()
+                violation = True
+                break
+            rec.add_commits(_commit_involved(before, env))
+            last = counters(infos[agent0])
+            if any(terms.values()):
+                terminated_at = step
+            elif any(truncs.values()) and step < cap:  # cap <= cfg.max_steps forbids it
+                raise RuntimeError(f"the env truncated at step {step} before the cap {cap}")
+            positions = env.positions
+        else:
+            try:
+                settle_step(env)
+            except ConnectivityViolation:
+                rec.add_violation()
+                violation = True
+                break
+            positions = np.array(env.world.positions)
+        rec.record(
+            time=env.time,
+            step=step,
+            tree=env.tree,
+            positions=positions,
+            counters=last,
+            n_pending=len(env.pending),
+        )
+    full_meta = {
+        "policy": getattr(policy, "name", type(policy).__name__),
+        **dict(meta or {}),
+        "policy_name": getattr(policy, "name", type(policy).__name__),
+        "centralised": bool(getattr(policy, "centralised", False)),
+        "n": cfg.n_robots,
+        "seed": int(seed),
+        "target": target.kind if target is not None else "none",
+        "R_range": cfg.R_range,
+        "R_mission": cfg.R_mission,
+        "R_transfer": cfg.R_transfer,
+        "step_duration": cfg.step_duration,
+        "max_steps": cap,
+        "env_terminated_step": terminated_at,
+        "violation": violation,
+        **{f"crit_{f.name}": getattr(criteria, f.name) for f in dataclasses.fields(criteria)},
+    }
+    record = rec.finish(full_meta)
+    record.measures["wall_time"] = _time.perf_counter() - wall0
+    return record
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One episode of the benchmark, as a picklable value.
+
+    Attributes
+    ----------
+    policy : str
+        A name :func:`resolve_policy` knows.
+    n : int
+        Swarm size.
+    seed : int
+        Seeds the env (initial positions and tree, request order) and the policy; the same
+        seed gives every policy the same initial state.
+    distances : {"default", "paper"}
+    max_steps : int or None
+        ``None``: :func:`default_max_steps` ``(n)``.
+    planner_target : {"star", "path", "random"}
+        The planner's goal (``"random"``: :func:`random_target_tree` ``(n, seed)``).
+    criteria : ArrangementCriteria
+    record_trajectory : bool
+    env_options : tuple of (str, value)
+        Extra :class:`~swarm_env.env.config.SwarmConfig` fields (override everything else).
+    """
+
+    policy: str
+    n: int
+    seed: int
+    distances: str = "default"
+    max_steps: int | None = None
+    planner_target: str = "star"
+    criteria: ArrangementCriteria = field(default_factory=ArrangementCriteria)
+    record_trajectory: bool = False
+    env_options: tuple[tuple[str, Any], ...] = ()
+
+
+def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
+    """Build the env and policy of ``spec`` and run :func:`run_policy`."""
+    entry, arg = resolve_policy(spec.policy)
+    options = {"planner_target": spec.planner_target}
+    kind = entry.target_kind(options)
+    if kind == "tree":
+        target: Target | None = Target("tree", random_target_tree(spec.n, spec.seed))
+    elif kind is None:
+        target = None
+    else:
+        target = Target(kind)
+    cap = default_max_steps(spec.n) if spec.max_steps is None else spec.max_steps
+    env = parallel_env(
+        n_robots=spec.n,
+        max_steps=cap,
+        **distances_for(spec.n, spec.distances),
+        **env_options_for(kind),
+        **dict(spec.env_options),
+    )
+    try:
+        return run_policy(
+            env,
+            lambda ctx: entry.make(dataclasses.replace(ctx, arg=arg)),
+            target,
+            seed=spec.seed,
+            max_steps=cap,
+            criteria=spec.criteria,
+            record_trajectory=spec.record_trajectory,
+            meta={
+                "policy": spec.policy,
+                "distances": spec.distances,
+                "planner_target": spec.planner_target if spec.policy == "planner" else "",
+            },
+            options=options,
+        )
+    finally:
+        env.close()
