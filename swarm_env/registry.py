@@ -22,16 +22,13 @@ id                                preset (on top of the :class:`SwarmConfig` def
 ================================  ===============================================================
 ``SwarmTopo/Topology-v0``         none: every option at its default, all configurable
 ``SwarmTopo/Star-v0``             ``objective="lambda2", target="max"``
-``SwarmTopo/Line-v0``             ``objective="lambda2", target="min", lambda2_tol=1e-9``
+``SwarmTopo/Line-v0``             ``objective="lambda2", target="min"``
 ``SwarmTopo/Coverage-v0``         ``objective="coverage", target="max"``
 ``SwarmTopo/StarScaled-v0``       Star-v0 with :func:`paper_distances` ``(n_robots)``
 ================================  ===============================================================
 
-``Line-v0`` tightens ``lambda2_tol``: the λ2 of the path and of the nearest other tree (the
-path with one end forked) differ by about ``58 / N³`` relative (1.6 % at ``N = 15``, 0.027 %
-at 60, 6e-8 at 1000), so the default ``1e-3`` would accept that near-path from ``N = 39`` on;
-at ``1e-9`` (λ2 is computed to ~1e-13) only the path counts, up to ``N ≈ 3900``. ``"max"``
-needs no such care (no other tree has λ2 above 0.52).
+``Line-v0`` and ``Star-v0`` terminate exactly on the path / the star (decided by degrees, see
+:mod:`swarm_env.env.objectives`); ``lambda2_tol`` matters only for float targets.
 
 ``StarScaled-v0`` is the paper's star setting for larger swarms: every distance grows with
 ``N / 15`` (from ``N = 15`` up) so that the hub's ``N - 1`` leaves fit around it at
@@ -74,7 +71,7 @@ PRESETS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
         "SwarmTopo/Topology-v0": MappingProxyType({}),
         "SwarmTopo/Star-v0": MappingProxyType({"objective": "lambda2", "target": "max"}),
         "SwarmTopo/Line-v0": MappingProxyType(
-            {"objective": "lambda2", "target": "min", "lambda2_tol": 1e-9}
+            {"objective": "lambda2", "target": "min"}
         ),
         "SwarmTopo/Coverage-v0": MappingProxyType({"objective": "coverage", "target": "max"}),
         "SwarmTopo/StarScaled-v0": MappingProxyType({"objective": "lambda2", "target": "max"}),

@@ -127,15 +127,15 @@ def test_float_target_tolerance_boundaries() -> None:
     assert not obj.target_met(state(tree, lam=t * (1 - 1.001 * tol)))
 
 
-def test_max_and_min_tolerance_boundaries() -> None:
-    n, tol = 9, 1e-2
-    tree = Tree.path(n)
+def test_max_and_min_ignore_the_tolerance_and_test_the_tree() -> None:
+    # The extreme targets are decided by degrees, not by a λ2 tolerance: a λ2 reading that is
+    # off (here supplied in the state) cannot make a non-star a star or a non-path a path.
+    n, tol = 9, 0.5
     mx, mn = Lambda2Objective("max", n=n, tol=tol), Lambda2Objective("min", n=n, tol=tol)
-    assert mx.target_met(state(tree, lam=1 - 0.99 * tol))
-    assert not mx.target_met(state(tree, lam=1 - 1.01 * tol))
-    p = path_lambda2(n)
-    assert mn.target_met(state(tree, lam=p * (1 + 0.99 * tol)))
-    assert not mn.target_met(state(tree, lam=p * (1 + 1.01 * tol)))
+    assert not mx.target_met(state(Tree.path(n), lam=1.0))
+    assert mx.target_met(state(Tree.star(n), lam=0.9))
+    assert not mn.target_met(state(Tree.star(n), lam=path_lambda2(n)))
+    assert mn.target_met(state(Tree.path(n), lam=1.0))
 
 
 def test_done_waits_for_pending_operations() -> None:
@@ -283,13 +283,12 @@ def test_make_objective_resolves_missing_r_sense_and_rejects_bad_configs() -> No
         make_objective(SimpleNamespace(objective="coverage", r_sense=None, **bad))
 
 
-def test_line_preset_tolerance_separates_near_paths_that_the_default_admits() -> None:
-    # The path with one end forked (end leaf moved onto the second node): the tree nearest
-    # the path in λ2.
+def test_min_rejects_the_near_path_that_a_relative_tolerance_would_admit() -> None:
+    # The path with one end forked (end leaf moved onto the second node) is the tree nearest
+    # the path in λ2: within 1e-3 relative at n = 60, yet it is not a path.
     n = 60
     near = Tree(n, [(i, i + 1) for i in range(n - 2)] + [(1, n - 1)])
     lam, lam_path = algebraic_connectivity(near), path_lambda2(n)
     assert 0 < lam / lam_path - 1 < 1e-3
-    assert Lambda2Objective("min", n=n, tol=1e-3).target_met(state(near))
-    assert not Lambda2Objective("min", n=n, tol=1e-9).target_met(state(near))
-    assert Lambda2Objective("min", n=n, tol=1e-9).target_met(state(Tree.path(n)))
+    assert not Lambda2Objective("min", n=n, tol=1e-3).target_met(state(near))
+    assert Lambda2Objective("min", n=n, tol=1e-3).target_met(state(Tree.path(n)))

@@ -48,7 +48,7 @@ def test_presets() -> None:
     cover = pettingzoo.make("parallel", "SwarmTopo/Coverage-v0").config
     topo = pettingzoo.make("parallel", "SwarmTopo/Topology-v0").config
     assert (star.objective, star.target) == ("lambda2", "max")
-    assert (line.objective, line.target, line.lambda2_tol) == ("lambda2", "min", 1e-9)
+    assert (line.objective, line.target) == ("lambda2", "min")
     assert (cover.objective, cover.target) == ("coverage", "max")
     assert topo == swarm_env.SwarmConfig()
 

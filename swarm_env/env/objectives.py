@@ -25,15 +25,18 @@ Objectives
 =============  ===========================  =============================================
 target         potential ``Φ``              target met when
 =============  ===========================  =============================================
-``"max"``      ``log λ2``                   ``λ2 >= λ2_star(N) (1 - tol)``  (the star)
-``"min"``      ``-log λ2``                  ``λ2 <= λ2_path(N) (1 + tol)``  (the path)
+``"max"``      ``log λ2``                   the tree is the star (``λ2 = λ2_star(N)``)
+``"min"``      ``-log λ2``                  the tree is a path (``λ2 = λ2_path(N)``)
 float ``t``    ``-|log λ2 - log t|``        ``|λ2 - t| <= tol t``
 =============  ===========================  =============================================
 
 ``λ2_star(N) = 1`` (``2`` for ``N = 2``), ``λ2_path(N) = 2 (1 - cos(π/N))``; every tree lies in
 between, so each potential is maximal exactly where its target is met. ``log`` makes one
 operation's reward comparable across swarm sizes (``λ2_path`` falls like ``π²/N²``). ``tol``
-is ``SwarmConfig.lambda2_tol`` (default ``1e-3``); ``docs/rewards.md`` explains what it admits,
+is ``SwarmConfig.lambda2_tol`` (default ``1e-3``) and applies to float targets only: the star and
+the path are the unique trees of extreme λ2, so ``"max"`` and ``"min"`` are tested exactly, by
+degrees (a relative tolerance on ``λ2_path`` would admit the forked path from ``N = 39`` on, as
+the two differ by about ``58 / N³``); ``docs/rewards.md`` explains what ``tol`` admits,
 and that tree λ2 values are discrete: a float target between them is met only if some tree
 lies within ``tol t`` of it (e.g. for ``5 <= N <= 15`` no tree has ``0.52 < λ2 < 1``).
 
@@ -247,17 +250,17 @@ class Lambda2Objective(Objective):
         return -abs(log_lam - self._log_t)
 
     def target_met(self, state: TaskState) -> bool:
-        """max: ``λ2 >= λ2* (1 - tol)``; min: ``λ2 <= λ2* (1 + tol)``; float ``|λ2 - t| <= tol t``.
+        """max: the tree is a star; min: the tree is a path; float ``t``: ``|λ2 - t| <= tol t``.
 
-        ``λ2*`` is ``star_lambda2(n)`` for max and ``path_lambda2(n)`` for min.
+        The star (max degree ``n - 1``) and the path (max degree ``<= 2``) are the unique trees of
+        largest and smallest λ2, so the extreme targets are decided exactly from the degrees.
         """
-        lam = self._lambda2(state)
-        t = self.target_value
         if self.target == "max":
-            return lam >= t * (1.0 - self.tol)
+            return int(state.tree.degrees().max()) >= state.n - 1
         if self.target == "min":
-            return lam <= t * (1.0 + self.tol)
-        return abs(lam - t) <= self.tol * t
+            return int(state.tree.degrees().max()) <= 2
+        lam = self._lambda2(state)
+        return abs(lam - self.target_value) <= self.tol * self.target_value
 
     def task_features(self) -> np.ndarray:
         """``[1, 0, code, 0]``; code 1 (max), 0 (min), ``t / star_lambda2(n)`` (float)."""
