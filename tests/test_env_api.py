@@ -1,0 +1,377 @@
+"""PettingZoo conformance, spaces, seeding and determinism, locality, episode end, infos, state."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections import deque
+
+import numpy as np
+import pytest
+from pettingzoo.test import api_test, parallel_api_test
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from swarm_env.env.actions import sample_masked
+from swarm_env.env.objectives import TASK_DIM
+from swarm_env.env.observations import TreeArrays
+from swarm_env.env.parallel_env import SwarmEnv, observe_swarm, parallel_env
+from swarm_env.topology.operations import LeafTransfer, SuperLeafTransfer
+from swarm_env.topology.tree import Tree
+
+# ---------------------------------------------------------------------------- conformance
+
+
+# PettingZoo's tests pass reset(options={"options": 1}); the env warns that it ignores it.
+IGNORED_OPTION = "ignore:reset options \\['options'\\] are not recognised:UserWarning"
+
+
+@pytest.mark.filterwarnings(IGNORED_OPTION)
+@pytest.mark.parametrize("kw", [{"n_robots": 6}, {"n_robots": 15, "target": "min"}])
+def test_pettingzoo_parallel_api(kw) -> None:
+    parallel_api_test(parallel_env(**kw), num_cycles=200)
+
+
+@pytest.mark.filterwarnings(IGNORED_OPTION)
+@pytest.mark.filterwarnings("ignore:Observation space for each agent probably:UserWarning")
+@pytest.mark.filterwarnings("ignore:Observation is not a NumPy array:UserWarning")
+def test_pettingzoo_aec_api() -> None:
+    # (The two other warnings concern the Dict observation with an action mask, which is
+    # PettingZoo's own convention for masked envs.)
+    api_test(parallel_to_aec(parallel_env(n_robots=5, max_steps=60)), num_cycles=60)
+
+
+def test_metadata_agents_and_spaces() -> None:
+    env = parallel_env(n_robots=4, max_neighbors=3)
+    assert env.metadata["name"] == "swarm_topology_v0"
+    assert env.metadata["is_parallelizable"] is True
+    assert env.metadata["render_modes"] == ["human", "rgb_array"]
+    assert env.metadata["render_fps"] == pytest.approx(2.0)
+    assert env.possible_agents == ["robot_0", "robot_1", "robot_2", "robot_3"]
+    K = 3
+    A = 1 + K + 3 * K * (K - 1)
+    D = 4 + 6 * K + 5 * K * (K - 1) + TASK_DIM
+    for a in env.possible_agents:
+        sp = env.observation_space(a)
+        assert sp is env.observation_space(a) and env.action_space(a) is env.action_space(a)
+        assert sp["observation"].shape == (D,) and sp["observation"].dtype == np.float32
+        assert sp["action_mask"].shape == (A,) and sp["action_mask"].dtype == np.int8
+        assert env.action_space(a).n == A
+    assert env.layout.size == D and env.codec.n_actions == A
+    with pytest.raises(KeyError, match=r"unknown agent 'robot_4'"):
+        env.observation_space("robot_4")
+    with pytest.raises(KeyError, match=r"unknown agent 'r0'"):
+        env.action_space("r0")
+    obs, infos = env.reset(seed=0)
+    assert set(obs) == set(infos) == set(env.agents)
+    o = obs["robot_0"]
+    assert o["observation"].dtype == np.float32 and o["action_mask"].dtype == np.int8
+
+
+def test_calls_out_of_order_raise() -> None:
+    env = parallel_env(n_robots=4)
+    with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
+        env.step({})
+    with pytest.raises(RuntimeError, match=r"has not been reset"):
+        _ = env.tree
+    with pytest.raises(RuntimeError, match=r"state\(\) called before reset\(\)"):
+        env.state()
+
+
+# ---------------------------------------------------------------------------- episode end
+
+
+def test_termination_when_target_met_and_nothing_pending() -> None:
+    env = parallel_env(n_robots=6, initial_tree="star", target="max")
+    env.reset(seed=0)
+    obs, rew, term, trunc, info = env.step({})
+    assert all(term.values()) and not any(trunc.values())
+    assert set(term) == set(env.possible_agents) and env.agents == []
+    with pytest.raises(RuntimeError, match=r"after the episode ended"):
+        env.step({})
+    obs, _ = env.reset()
+    assert env.agents == env.possible_agents
+
+
+def test_no_termination_while_an_operation_is_pending() -> None:
+    # A path of 4 is one leaf transfer away from the star; the move takes several steps.
+    pos = np.array([[0.0, 0.0], [1.5, 0.0], [3.0, 0.0], [4.5, 0.0]])
+    env = parallel_env(n_robots=4, initial_tree="path", positions=pos, target="max")
+    obs, _ = env.reset(seed=0)
+    j = 1
+    slots = env.slots[j]
+    l_slot = int(np.flatnonzero(slots == 0)[0])
+    k_slot = int(np.flatnonzero(slots == 2)[0])
+    a = env.codec.encode("LT", l_slot, k_slot)
+    assert obs["robot_1"]["action_mask"][a] == 1
+    _, _, term, _, info = env.step({"robot_1": a})
+    assert info["robot_1"]["accepted"]
+    steps = 1
+    while env.pending:
+        assert not any(term.values())
+        _, _, term, _, info = env.step({})
+        steps += 1
+    assert env.tree == LeafTransfer(0, 1, 2).apply(Tree.path(4))
+    assert all(term.values()) and steps > 1
+
+
+def test_truncation_at_max_steps() -> None:
+    env = parallel_env(n_robots=6, initial_tree="path", target="max", max_steps=3)
+    env.reset(seed=0)
+    for t in range(3):
+        _, _, term, trunc, info = env.step({})
+        assert not any(term.values())
+        assert all(trunc.values()) == (t == 2)
+    assert env.agents == [] and info["robot_0"]["step"] == 3
+
+
+# ---------------------------------------------------------------------------- determinism
+
+
+def _canon(x):
+    """A comparable, bit-exact representation (NaN equal to NaN, arrays by bytes)."""
+    if isinstance(x, dict):
+        return tuple(sorted((k, _canon(v)) for k, v in x.items()))
+    if isinstance(x, tuple | list):
+        return tuple(_canon(v) for v in x)
+    if isinstance(x, np.ndarray):
+        return (x.dtype.str, x.shape, x.tobytes())
+    if isinstance(x, float):
+        return ("f", np.float64(x).tobytes())
+    return x
+
+
+def _trajectory(seed: int, steps: int, **kw) -> list:
+    env = parallel_env(**kw)
+    obs, infos = env.reset(seed=seed)
+    rng = np.random.default_rng(seed + 1000)
+    out = [_canon(obs), _canon(infos)]
+    for _ in range(steps):
+        masks = np.stack([obs[a]["action_mask"] for a in env.agents])
+        act = dict(zip(env.agents, sample_masked(rng, masks).tolist(), strict=True))
+        obs, rew, term, trunc, infos = env.step(act)
+        out.append(_canon((obs, rew, term, trunc, infos)))
+        if not env.agents:
+            obs, infos = env.reset()
+            out.append(_canon((obs, infos)))
+    out.append(_canon(env.positions))
+    return out
+
+
+def test_same_seed_bit_identical_different_seed_differs() -> None:
+    kw = {"n_robots": 12, "target": "min", "info_metrics": "full", "max_steps": 150}
+    a = _trajectory(7, 200, **kw)
+    b = _trajectory(7, 200, **kw)
+    assert a == b
+    c = _trajectory(8, 200, **kw)
+    assert a[0] != c[0] and a[-1] != c[-1]
+
+
+def test_reset_seed_reproduces_and_unseeded_reset_continues() -> None:
+    env = parallel_env(n_robots=10)
+    o1, _ = env.reset(seed=3)
+    p1 = env.positions
+    o2, _ = env.reset()
+    assert not np.array_equal(env.positions, p1)
+    env.reset(seed=3)
+    np.testing.assert_array_equal(env.positions, p1)
+    assert env.tree is not None
+    # The returned mask is a copy: writing into it cannot change what is legal.
+    o3, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(o3["robot_0"]["observation"], o1["robot_0"]["observation"])
+    o3["robot_0"]["action_mask"][:] = 1
+    env2 = parallel_env(n_robots=10, illegal_action="raise")
+    o4, _ = env2.reset(seed=3)
+    illegal = int(np.flatnonzero(o4["robot_0"]["action_mask"] == 0)[0])
+    o4["robot_0"]["action_mask"][:] = 1
+    with pytest.raises(ValueError, match=r"robot_0: illegal action"):
+        env2.step({"robot_0": illegal})
+
+
+# ---------------------------------------------------------------------------- reset options
+
+
+def test_reset_options_override_tree_and_positions() -> None:
+    env = parallel_env(n_robots=5)
+    pos = np.array([[0.0, 0.0], [1.5, 0.0], [3.0, 0.0], [4.5, 0.0], [6.0, 0.0]])
+    env.reset(seed=0, options={"initial_tree": "path", "positions": pos})
+    assert env.tree == Tree.path(5)
+    np.testing.assert_array_equal(env.positions, pos)
+    broom = Tree(5, [(0, 1), (1, 2), (2, 3), (2, 4)])
+    env.reset(seed=0, options={"initial_tree": broom})
+    assert env.tree == broom
+    d = np.linalg.norm(env.positions[:, None] - env.positions[None], axis=2)
+    assert all(d[u, v] <= env.config.R_mission for u, v in broom.edges())
+    with pytest.raises(ValueError, match=r"positions is invalid: shape must be"):
+        env.reset(options={"positions": pos[:3]})
+    with pytest.warns(UserWarning, match=r"reset options \['colour'\] are not recognised"):
+        env.reset(options={"colour": "red"})
+    # The config itself is unchanged by per-episode options.
+    assert env.config.initial_tree == "random" and env.config.positions is None
+
+
+# ---------------------------------------------------------------------------- infos, state
+
+
+def test_infos_basic_and_full() -> None:
+    for mode in ("basic", "full"):
+        env = parallel_env(n_robots=8, info_metrics=mode)
+        env.reset(seed=2)
+        _, _, _, _, infos = env.step({})
+        i = infos["robot_3"]
+        for key in (
+            "lambda2_tree",
+            "lambda2_graph",
+            "coverage",
+            "hull_area",
+            "potential",
+            "ops_started",
+            "ops_committed",
+            "ops_aborted",
+            "ops_rejected",
+            "ops_illegal",
+            "ops_started_total",
+            "n_pending",
+            "degree_histogram",
+            "time",
+            "step",
+            "accepted",
+        ):
+            assert key in i, key
+        assert i["time"] == pytest.approx(env.config.step_duration) and i["step"] == 1
+        hist = i["degree_histogram"]
+        np.testing.assert_array_equal(hist, np.bincount(env.tree.degrees(), minlength=8))
+        assert not hist.flags.writeable
+        full = ("lambda2_graph", "coverage", "hull_area")
+        if mode == "basic":
+            assert all(math.isnan(i[k]) for k in full)
+        else:
+            assert all(math.isfinite(i[k]) and i[k] > 0 for k in full)
+            # The disk graph contains the tree, so its λ2 is at least the tree's.
+            assert i["lambda2_graph"] >= i["lambda2_tree"] - 1e-9
+    cov = parallel_env(n_robots=8, objective="coverage")
+    cov.reset(seed=2)
+    assert math.isfinite(cov.step({})[4]["robot_0"]["coverage"])
+
+
+def test_state_vector() -> None:
+    env = parallel_env(n_robots=7)
+    env.reset(seed=4)
+    s = env.state()
+    N, K = 7, env.K
+    assert s.dtype == np.float32 and s.shape == env.state_space.shape
+    assert s.shape == (2 * N + N + N + 2 * (N - 1) + 2 + TASK_DIM,)
+    assert env.state_space.contains(s)
+    rel = env.positions - env.positions.mean(axis=0)
+    np.testing.assert_allclose(s[: 2 * N], (rel / env.config.R_range).ravel(), rtol=1e-6)
+    np.testing.assert_allclose(s[2 * N : 3 * N], env.tree.degrees() / K)
+    e = s[4 * N : 4 * N + 2 * (N - 1)] * (N - 1)
+    np.testing.assert_allclose(e.reshape(-1, 2), env.tree.edge_array(), atol=1e-4)
+
+
+def test_render_rgb_array_and_no_mode() -> None:
+    env = parallel_env(n_robots=5, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    env.close()
+    plain = parallel_env(n_robots=5)
+    plain.reset(seed=0)
+    with pytest.warns(UserWarning, match=r"render\(\) called without a render_mode"):
+        assert plain.render() is None
+
+
+# ---------------------------------------------------------------------------- locality
+
+
+def _hops(tree: Tree, i: int) -> np.ndarray:
+    dist = np.full(tree.n, -1)
+    dist[i] = 0
+    q = deque([i])
+    while q:
+        x = q.popleft()
+        for y in tree.neighbors(x):
+            if dist[y] < 0:
+                dist[y] = dist[x] + 1
+                q.append(y)
+    return dist
+
+
+def _view(env: SwarmEnv, tree: Tree, pos: np.ndarray, locked: np.ndarray, i: int):
+    _, mask, obs = observe_swarm(
+        env.codec,
+        env.layout,
+        TreeArrays.from_tree(tree),
+        pos,
+        locked,
+        env._task,
+        env.config.R_range,
+    )
+    return obs[i], mask[i]
+
+
+def test_locality_far_robots_cannot_change_an_observation() -> None:
+    env = parallel_env(n_robots=40)
+    env.reset(seed=11)
+    tree, pos = env.tree, env.positions
+    locked = np.zeros(tree.n, bool)
+    rng = np.random.default_rng(0)
+    checked_moves = checked_relinks = 0
+    for i in range(tree.n):
+        hops = _hops(tree, i)
+        far = np.flatnonzero(hops >= 3)
+        if len(far) < 4:
+            continue
+        obs0, mask0 = _view(env, tree, pos, locked, i)
+        # Moving far robots (anywhere), and locking them.
+        moved = pos.copy()
+        moved[far] += rng.normal(0.0, 2.0, (len(far), 2))
+        lk = locked.copy()
+        lk[far[::2]] = True
+        obs1, mask1 = _view(env, tree, moved, lk, i)
+        np.testing.assert_array_equal(obs1, obs0)
+        np.testing.assert_array_equal(mask1, mask0)
+        checked_moves += 1
+        # Relinking: a leaf or branch transfer among far robots only.
+        for j in far:
+            nj = [x for x in tree.neighbors(int(j)) if hops[x] >= 3]
+            if len(nj) >= 2:
+                l, k = nj[0], nj[1]
+                op = (LeafTransfer if tree.degree(l) == 1 else SuperLeafTransfer)(l, int(j), k)
+                assert all(hops[x] >= 3 for x in op.involved(tree))
+                obs2, mask2 = _view(env, op.apply(tree), moved, lk, i)
+                np.testing.assert_array_equal(obs2, obs0)
+                np.testing.assert_array_equal(mask2, mask0)
+                checked_relinks += 1
+                break
+        # Control: moving a 2-hop robot does change the observation.
+        two = np.flatnonzero(hops == 2)
+        if len(two):
+            near = pos.copy()
+            near[two[0]] += 0.3
+            assert not np.array_equal(_view(env, tree, near, locked, i)[0], obs0)
+    assert checked_moves > 10 and checked_relinks > 5
+
+
+def test_locality_through_reset_with_moved_far_robots() -> None:
+    env = parallel_env(n_robots=30)
+    env.reset(seed=5)
+    tree, pos = env.tree, env.positions
+    i = 0
+    far = np.flatnonzero(_hops(tree, i) >= 3)
+    assert len(far) > 3
+    obs0, _ = env.reset(seed=5, options={"initial_tree": tree, "positions": pos})
+    # A rigid shift of the whole far part keeps every edge inside it; edges crossing into it
+    # change length, so shift by a small amount and let the config validate.
+    moved = pos.copy()
+    moved[far] += np.array([0.05, -0.04])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        obs1, _ = env.reset(seed=5, options={"initial_tree": tree, "positions": moved})
+    for key in ("observation", "action_mask"):
+        np.testing.assert_array_equal(obs1["robot_0"][key], obs0["robot_0"][key])
+    # Control: a robot two hops from 0 next to a moved robot does see the move.
+    hops = _hops(tree, i)
+    edge = next((u, v) for u, v in tree.edges() if {hops[u], hops[v]} == {2, 3})
+    w = edge[0] if hops[edge[0]] == 2 else edge[1]
+    a = f"robot_{w}"
+    assert not np.array_equal(obs1[a]["observation"], obs0[a]["observation"])
