@@ -1,0 +1,116 @@
+"""A trained MaskablePPO model as a decentralised policy for evaluation: :class:`PPOPolicy`.
+
+Contract
+--------
+* Follows the baselines' policy protocol: ``reset(seed)``, ``act(observations) -> actions``,
+  ``name``, ``centralised``. ``observations`` is what the env returns (``{agent:
+  {"observation", "action_mask"}}``); ``actions`` maps every agent given to an ``int``.
+* Each robot acts on **its own observation only** (with its own mask): the observations are
+  stacked into one batch purely for speed, and the network treats rows independently. The
+  policy is deterministic (the most probable legal action) and keeps no state, so ``reset``
+  only records the seed.
+* The observation is local and fixed-size (it does not grow with N), so a model trained at one
+  swarm size runs zero-shot at any other with the same ``max_neighbors``; a size mismatch of
+  the observation or action vectors raises ``ValueError`` naming both sizes.
+* ``name`` is ``"ppo:<path>"`` -- the spec :func:`from_spec` (and the evaluation CLI) accepts.
+  ``centralised`` is ``False``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PPOPolicy", "SPEC_PREFIX", "from_spec"]
+
+SPEC_PREFIX = "ppo:"
+
+
+class PPOPolicy:
+    """Deterministic, decentralised policy from a MaskablePPO model.
+
+    Parameters
+    ----------
+    model : sb3_contrib.MaskablePPO
+        A trained model whose observation space is the env's ``"observation"`` Box and whose
+        action space is the env's per-robot ``Discrete``.
+    name : str, optional
+        Display name (default ``"ppo"``; :meth:`load` uses ``"ppo:<path>"``).
+
+    Examples
+    --------
+    >>> policy = PPOPolicy.load("models/star.zip")  # doctest: +SKIP
+    >>> obs, _ = env.reset(seed=0)  # doctest: +SKIP
+    >>> policy.reset(0); actions = policy.act(obs)  # doctest: +SKIP
+    """
+
+    centralised: bool = False
+
+    def __init__(self, model: Any, name: str = "ppo") -> None:
+        from gymnasium import spaces
+
+        obs_space, act_space = model.observation_space, model.action_space
+        if not isinstance(obs_space, spaces.Box) or len(obs_space.shape) != 1:
+            raise ValueError(f"model observation space must be a 1-D Box, got {obs_space}")
+        if not isinstance(act_space, spaces.Discrete):
+            raise ValueError(f"model action space must be Discrete, got {act_space}")
+        self.model = model
+        self.name = name
+        self.obs_dim = int(obs_space.shape[0])
+        self.n_actions = int(act_space.n)
+        self.seed: int | None = None
+
+    @classmethod
+    def load(cls, path: str | Path, device: str = "cpu") -> PPOPolicy:
+        """Load a MaskablePPO ``.zip`` (as saved by ``python -m training.train``)."""
+        from sb3_contrib import MaskablePPO
+
+        p = Path(path)
+        if not p.is_file():
+            raise FileNotFoundError(f"no PPO model at {str(p)!r}")
+        model = MaskablePPO.load(p, device=device)
+        return cls(model, name=f"{SPEC_PREFIX}{path}")
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode (the policy is deterministic and stateless; the seed is kept)."""
+        self.seed = seed
+
+    def act(self, observations: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, int]:
+        """The most probable legal action of every robot, from its own observation and mask."""
+        if not observations:
+            return {}
+        agents = list(observations)
+        try:
+            obs = np.stack([observations[a]["observation"] for a in agents]).astype(
+                np.float32, copy=False
+            )
+            masks = np.stack([observations[a]["action_mask"] for a in agents]).astype(bool)
+        except KeyError as e:
+            raise ValueError(
+                f"observations must be {{agent: {{'observation', 'action_mask'}}}}; missing {e}"
+            ) from None
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(
+                f"observation size {obs.shape[1:]} does not match the model's ({self.obs_dim},) "
+                "(a different max_neighbors or task-feature layout?)"
+            )
+        if masks.shape[1] != self.n_actions:
+            raise ValueError(
+                f"action mask size {masks.shape[1]} does not match the model's {self.n_actions} "
+                "actions (a different max_neighbors?)"
+            )
+        actions, _ = self.model.predict(obs, action_masks=masks, deterministic=True)
+        return dict(zip(agents, np.asarray(actions).reshape(-1).tolist(), strict=True))
+
+    def __repr__(self) -> str:
+        return f"PPOPolicy(name={self.name!r}, obs_dim={self.obs_dim}, n_actions={self.n_actions})"
+
+
+def from_spec(spec: str, device: str = "cpu") -> PPOPolicy:
+    """``"ppo:PATH"`` -> ``PPOPolicy.load(PATH)``; any other spec raises ``ValueError``."""
+    if not spec.startswith(SPEC_PREFIX) or len(spec) == len(SPEC_PREFIX):
+        raise ValueError(f"policy spec {spec!r} is not of the form 'ppo:PATH'")
+    return PPOPolicy.load(spec[len(SPEC_PREFIX) :], device=device)

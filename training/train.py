@@ -1,0 +1,569 @@
+"""``python -m training.train``: train one shared, masked policy with MaskablePPO.
+
+Usage
+-----
+::
+
+    python -m training.train --config training/configs/star.toml \\
+        [--set section.key=value ...] [--timesteps N] [--seed S] [--out runs/] [--name NAME] \\
+        [--resume RUN_DIR/checkpoints/model_X_steps.zip]
+
+Contract
+--------
+* The configuration (:mod:`training.config`) is the file plus ``--set`` overrides, then the
+  ``--timesteps`` / ``--seed`` / ``--out`` / ``--name`` shortcuts; it is validated before
+  anything runs (exit status 2 and the message on a fault). ``--timesteps`` is the run's
+  **total** in frames (one robot's step is one frame; SB3 counts ``n_copies * n_robots`` per
+  vec step), including what a resumed checkpoint already did.
+* A run folder ``<out>/<name>-<UTC time>/`` receives: ``config.json`` (the resolved config,
+  loadable with ``--config``), ``meta.json`` (git revision and dirty flag, command line,
+  versions, resume source), ``checkpoints/model_<frames>_steps.zip`` (every
+  ``run.checkpoint_freq`` frames), ``model.zip`` (the final model), ``progress.csv`` and
+  ``tb/`` (SB3's CSV and TensorBoard logs, also printed to stdout), ``episodes.csv`` (one row
+  per finished episode of any copy: frames so far, copy, return, length, success, final tree
+  λ2 and coverage), ``learning_curve.png`` and ``summary.json`` (frames, wall time, frames/s,
+  the share of wall time spent in the env, whether it was interrupted).
+* Episode statistics count each copy's episode once (not once per robot; see
+  :mod:`training.vec_env`): ``rollout/ep_rew_mean`` is the mean team return per episode.
+  ``time/env_share`` is the wall-time fraction spent stepping/resetting the env copies.
+* Ctrl-C (``KeyboardInterrupt``) stops training cleanly: a checkpoint
+  ``checkpoints/model_<frames>_steps_interrupted.zip`` and ``model.zip`` are saved, the logs and
+  the curve are written, and the exit status is 0.
+* ``--resume CKPT`` loads the model and its frame count from a checkpoint and trains on to the
+  total in a **new** run folder; without ``--config`` the checkpoint's run folder's
+  ``config.json`` is used (``CKPT`` must then lie in ``RUN_DIR/checkpoints/``). The config's
+  hyper-parameters apply on resume (the network architecture must match the checkpoint's);
+  the copies are re-seeded with ``seed + frames`` so they do not replay the start. Episodes
+  of the source run up to the checkpoint are copied into the new ``episodes.csv``, so its
+  learning curve is continuous.
+* One torch thread by default (``run.torch_threads``): on this 2-core machine the env and the
+  net share a core better than they fight over two.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import datetime as _dt
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from training.config import ConfigError, TrainConfig, load_config, read_config_file
+
+__all__ = ["EpisodeLog", "TrainResult", "main", "make_run_dir", "plot_learning_curve", "train"]
+
+_REPO = Path(__file__).resolve().parent.parent
+_EPISODE_FIELDS = (
+    "timesteps",
+    "copy",
+    "reward",
+    "length",
+    "success",
+    "lambda2_tree",
+    "coverage",
+    "wall_s",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainResult:
+    """What :func:`train` did.
+
+    Attributes
+    ----------
+    run_dir : Path
+        The run folder.
+    model_path : Path
+        The final model (``run_dir / "model.zip"``).
+    timesteps : int
+        The model's total frames at the end (including a resumed checkpoint's).
+    frames : int
+        Frames trained in this call.
+    wall_s : float
+        Wall time of the training loop (s).
+    env_share : float
+        Fraction of ``wall_s`` spent in the env copies.
+    interrupted : bool
+        Stopped by ``KeyboardInterrupt``.
+    """
+
+    run_dir: Path
+    model_path: Path
+    timesteps: int
+    frames: int
+    wall_s: float
+    env_share: float
+    interrupted: bool
+
+    @property
+    def fps(self) -> float:
+        """Frames per second of this call."""
+        return self.frames / self.wall_s if self.wall_s > 0 else float("nan")
+
+
+# ---------------------------------------------------------------------- run folder
+def _git_revision() -> dict[str, Any]:
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(
+                ["git", *args], cwd=_REPO, capture_output=True, text=True, timeout=20, check=True
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout.strip()
+
+    commit = git("rev-parse", "HEAD")
+    status = git("status", "--porcelain", "--untracked-files=no")
+    return {"commit": commit, "dirty": None if status is None else bool(status)}
+
+
+def make_run_dir(out: str | Path, name: str) -> Path:
+    """Create and return a fresh ``out/name-<UTC time>`` folder (suffixed if it exists)."""
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%d-%H%M%S")
+    base = Path(out) / f"{name}-{stamp}"
+    path, i = base, 1
+    while True:
+        try:
+            path.mkdir(parents=True, exist_ok=False)
+            return path
+        except FileExistsError:
+            i += 1
+            path = base.with_name(f"{base.name}-{i}")
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import pettingzoo
+    import sb3_contrib
+    import stable_baselines3
+    import torch
+
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "torch": torch.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "sb3_contrib": sb3_contrib.__version__,
+        "gymnasium": gymnasium.__version__,
+        "pettingzoo": pettingzoo.__version__,
+    }
+
+
+def _write_json(path: Path, data: Any) -> None:
+    path.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
+
+
+# ---------------------------------------------------------------------- callbacks
+class EpisodeLog(BaseCallback):
+    """Append finished episodes to ``episodes.csv``; log env share and final metrics."""
+
+    def __init__(self, path: Path, t_start: float) -> None:
+        super().__init__()
+        self.path = path
+        self.t_start = t_start
+        self._file = None
+        self._writer: Any = None
+        self._lambda2: list[float] = []
+        self._coverage: list[float] = []
+        self._env0 = 0.0
+
+    def _on_training_start(self) -> None:
+        new = not self.path.exists()
+        self._file = self.path.open("a", newline="")
+        self._writer = csv.writer(self._file)
+        if new:
+            self._writer.writerow(_EPISODE_FIELDS)
+        self._env0 = self.training_env.env_seconds
+        self._t0 = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        infos = self.locals["infos"]
+        n = self.training_env.n_robots
+        # Only a copy's first row carries "episode" (one record per copy episode).
+        for r in range(0, len(infos), n):
+            ep = infos[r].get("episode")
+            if ep is None:
+                continue
+            l2 = float(infos[r].get("lambda2_tree", float("nan")))
+            cov = float(infos[r].get("coverage", float("nan")))
+            self._lambda2.append(l2)
+            self._coverage.append(cov)
+            self._writer.writerow(
+                (
+                    self.num_timesteps,
+                    r // n,
+                    f"{ep['r']:.6g}",
+                    ep["l"],
+                    int(bool(infos[r].get("is_success", False))),
+                    f"{l2:.6g}",
+                    f"{cov:.6g}",
+                    f"{time.perf_counter() - self.t_start:.3f}",
+                )
+            )
+        return True
+
+    def _on_rollout_end(self) -> None:
+        wall = time.perf_counter() - self._t0
+        if wall > 0:
+            self.logger.record(
+                "time/env_share", (self.training_env.env_seconds - self._env0) / wall
+            )
+        if self._lambda2:
+            self.logger.record("rollout/ep_final_lambda2", float(np.nanmean(self._lambda2)))
+        if self._coverage and not np.all(np.isnan(self._coverage)):
+            self.logger.record("rollout/ep_final_coverage", float(np.nanmean(self._coverage)))
+        self._lambda2.clear()
+        self._coverage.clear()
+        if self._file is not None:
+            self._file.flush()
+
+    def _on_training_end(self) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+
+# ---------------------------------------------------------------------- learning curve
+def _read_episodes(path: Path) -> dict[str, np.ndarray]:
+    cols: dict[str, list[float]] = {k: [] for k in _EPISODE_FIELDS}
+    if path.exists():
+        with path.open(newline="") as f:
+            for row in csv.DictReader(f):
+                for k in _EPISODE_FIELDS:
+                    cols[k].append(float(row[k]))
+    return {k: np.asarray(v, float) for k, v in cols.items()}
+
+
+def _rolling(y: np.ndarray, w: int) -> np.ndarray:
+    if len(y) == 0:
+        return y
+    w = max(1, min(w, len(y)))
+    c = np.cumsum(np.insert(y, 0, 0.0))
+    out = np.empty_like(y)
+    out[w - 1 :] = (c[w:] - c[:-w]) / w
+    out[: w - 1] = c[1:w] / np.arange(1, w)
+    return out
+
+
+def plot_learning_curve(run_dir: str | Path, path: str | Path | None = None) -> Path:
+    """Draw episode return (and success rate or final coverage) vs frames from
+    ``episodes.csv``; write ``learning_curve.png`` (or ``path``) and return its path."""
+    from matplotlib.figure import Figure
+
+    run_dir = Path(run_dir)
+    ep = _read_episodes(run_dir / "episodes.csv")
+    out = Path(path) if path is not None else run_dir / "learning_curve.png"
+    fig = Figure(figsize=(8, 6), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    x = ep["timesteps"]
+    w = max(1, len(x) // 50)
+    if len(x):
+        ax1.scatter(x, ep["reward"], s=3, alpha=0.25, color="tab:blue", label="episode")
+        ax1.plot(x, _rolling(ep["reward"], w), color="tab:blue", label=f"mean of {w}")
+        cov = ep["coverage"]
+        if np.all(np.isnan(cov)):
+            ax2.plot(x, _rolling(ep["success"], w), color="tab:green")
+            ax2.set_ylabel("success rate")
+            ax2.set_ylim(-0.02, 1.02)
+        else:
+            ax2.plot(x, _rolling(np.nan_to_num(cov), w), color="tab:orange")
+            ax2.set_ylabel("final coverage")
+        ax1.legend(loc="lower right")
+    else:
+        ax1.text(0.5, 0.5, "no finished episode yet", ha="center", transform=ax1.transAxes)
+    ax1.set_ylabel("episode team return")
+    ax2.set_xlabel("frames (robot steps)")
+    ax1.set_title(run_dir.name)
+    fig.savefig(out, dpi=100)
+    return out
+
+
+# ---------------------------------------------------------------------- training
+def _copy_episodes(src: Path, dst: Path, upto: int) -> None:
+    """Copy ``src`` episode rows with ``timesteps <= upto`` into a new ``dst``."""
+    if not src.exists():
+        return
+    with src.open(newline="") as f, dst.open("w", newline="") as g:
+        reader = csv.reader(f)
+        writer = csv.writer(g)
+        header = next(reader, None)
+        if header is None:
+            return
+        writer.writerow(header)
+        i = header.index("timesteps")
+        for row in reader:
+            if int(row[i]) <= upto:
+                writer.writerow(row)
+
+
+def train(
+    cfg: TrainConfig,
+    *,
+    resume: str | Path | None = None,
+    callbacks: Sequence[Any] = (),
+    config_source: str | None = None,
+    argv: Sequence[str] | None = None,
+) -> TrainResult:
+    """Train per ``cfg`` (optionally from the checkpoint ``resume``); see the module doc.
+
+    ``callbacks`` are extra SB3 callbacks (run after the built-in ones).
+    """
+    import torch
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.callbacks import (
+        CallbackList,
+        CheckpointCallback,
+        ProgressBarCallback,
+    )
+    from stable_baselines3.common.logger import Logger, make_output_format
+
+    from training.vec_env import SwarmVecEnv
+
+    torch.set_num_threads(cfg.run.torch_threads)
+    # torch.distributions re-validates the logits of every Categorical the masked policy
+    # builds (several per mini-batch); the logits come from our own network, so skip it.
+    torch.distributions.Distribution.set_default_validate_args(False)
+    if cfg.run.name:
+        name = cfg.run.name
+    elif resume is not None and Path(resume).parent.name == "checkpoints":
+        name = Path(resume).resolve().parent.parent.name
+    else:
+        name = Path(config_source).stem if config_source else "run"
+    if resume is not None:
+        name = f"{name}-resume"
+    run_dir = make_run_dir(cfg.run.out, name)
+    _write_json(run_dir / "config.json", cfg.to_dict())
+    _write_json(
+        run_dir / "meta.json",
+        {
+            "git": _git_revision(),
+            "argv": list(argv) if argv is not None else None,
+            "config_source": config_source,
+            "resumed_from": str(resume) if resume is not None else None,
+            "started_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "host": {"cpus": os.cpu_count(), "platform": platform.platform()},
+            "versions": _versions(),
+        },
+    )
+
+    venv = SwarmVecEnv(
+        cfg.vec_env.n_copies,
+        cfg.env,
+        n_workers=cfg.vec_env.n_workers,
+        start_method=cfg.vec_env.start_method,
+    )
+    interrupted = False
+    wall = 0.0
+    frames = 0
+    env_share = float("nan")
+    episode_log = None
+    progress: Any = None
+    try:
+        ppo = cfg.ppo
+        if resume is not None:
+            resume = Path(resume)
+            if not resume.is_file():
+                raise ConfigError(f"--resume checkpoint {str(resume)!r} does not exist")
+            model = MaskablePPO.load(
+                resume,
+                env=venv,
+                device=cfg.run.device,
+                policy_kwargs=ppo.policy_kwargs(),
+                **ppo.algo_kwargs(),
+            )
+            model.set_random_seed(cfg.seed + model.num_timesteps)
+            src_episodes = resume.parent.parent / "episodes.csv"
+            _copy_episodes(src_episodes, run_dir / "episodes.csv", model.num_timesteps)
+        else:
+            model = MaskablePPO(
+                "MlpPolicy",
+                venv,
+                policy_kwargs=ppo.policy_kwargs(),
+                seed=cfg.seed,
+                device=cfg.run.device,
+                verbose=0,
+                **ppo.algo_kwargs(),
+            )
+        # TensorBoard events go to tb/, the CSV (progress.csv) into the run folder.
+        logger = Logger(
+            str(run_dir),
+            [
+                make_output_format("stdout", str(run_dir)),
+                make_output_format("csv", str(run_dir)),
+                make_output_format("tensorboard", str(run_dir / "tb")),
+            ],
+        )
+        model.set_logger(logger)
+        start_steps = model.num_timesteps
+        remaining = cfg.timesteps - start_steps
+        t_start = time.perf_counter()
+        episode_log = EpisodeLog(run_dir / "episodes.csv", t_start)
+        cbs: list[Any] = [episode_log]
+        if cfg.run.checkpoint_freq > 0:
+            cbs.append(
+                CheckpointCallback(
+                    save_freq=max(1, cfg.run.checkpoint_freq // venv.num_envs),
+                    save_path=str(run_dir / "checkpoints"),
+                    name_prefix="model",
+                )
+            )
+        if cfg.run.progress_bar:
+            progress = ProgressBarCallback()
+            cbs.append(progress)
+        cbs.extend(callbacks)
+        env0 = venv.env_seconds
+        if remaining > 0:
+            try:
+                model.learn(
+                    total_timesteps=remaining,
+                    callback=CallbackList(cbs),
+                    log_interval=cfg.run.log_interval,
+                    reset_num_timesteps=resume is None,
+                    progress_bar=False,
+                )
+            except KeyboardInterrupt:
+                interrupted = True
+                if progress is not None and hasattr(progress, "pbar"):
+                    progress.pbar.close()
+                print(
+                    f"\ninterrupted at {model.num_timesteps} frames; saving a checkpoint",
+                    file=sys.stderr,
+                )
+        else:
+            print(
+                f"the checkpoint already has {start_steps} >= {cfg.timesteps} frames; "
+                "nothing to train",
+                file=sys.stderr,
+            )
+        wall = time.perf_counter() - t_start
+        frames = model.num_timesteps - start_steps
+        env_share = (venv.env_seconds - env0) / wall if wall > 0 else float("nan")
+        ckpt_dir = run_dir / "checkpoints"
+        if interrupted:
+            ckpt_dir.mkdir(exist_ok=True)
+            model.save(ckpt_dir / f"model_{model.num_timesteps}_steps_interrupted.zip")
+        model.save(run_dir / "model.zip")
+        logger.close()
+    finally:
+        if episode_log is not None:
+            episode_log.close()
+        venv.close()
+
+    result = TrainResult(
+        run_dir=run_dir,
+        model_path=run_dir / "model.zip",
+        timesteps=int(model.num_timesteps),
+        frames=int(frames),
+        wall_s=wall,
+        env_share=env_share,
+        interrupted=interrupted,
+    )
+    _write_json(
+        run_dir / "summary.json",
+        {
+            "timesteps": result.timesteps,
+            "frames_this_run": result.frames,
+            "wall_s": round(result.wall_s, 3),
+            "frames_per_s": round(result.fps, 1),
+            "env_share": round(result.env_share, 4),
+            "interrupted": result.interrupted,
+            "finished_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        },
+    )
+    plot_learning_curve(run_dir)
+    return result
+
+
+# ---------------------------------------------------------------------- CLI
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m training.train",
+        description="Train one shared, masked MaskablePPO policy for every robot.",
+    )
+    p.add_argument("--config", help="TOML or JSON config (default with --resume: the run's)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a config value (TOML syntax; repeatable), e.g. --set ppo.n_steps=256",
+    )
+    p.add_argument("--timesteps", type=int, help="total training frames (robot steps)")
+    p.add_argument("--seed", type=int, help="run seed")
+    p.add_argument("--out", help="parent folder of run folders (default: run.out, 'runs')")
+    p.add_argument("--name", help="run name (default: the config file's stem)")
+    p.add_argument("--resume", help="checkpoint .zip to continue from")
+    return p
+
+
+def _resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str | None]:
+    overrides = list(args.overrides)
+    for key, value in (
+        ("timesteps", args.timesteps),
+        ("seed", args.seed),
+        ("run.out", args.out),
+        ("run.name", args.name),
+    ):
+        if value is not None:
+            overrides.append(f"{key}={json.dumps(value)}")
+    source = args.config
+    if source is None:
+        if args.resume is None:
+            raise ConfigError("give --config (or --resume with a checkpoint in a run folder)")
+        ckpt = Path(args.resume)
+        if ckpt.parent.name != "checkpoints" or not (ckpt.parent.parent / "config.json").is_file():
+            raise ConfigError(
+                f"--resume {str(ckpt)!r} is not in RUN_DIR/checkpoints/ next to a config.json; "
+                "give --config"
+            )
+        source = str(ckpt.parent.parent / "config.json")
+        raw = read_config_file(source)
+        # A resumed run keeps the source run's name unless one is given.
+        cfg = load_config(data=raw, overrides=overrides)
+        return cfg, source
+    return load_config(source, overrides), source
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry point; returns the exit status."""
+    args = _parser().parse_args(argv)
+    try:
+        cfg, source = _resolve_config(args)
+    except ConfigError as e:
+        print(f"config error: {e}", file=sys.stderr)
+        return 2
+    try:
+        result = train(
+            cfg,
+            resume=args.resume,
+            config_source=source,
+            argv=list(sys.argv if argv is None else argv),
+        )
+    except ConfigError as e:
+        print(f"config error: {e}", file=sys.stderr)
+        return 2
+    print(
+        f"run folder {result.run_dir}: {result.timesteps} frames "
+        f"({result.frames} here, {result.fps:.0f} frames/s, env {result.env_share:.0%} of "
+        f"the wall time){' -- interrupted' if result.interrupted else ''}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,638 @@
+"""``SwarmVecEnv``: k copies of the N-robot swarm env as k·N Stable-Baselines3 envs.
+
+Contract
+--------
+* Row ``r`` of every batch is robot ``r % N`` (``robot_{r % N}``) of env copy ``r // N``. One
+  shared policy therefore acts for every robot of every copy, each on its own observation.
+* ``observation_space`` is the env's ``"observation"`` Box only: the action mask is not part of
+  the policy's input. :meth:`SwarmVecEnv.action_masks` returns the ``(k·N, A)`` bool masks of
+  the *current* observations, rows lined up with the observation rows. sb3-contrib's
+  ``MaskablePPO`` finds them through ``has_attr("action_masks")`` and
+  ``np.stack(env_method("action_masks"))`` (``sb3_contrib.common.maskable.utils``); both are
+  answered here, by the VecEnv itself, not by the copies.
+* Rewards: every row gets its robot's reward, i.e. the team reward of its copy.
+* All N robots act every step (the env keeps its N agents until the episode ends, and all end
+  together; anything else raises ``RuntimeError``). When a copy's episode ends (termination or
+  truncation) it is reset at once, and for each of its N rows ``dones`` is true,
+  ``infos[r]["terminal_observation"]`` is that robot's last observation,
+  ``infos[r]["TimeLimit.truncated"]`` is ``truncated and not terminated`` (SB3 then bootstraps
+  from the terminal value: a time limit is not a terminal state), and the returned observation
+  and mask are the reset copy's first ones. The reset's infos go to ``reset_infos``.
+* Episode statistics, VecMonitor-style but **once per copy, not N times**: when a copy ends,
+  only its first row (robot 0) carries ``infos[r]["episode"] = {"r", "l", "t"}`` -- the
+  episode's team return (the sum of the shared reward, what each robot received), its length
+  in env steps (not frames) and the wall time since the VecEnv started -- and
+  ``infos[r]["is_success"]`` (the episode terminated, i.e. met its target; always false for
+  objectives that never terminate, such as coverage). SB3's ``ep_info_buffer`` and
+  ``rollout/ep_rew_mean`` thus average episodes, not robots. The env's own per-robot infos
+  (``lambda2_tree``, ``coverage``, ...) are passed through in every row.
+* Seeding: ``seed(s)`` (which SB3 calls with the algorithm's seed) gives copy ``i`` the seed
+  ``s + i`` for its next reset; ``seed(None)`` draws a random base. Later resets (automatic or
+  by :meth:`reset` without a new ``seed``) continue each copy's own generator, so the copies
+  follow independent seeded streams and are never clones. Without any seed the copies seed
+  themselves from OS entropy. Equal seeds and equal actions give equal trajectories.
+* ``n_workers = 0`` (default) steps the copies in this process; ``n_workers = w >= 1`` spreads
+  them over ``w`` subprocesses in contiguous blocks, talking over pipes like SB3's
+  ``SubprocVecEnv`` (workers ignore SIGINT, so Ctrl-C reaches the trainer only). A worker's
+  exception is re-raised here as ``RuntimeError`` carrying the worker's traceback.
+* ``get_attr`` / ``set_attr`` / ``env_method`` address rows; a row's attribute is its copy's,
+  and a method is called **once per distinct copy** among the selected rows, its result
+  repeated for each of that copy's rows (so ``env_method("reset")`` does not reset a copy N
+  times). ``get_images`` returns one frame per copy.
+* ``env_seconds`` accumulates the wall time spent in :meth:`step_wait` and :meth:`reset`
+  (stepping, resetting, stacking, and waiting on workers): the env's share of a training run.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import signal
+import time
+import traceback
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import (
+    VecEnv,
+    VecEnvIndices,
+    VecEnvObs,
+    VecEnvStepReturn,
+)
+
+from swarm_env.env.parallel_env import SwarmEnv, parallel_env
+
+__all__ = ["SwarmVecEnv"]
+
+_MASK_METHOD = "action_masks"
+
+
+class _Copies:
+    """A block of env copies stepped in the current process (the engine of local and workers).
+
+    Each copy ``c`` owns rows ``c*N .. c*N + N - 1`` of this block's arrays.
+    """
+
+    def __init__(self, env_kwargs: Mapping[str, Any], n_copies: int, t0: float) -> None:
+        self.envs: list[SwarmEnv] = [parallel_env(**env_kwargs) for _ in range(n_copies)]
+        self.n = self.envs[0].n
+        self.agents = list(self.envs[0].possible_agents)
+        self.obs_dim = int(self.envs[0].observation_space(self.agents[0])["observation"].shape[0])
+        self.n_actions = int(self.envs[0].action_space(self.agents[0]).n)
+        self.t0 = t0
+        self.ep_return = np.zeros(n_copies)
+        self.ep_length = np.zeros(n_copies, np.int64)
+
+    # The arrays are allocated afresh each call: SB3 keeps references to returned batches
+    # (``_last_obs``) while the next step runs, so reusing a buffer would rewrite its history.
+    def _gather(
+        self, c: int, obs: Mapping[str, Mapping[str, np.ndarray]], o: np.ndarray, m: np.ndarray
+    ) -> None:
+        sl = slice(c * self.n, (c + 1) * self.n)
+        try:
+            np.stack([obs[a]["observation"] for a in self.agents], out=o[sl])
+            np.stack([obs[a]["action_mask"] for a in self.agents], out=m[sl], casting="unsafe")
+        except KeyError as e:
+            raise RuntimeError(
+                f"env copy returned observations for {sorted(obs)}; SwarmVecEnv needs every "
+                f"robot of {self.agents[0]} .. {self.agents[-1]} every step (missing {e})"
+            ) from None
+
+    def reset(
+        self, seeds: Sequence[int | None], options: Sequence[Mapping[str, Any] | None]
+    ) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        rows = len(self.envs) * self.n
+        o = np.empty((rows, self.obs_dim), np.float32)
+        m = np.empty((rows, self.n_actions), bool)
+        infos: list[dict[str, Any]] = []
+        for c, env in enumerate(self.envs):
+            obs, info = env.reset(seed=seeds[c], options=dict(options[c]) if options[c] else None)
+            self._gather(c, obs, o, m)
+            infos.extend(info[a] for a in self.agents)
+        self.ep_return[:] = 0.0
+        self.ep_length[:] = 0
+        return o, m, infos
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        list[dict[str, Any]],
+        dict[int, list[dict[str, Any]]],
+    ]:
+        n, agents = self.n, self.agents
+        rows = len(self.envs) * n
+        o = np.empty((rows, self.obs_dim), np.float32)
+        m = np.empty((rows, self.n_actions), bool)
+        rewards = np.empty(rows, np.float32)
+        dones = np.zeros(rows, bool)
+        infos: list[dict[str, Any]] = []
+        reset_infos: dict[int, list[dict[str, Any]]] = {}
+        acts = actions.tolist()
+        for c, env in enumerate(self.envs):
+            sl = slice(c * n, (c + 1) * n)
+            obs, rew, term, trunc, info = env.step(dict(zip(agents, acts[sl], strict=True)))
+            try:
+                rewards[sl] = [rew[a] for a in agents]
+                row_infos = [info[a] for a in agents]
+                terminated = {bool(term[a]) for a in agents}
+                truncated = {bool(trunc[a]) for a in agents}
+            except KeyError as e:
+                raise RuntimeError(
+                    f"env copy {c} stepped without robot {e}; SwarmVecEnv needs all N robots "
+                    "present every step until the episode ends"
+                ) from None
+            if len(terminated) != 1 or len(truncated) != 1:
+                raise RuntimeError(
+                    f"env copy {c}: robots disagree on termination/truncation; SwarmVecEnv "
+                    "needs all robots to end together"
+                )
+            done_t, done_tr = terminated.pop(), truncated.pop()
+            ended = not env.agents
+            if ended != (done_t or done_tr):
+                raise RuntimeError(
+                    f"env copy {c}: agents list is {env.agents!r} although terminated = "
+                    f"{done_t}, truncated = {done_tr}"
+                )
+            self.ep_return[c] += float(rew[agents[0]])
+            self.ep_length[c] += 1
+            self._gather(c, obs, o, m)
+            if ended:
+                dones[sl] = True
+                time_limit = done_tr and not done_t
+                for r, inf in enumerate(row_infos):
+                    inf["terminal_observation"] = o[c * n + r].copy()
+                    inf["TimeLimit.truncated"] = time_limit
+                row_infos[0]["episode"] = {
+                    "r": float(self.ep_return[c]),
+                    "l": int(self.ep_length[c]),
+                    "t": round(time.perf_counter() - self.t0, 6),
+                }
+                row_infos[0]["is_success"] = done_t
+                self.ep_return[c] = 0.0
+                self.ep_length[c] = 0
+                # No seed: the copy continues its own seeded generator.
+                obs, rinfo = env.reset()
+                self._gather(c, obs, o, m)
+                reset_infos[c] = [rinfo[a] for a in agents]
+            infos.extend(row_infos)
+        return o, m, rewards, dones, infos, reset_infos
+
+    def get_attr(self, name: str, copies: Sequence[int]) -> list[Any]:
+        return [getattr(self.envs[c], name) for c in copies]
+
+    def set_attr(self, name: str, value: Any, copies: Sequence[int]) -> None:
+        for c in copies:
+            setattr(self.envs[c], name, value)
+
+    def env_method(
+        self, name: str, args: tuple[Any, ...], kwargs: dict[str, Any], copies: Sequence[int]
+    ) -> list[Any]:
+        return [getattr(self.envs[c], name)(*args, **kwargs) for c in copies]
+
+    def get_images(self) -> list[np.ndarray | None]:
+        return [env.render() for env in self.envs]
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    def call(self, cmd: str, data: Any) -> Any:
+        if cmd == "step":
+            return self.step(data)
+        if cmd == "reset":
+            return self.reset(*data)
+        if cmd == "get_attr":
+            return self.get_attr(*data)
+        if cmd == "set_attr":
+            return self.set_attr(*data)
+        if cmd == "env_method":
+            return self.env_method(*data)
+        if cmd == "get_images":
+            return self.get_images()
+        if cmd == "close":
+            return self.close()
+        raise ValueError(f"unknown command {cmd!r}")
+
+
+def _worker(
+    remote: Any, parent_remote: Any, env_kwargs: dict[str, Any], n_copies: int, t0: float
+) -> None:
+    """Subprocess loop: build a block of copies, then answer ``(cmd, data)`` messages."""
+    # Ctrl-C is for the trainer, which then closes the workers in order.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent_remote.close()
+    try:
+        block = _Copies(env_kwargs, n_copies, t0)
+    except BaseException as e:  # noqa: BLE001 -- every failure must reach the parent
+        remote.send(("error", (repr(e), traceback.format_exc())))
+        remote.close()
+        return
+    remote.send(("ok", None))
+    while True:
+        try:
+            cmd, data = remote.recv()
+        except EOFError:
+            break
+        try:
+            result = block.call(cmd, data)
+        except BaseException as e:  # noqa: BLE001
+            remote.send(("error", (repr(e), traceback.format_exc())))
+            continue
+        remote.send(("ok", result))
+        if cmd == "close":
+            break
+    remote.close()
+
+
+class _LocalGroup:
+    """In-process block with the send/recv shape of a worker (the call happens in recv)."""
+
+    def __init__(self, env_kwargs: Mapping[str, Any], n_copies: int, t0: float) -> None:
+        self.block = _Copies(env_kwargs, n_copies, t0)
+        self._pending: tuple[str, Any] | None = None
+
+    def send(self, cmd: str, data: Any) -> None:
+        self._pending = (cmd, data)
+
+    def recv(self) -> Any:
+        assert self._pending is not None, "recv() without send()"
+        cmd, data = self._pending
+        self._pending = None
+        return self.block.call(cmd, data)
+
+    def close(self) -> None:
+        self.block.close()
+
+
+class _RemoteGroup:
+    """A block of copies in a subprocess, reached over a pipe."""
+
+    def __init__(
+        self, ctx: Any, env_kwargs: dict[str, Any], n_copies: int, t0: float, index: int
+    ) -> None:
+        self.index = index
+        self.remote, work_remote = ctx.Pipe()
+        # daemon: a crashed trainer must not leave workers behind.
+        self.process = ctx.Process(
+            target=_worker,
+            args=(work_remote, self.remote, env_kwargs, n_copies, t0),
+            daemon=True,
+        )
+        self.process.start()
+        work_remote.close()
+        self.recv()  # construction result (raises if the worker could not build its envs)
+
+    def send(self, cmd: str, data: Any) -> None:
+        self.remote.send((cmd, data))
+
+    def recv(self) -> Any:
+        try:
+            status, payload = self.remote.recv()
+        except EOFError:
+            raise RuntimeError(
+                f"SwarmVecEnv worker {self.index} died (exit code {self.process.exitcode})"
+            ) from None
+        if status == "error":
+            what, tb = payload
+            raise RuntimeError(f"SwarmVecEnv worker {self.index} raised {what}:\n{tb}")
+        return payload
+
+    def close(self) -> None:
+        if self.process.is_alive():
+            try:
+                self.send("close", None)
+                self.recv()
+            except (BrokenPipeError, EOFError, RuntimeError, OSError):
+                pass
+        self.process.join(timeout=10)
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join()
+        self.remote.close()
+
+
+class SwarmVecEnv(VecEnv):
+    """``n_copies`` swarm envs of N robots each, seen by SB3 as ``n_copies * N`` envs.
+
+    Parameters
+    ----------
+    n_copies : int
+        Number of independent env copies ``k >= 1``.
+    env_kwargs : mapping, optional
+        Fields of :class:`~swarm_env.env.config.SwarmConfig` for every copy (passed to
+        :func:`swarm_env.env.parallel_env.parallel_env`); default: the env's defaults.
+    n_workers : int
+        ``0`` (default): step every copy in this process. ``w >= 1``: ``w`` subprocesses,
+        each owning a contiguous block of copies (``w <= n_copies``).
+    start_method : str, optional
+        ``multiprocessing`` start method for the workers (default ``"forkserver"`` where
+        available, else ``"spawn"``, as SB3's ``SubprocVecEnv``).
+    seed : int, optional
+        Seed the first :meth:`reset` as ``seed(seed)`` would.
+
+    Raises
+    ------
+    ValueError, TypeError
+        For a bad ``n_copies``/``n_workers``/``start_method``, or invalid ``env_kwargs`` (the
+        env's own messages).
+
+    Examples
+    --------
+    >>> venv = SwarmVecEnv(2, {"n_robots": 5, "max_steps": 10}, seed=0)
+    >>> obs = venv.reset()
+    >>> obs.shape, venv.action_masks().shape
+    ((10, 336), (10, 177))
+    >>> venv.close()
+    """
+
+    def __init__(
+        self,
+        n_copies: int = 1,
+        env_kwargs: Mapping[str, Any] | None = None,
+        *,
+        n_workers: int = 0,
+        start_method: str | None = None,
+        seed: int | None = None,
+    ) -> None:
+        if isinstance(n_copies, bool) or not isinstance(n_copies, int | np.integer):
+            raise TypeError(f"n_copies must be an integer, got {n_copies!r}")
+        if n_copies < 1:
+            raise ValueError(f"n_copies = {n_copies} is invalid: n_copies must be >= 1")
+        if isinstance(n_workers, bool) or not isinstance(n_workers, int | np.integer):
+            raise TypeError(f"n_workers must be an integer, got {n_workers!r}")
+        if not 0 <= n_workers <= n_copies:
+            raise ValueError(
+                f"n_workers = {n_workers} is invalid: n_workers must be in 0 .. n_copies "
+                f"({n_copies})"
+            )
+        kwargs = dict(env_kwargs or {})
+        # A probe env validates the kwargs here (before any worker starts) and gives the spaces.
+        probe = parallel_env(**kwargs)
+        if probe.render_mode == "human" and n_copies > 1:
+            probe.close()
+            raise ValueError("render_mode='human' opens one window per copy; use n_copies = 1")
+        agents = list(probe.possible_agents)
+        obs_space = probe.observation_space(agents[0])["observation"]
+        act_space = probe.action_space(agents[0])
+        if not isinstance(act_space, spaces.Discrete):
+            raise TypeError(f"SwarmVecEnv needs a Discrete action space, got {act_space}")
+        for a in agents[1:]:
+            if probe.observation_space(a)["observation"] != obs_space:
+                raise ValueError(f"robot {a} has a different observation space from {agents[0]}")
+        self.n_robots = probe.n
+        self.n_copies = int(n_copies)
+        self.n_workers = int(n_workers)
+        self.env_kwargs = kwargs
+        self.agents = agents
+        probe.close()
+
+        self._t0 = time.perf_counter()
+        self.env_seconds = 0.0
+        self._closed = False
+        self._waiting = False
+        # Copies per group, contiguous: group g holds copies starts[g] .. starts[g+1] - 1.
+        if n_workers == 0:
+            sizes = [self.n_copies]
+            self._groups: list[_LocalGroup | _RemoteGroup] = [
+                _LocalGroup(kwargs, self.n_copies, self._t0)
+            ]
+        else:
+            sizes = [len(b) for b in np.array_split(np.arange(self.n_copies), n_workers)]
+            if start_method is None:
+                avail = mp.get_all_start_methods()
+                start_method = "forkserver" if "forkserver" in avail else "spawn"
+            if start_method not in mp.get_all_start_methods():
+                raise ValueError(
+                    f"start_method = {start_method!r} is invalid: must be one of "
+                    f"{mp.get_all_start_methods()}"
+                )
+            ctx = mp.get_context(start_method)
+            self._groups = []
+            try:
+                for g, size in enumerate(sizes):
+                    self._groups.append(_RemoteGroup(ctx, kwargs, size, self._t0, g))
+            except BaseException:
+                for grp in self._groups:
+                    grp.close()
+                raise
+        self._starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self._pending_seeds: list[int | None] = [None] * self.n_copies
+        self._pending_options: list[dict[str, Any] | None] = [None] * self.n_copies
+        rows = self.n_copies * self.n_robots
+        self._masks = np.ones((rows, act_space.n), bool)
+        # The base constructor reads ``render_mode`` through get_attr, which needs num_envs.
+        self.num_envs = rows
+        super().__init__(rows, obs_space, act_space)
+        if seed is not None:
+            self.seed(seed)
+
+    # ------------------------------------------------------------------ row/copy bookkeeping
+    def _rows(self, indices: VecEnvIndices) -> list[int]:
+        rows = list(self._get_indices(indices))
+        for r in rows:
+            if not 0 <= r < self.num_envs:
+                raise IndexError(f"env index {r} out of range 0 .. {self.num_envs - 1}")
+        return rows
+
+    def _by_group(self, copies: Iterable[int]) -> dict[int, list[int]]:
+        """Global copy indices -> {group: [local copy indices]} (order kept)."""
+        out: dict[int, list[int]] = {}
+        for c in copies:
+            g = int(np.searchsorted(self._starts, c, side="right") - 1)
+            out.setdefault(g, []).append(c - int(self._starts[g]))
+        return out
+
+    def _per_copy(self, cmd: str, make: Callable[[list[int]], Any], copies: list[int]) -> dict:
+        """Run ``cmd`` on each distinct copy once; return {copy: result}."""
+        groups = self._by_group(copies)
+        for g, local in groups.items():
+            self._groups[g].send(cmd, make(local))
+        out: dict[int, Any] = {}
+        for g, local in groups.items():
+            res = self._groups[g].recv()
+            for lc, value in zip(
+                local, res if res is not None else [None] * len(local), strict=True
+            ):
+                out[int(self._starts[g]) + lc] = value
+        return out
+
+    # ------------------------------------------------------------------ VecEnv API
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        """Give copy ``i`` the seed ``seed + i`` at the next :meth:`reset`; return row seeds."""
+        if seed is None:
+            seed = int(np.random.SeedSequence().generate_state(1)[0])
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+            raise TypeError(f"seed must be an integer or None, got {seed!r}")
+        self._pending_seeds = [int(seed) + i for i in range(self.n_copies)]
+        return [s for s in self._pending_seeds for _ in range(self.n_robots)]
+
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        """Reset options (``initial_tree``, ``positions``) for the next :meth:`reset`.
+
+        A dict applies to every copy; a list gives one entry per **copy** (length
+        ``n_copies``), not per row.
+        """
+        if options is None:
+            self._pending_options = [None] * self.n_copies
+        elif isinstance(options, Mapping):
+            self._pending_options = [dict(options) for _ in range(self.n_copies)]
+        else:
+            opts = list(options)
+            if len(opts) != self.n_copies:
+                raise ValueError(
+                    f"set_options got {len(opts)} entries; give one per copy ({self.n_copies}) "
+                    "or a single dict"
+                )
+            self._pending_options = [dict(o) if o else None for o in opts]
+
+    def reset(self) -> VecEnvObs:
+        """Reset every copy (with the pending seeds/options, else continuing their streams)."""
+        self._check_open()
+        t = time.perf_counter()
+        for g, grp in enumerate(self._groups):
+            sl = slice(int(self._starts[g]), int(self._starts[g + 1]))
+            grp.send("reset", (self._pending_seeds[sl], self._pending_options[sl]))
+        obs, masks, infos = [], [], []
+        for grp in self._groups:
+            o, m, i = grp.recv()
+            obs.append(o)
+            masks.append(m)
+            infos.extend(i)
+        self._pending_seeds = [None] * self.n_copies
+        self._pending_options = [None] * self.n_copies
+        self.reset_infos = infos
+        self._masks = masks[0] if len(masks) == 1 else np.concatenate(masks)
+        self._waiting = False
+        out = obs[0] if len(obs) == 1 else np.concatenate(obs)
+        self.env_seconds += time.perf_counter() - t
+        return out
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._check_open()
+        a = np.asarray(actions)
+        if a.shape == (self.num_envs, 1):
+            a = a[:, 0]
+        if a.shape != (self.num_envs,):
+            raise ValueError(
+                f"actions must have shape ({self.num_envs},) (one per robot row), got {a.shape}"
+            )
+        if a.dtype.kind not in "iu":
+            if a.dtype.kind != "f" or not np.all(a == np.round(a)):
+                raise ValueError(f"actions must be integers, got dtype {a.dtype}")
+            a = a.astype(np.int64)
+        t = time.perf_counter()
+        for g, grp in enumerate(self._groups):
+            n0, n1 = int(self._starts[g]), int(self._starts[g + 1])
+            grp.send("step", a[n0 * self.n_robots : n1 * self.n_robots])
+        self._waiting = True
+        self.env_seconds += time.perf_counter() - t
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if not self._waiting:
+            raise RuntimeError("step_wait() called without step_async()")
+        t = time.perf_counter()
+        results = [grp.recv() for grp in self._groups]
+        self._waiting = False
+        if len(results) == 1:
+            obs, masks, rewards, dones, infos, resets = results[0]
+            resets = dict(resets)
+        else:
+            obs = np.concatenate([r[0] for r in results])
+            masks = np.concatenate([r[1] for r in results])
+            rewards = np.concatenate([r[2] for r in results])
+            dones = np.concatenate([r[3] for r in results])
+            infos = [i for r in results for i in r[4]]
+            resets = {
+                int(self._starts[g]) + c: v for g, r in enumerate(results) for c, v in r[5].items()
+            }
+        n = self.n_robots
+        for c, rinfos in resets.items():
+            self.reset_infos[c * n : (c + 1) * n] = rinfos
+        self._masks = masks
+        self.env_seconds += time.perf_counter() - t
+        return obs, rewards, dones, infos
+
+    def action_masks(self) -> np.ndarray:
+        """``(k·N, A)`` bool masks of the current observations (a copy), row ``r`` = robot
+        ``r % N`` of copy ``r // N``."""
+        return self._masks.copy()
+
+    def has_attr(self, attr_name: str) -> bool:
+        if attr_name == _MASK_METHOD:
+            return True
+        return super().has_attr(attr_name)
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        rows = self._rows(indices)
+        if attr_name == _MASK_METHOD:
+            # Row-wise callables, consistent with env_method("action_masks").
+            return [(lambda r=r: self._masks[r].copy()) for r in rows]
+        self._check_open()
+        n = self.n_robots
+        copies = list(dict.fromkeys(r // n for r in rows))
+        vals = self._per_copy("get_attr", lambda local: (attr_name, local), copies)
+        return [vals[r // n] for r in rows]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        self._check_open()
+        rows = self._rows(indices)
+        copies = list(dict.fromkeys(r // self.n_robots for r in rows))
+        self._per_copy("set_attr", lambda local: (attr_name, value, local), copies)
+
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        rows = self._rows(indices)
+        if method_name == _MASK_METHOD:
+            masks = self._masks
+            return [masks[r] for r in rows]
+        self._check_open()
+        n = self.n_robots
+        copies = list(dict.fromkeys(r // n for r in rows))
+        vals = self._per_copy(
+            "env_method", lambda local: (method_name, method_args, method_kwargs, local), copies
+        )
+        return [vals[r // n] for r in rows]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        # The copies are PettingZoo envs, never wrapped in gymnasium wrappers.
+        return [False] * len(self._rows(indices))
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """One rendered frame per copy (needs ``render_mode="rgb_array"``)."""
+        self._check_open()
+        for grp in self._groups:
+            grp.send("get_images", None)
+        return [img for grp in self._groups for img in grp.recv()]
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        if self._waiting:
+            for grp in self._groups:
+                try:
+                    grp.recv()
+                except RuntimeError:
+                    pass
+            self._waiting = False
+        for grp in self._groups:
+            grp.close()
+        self._closed = True
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("SwarmVecEnv is closed")
+
+    @property
+    def copy_of_row(self) -> np.ndarray:
+        """``(k·N,)`` int array: the copy each row belongs to."""
+        return np.repeat(np.arange(self.n_copies), self.n_robots)
