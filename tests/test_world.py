@@ -117,8 +117,6 @@ def test_params_defaults_are_the_paper_setting() -> None:
     assert P.r_collision == 0.25 * P.R_transfer
     assert P.commit_margin == 0.05 * P.R_range
     assert P.attract_target < P.R_transfer
-    # Every robot moves <= v_max * dt per tick; the list must outlive no more than the skin.
-    assert P.rebuild_period * 2 * P.v_max * P.dt <= P.pair_skin
 
 
 @pytest.mark.parametrize(
@@ -395,6 +393,15 @@ def test_two_robots_settle_at_r_mission() -> None:
         w.tick()
     assert abs(edge_lengths(w.positions, w.edges)[0] - P.R_mission) < 1e-6
     assert w.time == pytest.approx(20.0)
+    # Settled: the candidate list is no longer rebuilt (it is rebuilt only after half a skin of
+    # possible travel, at most every pair_skin / (2 v_max dt) = 5 ticks while moving fast).
+    builds = w._pairs.builds
+    for _ in range(100):
+        w.tick()
+    assert w._pairs.builds == builds
+    w.set_positions(w.positions + 1.0)  # a teleport forces a rebuild
+    w.tick()
+    assert w._pairs.builds == builds + 1
 
 
 @pytest.mark.parametrize("seed", range(3))

@@ -40,8 +40,8 @@ Per-robot positive scaling keeps every term's direction, so the spring and beari
 descend their energies after clipping (and after the safety filter, which also only scales).
 
 Candidate pairs for repulsion come from :class:`CandidatePairs`, a Verlet list: all pairs within
-``r_repulsion + pair_skin``, rebuilt every :attr:`WorldParams.rebuild_period` ticks, before any
-pair can have closed by the skin. Small swarms rebuild by brute force (``scipy`` ``pdist``),
+``r_repulsion + pair_skin``, rebuilt before any pair can have closed by the skin (tracked with
+the largest speed of each tick). Small swarms rebuild by brute force (``scipy`` ``pdist``),
 large ones with a k-d tree (``cKDTree.query_pairs``); the crossover ``DENSE_PAIRS_MAX_N`` was
 measured with ``benchmarks/bench_world.py --pairs``.
 """
@@ -96,28 +96,34 @@ class CandidatePairs:
     """Verlet list of robot pairs that may be within ``r_repulsion`` (see module docstring).
 
     ``pcat`` holds the pairs' first robots then their second robots (one ``take`` fetches both
-    ends); ``c`` is the number of pairs.
+    ends); ``c`` is the number of pairs. ``travel`` bounds how far any robot has moved since the
+    last build: the caller adds ``max speed * dt`` after every tick. The list is complete while
+    ``travel <= pair_skin / 2`` (two robots then closed by at most the skin), so :meth:`update`
+    rebuilds only beyond that: rarely once the swarm has settled, at worst every
+    ``pair_skin / (2 * v_max * dt)`` ticks.
     """
 
     def __init__(self, params: WorldParams) -> None:
         self.radius = params.r_repulsion + params.pair_skin
-        self.period = params.rebuild_period
-        self.age = self.period  # stale: the first update builds
+        # The factor absorbs the rounding of the clipped speeds and of the sum.
+        self.half_skin = 0.5 * params.pair_skin * (1 - 1e-9)
+        self.travel = np.inf  # stale: the first update builds
         self.pcat = _EMPTY
         self.c = 0
+        self.builds = 0
 
     def invalidate(self) -> None:
         """Force a rebuild at the next :meth:`update` (after a teleport)."""
-        self.age = self.period
+        self.travel = np.inf
 
     def update(self, points: NDArray[np.float64]) -> None:
-        """Rebuild if the list has served ``period`` ticks; count one more tick."""
-        if self.age >= self.period:
+        """Rebuild the list from ``points`` if robots may have moved more than half the skin."""
+        if self.travel > self.half_skin:
             pairs = close_pairs(points, self.radius)
             self.pcat = np.ascontiguousarray(pairs.T).reshape(-1)
             self.c = pairs.shape[0]
-            self.age = 0
-        self.age += 1
+            self.travel = 0.0
+            self.builds += 1
 
 
 class TreeController:
@@ -135,6 +141,8 @@ class TreeController:
     pair_dist : numpy.ndarray
         Distances of the candidate pairs at the positions of the last :meth:`command` (the
         world's collision guard reuses them).
+    max_speed : float
+        Largest commanded speed of the last :meth:`command` (``<= v_max``).
     """
 
     def __init__(self, params: WorldParams, n: int) -> None:
@@ -143,6 +151,7 @@ class TreeController:
         self._rep_gain = params.k_repulsion / (params.r_repulsion - params.r_collision)
         self._rep_r = params.r_repulsion
         self.pair_dist = np.zeros(0)
+        self.max_speed = 0.0
         self.au = _EMPTY
         self.aa = _EMPTY
         self.set_edges(_EMPTY, _EMPTY)
@@ -310,13 +319,18 @@ class TreeController:
                 out.imag += np.bincount(pairs.pcat, w.imag, n)
         else:
             self.pair_dist = np.zeros(0)
-        _clip(out, vmax)
+        self.max_speed = _clip(out, vmax)
         return out
 
 
-def _clip(v: NDArray[np.complex128], vmax: float) -> None:
-    """Scale each entry of ``v`` down to modulus ``<= vmax`` (in place, direction kept)."""
+def _clip(v: NDArray[np.complex128], vmax: float) -> float:
+    """Scale each entry of ``v`` down to modulus ``<= vmax`` (in place, direction kept).
+
+    Returns the largest modulus after clipping (``vmax`` or less, up to rounding).
+    """
     sp = np.abs(v)
+    top = float(sp.max()) if sp.size else 0.0
     np.maximum(sp, vmax, out=sp)
     np.divide(vmax, sp, out=sp)
     v *= sp
+    return min(top, vmax)

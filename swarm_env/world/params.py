@@ -64,7 +64,7 @@ class WorldParams:
     pair_skin : float
         Skin (m) of the Verlet candidate-pair list for repulsion: pairs within ``r_repulsion +
         pair_skin`` are listed and the list is rebuilt before any robot can have moved
-        ``pair_skin / 2`` (default ``r_repulsion``).
+        ``pair_skin / 2`` since (default ``r_repulsion``).
     k_spring : float
         Gain (1/s) of the spring on each tree edge's length: each endpoint moves at
         ``k_spring * (distance - target)`` along the edge.
@@ -175,16 +175,6 @@ class WorldParams:
     def attract_target(self) -> float:
         """Distance (m) from its anchor to which an attracted robot is drawn."""
         return self.attract_ratio * self.R_transfer
-
-    @property
-    def rebuild_period(self) -> int:
-        """Ticks for which a Verlet candidate list stays valid (at least 1).
-
-        Every robot moves at most ``v_max * dt`` per tick, so after ``k`` ticks no pair has closed
-        by more than ``2 * k * v_max * dt``; the list stays complete while that is ``<=
-        pair_skin``. The factor ``1 - 1e-9`` absorbs rounding of the clipped speeds.
-        """
-        return max(1, math.floor(self.pair_skin / (2 * self.v_max * self.dt) * (1 - 1e-9)))
 
     @classmethod
     def from_ranges(

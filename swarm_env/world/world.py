@@ -17,8 +17,9 @@ Contract
 * :attr:`World.positions` is a read-only view that ``tick`` updates in place; copy it to keep a
   snapshot. :meth:`World.set_positions` teleports (validated).
 * Cost per tick: O(N + E + P) numpy work (P the Verlet candidate pairs) plus a pair-list
-  rebuild every :attr:`WorldParams.rebuild_period` ticks; ``set_edges`` costs O(E log E) once per
-  topology change.
+  rebuild whenever the robots may have moved half the skin (at most every
+  ``pair_skin / (2 v_max dt)`` ticks, rarely once settled); ``set_edges`` costs O(E log E) once
+  per topology change.
 """
 
 from __future__ import annotations
@@ -226,9 +227,7 @@ class World:
         Does not advance time (the repulsion candidate list may be rebuilt).
         """
         self._set_attraction(attract_pairs)
-        if self._pairs.age >= self._pairs.period:
-            self._pairs.update(self._pos)
-            self._pairs.age -= 1  # a look, not a tick
+        self._pairs.update(self._pos)
         out = np.empty(self.n, dtype=np.complex128)
         self._ctrl.command(self._z, self._pairs, out)
         return out.view(np.float64).reshape(self.n, 2)
@@ -267,6 +266,8 @@ class World:
             max_halvings=MAX_HALVINGS,
         )
         self._z[...] = self._new
+        # The filter only shrinks moves, so the commanded top speed bounds everyone's travel.
+        self._pairs.travel += self._ctrl.max_speed * self.params.dt
         self.ticks += 1
         self.check()
 
