@@ -7,9 +7,11 @@ Usage::
 
 For each N: a random connected placement, a uniformly random spanning tree of its ``R_mission``
 disk graph, a warm-up of 50 ticks, then ``--runs`` timed runs of ``--ticks`` ticks with
-attraction on a tenth of the robots (as pending operations would); the table shows the median
-µs/tick and ticks/s, and the share of ticks in which the safety filter slowed someone. Targets: a
-tick at N = 60 well under 100 µs, at N = 1000 under about 1.5 ms.
+attraction on a tenth of the robots (as pending operations would), switched to a new random set
+every 50 ticks. The table shows the median and best µs/tick over the runs, ticks/s, the share of
+ticks in which the safety filter (or collision guard) slowed someone, and the share of ticks that
+rebuilt the repulsion candidate list. Targets: a tick at N = 60 well under 100 µs, at N = 1000
+under about 1.5 ms.
 """
 
 from __future__ import annotations
@@ -34,39 +36,48 @@ from swarm_env.world.placement import (  # noqa: E402
 from swarm_env.world.world import World  # noqa: E402
 
 
-def _world(n: int, seed: int) -> tuple[World, np.ndarray]:
+def _world(n: int, seed: int) -> tuple[World, list[np.ndarray]]:
     p = WorldParams()
     rng = np.random.default_rng(seed)
     pos = random_connected_positions(n, rng, p)
     tree = random_spanning_tree(pos, p.R_mission, rng)
     w = World(p, pos, tree.edge_array())
-    # Attraction on ~10% of the robots, each toward one of its tree neighbours.
+    # Attraction sets on ~10% of the robots, each toward one of its tree neighbours, as pending
+    # operations would; the benchmark switches set every HOLD ticks (operations commit or abort).
     e = tree.edge_array()
-    pick = rng.choice(e.shape[0], size=max(1, e.shape[0] // 10), replace=False)
-    robots = e[pick, 0]
-    _, first = np.unique(robots, return_index=True)
-    attract = e[pick][first]
-    return w, attract
+    sets = []
+    for _ in range(16):
+        pick = e[rng.choice(e.shape[0], size=max(1, e.shape[0] // 10), replace=False)]
+        pick = pick[:, ::-1] if rng.random() < 0.5 else pick
+        sets.append(pick[np.unique(pick[:, 0], return_index=True)[1]])
+    return w, sets
+
+
+HOLD = 50  # ticks (5 s) per attraction set
 
 
 def bench_ticks(sizes: list[int], ticks: int, runs: int) -> None:
-    print(f"{'N':>6} {'us/tick':>10} {'ticks/s':>10} {'min us':>9} {'filter%':>8}")
+    print(f"{'N':>6} {'us/tick':>10} {'ticks/s':>10} {'min us':>9} {'filter%':>8} {'builds%':>8}")
     for n in sizes:
-        w, attract = _world(n, seed=n)
+        w, sets = _world(n, seed=n)
         for _ in range(50):
-            w.tick(attract)
+            w.tick(sets[0])
         times = []
         slowed = 0
+        builds = w._pairs.builds
+        t_global = 0
         for _ in range(runs):
             t0 = time.perf_counter()
             for _ in range(ticks):
-                w.tick(attract)
+                w.tick(sets[(t_global // HOLD) % len(sets)])
+                t_global += 1
                 slowed += w.last_slowed > 0
             times.append((time.perf_counter() - t0) / ticks)
         med = statistics.median(times)
+        total = runs * ticks
         print(
             f"{n:>6} {med * 1e6:>10.1f} {1 / med:>10.0f} {min(times) * 1e6:>9.1f} "
-            f"{100 * slowed / (runs * ticks):>7.1f}%"
+            f"{100 * slowed / total:>7.1f}% {100 * (w._pairs.builds - builds) / total:>7.1f}%"
         )
 
 
