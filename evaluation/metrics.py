@@ -37,6 +37,10 @@ Definitions (also in ``docs/evaluation.md``)
   has its gaps within ``even_tol_rel * 2π/d`` of ``2π/d`` (the controller's bearing spreading
   drives all three), and (c) λ2 of the ``R_range`` disk graph has settled over the last
   ``settle_window_s`` seconds.
+* **Formation at rest** (secondary, always reported): the first sample at or after the topology
+  at which the tree is the target, λ2 of the disk graph has settled and no robot moved more
+  than ``rest_tol_rel * R_range`` over the settle window -- the controller's equilibrium,
+  whether or not it meets the tolerance (``rest_formation_error`` says how close it came).
 * **Rounds** of an operation: see :func:`operation_rounds`; rounds to topology is the largest
   round among the operations committed up to the topology sample.
 * **Link loss**: a tree edge longer than ``R_range`` at a sample (the world also checks every
@@ -46,6 +50,7 @@ Definitions (also in ``docs/evaluation.md``)
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -264,15 +269,25 @@ class ArrangementCriteria:
     settle_eps : float
         ... to within this relative change (0.01). With unit weights the disk-graph λ2 changes
         only when a pair crosses ``R_range``, so this means "no pair crossed in the window".
+    rest_tol_rel : float
+        For the secondary "formation at rest" time: no robot moved more than
+        ``rest_tol_rel * R_range`` over the settle window (0.01, 2.5 cm at ``R_range = 2.5``).
     """
 
     straight_tol_deg: float = 10.0
     even_tol_rel: float = 0.2
     settle_window_s: float = 5.0
     settle_eps: float = 0.01
+    rest_tol_rel: float = 0.01
 
     def __post_init__(self) -> None:
-        for name in ("straight_tol_deg", "even_tol_rel", "settle_window_s", "settle_eps"):
+        for name in (
+            "straight_tol_deg",
+            "even_tol_rel",
+            "settle_window_s",
+            "settle_eps",
+            "rest_tol_rel",
+        ):
             _positive(name, getattr(self, name))
         if self.straight_tol_deg >= 180:
             raise ValueError(f"straight_tol_deg = {self.straight_tol_deg} must be < 180")
@@ -559,6 +574,8 @@ class EpisodeRecorder:
         self._last_tree: Tree | None = None
         self.topology_index: int | None = None
         self.arrangement_index: int | None = None
+        self.rest_index: int | None = None
+        self._recent: deque[np.ndarray] = deque(maxlen=self._window + 1)
         self._committed_at_topology: int | None = None
         self._extra_losses = 0
 
@@ -569,8 +586,8 @@ class EpisodeRecorder:
 
     @property
     def finished(self) -> bool:
-        """Both "topology transformed" and "arrangement finished" have been seen."""
-        return self.arrangement_index is not None
+        """ "Topology transformed", "arrangement finished" and "formation at rest" were seen."""
+        return self.arrangement_index is not None and self.rest_index is not None
 
     def add_commits(self, involved: Iterable[Iterable[int]]) -> None:
         """Append the involved sets of operations committed since the last sample, in order."""
@@ -606,6 +623,7 @@ class EpisodeRecorder:
         self._last_tree = tree
         if self.record_trajectory:
             self._traj.append(pos.astype(np.float32))
+        self._recent.append(pos.copy())
         d1, d2, d2p, d3p = degree_counts(tree)
         lam_g = disk_graph_lambda2(pos, self.R_range)
         values: dict[str, float] = {
@@ -647,13 +665,24 @@ class EpisodeRecorder:
             and settled(rows["lambda2_graph"], self._window, self.criteria.settle_eps)
         ):
             self.arrangement_index = idx
+        if (
+            reached
+            and self.rest_index is None
+            and len(self._recent) == self._window + 1
+            and settled(rows["lambda2_graph"], self._window, self.criteria.settle_eps)
+        ):
+            moved = max(float(np.max(np.hypot(*(pos - p).T))) for p in self._recent)
+            if moved <= self.criteria.rest_tol_rel * self.R_range:
+                self.rest_index = idx
 
     def finish(self, meta: Mapping[str, Any]) -> EpisodeRecord:
         """The :class:`EpisodeRecord` of the samples so far.
 
         ``measures``: ``success`` (topology reached with no link loss; NaN without a target),
         ``arranged``, ``topology_time`` / ``_step`` / ``_rounds``, ``arrangement_time`` /
-        ``_step``, ``ops_started`` .. ``ops_illegal`` (totals), ``ops_committed_to_topology``,
+        ``_step``, ``rest_time`` (the secondary "formation at rest", see the module notes),
+        ``final_formation_error`` and ``rest_formation_error``, ``ops_started`` ..
+        ``ops_illegal`` (totals), ``ops_committed_to_topology``,
         ``lower_bound``, ``ops_ratio`` (committed to topology / lower bound), ``rounds_total``,
         initial and final ``lambda2_tree``, ``lambda2_graph``, ``coverage``, ``hull_area``,
         ``min_lambda2_tree``, ``min_lambda2_graph``, ``link_losses``,
@@ -678,6 +707,11 @@ class EpisodeRecorder:
             m["topology_rounds"] = nan
         m["arrangement_time"] = float(s["time"][ai]) if ai is not None else nan
         m["arrangement_step"] = int(s["step"][ai]) if ai is not None else nan
+        ri = self.rest_index
+        m["rest_time"] = float(s["time"][ri]) if ri is not None else nan
+        fe = s["formation_error"]
+        m["final_formation_error"] = float(fe[-1])
+        m["rest_formation_error"] = float(fe[ri]) if ri is not None else nan
         for k in ("started", "committed", "aborted", "rejected", "illegal"):
             m[f"ops_{k}"] = int(s[k][-1])
         m["ops_committed_to_topology"] = (

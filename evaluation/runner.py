@@ -31,9 +31,9 @@ robots have moved into formation, so the episode must outlive that termination:
   ``ticks_per_step`` world ticks with no attraction (the scheduler has nothing to commit or
   abort, the tree is fixed); :func:`settle_step` does exactly that through ``env.world``
   (``tests/test_evaluation.py`` checks it against stepping a non-terminating env with no-ops).
-* The loop ends when "arrangement finished" is seen (for a policy with a target), or after
-  ``max_steps`` steps. ``max_steps`` must not exceed the env's own ``max_steps``, so the env
-  never truncates an episode the runner would continue.
+* The loop ends when both "arrangement finished" and "formation at rest" have been seen (for
+  a policy with a target), or after ``max_steps`` steps. ``max_steps`` must not exceed the
+  env's own ``max_steps``, so the env never truncates an episode the runner would continue.
 * A :class:`~swarm_env.world.safety.ConnectivityViolation` raised by the world (a link loss) is
   counted as one link loss and ends the episode; it is a bug upstream and must never happen.
 
@@ -138,11 +138,15 @@ class PolicyEntry:
     make: Callable[[PolicyContext], Policy]
 
 
-def _baseline(cls_name: str) -> Callable[[PolicyContext], Policy]:
-    def make(ctx: PolicyContext) -> Policy:
-        import baselines
+def _baseline(module: str, cls_name: str) -> Callable[[PolicyContext], Policy]:
+    """Factory of a decentralised baseline: ``baselines.<module>.<cls_name>.for_env(env)``
+    (which reads only the env's space facts, ``K`` and the observation layout)."""
 
-        return getattr(baselines, cls_name)()
+    def make(ctx: PolicyContext) -> Policy:
+        import importlib
+
+        cls = getattr(importlib.import_module(f"baselines.{module}"), cls_name)
+        return cls.for_env(ctx.env)
 
     return make
 
@@ -155,7 +159,7 @@ def _planner_kind(options: Mapping[str, Any]) -> str:
 
 
 def _make_planner(ctx: PolicyContext) -> Policy:
-    from baselines import PlannerPolicy
+    from baselines.planner import PlannerPolicy
 
     assert ctx.target is not None
     goal = ctx.target.tree
@@ -171,11 +175,11 @@ def _make_planner(ctx: PolicyContext) -> Policy:
 
 #: Built-in policies by name (the baselines of ``baselines/``).
 POLICIES: dict[str, PolicyEntry] = {
-    "star": PolicyEntry(lambda o: "star", _baseline("StarPolicy")),
-    "line": PolicyEntry(lambda o: "path", _baseline("LinePolicy")),
+    "star": PolicyEntry(lambda o: "star", _baseline("star", "StarPolicy")),
+    "line": PolicyEntry(lambda o: "path", _baseline("line", "LinePolicy")),
     "planner": PolicyEntry(_planner_kind, _make_planner),
-    "random": PolicyEntry(lambda o: None, _baseline("RandomPolicy")),
-    "noop": PolicyEntry(lambda o: None, _baseline("NoOpPolicy")),
+    "random": PolicyEntry(lambda o: None, _baseline("simple", "RandomPolicy")),
+    "noop": PolicyEntry(lambda o: None, _baseline("simple", "NoOpPolicy")),
 }
 
 #: Handlers of ``prefix:arg`` names: ``prefix -> (arg -> PolicyEntry)``. ``"ppo"`` is reserved.

@@ -42,6 +42,8 @@ QUANTITIES: dict[str, tuple[str, str]] = {
     "steps topology": ("topology_step", ".0f"),
     "rounds topology": ("topology_rounds", ".1f"),
     "t arrangement [s]": ("arrangement_time", ".1f"),
+    "t at rest [s]": ("rest_time", ".1f"),
+    "formation error at rest": ("rest_formation_error", ".3f"),
     "ops committed": ("ops_committed_to_topology", ".1f"),
     "lower bound": ("lower_bound", ".1f"),
     "ops / bound": ("ops_ratio", ".2f"),
@@ -144,7 +146,10 @@ _NOTES = """\
 Definitions (docs/evaluation.md): *success* = the tree became the target topology with no link
 loss; *arranged* = afterwards the formation was also geometrically done (path: every degree-2
 robot within {straight} deg of 180 deg; star: every hub gap within {even:.0%} of 2pi/(N-1)) and
-λ2 of the R_range disk graph changed by less than {eps:g} (relative) over {window:g} s. Times are
+λ2 of the R_range disk graph changed by less than {eps:g} (relative) over {window:g} s; *at rest* =
+the target tree, λ2 settled, and no robot moved more than {rest:g} R_range in that window (the
+controller's equilibrium, met or not: *formation error at rest* is the path's worst angle
+deviation in degrees or the star's worst relative gap deviation). Times are
 simulated seconds after reset, averaged over the episodes that reached them; *rounds* is the
 longest chain of committed operations that share robots (critical path). *ops committed* counts
 operations committed up to the topology; *lower bound* is internal_nodes - 1 (star) or
@@ -173,6 +178,7 @@ def write_summary(
         even=crit("crit_even_tol_rel", 0.2),
         eps=crit("crit_settle_eps", 0.01),
         window=crit("crit_settle_window_s", 5.0),
+        rest=crit("crit_rest_tol_rel", 0.01),
     )
     text = f"# {title}\n\n" + (preamble.strip() + "\n\n" if preamble else "") + table
     text += "\n\n" + notes + "\n"
