@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import gc
 import os
 import pstats
 import statistics
@@ -53,6 +54,9 @@ def run_once(n: int, mode: str, steps: int, seed: int) -> tuple[float, float, fl
         obs, *_ = env.step(_actions(env, obs, rng))
         if not env.agents:
             obs, _ = env.reset()
+    # A process's first full garbage collection (over every object the imports created) costs
+    # tens of ms; take it here rather than inside the timed steps. GC stays enabled.
+    gc.collect()
     in_step = 0.0
     started = 0
     t0 = time.perf_counter()
@@ -69,6 +73,11 @@ def run_once(n: int, mode: str, steps: int, seed: int) -> tuple[float, float, fl
 
 
 def bench(sizes, modes, steps_for, runs: int) -> None:
+    load = os.getloadavg()[0]
+    print(
+        f"# {runs} runs per row, median; one thread; load average {load:.2f} on "
+        f"{os.cpu_count()} CPUs (other processes slow every figure down)"
+    )
     print(
         f"{'N':>5} {'mode':>6} {'env-steps/s':>12} {'agent-steps/s':>14} "
         f"{'loop steps/s':>13} {'ops/step':>9} {'target':>9}"

@@ -375,3 +375,81 @@ def test_locality_through_reset_with_moved_far_robots() -> None:
     w = edge[0] if hops[edge[0]] == 2 else edge[1]
     a = f"robot_{w}"
     assert not np.array_equal(obs1[a]["observation"], obs0[a]["observation"])
+
+
+# ---------------------------------------------------------------------------- slot order
+
+
+def _ref_slots(tree: Tree, pos: np.ndarray, K: int) -> np.ndarray:
+    """The documented slot rule, one robot at a time."""
+    n = tree.n
+    slots = np.full((n, K), n)
+    for i in range(n):
+        key = {}
+        for p in tree.neighbors(i):
+            d = pos[p] - pos[i]
+            key[p] = (float(np.hypot(d[0], d[1])), float(np.arctan2(d[1], d[0]) % (2 * np.pi)))
+        nb = sorted(key, key=lambda p: key[p])[:K]  # nearest K, ties by bearing
+        nb.sort(key=lambda p: (key[p][1], key[p][0]))  # by bearing, ties by distance
+        slots[i, : len(nb)] = nb
+    return slots
+
+
+def _ref_hop2(slots: np.ndarray) -> np.ndarray:
+    n, K = slots.shape
+    out = np.full((n, K, K - 1), n)
+    for i in range(n):
+        for k in range(K):
+            m = slots[i, k]
+            if m == n:
+                continue
+            lst = [x for x in slots[m] if x != i][: K - 1]
+            out[i, k, : len(lst)] = lst
+    return out
+
+
+@pytest.mark.parametrize("K", [2, 3, 8])
+def test_slots_follow_the_documented_rule(K: int) -> None:
+    from strategies import decode_prufer
+
+    from swarm_env.env.observations import neighbor_slots, two_hop_slots
+
+    rng = np.random.default_rng(K)
+    for trial in range(12):
+        n = int(rng.integers(2, 40))
+        tree = Tree(n, decode_prufer(rng.integers(0, n, n - 2).tolist(), n))
+        pos = rng.uniform(-5, 5, (n, 2))
+        if trial % 2 == 0:
+            # Exact ties: the hub's neighbours alternate between one ray (equal bearings,
+            # distances 0.3, 0.6, ...) and the unit circle (equal distances).
+            hub = int(np.argmax(tree.degrees()))
+            for r, p in enumerate(tree.neighbors(hub)):
+                if r % 2 == 0:
+                    off = 0.3 * (r // 2 + 1) * np.array([1.0, 0.0])
+                else:
+                    a = 2 * np.pi * r / (tree.degree(hub) + 1)
+                    off = np.array([np.cos(a), np.sin(a)])
+                pos[p] = pos[hub] + off
+        slots, back = neighbor_slots(TreeArrays.from_tree(tree), pos, K)
+        np.testing.assert_array_equal(slots, _ref_slots(tree, pos, K))
+        np.testing.assert_array_equal(two_hop_slots(slots, back), _ref_hop2(slots))
+
+
+def test_observations_do_not_depend_on_robot_ids() -> None:
+    """Relabelling the robots permutes the observation rows and nothing else."""
+    env = parallel_env(n_robots=25)
+    env.reset(seed=9)
+    tree, pos = env.tree, env.positions
+    locked = np.random.default_rng(1).random(25) < 0.3
+    perm = np.random.default_rng(2).permutation(25)  # robot i becomes perm[i]
+    tree2 = Tree(25, [(int(perm[u]), int(perm[v])) for u, v in tree.edges()])
+    pos2 = np.empty_like(pos)
+    pos2[perm] = pos
+    lk2 = np.empty_like(locked)
+    lk2[perm] = locked
+    args = (env.codec, env.layout)
+    rest = (env._task, env.config.R_range)
+    _, m1, o1 = observe_swarm(*args, TreeArrays.from_tree(tree), pos, locked, *rest)
+    _, m2, o2 = observe_swarm(*args, TreeArrays.from_tree(tree2), pos2, lk2, *rest)
+    np.testing.assert_array_equal(o2[perm], o1)
+    np.testing.assert_array_equal(m2[perm], m1)

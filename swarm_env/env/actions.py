@@ -40,6 +40,7 @@ neighbours). :meth:`ActionCodec.masks` computes it for all robots at once from a
 from __future__ import annotations
 
 import operator
+import sys
 from typing import Any
 
 import numpy as np
@@ -130,6 +131,12 @@ class ActionCodec:
         for arr in (kind, first, second):
             arr.setflags(write=False)
         self.kind, self.first, self.second = kind, first, second
+
+        # Lookup tables of _pairs: for every byte of K flags, its pair-expanded forms.
+        self._lut: tuple[np.ndarray, np.ndarray] | None = None
+        if K <= 8:
+            bits = (np.arange(256)[:, None] >> np.arange(K)) & 1 == 1  # (256, K)
+            self._lut = (bits[:, self.pair_first], bits[:, self.pair_second])
 
     def __repr__(self) -> str:
         return f"ActionCodec(max_neighbors={self.K})"
@@ -254,9 +261,9 @@ class ActionCodec:
         deg_ext = np.zeros(N + 1, np.int64)
         deg_ext[:N] = degrees
         free_ext = np.zeros(N + 1, bool)
-        free_ext[:N] = ~locked
-        nbr_deg = deg_ext[slots]
-        nbr_free = free_ext[slots]
+        np.logical_not(locked, out=free_ext[:N])
+        nbr_deg = np.take(deg_ext, slots)
+        nbr_free = np.take(free_ext, slots)
         free = free_ext[:N]
 
         out = np.empty((N, self.n_actions), np.int8)
@@ -275,9 +282,27 @@ class ActionCodec:
         firsts[:, 1] &= (degrees >= 3)[:, None]
         firsts[:, 2] = nbr_free & (nbr_deg >= 2)  # SLT: l a free non-leaf
         firsts &= free[:, None, None]
-        pairs = firsts[:, :, self.pair_first] & nbr_free[:, None, self.pair_second]
-        out[:, 1 + K :] = pairs.reshape(N, 3 * self.n_pairs)
+        out[:, 1 + K :].reshape(N, 3, self.n_pairs)[...] = self._pairs(firsts, nbr_free)
         return out
+
+    def _pairs(self, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+        """``first[..., a] & second[:, b]`` over the ordered slot pairs ``p(a, b)``.
+
+        ``first`` is ``(N, S, K)``, ``second`` ``(N, K)``; the result ``(N, S, P)`` bool. For
+        ``K <= 8`` each robot's K flags are packed into one byte and expanded through two
+        256-row lookup tables (``first[a]`` repeated over its row of pairs; ``second`` with
+        entry ``a`` left out), which is several times faster than gathering pairs of flags.
+        """
+        if self._lut is None:
+            return (
+                np.take(first, self.pair_first, axis=2)
+                & np.take(second, self.pair_second, axis=1)[:, None, :]
+            )
+        rows, cols = self._lut
+        return (
+            np.take(rows, _pack_flags(first), axis=0)
+            & np.take(cols, _pack_flags(second), axis=0)[:, None, :]
+        )
 
     def refusal_reason(
         self,
@@ -334,6 +359,18 @@ class ActionCodec:
             if busy:
                 return f"{len(busy)} neighbour(s) to be moved are locked"
         return None
+
+
+_BYTE_GATHER = np.uint64(sum(1 << (56 - 7 * i) for i in range(8)))
+
+
+def _pack_flags(flags: np.ndarray) -> np.ndarray:
+    """Pack the last axis (length <= 8) of a bool array into one byte, flag ``i`` as bit ``i``."""
+    if flags.shape[-1] == 8 and sys.byteorder == "little" and flags.flags.c_contiguous:
+        # Eight 0/1 bytes read as one uint64; one multiplication gathers bit 8i to bit 56 + i.
+        x = flags.view(np.uint64)[..., 0]
+        return ((x * _BYTE_GATHER) >> np.uint64(56)).astype(np.uint8)
+    return np.packbits(flags, axis=-1, bitorder="little")[..., 0]
 
 
 def sample_masked(rng: np.random.Generator, masks: np.ndarray) -> np.ndarray:

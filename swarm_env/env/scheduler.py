@@ -105,6 +105,19 @@ class Scheduler:
     commit_length : float
         An operation commits when all its added edges are at most this long
         (``R_range - commit_margin``).
+
+    Notes
+    -----
+    Besides the list :attr:`pending`, the scheduler keeps flat arrays over all pending
+    operations -- attraction rows, added edges (each with the index of its operation) and start
+    ticks -- appended to on acceptance and compressed on commit/abort, so a tick costs a few
+    numpy calls over them and no Python loop over the pending operations.
+
+    The operations that commit in the same tick are applied together: their involved sets are
+    disjoint and every robot whose links an operation changes is involved, so each one's
+    ``check`` on the tree before the tick is its check on the tree just before it in commit
+    order, and the rewired tree equals applying them one by one with ``Operation.apply``
+    (tested). This keeps a tick with many commits at O(n + changes) instead of O(n) per commit.
     """
 
     def __init__(self, n: int, timeout_ticks: int, commit_length: float) -> None:
@@ -122,8 +135,8 @@ class Scheduler:
         self.locked = np.zeros(self.n, bool)
         self.pending: list[PendingOperation] = []
         self.tick_count = 0
-        self._dirty = True
         self._attract = np.empty((0, 2), np.int64)
+        self._attract_owner = np.empty(0, np.int64)
         self._added = np.empty((0, 2), np.int64)
         self._added_owner = np.empty(0, np.int64)
         self._start = np.empty(0, np.int64)
@@ -149,6 +162,10 @@ class Scheduler:
         adj = tree.adjacency
         busy = self.locked.tolist()
         newly: list[int] = []
+        attract: list[int] = []
+        heads: list[int] = []
+        added_rows: list[Edge] = []
+        counts: list[int] = []
         make = ActionCodec.make_operation
         tick = self.tick_count
         pending = self.pending
@@ -161,28 +178,32 @@ class Scheduler:
             for r in inv:
                 busy[r] = True
             newly.extend(inv)
+            attract.extend(inv[1:])
+            heads.extend([j] * (len(inv) - 1))
+            added_rows.extend(added)
+            counts.append(len(added))
             pending.append(PendingOperation(make(code, j, x, y), inv, removed, added, tick))
             accepted[i] = True
         if newly:
             self.locked[newly] = True
-            self._dirty = True
+            first_new = len(self._start)
+            n_new = len(counts)
+            owners = np.arange(first_new, first_new + n_new)
+            # Every involved robot but the initiator is drawn to the initiator.
+            sizes = [len(p.involved) - 1 for p in pending[-n_new:]]
+            rows = np.array([attract, heads], np.int64).T.reshape(-1, 2)
+            self._attract = np.concatenate((self._attract, rows))
+            self._attract_owner = np.concatenate((self._attract_owner, np.repeat(owners, sizes)))
+            self._added = np.concatenate(
+                (self._added, np.array(added_rows, np.int64).reshape(-1, 2))
+            )
+            self._added_owner = np.concatenate((self._added_owner, np.repeat(owners, counts)))
+            self._start = np.concatenate((self._start, np.full(n_new, tick, np.int64)))
         return accepted
 
     # ------------------------------------------------------------------ per tick
-    def _refresh(self) -> None:
-        pend = self.pending
-        attract = [(r, p.involved[0]) for p in pend for r in p.involved[1:]]
-        self._attract = np.array(attract, np.int64).reshape(-1, 2)
-        added = [e for p in pend for e in p.added]
-        self._added = np.array(added, np.int64).reshape(-1, 2)
-        self._added_owner = np.repeat(np.arange(len(pend)), [len(p.added) for p in pend])
-        self._start = np.array([p.start_tick for p in pend], np.int64)
-        self._dirty = False
-
     def attract_pairs(self) -> np.ndarray:
-        """``(M, 2)`` int64 ``(robot, initiator)`` rows of the pending operations (cached)."""
-        if self._dirty:
-            self._refresh()
+        """``(M, 2)`` int64 ``(robot, initiator)`` rows of the pending operations."""
         return self._attract
 
     def after_tick(
@@ -196,36 +217,52 @@ class Scheduler:
         pend = self.pending
         if not pend:
             return tree, [], []
-        if self._dirty:
-            self._refresh()
         a = self._added
-        d = positions[a[:, 0]] - positions[a[:, 1]]
+        d = np.take(positions, a[:, 0], axis=0) - np.take(positions, a[:, 1], axis=0)
         too_long = np.einsum("ij,ij->i", d, d) > self.commit_length**2
         ready = np.bincount(self._added_owner[too_long], minlength=len(pend)) == 0
-        expired = (self.tick_count - self._start) >= self.timeout_ticks
-        done = ready | expired
+        done = ready | ((self.tick_count - self._start) >= self.timeout_ticks)
         if not done.any():
             return tree, [], []
-        committed: list[PendingOperation] = []
-        aborted: list[PendingOperation] = []
-        released: list[int] = []
-        keep: list[PendingOperation] = []
-        for p, is_ready, is_done in zip(pend, ready.tolist(), done.tolist(), strict=True):
-            if not is_done:
-                keep.append(p)
-                continue
-            if is_ready:
-                try:
-                    tree = p.op.apply(tree)
-                except InvalidOperationError as e:  # pragma: no cover - would be a bug
-                    raise RuntimeError(
-                        f"scheduler invariant broken: pending {p.op} became invalid: {e}"
-                    ) from e
-                committed.append(p)
-            else:
-                aborted.append(p)
-            released.extend(p.involved)
+        committed = [pend[i] for i in np.flatnonzero(ready).tolist()]
+        aborted = [pend[i] for i in np.flatnonzero(done & ~ready).tolist()]
+        if committed:
+            tree = _commit_all(tree, committed)
+        released = [r for p in committed for r in p.involved]
+        released += [r for p in aborted for r in p.involved]
         self.locked[released] = False
-        self.pending = keep
-        self._dirty = True
+        keep = ~done
+        self.pending = [p for p, k in zip(pend, keep.tolist(), strict=True) if k]
+        new_index = np.cumsum(keep) - 1
+        att = keep[self._attract_owner]
+        self._attract = self._attract[att]
+        self._attract_owner = new_index[self._attract_owner[att]]
+        add = keep[self._added_owner]
+        self._added = self._added[add]
+        self._added_owner = new_index[self._added_owner[add]]
+        self._start = self._start[keep]
         return tree, committed, aborted
+
+
+def _commit_all(tree: Tree, ops: list[PendingOperation]) -> Tree:
+    """The tree after the (pairwise disjoint) pending operations ``ops``, each checked first."""
+    for p in ops:
+        try:
+            p.op.check(tree)
+        except InvalidOperationError as e:  # pragma: no cover - would be a scheduler bug
+            raise RuntimeError(
+                f"scheduler invariant broken: pending {p.op} became invalid: {e}"
+            ) from e
+    adj = tree.adjacency
+    touched: dict[int, set[int]] = {}
+    for p in ops:
+        for u, v in p.removed:
+            touched.setdefault(u, set(adj[u])).remove(v)
+            touched.setdefault(v, set(adj[v])).remove(u)
+        for u, v in p.added:
+            touched.setdefault(u, set(adj[u])).add(v)
+            touched.setdefault(v, set(adj[v])).add(u)
+    new = list(adj)
+    for x, nbrs in touched.items():
+        new[x] = tuple(sorted(nbrs))
+    return Tree._trusted(tree.n, tuple(new))
