@@ -19,7 +19,13 @@ from sb3_contrib.common.maskable.utils import get_action_masks, is_masking_suppo
 from swarm_env.env.parallel_env import parallel_env
 from training import train as train_mod
 from training.config import ConfigError, TrainConfig, load_config, parse_override
-from training.policy import PPOPolicy, from_spec
+from training.policy import (
+    PPOPolicy,
+    from_spec,
+    load_cached,
+    target_kind,
+    target_kind_of_env,
+)
 from training.vec_env import SwarmVecEnv
 
 torch.set_num_threads(1)
@@ -416,6 +422,23 @@ def test_saved_policy_round_trips_to_identical_actions(trained):
         from_spec("star")
     with pytest.raises(FileNotFoundError):
         PPOPolicy.load(trained.run_dir / "nope.zip")
+
+
+def test_model_records_its_task(trained):
+    policy = PPOPolicy.load(trained.model_path)
+    assert policy.env_kwargs == tiny_data(Path())["env"]
+    assert policy.target_kind is None and target_kind(trained.model_path) is None  # coverage
+    ckpt = trained.run_dir / "checkpoints" / "model_1000_steps.zip"
+    assert target_kind(ckpt) is None
+    assert load_cached(trained.model_path) is load_cached(trained.model_path)
+    assert target_kind_of_env({"objective": "lambda2", "target": "max"}) == "star"
+    assert target_kind_of_env({"target": "min"}) == "path"
+    assert target_kind_of_env({}) == "star"  # the env's defaults
+    with pytest.raises(ValueError, match="no evaluation target"):
+        target_kind_of_env({"objective": "lambda2", "target": 0.5})
+    not_a_model = trained.run_dir / "config.json"
+    with pytest.raises(ValueError, match="not an SB3 model zip"):
+        target_kind(not_a_model)
 
 
 def test_resume_continues_from_a_checkpoint(trained):

@@ -14,17 +14,37 @@ Contract
   the observation or action vectors raises ``ValueError`` naming both sizes.
 * ``name`` is ``"ppo:<path>"`` -- the spec :func:`from_spec` (and the evaluation CLI) accepts.
   ``centralised`` is ``False``.
+* A model saved by ``python -m training.train`` carries the env fields it was trained with
+  (attribute ``swarmtopo_task`` in the zip's ``data``). :attr:`PPOPolicy.env_kwargs` exposes
+  them and :func:`target_kind` reads, without loading torch, the target the evaluation harness
+  should measure it against: ``"star"`` (λ2 max), ``"path"`` (λ2 min) or ``None`` (coverage).
+* :func:`load_cached` shares one loaded policy per file (stateless, so sharing is safe), for
+  harnesses that build a policy per episode.
 """
 
 from __future__ import annotations
 
+import functools
+import json
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["PPOPolicy", "SPEC_PREFIX", "from_spec"]
+__all__ = [
+    "PPOPolicy",
+    "SPEC_PREFIX",
+    "TASK_ATTRIBUTE",
+    "from_spec",
+    "load_cached",
+    "target_kind",
+    "target_kind_of_env",
+]
+
+#: Model attribute (saved in the zip's ``data``) holding ``{"format": 1, "env": {...}}``.
+TASK_ATTRIBUTE = "swarmtopo_task"
 
 SPEC_PREFIX = "ppo:"
 
@@ -62,6 +82,18 @@ class PPOPolicy:
         self.obs_dim = int(obs_space.shape[0])
         self.n_actions = int(act_space.n)
         self.seed: int | None = None
+        task = getattr(model, TASK_ATTRIBUTE, None)
+        self.env_kwargs: dict[str, Any] | None = (
+            dict(task["env"]) if isinstance(task, Mapping) and "env" in task else None
+        )
+
+    @property
+    def target_kind(self) -> str | None:
+        """``"star"``, ``"path"`` or ``None`` (coverage) from the training env; see
+        :func:`target_kind_of_env`. Raises ``ValueError`` for a model without that record."""
+        if self.env_kwargs is None:
+            raise ValueError(f"{self.name}: the model does not record its training env")
+        return target_kind_of_env(self.env_kwargs)
 
     @classmethod
     def load(cls, path: str | Path, device: str = "cpu") -> PPOPolicy:
@@ -107,6 +139,57 @@ class PPOPolicy:
 
     def __repr__(self) -> str:
         return f"PPOPolicy(name={self.name!r}, obs_dim={self.obs_dim}, n_actions={self.n_actions})"
+
+
+def target_kind_of_env(env_kwargs: Mapping[str, Any]) -> str | None:
+    """The evaluation target of a training env: ``"star"`` for ``lambda2``/``"max"``,
+    ``"path"`` for ``lambda2``/``"min"``, ``None`` for ``coverage`` (no topology target).
+
+    Raises ``ValueError`` for a float λ2 target (no benchmark target matches it).
+    """
+    objective = env_kwargs.get("objective", "lambda2")
+    target = env_kwargs.get("target", "max")
+    if objective == "coverage":
+        return None
+    if objective == "lambda2" and target == "max":
+        return "star"
+    if objective == "lambda2" and target == "min":
+        return "path"
+    raise ValueError(
+        f"no evaluation target for objective {objective!r} with target {target!r} "
+        "(only λ2 'max' / 'min' and coverage)"
+    )
+
+
+def target_kind(path: str | Path) -> str | None:
+    """:func:`target_kind_of_env` of a saved model's training env, read from the zip alone."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"no PPO model at {str(p)!r}")
+    try:
+        with zipfile.ZipFile(p) as z:
+            data = json.loads(z.read("data"))
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError) as e:
+        raise ValueError(f"{str(p)!r} is not an SB3 model zip: {e}") from None
+    task = data.get(TASK_ATTRIBUTE)
+    if not isinstance(task, Mapping) or "env" not in task:
+        raise ValueError(
+            f"{str(p)!r} does not record its training env (not saved by training.train)"
+        )
+    return target_kind_of_env(task["env"])
+
+
+@functools.lru_cache(maxsize=16)
+def _load_cached(path: str, mtime_ns: int, device: str) -> PPOPolicy:
+    return PPOPolicy.load(path, device=device)
+
+
+def load_cached(path: str | Path, device: str = "cpu") -> PPOPolicy:
+    """:meth:`PPOPolicy.load`, shared per (file, modification time, device)."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"no PPO model at {str(p)!r}")
+    return _load_cached(str(path), p.stat().st_mtime_ns, device)
 
 
 def from_spec(spec: str, device: str = "cpu") -> PPOPolicy:

@@ -260,33 +260,36 @@ def _rolling(y: np.ndarray, w: int) -> np.ndarray:
 
 
 def plot_learning_curve(run_dir: str | Path, path: str | Path | None = None) -> Path:
-    """Draw episode return (and success rate or final coverage) vs frames from
-    ``episodes.csv``; write ``learning_curve.png`` (or ``path``) and return its path."""
+    """Draw episode return, episode length, and success rate (λ2 tasks) or final coverage
+    against frames from ``episodes.csv``; write ``learning_curve.png`` (or ``path``)."""
     from matplotlib.figure import Figure
 
     run_dir = Path(run_dir)
     ep = _read_episodes(run_dir / "episodes.csv")
     out = Path(path) if path is not None else run_dir / "learning_curve.png"
-    fig = Figure(figsize=(8, 6), layout="constrained")
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    fig = Figure(figsize=(8, 8), layout="constrained")
+    ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
     x = ep["timesteps"]
     w = max(1, len(x) // 50)
     if len(x):
-        ax1.scatter(x, ep["reward"], s=3, alpha=0.25, color="tab:blue", label="episode")
-        ax1.plot(x, _rolling(ep["reward"], w), color="tab:blue", label=f"mean of {w}")
+        for ax, key, color in ((ax1, "reward", "tab:blue"), (ax2, "length", "tab:purple")):
+            ax.scatter(x, ep[key], s=3, alpha=0.25, color=color, label="episode")
+            ax.plot(x, _rolling(ep[key], w), color=color, label=f"mean of {w}")
         cov = ep["coverage"]
         if np.all(np.isnan(cov)):
-            ax2.plot(x, _rolling(ep["success"], w), color="tab:green")
-            ax2.set_ylabel("success rate")
-            ax2.set_ylim(-0.02, 1.02)
+            ax3.plot(x, _rolling(ep["success"], w), color="tab:green")
+            ax3.set_ylabel(f"success rate (mean of {w})")
+            ax3.set_ylim(-0.02, 1.02)
         else:
-            ax2.plot(x, _rolling(np.nan_to_num(cov), w), color="tab:orange")
-            ax2.set_ylabel("final coverage")
+            ax3.scatter(x, cov, s=3, alpha=0.25, color="tab:orange")
+            ax3.plot(x, _rolling(np.nan_to_num(cov), w), color="tab:orange")
+            ax3.set_ylabel("final coverage (m²)")
         ax1.legend(loc="lower right")
     else:
         ax1.text(0.5, 0.5, "no finished episode yet", ha="center", transform=ax1.transAxes)
     ax1.set_ylabel("episode team return")
-    ax2.set_xlabel("frames (robot steps)")
+    ax2.set_ylabel("episode length (steps)")
+    ax3.set_xlabel("frames (robot steps)")
     ax1.set_title(run_dir.name)
     fig.savefig(out, dpi=100)
     return out
@@ -398,6 +401,9 @@ def train(
                 verbose=0,
                 **ppo.algo_kwargs(),
             )
+        # Saved with every checkpoint (SB3 stores JSON-able attributes in the zip's "data"):
+        # what the model was trained on, for training.policy.target_kind.
+        model.swarmtopo_task = {"format": 1, "env": cfg.to_dict()["env"]}
         # TensorBoard events go to tb/, the CSV (progress.csv) into the run folder.
         logger = Logger(
             str(run_dir),
