@@ -330,3 +330,62 @@ def test_bad_action_values_and_agents_always_raise() -> None:
         # Missing agents do nothing; numpy integers are fine.
         _, _, _, _, info = env.step({"robot_1": np.int64(0)})
         assert info["robot_0"]["ops_started"] == 0 and info["robot_0"]["ops_illegal"] == 0
+
+
+def test_every_refusal_reason_is_named() -> None:
+    #        2
+    #        |
+    # 5-4-3--0--1     K = 3; robot 0's slots by bearing: [1 (0 rad), 2 (pi/2), 3 (pi)]
+    tree = Tree(6, [(0, 1), (0, 2), (0, 3), (3, 4), (4, 5)])
+    pos = np.array([[0, 0], [1, 0], [0, 1], [-1, 0], [-2, 0], [-3, 0]], float)
+    codec = ActionCodec(3)
+    free = np.zeros(6, bool)
+    slots, mask = _masks(codec, tree, pos, free)
+    assert slots[0].tolist() == [1, 2, 3] and slots[3].tolist() == [0, 4, 6]
+    deg = tree.degrees()
+
+    def reason(j: int, kind: str, *args: int, locked=()) -> str | None:
+        lk = free.copy()
+        lk[list(locked)] = True
+        a = codec.encode(kind, *args)
+        s, m = _masks(codec, tree, pos, lk)
+        r = codec.refusal_reason(a, j, s[j], deg, lk, tree.neighbors(j))
+        assert (r is None) == bool(m[j, a])
+        return r
+
+    assert reason(1, "L", 0) == "leafization needs deg(j) > 1, but the robot has degree 1"
+    assert reason(1, "L", 1) == "neighbour slot 1 (k) is empty"
+    assert reason(3, "LT", 0, 2) == "neighbour slot 2 (k) is empty"
+    assert reason(0, "LT", 2, 0) == "the robot in slot 2 (l) has degree 2, not a leaf"
+    assert (
+        reason(0, "SLT", 0, 1) == "the robot in slot 0 (l) is a leaf; use LT to move a single leaf"
+    )
+    assert reason(3, "SL", 0, 1) == "super leafization with a kept branch needs deg(j) >= 3, got 2"
+    assert reason(0, "LT", 0, 2, locked=[3]) == "the robot in slot 2 (k) is locked"
+    assert reason(0, "LT", 0, 1, locked=[1]) == "the robot in slot 0 (l) is locked"
+    assert reason(0, "SLT", 2, 0, locked=[3]) == "the robot in slot 2 (l) is locked"
+    assert (
+        reason(0, "L", 0, locked=[2]) == "1 neighbour(s) locked; leafization moves every neighbour"
+    )
+    assert reason(0, "L", 0, locked=[4]) is None  # a 2-hop lock does not matter
+    assert reason(0, "SL", 1, 0, locked=[2]) is None  # the kept branch may be busy
+    assert reason(0, "SL", 1, 0, locked=[3]) == "1 neighbour(s) to be moved are locked"
+    assert reason(0, "LT", 0, 1, locked=[0]) == "the robot itself is locked in a pending operation"
+    assert reason(0, "LT", 0, 1) is None and reason(0, "SLT", 2, 0) is None
+    assert reason(0, "noop") is None
+
+    # The same reasons reach the user through the env.
+    env = parallel_env(
+        n_robots=6, max_neighbors=3, initial_tree=tree, positions=pos, illegal_action="raise"
+    )
+    env.reset(seed=0)
+    np.testing.assert_array_equal(env.slots, slots)
+    a = codec.encode("SLT", 0, 1)
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            f"robot_0: illegal action {a} = SLT(l=slot 0, k=slot 1): the robot in slot 0 (l) "
+            "is a leaf; use LT to move a single leaf"
+        ),
+    ):
+        env.step({"robot_0": a})

@@ -76,7 +76,7 @@ class SwarmEnv(ParallelEnv):
     ## Observation Space
 
     ``Dict({"observation": Box(float32, (D,)), "action_mask": Box(0, 1, (A,), int8)})`` with
-    ``D = 4 + 6 K + 5 K (K - 1) + T`` (``T`` task features; 335 for ``K = 8, T = 3``): own
+    ``D = 4 + 6 K + 5 K (K - 1) + T`` (``T = 4`` task features; 336 for ``K = 8``): own
     degree, lock, leaf flag and hidden-neighbour count; per neighbour slot presence, relative
     position / ``R_range``, degree, lock, leaf; per 2-hop slot presence, relative position,
     degree, lock; the task. Degrees are divided by ``K``. No ids, no global quantities. Slots are
