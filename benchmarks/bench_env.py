@@ -7,6 +7,9 @@ over runs of
 
 * ``env-steps/s`` -- ``steps / time spent inside env.step`` (the policy and resets excluded),
 * ``agent-steps/s`` -- ``N`` times that,
+* ``agent-st/s CPU`` -- the same from the process's CPU time inside ``env.step``
+  (``time.process_time``): on a shared machine it discounts the time the process waited for
+  a core, so it tracks what an idle machine gives more closely than the wall-clock figure,
 * ``loop steps/s`` -- including the random policy (mask stacking + sampling) and resets,
 
 plus the mean number of operations started per step. ``--profile N`` prints a cProfile of
@@ -45,8 +48,8 @@ def _actions(env, obs, rng):
     return dict(zip(env.agents, sample_masked(rng, masks).tolist(), strict=True))
 
 
-def run_once(n: int, mode: str, steps: int, seed: int) -> tuple[float, float, float]:
-    """``(seconds in env.step, seconds in the whole loop, ops started per step)``."""
+def run_once(n: int, mode: str, steps: int, seed: int) -> tuple[float, float, float, float]:
+    """``(wall s in env.step, CPU s in env.step, wall s of the whole loop, ops per step)``."""
     env = parallel_env(n_robots=n, info_metrics=mode)
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
@@ -57,19 +60,21 @@ def run_once(n: int, mode: str, steps: int, seed: int) -> tuple[float, float, fl
     # A process's first full garbage collection (over every object the imports created) costs
     # tens of ms; take it here rather than inside the timed steps. GC stays enabled.
     gc.collect()
-    in_step = 0.0
+    in_step = cpu = 0.0
     started = 0
     t0 = time.perf_counter()
     for _ in range(steps):
         act = _actions(env, obs, rng)
         t = time.perf_counter()
+        c = time.process_time()
         obs, _, _, _, infos = env.step(act)
+        cpu += time.process_time() - c
         in_step += time.perf_counter() - t
         started += next(iter(infos.values()))["ops_started"]
         if not env.agents:
             obs, _ = env.reset()
     total = time.perf_counter() - t0
-    return in_step, total, started / steps
+    return in_step, cpu, total, started / steps
 
 
 def bench(sizes, modes, steps_for, runs: int) -> None:
@@ -80,20 +85,25 @@ def bench(sizes, modes, steps_for, runs: int) -> None:
     )
     print(
         f"{'N':>5} {'mode':>6} {'env-steps/s':>12} {'agent-steps/s':>14} "
-        f"{'loop steps/s':>13} {'ops/step':>9} {'target':>9}"
+        f"{'agent-st/s CPU':>15} {'loop steps/s':>13} {'ops/step':>9} {'target wall/CPU':>16}"
     )
     for n in sizes:
         for mode in modes:
             steps = steps_for(n, mode)
             res = [run_once(n, mode, steps, seed) for seed in range(runs)]
             env_rate = statistics.median(steps / r[0] for r in res)
-            loop_rate = statistics.median(steps / r[1] for r in res)
-            ops = statistics.mean(r[2] for r in res)
+            cpu_rate = statistics.median(steps / r[1] for r in res)
+            loop_rate = statistics.median(steps / r[2] for r in res)
+            ops = statistics.mean(r[3] for r in res)
             target = TARGETS.get(n) if mode == "basic" else None
-            mark = "" if target is None else (f"{'met' if env_rate * n >= target else 'MISSED'}")
+            mark = ""
+            if target is not None:
+                mark = "/".join(
+                    "met" if r * n >= target else "MISSED" for r in (env_rate, cpu_rate)
+                )
             print(
                 f"{n:>5} {mode:>6} {env_rate:>12,.0f} {env_rate * n:>14,.0f} "
-                f"{loop_rate:>13,.0f} {ops:>9.1f} {mark:>9}",
+                f"{cpu_rate * n:>15,.0f} {loop_rate:>13,.0f} {ops:>9.1f} {mark:>16}",
                 flush=True,
             )
 

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from strategies import trees
 
-from swarm_env.env.actions import KIND_NAMES, SLT, ActionCodec, sample_masked
+from swarm_env.env.actions import HAVE_NUMBA, KIND_NAMES, SLT, ActionCodec, sample_masked
 from swarm_env.env.observations import TreeArrays, neighbor_slots
 from swarm_env.env.parallel_env import parallel_env
 from swarm_env.env.scheduler import request_footprint
@@ -81,6 +81,9 @@ def test_codec_errors() -> None:
         c.encode("L", 0, 1)
     with pytest.raises(ValueError, match=r"max_neighbors must be >= 2"):
         ActionCodec(1)
+    z = np.zeros((2, 4), np.int64)
+    with pytest.raises(ValueError, match=r"backend must be 'auto', 'numba' or 'numpy'"):
+        c.masks(z, np.ones(2, np.int64), np.zeros(2, bool), np.zeros(2, np.int64), backend="gpu")
 
 
 def test_to_operation_maps_slots_to_the_documented_operations() -> None:
@@ -137,10 +140,16 @@ def states(draw: st.DrawFn, min_n: int = 2, max_n: int = 12):
 
 
 def _masks(codec: ActionCodec, tree: Tree, pos: np.ndarray, locked: np.ndarray):
+    """Slots and masks; the compiled and the numpy backend must agree exactly."""
     arrays = TreeArrays.from_tree(tree)
     slots, _ = neighbor_slots(arrays, pos, codec.K)
     n_locked = np.bincount(arrays.src[locked[arrays.dst]], minlength=tree.n)
-    return slots, codec.masks(slots, arrays.degrees, locked, n_locked)
+    mask = codec.masks(slots, arrays.degrees, locked, n_locked, backend="numpy")
+    if HAVE_NUMBA:
+        compiled = codec.masks(slots, arrays.degrees, locked, n_locked, backend="numba")
+        assert compiled.dtype == np.int8
+        np.testing.assert_array_equal(compiled, mask)
+    return slots, mask
 
 
 @pytest.mark.parametrize("K", [2, 3, 8])

@@ -435,6 +435,38 @@ def test_slots_follow_the_documented_rule(K: int) -> None:
         np.testing.assert_array_equal(two_hop_slots(slots, back), _ref_hop2(slots))
 
 
+@pytest.mark.parametrize("K", [2, 3, 8])
+def test_compiled_and_numpy_observations_are_identical(K: int) -> None:
+    # "auto" is the compiled kernel where numba is importable (the "fast" extra, installed by
+    # scripts/setup.sh); without numba both sides are the numpy path.
+    from strategies import decode_prufer
+
+    from swarm_env.env.actions import ActionCodec
+    from swarm_env.env.observations import ObservationLayout, neighbor_slots
+
+    rng = np.random.default_rng(K)
+    codec, layout = ActionCodec(K), ObservationLayout(K, 3)
+    task = np.array([0.2, -1.5, 3.0], np.float32)
+    for _ in range(10):
+        n = int(rng.integers(2, 60))
+        tree = Tree(n, decode_prufer(rng.integers(0, n, n - 2).tolist(), n))
+        pos = rng.uniform(-50, 50, (n, 2))
+        locked = rng.random(n) < 0.3
+        arrays = TreeArrays.from_tree(tree)
+        slots, back = neighbor_slots(arrays, pos, K)
+        a = layout.build(pos, slots, back, arrays.degrees, locked, task, 2.5, backend="numpy")
+        b = layout.build(pos, slots, back, arrays.degrees, locked, task, 2.5, backend="auto")
+        assert a.dtype == b.dtype == np.float32
+        np.testing.assert_array_equal(a, b)
+        assert a.tobytes() == b.tobytes()  # bit for bit, signed zeros included
+        views = [
+            observe_swarm(codec, layout, arrays, pos, locked, task, 2.5, backend=x)
+            for x in ("numpy", "auto")
+        ]
+        for u, v in zip(*views, strict=True):
+            np.testing.assert_array_equal(u, v)
+
+
 def test_observations_do_not_depend_on_robot_ids() -> None:
     """Relabelling the robots permutes the observation rows and nothing else."""
     env = parallel_env(n_robots=25)

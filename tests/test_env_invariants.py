@@ -158,3 +158,47 @@ def test_invariants_under_random_masked_play(n, steps, options, tick_log) -> Non
         assert totals["aborted"] > 0
     if n == 2:
         assert totals["started"] == 0  # no operation exists on a single edge
+
+
+def test_compiled_and_numpy_commit_checks_agree() -> None:
+    from swarm_env.env.scheduler import _check_nb, _check_numpy
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n = int(rng.integers(3, 40))
+        pos = rng.uniform(-3, 3, (n, 2))
+        q = int(rng.integers(1, 30))
+        added = rng.integers(0, n, (q, 2))
+        owner = np.sort(rng.integers(0, max(1, q // 2), q))
+        p = int(owner.max()) + 1
+        start = rng.integers(0, 10, p)
+        tick = int(rng.integers(0, 20))
+        d = pos[added[:, 0]] - pos[added[:, 1]]
+        # Limits exactly at some edge's squared length test the <= boundary.
+        limit2 = float(np.einsum("ij,ij->i", d, d)[rng.integers(q)])
+        out = []
+        for f in (_check_numpy, _check_nb):
+            ready = np.empty(p, bool)
+            out.append((f(pos, added, owner, start, tick, 12, limit2, ready), ready.copy()))
+        assert out[0][0] == out[1][0]
+        np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
+def test_numpy_scheduler_backend_gives_the_same_episode() -> None:
+    runs = []
+    for backend in ("numpy", "auto"):
+        env = parallel_env(n_robots=20, target="min")
+        env._scheduler.backend = backend
+        obs, _ = env.reset(seed=4)
+        rng = np.random.default_rng(4)
+        trace = []
+        for _ in range(150):
+            masks = np.stack([obs[a]["action_mask"] for a in env.agents])
+            act = dict(zip(env.agents, sample_masked(rng, masks).tolist(), strict=True))
+            obs, rew, *_ = env.step(act)
+            trace.append((env.positions.tobytes(), env.tree, env.pending, rew["robot_0"]))
+            if not env.agents:
+                obs, _ = env.reset()
+        runs.append(trace)
+    assert runs[0] == runs[1]
+    assert sum(len(t[2]) for t in runs[0]) > 0

@@ -45,6 +45,14 @@ from typing import Any
 
 import numpy as np
 
+try:  # numba is an optional accelerator; the numpy path computes the same masks.
+    from numba import njit as _njit
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba is absent
+    _njit = None
+    HAVE_NUMBA = False
+
 from swarm_env.topology.operations import (
     Leafization,
     LeafTransfer,
@@ -53,7 +61,17 @@ from swarm_env.topology.operations import (
     SuperLeafTransfer,
 )
 
-__all__ = ["KIND_NAMES", "L", "LT", "NOOP", "SL", "SLT", "ActionCodec", "sample_masked"]
+__all__ = [
+    "HAVE_NUMBA",
+    "KIND_NAMES",
+    "L",
+    "LT",
+    "NOOP",
+    "SL",
+    "SLT",
+    "ActionCodec",
+    "sample_masked",
+]
 
 # Kind codes, in segment order.
 NOOP, L, LT, SL, SLT = 0, 1, 2, 3, 4
@@ -239,6 +257,7 @@ class ActionCodec:
         degrees: np.ndarray,
         locked: np.ndarray,
         n_locked_neighbors: np.ndarray,
+        backend: str = "auto",
     ) -> np.ndarray:
         """Legality mask of every action of every robot, shape ``(N, n_actions)``, ``np.int8``.
 
@@ -253,10 +272,25 @@ class ActionCodec:
         n_locked_neighbors : (N,) int array
             Number of locked tree neighbours of each robot, over **all** its neighbours (also
             those beyond the K slots).
+        backend : {"auto", "numba", "numpy"}
+            ``"auto"`` is the compiled loop when numba is importable, else the vectorised numpy
+            computation; both give identical masks (tested).
         """
         N, K = slots.shape
         if K != self.K:
             raise ValueError(f"slot array has {K} columns, the codec {self.K}")
+        if _use_numba(backend):
+            out = np.empty((N, self.n_actions), np.int8)
+            _masks_nb(
+                np.ascontiguousarray(slots, dtype=np.int64),
+                np.ascontiguousarray(degrees, dtype=np.int64),
+                np.ascontiguousarray(locked, dtype=np.bool_),
+                np.ascontiguousarray(n_locked_neighbors, dtype=np.int64),
+                self.pair_first,
+                self.pair_second,
+                out,
+            )
+            return out
         # Per-robot facts, with a sentinel row N that is busy (so empty slots are refused).
         deg_ext = np.zeros(N + 1, np.int64)
         deg_ext[:N] = degrees
@@ -359,6 +393,67 @@ class ActionCodec:
             if busy:
                 return f"{len(busy)} neighbour(s) to be moved are locked"
         return None
+
+
+def _use_numba(backend: str) -> bool:
+    if backend == "auto":
+        return HAVE_NUMBA
+    if backend == "numba":
+        if not HAVE_NUMBA:
+            raise ValueError("backend='numba' needs numba, which is not importable")
+        return True
+    if backend == "numpy":
+        return False
+    raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+
+
+def _masks_py(
+    slots: np.ndarray,
+    degrees: np.ndarray,
+    locked: np.ndarray,
+    n_locked: np.ndarray,
+    pair_first: np.ndarray,
+    pair_second: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """The mask rules one robot at a time (numba subset; compiled when numba is present)."""
+    N, K = slots.shape
+    P = len(pair_first)
+    free = np.zeros(K, np.bool_)
+    present = np.zeros(K, np.bool_)
+    nlock = np.zeros(K, np.bool_)
+    ndeg = np.zeros(K, np.int64)
+    for j in range(N):
+        out[j, :] = 0
+        out[j, 0] = 1
+        if locked[j]:
+            continue
+        for k in range(K):
+            n = slots[j, k]
+            present[k] = n < N
+            nlock[k] = present[k] and locked[n]
+            free[k] = present[k] and not locked[n]
+            ndeg[k] = degrees[n] if present[k] else 0
+        dj = degrees[j]
+        nl = n_locked[j]
+        if dj > 1 and nl == 0:
+            for k in range(K):
+                if free[k]:
+                    out[j, 1 + k] = 1
+        for p in range(P):
+            a = pair_first[p]
+            b = pair_second[p]
+            if not free[b]:
+                continue
+            if free[a] and ndeg[a] == 1:
+                out[j, 1 + K + p] = 1
+            if present[a] and dj >= 3 and nl == (1 if nlock[a] else 0):
+                out[j, 1 + K + P + p] = 1
+            if free[a] and ndeg[a] >= 2:
+                out[j, 1 + K + 2 * P + p] = 1
+
+
+_masks_nb = _njit(cache=True)(_masks_py) if HAVE_NUMBA else _masks_py
 
 
 _BYTE_GATHER = np.uint64(sum(1 << (56 - 7 * i) for i in range(8)))

@@ -52,9 +52,24 @@ from functools import lru_cache
 
 import numpy as np
 
+from swarm_env.env.actions import _use_numba
 from swarm_env.topology.tree import Tree
 
-__all__ = ["ObservationLayout", "TreeArrays", "neighbor_slots", "two_hop_slots"]
+try:  # numba is an optional accelerator; the numpy path builds the same observations.
+    from numba import njit as _njit
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba is absent
+    _njit = None
+    HAVE_NUMBA = False
+
+__all__ = [
+    "HAVE_NUMBA",
+    "ObservationLayout",
+    "TreeArrays",
+    "neighbor_slots",
+    "two_hop_slots",
+]
 
 _TWO_PI = 2.0 * np.pi
 
@@ -301,27 +316,50 @@ class ObservationLayout:
         self,
         positions: np.ndarray,
         slots: np.ndarray,
-        hop2: np.ndarray,
+        back: np.ndarray,
         degrees: np.ndarray,
         locked: np.ndarray,
         task: np.ndarray,
         R_range: float,
+        backend: str = "auto",
     ) -> np.ndarray:
         """Observations of all robots, ``(N, size)`` float32.
 
         Parameters
         ----------
         positions : (N, 2) float array
-        slots : (N, K) int array, sentinel ``N`` for empty slots (:func:`neighbor_slots`)
-        hop2 : (N, K, K-1) int array (:func:`two_hop_slots`)
+        slots, back : (N, K) int arrays, the result of :func:`neighbor_slots`
         degrees : (N,) int array
         locked : (N,) bool array
         task : (T,) float array
         R_range : float
+        backend : {"auto", "numba", "numpy"}
+            ``"auto"`` is the compiled loop when numba is importable, else the vectorised numpy
+            computation; both give identical arrays (tested).
         """
         N, K = slots.shape
-        M = K * (K - 1)
         sl = self._sl
+        if _use_numba(backend):
+            out = np.empty((N, self.size), np.float32)
+            offsets = np.array(
+                [sl[name].start for name in self.fields if not name.startswith("self_")],
+                np.int64,
+            )
+            _build_nb(
+                np.ascontiguousarray(positions, dtype=np.float64),
+                np.ascontiguousarray(slots, dtype=np.int64),
+                np.ascontiguousarray(back, dtype=np.int64),
+                _skip_table(K),
+                np.ascontiguousarray(degrees, dtype=np.int64),
+                np.ascontiguousarray(locked, dtype=np.bool_),
+                np.ascontiguousarray(task, dtype=np.float32),
+                1.0 / R_range,
+                offsets,
+                out,
+            )
+            return out
+        hop2 = two_hop_slots(slots, back)
+        M = K * (K - 1)
         out = np.empty((N, self.size), np.float32)
         # One table row per robot, [present, degree / K, locked, leaf], gathered once per slot
         # kind; the sentinel row N is all zero, so empty slots read as absent.
@@ -359,3 +397,62 @@ class ObservationLayout:
 
         out[:, sl["task"]] = task
         return out
+
+
+def _build_py(
+    pos: np.ndarray,
+    slots: np.ndarray,
+    back: np.ndarray,
+    skip: np.ndarray,
+    degrees: np.ndarray,
+    locked: np.ndarray,
+    task: np.ndarray,
+    inv_r: float,
+    offs: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """:meth:`ObservationLayout.build` one robot at a time (numba subset).
+
+    ``offs`` are the starts of the fields after the four ``self_*`` ones, in layout order. The
+    arithmetic is the numpy path's, operation for operation, so the results are identical.
+    """
+    N, K = slots.shape
+    M1 = K - 1
+    inv_k = 1.0 / K
+    o_np, o_nd, o_nl, o_nf, o_nr, o_hp, o_hd, o_hl, o_hr, o_t = offs
+    for i in range(N):
+        out[i, :] = 0.0
+        d = degrees[i]
+        out[i, 0] = d * inv_k
+        out[i, 1] = 1.0 if locked[i] else 0.0
+        out[i, 2] = 1.0 if d == 1 else 0.0
+        out[i, 3] = (d - K) * inv_k if d > K else 0.0
+        xi = pos[i, 0] * inv_r
+        yi = pos[i, 1] * inv_r
+        for k in range(K):
+            n = slots[i, k]
+            if n >= N:
+                continue
+            dn = degrees[n]
+            out[i, o_np + k] = 1.0
+            out[i, o_nd + k] = dn * inv_k
+            out[i, o_nl + k] = 1.0 if locked[n] else 0.0
+            out[i, o_nf + k] = 1.0 if dn == 1 else 0.0
+            out[i, o_nr + 2 * k] = pos[n, 0] * inv_r - xi
+            out[i, o_nr + 2 * k + 1] = pos[n, 1] * inv_r - yi
+            row = skip[back[i, k]]
+            for q in range(M1):
+                m = slots[n, row[q]]
+                if m >= N:
+                    continue
+                c = k * M1 + q
+                out[i, o_hp + c] = 1.0
+                out[i, o_hd + c] = degrees[m] * inv_k
+                out[i, o_hl + c] = 1.0 if locked[m] else 0.0
+                out[i, o_hr + 2 * c] = pos[m, 0] * inv_r - xi
+                out[i, o_hr + 2 * c + 1] = pos[m, 1] * inv_r - yi
+        for t in range(len(task)):
+            out[i, o_t + t] = task[t]
+
+
+_build_nb = _njit(cache=True)(_build_py) if HAVE_NUMBA else _build_py

@@ -16,12 +16,7 @@ from swarm_env.env.actions import ActionCodec
 from swarm_env.env.config import SwarmConfig
 from swarm_env.env.coverage import convex_hull_area, coverage_area
 from swarm_env.env.objectives import TASK_DIM, TaskState, make_objective
-from swarm_env.env.observations import (
-    ObservationLayout,
-    TreeArrays,
-    neighbor_slots,
-    two_hop_slots,
-)
+from swarm_env.env.observations import ObservationLayout, TreeArrays, neighbor_slots
 from swarm_env.env.scheduler import Scheduler
 from swarm_env.topology.operations import Operation
 from swarm_env.topology.spectral import algebraic_connectivity, algebraic_connectivity_of
@@ -169,6 +164,7 @@ class SwarmEnv(ParallelEnv):
         self.possible_agents = [f"robot_{i}" for i in range(N)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._row_base = np.arange(N) * (1 + K + 3 * K * (K - 1))  # flat index of mask rows
 
         self.codec = ActionCodec(K)
         self.layout = ObservationLayout(K, TASK_DIM)
@@ -288,7 +284,7 @@ class SwarmEnv(ParallelEnv):
         act = self._parse_actions(actions)
 
         # Illegal (masked-out) requests: refused before scheduling.
-        legal = self._mask[np.arange(self.n), act].astype(bool)
+        legal = np.take(self._mask, self._row_base + act) != 0
         n_illegal = int(self.n - np.count_nonzero(legal))
         if n_illegal:
             if cfg.illegal_action == "raise":
@@ -300,9 +296,15 @@ class SwarmEnv(ParallelEnv):
         req = np.flatnonzero(act)
         req = req[self.np_random.permutation(len(req))]
         a = act[req]
-        slots = self._slots
+        # Flat gathers of the addressed slots (L has no second slot: its -1 reads a neighbouring
+        # entry, which submit ignores).
+        at = req * self.K
         accepted = self._scheduler.submit(
-            self._tree, req, codec.kind[a], slots[req, codec.first[a]], slots[req, codec.second[a]]
+            self._tree,
+            req,
+            np.take(codec.kind, a),
+            np.take(self._slots, at + np.take(codec.first, a)),
+            np.take(self._slots, at + np.take(codec.second, a)),
         )
         n_started = int(np.count_nonzero(accepted))
         self._accepted = np.zeros(self.n, bool)
@@ -628,19 +630,20 @@ def observe_swarm(
     locked: np.ndarray,
     task: np.ndarray,
     R_range: float,
+    backend: str = "auto",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(slots, masks, observations)`` of every robot: a pure function of the local state.
 
     ``slots`` ``(N, K)`` (:func:`~swarm_env.env.observations.neighbor_slots`), ``masks``
     ``(N, A)`` int8 (:meth:`ActionCodec.masks`), ``observations`` ``(N, D)`` float32
-    (:meth:`ObservationLayout.build`).
+    (:meth:`ObservationLayout.build`); ``backend`` as there.
     """
     n = len(positions)
     slots, back = neighbor_slots(arrays, positions, codec.K)
     n_locked = np.bincount(arrays.src[locked[arrays.dst]], minlength=n)
-    masks = codec.masks(slots, arrays.degrees, locked, n_locked)
+    masks = codec.masks(slots, arrays.degrees, locked, n_locked, backend=backend)
     obs = layout.build(
-        positions, slots, two_hop_slots(slots, back), arrays.degrees, locked, task, R_range
+        positions, slots, back, arrays.degrees, locked, task, R_range, backend=backend
     )
     return slots, masks, obs
 

@@ -30,10 +30,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm_env.env.actions import LT, SL, SLT, ActionCodec
+from swarm_env.env.actions import LT, SL, SLT, ActionCodec, _use_numba
 from swarm_env.topology.errors import InvalidOperationError
 from swarm_env.topology.operations import Operation
 from swarm_env.topology.tree import Tree
+
+try:  # numba is an optional accelerator; the numpy path takes the same decisions.
+    from numba import njit as _njit
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba is absent
+    _njit = None
+    HAVE_NUMBA = False
 
 __all__ = ["PendingOperation", "Scheduler", "request_footprint"]
 
@@ -105,6 +113,9 @@ class Scheduler:
     commit_length : float
         An operation commits when all its added edges are at most this long
         (``R_range - commit_margin``).
+    backend : {"auto", "numba", "numpy"}
+        Who evaluates the per-tick commit test: a compiled loop when numba is importable
+        (``"auto"``), or numpy; the decisions are identical (tested).
 
     Notes
     -----
@@ -120,7 +131,9 @@ class Scheduler:
     (tested). This keeps a tick with many commits at O(n + changes) instead of O(n) per commit.
     """
 
-    def __init__(self, n: int, timeout_ticks: int, commit_length: float) -> None:
+    def __init__(
+        self, n: int, timeout_ticks: int, commit_length: float, backend: str = "auto"
+    ) -> None:
         if timeout_ticks < 1:
             raise ValueError(f"timeout_ticks must be >= 1, got {timeout_ticks}")
         if not commit_length > 0:
@@ -128,7 +141,18 @@ class Scheduler:
         self.n = n
         self.timeout_ticks = int(timeout_ticks)
         self.commit_length = float(commit_length)
+        self.backend = backend
         self.reset()
+
+    @property
+    def backend(self) -> str:
+        """``"auto"``, ``"numba"`` or ``"numpy"``: who evaluates the per-tick commit test."""
+        return self._backend
+
+    @backend.setter
+    def backend(self, value: str) -> None:
+        self._check = _check_nb if _use_numba(value) else _check_numpy
+        self._backend = value
 
     def reset(self) -> None:
         """Release every lock and drop every pending operation."""
@@ -217,13 +241,20 @@ class Scheduler:
         pend = self.pending
         if not pend:
             return tree, [], []
-        a = self._added
-        d = np.take(positions, a[:, 0], axis=0) - np.take(positions, a[:, 1], axis=0)
-        too_long = np.einsum("ij,ij->i", d, d) > self.commit_length**2
-        ready = np.bincount(self._added_owner[too_long], minlength=len(pend)) == 0
-        done = ready | ((self.tick_count - self._start) >= self.timeout_ticks)
-        if not done.any():
+        ready = np.empty(len(pend), np.bool_)
+        any_done = self._check(
+            positions,
+            self._added,
+            self._added_owner,
+            self._start,
+            self.tick_count,
+            self.timeout_ticks,
+            self.commit_length**2,
+            ready,
+        )
+        if not any_done:
             return tree, [], []
+        done = ready | ((self.tick_count - self._start) >= self.timeout_ticks)
         committed = [pend[i] for i in np.flatnonzero(ready).tolist()]
         aborted = [pend[i] for i in np.flatnonzero(done & ~ready).tolist()]
         if committed:
@@ -266,3 +297,50 @@ def _commit_all(tree: Tree, ops: list[PendingOperation]) -> Tree:
     for x, nbrs in touched.items():
         new[x] = tuple(sorted(nbrs))
     return Tree._trusted(tree.n, tuple(new))
+
+
+def _check_numpy(
+    positions: np.ndarray,
+    added: np.ndarray,
+    owner: np.ndarray,
+    start: np.ndarray,
+    tick: int,
+    timeout: int,
+    limit2: float,
+    ready: np.ndarray,
+) -> bool:
+    """Fill ``ready`` (every added edge of the operation within ``sqrt(limit2)``); return
+    whether any operation is ready or has timed out."""
+    d = np.take(positions, added[:, 0], axis=0) - np.take(positions, added[:, 1], axis=0)
+    too_long = np.einsum("ij,ij->i", d, d) > limit2
+    ready[:] = np.bincount(owner[too_long], minlength=len(ready)) == 0
+    return bool(ready.any() or ((tick - start) >= timeout).any())
+
+
+def _check_py(
+    positions: np.ndarray,
+    added: np.ndarray,
+    owner: np.ndarray,
+    start: np.ndarray,
+    tick: int,
+    timeout: int,
+    limit2: float,
+    ready: np.ndarray,
+) -> bool:
+    """:func:`_check_numpy` as a loop (numba subset): the same squared lengths, compared the
+    same way."""
+    ready[:] = True
+    for e in range(added.shape[0]):
+        u = added[e, 0]
+        v = added[e, 1]
+        dx = positions[u, 0] - positions[v, 0]
+        dy = positions[u, 1] - positions[v, 1]
+        if dx * dx + dy * dy > limit2:
+            ready[owner[e]] = False
+    for p in range(len(ready)):
+        if ready[p] or tick - start[p] >= timeout:
+            return True
+    return False
+
+
+_check_nb = _njit(cache=True)(_check_py) if HAVE_NUMBA else _check_py
