@@ -149,14 +149,13 @@ def neighbor_slots(
     else:
         nvis = deg
         order = _group_sort(src, ang, dist)
+    # order: the visible directed edges, grouped by robot and in slot order.
     s = src[order]
     start = np.cumsum(nvis) - nvis
-    rank[order] = np.arange(len(order)) - start[s]
-    vis = order  # the visible directed edges, now with their ranks
-    r = rank[vis]
-    slots[s, r] = dst[vis]
-    half = E2 // 2
-    back[s, r] = rank[(vis + half) % E2]
+    r = np.arange(len(order)) - start[s]
+    rank[order] = r
+    slots[s, r] = dst[order]
+    back[s, r] = rank[(order + E2 // 2) % E2]  # the reverse edge's rank (K: hidden)
     return slots, back
 
 
