@@ -200,9 +200,13 @@ def test_subprocess_workers_match_in_process():
     assert remote.get_attr("n") == [N] * (k * N)
     with pytest.raises(RuntimeError, match="worker 0 raised"):
         remote.env_method("no_such_method", indices=[0])
-    local.close()
+    # A step cut short between the workers' replies (as Ctrl-C can) must not hang close().
+    remote.step_async(np.zeros(k * N, np.int64))
+    remote._groups[0].recv()
     remote.close()
     remote.close()  # idempotent
+    assert not any(g.process.is_alive() for g in remote._groups)
+    local.close()
 
 
 def test_attr_and_method_access_by_row():

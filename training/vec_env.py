@@ -276,6 +276,9 @@ class _RemoteGroup:
         self, ctx: Any, env_kwargs: dict[str, Any], n_copies: int, t0: float, index: int
     ) -> None:
         self.index = index
+        # Replies still owed by the worker: an interrupt (Ctrl-C) between send and recv must
+        # not leave a reply in the pipe that close() would mistake for its own.
+        self.pending = 0
         self.remote, work_remote = ctx.Pipe()
         # daemon: a crashed trainer must not leave workers behind.
         self.process = ctx.Process(
@@ -285,14 +288,17 @@ class _RemoteGroup:
         )
         self.process.start()
         work_remote.close()
+        self.pending = 1
         self.recv()  # construction result (raises if the worker could not build its envs)
 
     def send(self, cmd: str, data: Any) -> None:
         self.remote.send((cmd, data))
+        self.pending += 1
 
     def recv(self) -> Any:
         try:
             status, payload = self.remote.recv()
+            self.pending -= 1
         except EOFError:
             raise RuntimeError(
                 f"SwarmVecEnv worker {self.index} died (exit code {self.process.exitcode})"
@@ -302,14 +308,19 @@ class _RemoteGroup:
             raise RuntimeError(f"SwarmVecEnv worker {self.index} raised {what}:\n{tb}")
         return payload
 
-    def close(self) -> None:
+    def close(self, timeout: float = 10.0) -> None:
         if self.process.is_alive():
             try:
-                self.send("close", None)
-                self.recv()
-            except (BrokenPipeError, EOFError, RuntimeError, OSError):
+                while self.pending > 0 and self.remote.poll(timeout):
+                    self.remote.recv()
+                    self.pending -= 1
+                if self.pending == 0:
+                    self.send("close", None)
+                    if self.remote.poll(timeout):
+                        self.remote.recv()
+            except (BrokenPipeError, EOFError, OSError):
                 pass
-        self.process.join(timeout=10)
+        self.process.join(timeout=timeout)
         if self.process.is_alive():
             self.process.terminate()
             self.process.join()
@@ -617,13 +628,8 @@ class SwarmVecEnv(VecEnv):
     def close(self) -> None:
         if self._closed:
             return
-        if self._waiting:
-            for grp in self._groups:
-                try:
-                    grp.recv()
-                except RuntimeError:
-                    pass
-            self._waiting = False
+        # A step in flight (e.g. cut short by Ctrl-C) is drained by each group's close.
+        self._waiting = False
         for grp in self._groups:
             grp.close()
         self._closed = True
