@@ -380,6 +380,7 @@ def test_smoke_training_writes_a_run_folder(trained):
     assert load_config(d / "config.json") == load_config(data=tiny_data(d.parent))
     summary = json.loads((d / "summary.json").read_text())
     assert summary["frames_per_s"] > 0 and 0 < summary["env_share"] < 1
+    assert summary["frames_per_cpu_s"] > 0 and 0 < summary["env_cpu_share"] < 1
     with (d / "episodes.csv").open() as f:
         rows = list(csv.DictReader(f))
     # 2 copies x (2000 frames / 10 rows = 200 steps) / 20 steps per episode = 20 episodes,

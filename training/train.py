@@ -370,8 +370,9 @@ def train(
         start_method=cfg.vec_env.start_method,
     )
     interrupted = False
-    wall = 0.0
+    wall = cpu = 0.0
     frames = 0
+    env_cpu_share = float("nan")
     env_share = float("nan")
     episode_log = None
     progress: Any = None
@@ -416,7 +417,7 @@ def train(
         model.set_logger(logger)
         start_steps = model.num_timesteps
         remaining = cfg.timesteps - start_steps
-        t_start = time.perf_counter()
+        t_start, cpu_start = time.perf_counter(), time.process_time()
         episode_log = EpisodeLog(run_dir / "episodes.csv", t_start)
         cbs: list[Any] = [episode_log]
         if cfg.run.checkpoint_freq > 0:
@@ -431,7 +432,7 @@ def train(
             progress = ProgressBarCallback()
             cbs.append(progress)
         cbs.extend(callbacks)
-        env0 = venv.env_seconds
+        env0, env_cpu0 = venv.env_seconds, venv.env_cpu_seconds
         if remaining > 0:
             try:
                 model.learn(
@@ -457,7 +458,9 @@ def train(
             )
         wall = time.perf_counter() - t_start
         frames = model.num_timesteps - start_steps
+        cpu = time.process_time() - cpu_start
         env_share = (venv.env_seconds - env0) / wall if wall > 0 else float("nan")
+        env_cpu_share = (venv.env_cpu_seconds - env_cpu0) / cpu if cpu > 0 else float("nan")
         ckpt_dir = run_dir / "checkpoints"
         if interrupted:
             ckpt_dir.mkdir(exist_ok=True)
@@ -486,6 +489,11 @@ def train(
             "wall_s": round(result.wall_s, 3),
             "frames_per_s": round(result.fps, 1),
             "env_share": round(result.env_share, 4),
+            # CPU time of the training process: not inflated by other jobs on the machine
+            # (with vec_env.n_workers > 0 it misses the workers' env time).
+            "cpu_s": round(cpu, 3),
+            "frames_per_cpu_s": round(result.frames / cpu, 1) if cpu > 0 else None,
+            "env_cpu_share": round(env_cpu_share, 4),
             "interrupted": result.interrupted,
             "finished_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         },

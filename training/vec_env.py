@@ -39,8 +39,11 @@ Contract
   and a method is called **once per distinct copy** among the selected rows, its result
   repeated for each of that copy's rows (so ``env_method("reset")`` does not reset a copy N
   times). ``get_images`` returns one frame per copy.
-* ``env_seconds`` accumulates the wall time spent in :meth:`step_wait` and :meth:`reset`
-  (stepping, resetting, stacking, and waiting on workers): the env's share of a training run.
+* ``env_seconds`` accumulates the wall time spent in :meth:`step_async`, :meth:`step_wait` and
+  :meth:`reset` (stepping, resetting, stacking, and waiting on workers): the env's share of a
+  training run. ``env_cpu_seconds`` is the same in this process's CPU time (the whole env cost
+  with ``n_workers = 0``; with workers, only the pipe traffic), which other jobs on a shared
+  machine do not inflate.
 """
 
 from __future__ import annotations
@@ -404,6 +407,7 @@ class SwarmVecEnv(VecEnv):
 
         self._t0 = time.perf_counter()
         self.env_seconds = 0.0
+        self.env_cpu_seconds = 0.0
         self._closed = False
         self._waiting = False
         # Copies per group, contiguous: group g holds copies starts[g] .. starts[g+1] - 1.
@@ -504,7 +508,7 @@ class SwarmVecEnv(VecEnv):
     def reset(self) -> VecEnvObs:
         """Reset every copy (with the pending seeds/options, else continuing their streams)."""
         self._check_open()
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         for g, grp in enumerate(self._groups):
             sl = slice(int(self._starts[g]), int(self._starts[g + 1]))
             grp.send("reset", (self._pending_seeds[sl], self._pending_options[sl]))
@@ -521,6 +525,7 @@ class SwarmVecEnv(VecEnv):
         self._waiting = False
         out = obs[0] if len(obs) == 1 else np.concatenate(obs)
         self.env_seconds += time.perf_counter() - t
+        self.env_cpu_seconds += time.process_time() - cpu
         return out
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -536,17 +541,18 @@ class SwarmVecEnv(VecEnv):
             if a.dtype.kind != "f" or not np.all(a == np.round(a)):
                 raise ValueError(f"actions must be integers, got dtype {a.dtype}")
             a = a.astype(np.int64)
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         for g, grp in enumerate(self._groups):
             n0, n1 = int(self._starts[g]), int(self._starts[g + 1])
             grp.send("step", a[n0 * self.n_robots : n1 * self.n_robots])
         self._waiting = True
         self.env_seconds += time.perf_counter() - t
+        self.env_cpu_seconds += time.process_time() - cpu
 
     def step_wait(self) -> VecEnvStepReturn:
         if not self._waiting:
             raise RuntimeError("step_wait() called without step_async()")
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         results = [grp.recv() for grp in self._groups]
         self._waiting = False
         if len(results) == 1:
@@ -566,6 +572,7 @@ class SwarmVecEnv(VecEnv):
             self.reset_infos[c * n : (c + 1) * n] = rinfos
         self._masks = masks
         self.env_seconds += time.perf_counter() - t
+        self.env_cpu_seconds += time.process_time() - cpu
         return obs, rewards, dones, infos
 
     def action_masks(self) -> np.ndarray:
