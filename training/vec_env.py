@@ -167,6 +167,8 @@ class _Copies:
             if ended:
                 dones[sl] = True
                 time_limit = done_tr and not done_t
+                # Own dicts per row: the per-robot keys below must not leak between robots.
+                row_infos = [dict(inf) for inf in row_infos]
                 for r, inf in enumerate(row_infos):
                     inf["terminal_observation"] = o[c * n + r].copy()
                     inf["TimeLimit.truncated"] = time_limit
