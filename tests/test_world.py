@@ -6,7 +6,9 @@ numpy's complex modulus); where a test uses another formula it says so.
 
 from __future__ import annotations
 
+import copy
 import math
+import pickle
 import re
 from collections import Counter
 
@@ -183,14 +185,16 @@ def test_safety_filter_keeps_edges_and_is_local(state) -> None:
     out = safety_filter(pos, vel, e, R, dt)
     after = pos + out * dt  # the test's own integration, same IEEE operations as the world's
     assert (edge_lengths(after, e) <= R).all()
-    # Robots whose move changed were shrunk by a power of two (at most MAX_HALVINGS) or stopped.
+    # Robots whose move changed were halved (at most MAX_HALVINGS times) or stopped. Compared
+    # with repeated halving, not a ratio: a subnormal component may round to zero on the way.
     changed = np.flatnonzero((out != vel).any(axis=1))
     for i in changed:
         if (out[i] == 0).all():
             continue
-        nz = vel[i] != 0
-        ratio = out[i][nz] / vel[i][nz]
-        assert np.all(ratio == ratio[0]) and ratio[0] in [2.0**-k for k in range(MAX_HALVINGS + 1)]
+        halved = [vel[i]]
+        for _ in range(MAX_HALVINGS):
+            halved.append(halved[-1] * 0.5)
+        assert any(np.array_equal(out[i], h) for h in halved[1:])
     # Locality: every component (in the tree) of the changed robots touches an edge that the
     # unfiltered command would have violated; robots elsewhere keep their exact velocity.
     raw = edge_lengths(pos + vel * dt, e) > R
@@ -745,3 +749,129 @@ def test_realise_tree_capacity_rule_and_errors() -> None:
         realise_tree([(0, 1)], rng, P)  # type: ignore[arg-type]
     pos = realise_tree(Tree.star(9), rng, P, min_separation=0.6)
     assert pdist(pos).min() >= 0.6
+
+
+# ---------------------------------------------------------------------------- lockstep scenarios
+# A scripted run that exercises everything a tick depends on: attraction sets that change (with
+# tree and non-tree pairs, a duplicate row, None and empty), set_edges with a few edge swaps,
+# with a whole new tree, and with the same edge set reordered and flipped. Several worlds are
+# driven with the same inputs and compared bit for bit after every tick.
+SWAP_RADIUS = P.R_range - 0.2
+
+
+def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    """Bit-for-bit equality of two float arrays (stricter than ``np.array_equal``: -0.0 != 0.0)."""
+    return a.shape == b.shape and np.array_equal(a.view(np.uint64), b.view(np.uint64))
+
+
+def _side(n: int, edges: np.ndarray, start: int, cut: int) -> np.ndarray:
+    """Nodes reachable from ``start`` without edge row ``cut`` (a boolean mask)."""
+    g = nx.Graph()
+    g.add_nodes_from(range(n))
+    g.add_edges_from(np.delete(edges, cut, axis=0).tolist())
+    mask = np.zeros(n, dtype=bool)
+    mask[list(nx.node_connected_component(g, start))] = True
+    return mask
+
+
+def swap_edges(pos: np.ndarray, edges: np.ndarray, rng: np.random.Generator, k: int) -> np.ndarray:
+    """Up to ``k`` edge swaps (row replaced in place) keeping a spanning tree of short edges."""
+    e = edges.copy()
+    for _ in range(k):
+        for _try in range(20):
+            r = int(rng.integers(e.shape[0]))
+            side = _side(pos.shape[0], e, int(e[r, 0]), r)
+            a = int(rng.choice(np.flatnonzero(side)))
+            other = np.flatnonzero(~side)
+            ok = other[np.hypot(*(pos[other] - pos[a]).T) <= SWAP_RADIUS]
+            if ok.size:
+                b = int(rng.choice(ok))
+                e[r] = (a, b) if rng.random() < 0.5 else (b, a)
+                break
+    return e
+
+
+def attraction_set(n: int, edges: np.ndarray, rng: np.random.Generator) -> np.ndarray | None:
+    m = int(rng.integers(0, max(2, n // 5)))
+    if m == 0 or rng.random() < 0.1:
+        return None if rng.random() < 0.5 else np.zeros((0, 2), dtype=np.int64)
+    rows = edges[rng.choice(edges.shape[0], size=min(m, edges.shape[0]), replace=False)]
+    flip = rng.random(rows.shape[0]) < 0.5
+    rows = np.where(flip[:, None], rows[:, ::-1], rows)
+    extra = rng.integers(0, n, size=(max(1, m // 4), 2))
+    rows = np.concatenate((rows, extra[extra[:, 0] != extra[:, 1]]))
+    if rng.random() < 0.3:
+        rows = np.concatenate((rows, rows[:1]))  # a duplicate row
+    return rows.astype(np.int64)
+
+
+def scenario_start(kind: str, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    if kind == "random":
+        pos = random_connected_positions(n, rng, P)
+        tree = random_spanning_tree(pos, P.R_mission, rng)
+    else:
+        tree = Tree.star(n) if kind == "star" else caterpillar(max(2, n // 6), 5)
+        pos = realise_tree(tree, rng, P)
+    return pos, np.array(tree.edge_array(), dtype=np.int64)
+
+
+def run_lockstep(
+    worlds: list[World], edges: np.ndarray, rng: np.random.Generator, ticks: int
+) -> np.ndarray:
+    """Drive ``worlds`` with the same scripted inputs; assert they agree bit for bit every tick.
+
+    Returns the edge array in use at the end.
+    """
+    n = worlds[0].n
+    att = None
+    for t in range(ticks):
+        if t % 23 == 0:
+            att = attraction_set(n, edges, rng)
+        if t % 37 == 11:
+            r = rng.random()
+            pos = np.array(worlds[0].positions)
+            if r < 0.6:
+                edges = swap_edges(pos, edges, rng, int(rng.integers(1, 4)))
+            elif r < 0.8:
+                edges = np.array(random_spanning_tree(pos, SWAP_RADIUS, rng).edge_array())
+            else:
+                edges = edges[rng.permutation(edges.shape[0])][:, ::-1].copy()  # same set
+            for w in worlds:
+                w.set_edges(edges)
+        for w in worlds:
+            w.tick(att)
+        for w in worlds[1:]:
+            assert same_bits(w.positions, worlds[0].positions), f"tick {t}"
+            assert same_bits(w.velocities, worlds[0].velocities), f"tick {t}"
+            assert w.last_slowed == worlds[0].last_slowed
+    return edges
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "copy", "pickle"])
+def test_copies_keep_moving_like_the_original(how: str) -> None:
+    # The reported bug: a copy's public positions froze (its views were copied as arrays).
+    w = World(P, [[0, 0], [2, 0]], [[0, 1]])
+    dup = {"deepcopy": copy.deepcopy, "copy": copy.copy, "pickle": pickle_round_trip}[how]
+    w2 = dup(w)
+    for _ in range(50):
+        w2.tick()
+    assert w2.positions[1, 0] < 1.8  # it moved toward R_mission
+    assert np.array_equal(w.positions, [[0, 0], [2, 0]])  # the original did not move
+    # Mid-run copies continue exactly as the original, with everything a tick depends on.
+    rng = np.random.default_rng(7)
+    pos, edges = scenario_start("random", 40, rng)
+    w = World(P, pos, edges)
+    edges = run_lockstep([w], edges, rng, 60)
+    w2 = dup(w)
+    assert not np.shares_memory(w2.positions, w.positions)
+    before = w2.positions.copy()
+    run_lockstep([w, w2], edges, rng, 120)
+    assert not np.array_equal(w2.positions, before)
+    with pytest.raises(ValueError, match="read-only"):
+        w2.positions[0, 0] = 1.0
+    with pytest.raises(ValueError, match="read-only"):
+        w2.edges[0, 0] = 1
+
+
+def pickle_round_trip(w: World) -> World:
+    return pickle.loads(pickle.dumps(w))

@@ -156,6 +156,25 @@ class TreeController:
         self.aa = _EMPTY
         self.set_edges(_EMPTY, _EMPTY)
 
+    # ------------------------------------------------------------------ copies and pickling
+    #: Views of other attributes: rebuilt after a copy or unpickling, never copied (a copied
+    #: view is a separate array, so writes through it would no longer reach ``_coef``).
+    _VIEWS = ("_coef_re", "_coef_im")
+
+    def _bind_views(self) -> None:
+        self._coef_re = self._coef.real
+        self._coef_im = self._coef.imag
+
+    def __getstate__(self) -> dict[str, object]:
+        state = self.__dict__.copy()
+        for name in self._VIEWS:
+            del state[name]
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
+
     # ------------------------------------------------------------------ per-tree structures
     def set_edges(self, eu: NDArray[np.intp], ev: NDArray[np.intp]) -> None:
         """Precompute the half-edge tables for edges ``(eu[e], ev[e])`` (validated upstream).
@@ -204,8 +223,7 @@ class TreeController:
         self.hkey = hc.astype(np.int64) * n + hq  # sorted: half-edge lookup by searchsorted
         self._D = np.empty(2 * m, dtype=np.complex128)
         self._coef = np.empty(2 * m, dtype=np.complex128)
-        self._coef_re = self._coef.real
-        self._coef_im = self._coef.imag
+        self._bind_views()
         self._inv = np.empty(2 * m)
         self._berr = np.empty(2 * m)
         self.set_attraction(self.au, self.aa)

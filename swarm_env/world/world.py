@@ -24,6 +24,8 @@ Contract
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -107,19 +109,43 @@ class World:
         _require_distinct(pos)
         self._R = params.R_range
         self._pos = pos.copy()
-        self._z = self._pos.view(np.complex128)[:, 0]
         self._new = np.empty(n, dtype=np.complex128)
         self._vel = np.zeros(n, dtype=np.complex128)
-        self._pos_ro = self._pos.view()
-        self._pos_ro.flags.writeable = False
-        self._vel_ro = self._vel.view(np.float64).reshape(n, 2).view()
-        self._vel_ro.flags.writeable = False
+        self._bind_views()
         self._pairs = CandidatePairs(params)
         self._ctrl = TreeController(params, n)
         self._attract: NDArray[np.intp] | None = None
         self.ticks = 0
         self.last_slowed = 0
         self._set_edges(edges, error=ValueError)
+
+    # ------------------------------------------------------------------ copies and pickling
+    #: Attributes that are views of others (rebuilt, never copied: a copied view would be a
+    #: separate array, and ``tick`` would no longer move what ``positions`` shows).
+    _VIEWS = ("_z", "_pos_ro", "_vel_ro")
+
+    def _bind_views(self) -> None:
+        """(Re)create the views of ``_pos`` and ``_vel`` that ``tick`` and the properties use."""
+        self._z = self._pos.view(np.complex128)[:, 0]
+        self._pos_ro = self._pos.view()
+        self._pos_ro.flags.writeable = False
+        self._vel_ro = self._vel.view(np.float64).reshape(self.n, 2).view()
+        self._vel_ro.flags.writeable = False
+
+    def __getstate__(self) -> dict[str, object]:
+        state = self.__dict__.copy()
+        for name in self._VIEWS:
+            del state[name]
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._edges.flags.writeable = False
+        self._bind_views()
+
+    def __copy__(self) -> World:
+        """An independent copy (as :func:`copy.deepcopy`): a world shares no buffers."""
+        return copy.deepcopy(self)
 
     # ------------------------------------------------------------------ state
     @property
