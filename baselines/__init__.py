@@ -1,1 +1,23 @@
-"""baselines"""
+"""Baseline policies: the policy protocol, the rule-based star and line formations, the
+centralised Prüfer planner, and the trivial random and no-op policies.
+
+Every policy has ``name``, ``centralised``, ``reset(seed=None)`` and
+``act(observations) -> {agent: action}``; see :mod:`baselines.base` and ``docs/baselines.md``.
+"""
+
+from baselines.base import DecentralisedPolicy, LocalView, Policy
+from baselines.line import LinePolicy
+from baselines.planner import PlannerPolicy
+from baselines.simple import NoOpPolicy, RandomPolicy
+from baselines.star import StarPolicy
+
+__all__ = [
+    "DecentralisedPolicy",
+    "LinePolicy",
+    "LocalView",
+    "NoOpPolicy",
+    "PlannerPolicy",
+    "Policy",
+    "RandomPolicy",
+    "StarPolicy",
+]

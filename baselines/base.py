@@ -1,0 +1,202 @@
+"""The policy protocol every baseline implements, and the decentralised base class.
+
+Contract
+--------
+A **policy** maps one step's observations to one step's actions, over the env's own dicts::
+
+    policy.reset(seed=None)               # after every env.reset
+    actions = policy.act(observations)    # {agent: obs dict} -> {agent: action index}
+
+and carries two attributes: ``name`` (a short label for tables) and ``centralised`` (``True``
+only for a policy that reads the global state of the env, such as
+:class:`~baselines.planner.PlannerPolicy`). Every action a baseline returns is unmasked
+(``observations[agent]["action_mask"][action] == 1``); the no-op ``0`` is always unmasked.
+
+A **decentralised** policy (:class:`DecentralisedPolicy`) is built from one per-robot decision,
+:meth:`DecentralisedPolicy.act_one`, which receives exactly one robot's observation dict and that
+robot's own memory (a ``dict`` the robot alone reads and writes, emptied by ``reset``). ``act`` is
+nothing but ``act_one`` mapped over the agents, so a robot's action is a function of its own
+observation history only: locality is structural, not a promise. Such a policy is built from
+static facts about the spaces (``K = max_neighbors`` and the observation layout), never from the
+env object itself; ``for_env(env)`` reads exactly those facts.
+
+:class:`LocalView` decodes one observation by field name (through
+:class:`~swarm_env.env.observations.ObservationLayout`) into integer degrees and slot arrays, so no
+rule depends on magic indices.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from swarm_env.env.actions import ActionCodec
+from swarm_env.env.objectives import TASK_DIM
+from swarm_env.env.observations import ObservationLayout
+
+__all__ = ["DecentralisedPolicy", "LocalView", "Policy", "Observation"]
+
+#: One robot's observation dict, as the env returns it.
+Observation = Mapping[str, np.ndarray]
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What the evaluation harness needs from a policy."""
+
+    name: str
+    centralised: bool
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget everything about the previous episode (call after every ``env.reset``)."""
+        ...
+
+    def act(self, observations: Mapping[str, Observation]) -> dict[str, int]:
+        """One action per agent present in ``observations``."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class LocalView:
+    """One robot's observation, decoded by field name.
+
+    Degrees are integers (the observation stores ``degree / K``); positions are relative to the
+    robot, in the world frame, in units of ``R_range``. Slot ``s`` is empty where
+    ``present[s]`` is ``False`` (its other entries are then zero).
+
+    Attributes
+    ----------
+    degree : int
+    locked : bool
+    hidden : int
+        Neighbours beyond the ``K`` slots (counted, not addressable).
+    present, rel, nbr_degree, nbr_locked : arrays over the ``K`` neighbour slots
+        ``(K,) bool``, ``(K, 2) float``, ``(K,) int``, ``(K,) bool``.
+    hop2_present, hop2_rel, hop2_degree, hop2_locked : arrays over the 2-hop slots
+        ``(K, K-1) bool``, ``(K, K-1, 2) float``, ``(K, K-1) int``, ``(K, K-1) bool``.
+    mask : (A,) int8
+        The action mask.
+    """
+
+    degree: int
+    locked: bool
+    hidden: int
+    present: np.ndarray
+    rel: np.ndarray
+    nbr_degree: np.ndarray
+    nbr_locked: np.ndarray
+    hop2_present: np.ndarray
+    hop2_rel: np.ndarray
+    hop2_degree: np.ndarray
+    hop2_locked: np.ndarray
+    mask: np.ndarray
+
+    @classmethod
+    def decode(cls, observation: Observation, layout: ObservationLayout) -> LocalView:
+        """Decode ``{"observation": vector, "action_mask": mask}`` with ``layout``."""
+        try:
+            vec = np.asarray(observation["observation"])
+            mask = np.asarray(observation["action_mask"])
+        except (KeyError, TypeError):
+            raise TypeError(
+                "an observation must be a dict with keys 'observation' and 'action_mask', got "
+                f"{type(observation).__name__}"
+            ) from None
+        if vec.shape != (layout.size,):
+            raise ValueError(
+                f"observation vector has shape {vec.shape}, the layout expects ({layout.size},)"
+            )
+        K = layout.K
+        get = layout.get
+
+        def deg(name: str) -> np.ndarray:
+            # Degrees are stored as degree / K in float32: rounding recovers them exactly.
+            return np.rint(get(vec, name) * K).astype(np.int64)
+
+        return cls(
+            degree=int(deg("self_degree")),
+            locked=bool(get(vec, "self_locked") > 0.5),
+            hidden=int(deg("self_hidden")),
+            present=get(vec, "nbr_present") > 0.5,
+            rel=get(vec, "nbr_rel_pos").astype(np.float64),
+            nbr_degree=deg("nbr_degree"),
+            nbr_locked=get(vec, "nbr_locked") > 0.5,
+            hop2_present=get(vec, "hop2_present") > 0.5,
+            hop2_rel=get(vec, "hop2_rel_pos").astype(np.float64),
+            hop2_degree=deg("hop2_degree"),
+            hop2_locked=get(vec, "hop2_locked") > 0.5,
+            mask=mask,
+        )
+
+
+class DecentralisedPolicy(ABC):
+    """A policy that is one per-robot rule, :meth:`act_one`, applied to every robot.
+
+    Parameters
+    ----------
+    max_neighbors : int
+        ``K``, the env's number of neighbour slots.
+    layout : ObservationLayout, optional
+        The env's observation layout (``env.layout``); default ``ObservationLayout(K, task_dim)``.
+    task_dim : int
+        Length of the task features (default the env's ``TASK_DIM``), used only to build the
+        default layout.
+    """
+
+    name: str = "decentralised"
+    centralised: bool = False
+
+    def __init__(
+        self, max_neighbors: int, layout: ObservationLayout | None = None, task_dim: int = TASK_DIM
+    ) -> None:
+        self.codec = ActionCodec(max_neighbors)
+        self.K = self.codec.K
+        if layout is None:
+            layout = ObservationLayout(self.K, task_dim)
+        if not isinstance(layout, ObservationLayout):
+            raise TypeError(f"layout must be an ObservationLayout, got {type(layout).__name__}")
+        if layout.K != self.K:
+            raise ValueError(f"layout has K = {layout.K}, but max_neighbors = {self.K}")
+        self.layout = layout
+        self._memory: dict[str, dict[str, Any]] = {}
+        self._seed: int | None = None
+
+    @classmethod
+    def for_env(cls, env: Any, **kwargs: Any) -> DecentralisedPolicy:
+        """Build the policy from the env's space facts (``env.K`` and ``env.layout``) only."""
+        return cls(max_neighbors=env.K, layout=env.layout, **kwargs)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(max_neighbors={self.K})"
+
+    def reset(self, seed: int | None = None) -> None:
+        """Empty every robot's memory; ``seed`` seeds policies that draw random numbers."""
+        self._memory = {}
+        self._seed = seed
+
+    def memory(self, agent: str) -> dict[str, Any]:
+        """The memory of robot ``agent`` (created empty on first use)."""
+        mem = self._memory.get(agent)
+        if mem is None:
+            mem = self._memory[agent] = self.new_memory(agent)
+        return mem
+
+    def new_memory(self, agent: str) -> dict[str, Any]:
+        """A fresh memory for ``agent``; subclasses may seed per-robot state here."""
+        return {}
+
+    def act(self, observations: Mapping[str, Observation]) -> dict[str, int]:
+        """``{agent: act_one(observations[agent], memory(agent))}`` for every agent given."""
+        return {a: int(self.act_one(o, self.memory(a))) for a, o in observations.items()}
+
+    @abstractmethod
+    def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
+        """One robot's action from its own observation dict and its own memory."""
+
+    def view(self, observation: Observation) -> LocalView:
+        """Decode one observation with this policy's layout."""
+        return LocalView.decode(observation, self.layout)

@@ -1,0 +1,199 @@
+"""LinePolicy: decentralised path formation by leaf transfers and super leaf transfers.
+
+Rule (robot ``j``, from its own observation and its own memory)
+---------------------------------------------------------------
+Only a *branching* robot (``deg(j) >= 3``, free) acts; it moves one neighbour's branch to
+another neighbour, ``LT(l, k)`` when the moved neighbour ``l`` is a leaf, ``SLT(l, k)``
+otherwise, and only when the action mask allows it:
+
+1. **Progress.** If ``j`` has a visible leaf neighbour ``t``, it moves another neighbour onto
+   ``t`` -- a leaf if it has two (the paper's "leaf onto a leaf"), else a branch -- choosing
+   the closest pair (the shortest move, so the quickest commit).
+2. **Push.** Otherwise ``j`` hands a branch to a neighbour ``k``, which becomes the branching
+   robot instead of ``j``: ``k`` next to a leaf first (``k`` will then apply rule 1), then
+   ``k`` of lowest degree, then ``k`` most nearly opposite to the neighbour the branching came
+   from (below), and never that neighbour itself. The branch moved is, by preference, the one
+   the branching came with.
+
+**Memory** (a robot's own, keyed by its agent name; DESIGN's "local information"): the robot
+remembers its previous observation. When its degree has grown by one since then, it received a
+branch: matching its current neighbours to its previous ones by position (one step moves every
+robot by at most ``v_max * step`` metres) leaves one unmatched neighbour, the branch root ``l``
+that arrived; the previous neighbour whose 2-hop list held a robot where ``l`` is now is the
+*sender*, and the robot avoids handing a branch back to it. The avoided neighbour is tracked
+from step to step by nearest position and forgotten when the robot's degree falls or drops to
+2. No ids are used.
+
+Why it forms a path
+-------------------
+Write ``E = Σ max(0, deg - 2) = #leaves - 2`` (the excess degree; 0 exactly on a path).
+
+* ``E`` **never grows, and drops by exactly one per rule-1 commit.** Every request moves one
+  edge ``(l, j) -> (l, k)`` with ``deg(j) >= 3``: ``j`` loses one (its excess drops by one),
+  ``k`` gains one (its excess grows by one unless ``k`` was a leaf), nothing else changes
+  degree. The initiator, ``l`` and ``k`` are locked until the commit, so the request is still
+  this move when it commits. Hence commits of rule 1 number exactly ``E_0`` at the end and
+  rule 2 commits are the price of locality: ``committed = excess_degree + pushes``.
+* **Liveness.** While ``E > 0`` some robot is branching. If a branching robot has a leaf
+  neighbour, rule 1 applies as soon as the three robots are free. Otherwise every neighbour
+  is internal and rule 2 applies (a branching robot has at least two neighbours besides the
+  avoided one). Requests are refused only while robots are locked, and locks end (commit or
+  abort) within ``op_timeout``.
+* **Termination.** A push moves one unit of excess one edge along the tree, onto a robot
+  that is not its sender; the edge it travelled is not changed by the move, and the robot it
+  left keeps degree 2 (no longer branching) unless another unit reaches it. So a unit of
+  excess performs a non-backtracking walk; on the part of the tree the walk crosses, such a
+  walk reaches a robot beside a leaf within a diameter of steps, where rule 1 removes it.
+  Rule 2 prefers a receiver already next to a leaf, which ends the walk one step early. (With
+  many units walking at once the tree under a walk can change; the walk is then over a
+  changing tree, which the argument does not cover; the sweep in ``docs/baselines.md`` measures
+  it. A path is reached on every tree tried.)
+* At a path no robot is branching, nothing is requested, and the ``lambda2``/``min``
+  objective terminates the episode.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from baselines.base import DecentralisedPolicy, LocalView, Observation
+
+__all__ = ["LinePolicy"]
+
+
+class LinePolicy(DecentralisedPolicy):
+    """Decentralised path formation: shed branches onto leaves, push branching toward leaves.
+
+    Parameters
+    ----------
+    max_neighbors : int
+        ``K`` of the env.
+    layout : ObservationLayout, optional
+        The env's observation layout (``env.layout``).
+
+    Examples
+    --------
+    >>> from swarm_env.env.parallel_env import parallel_env
+    >>> env = parallel_env(n_robots=10, target="min", max_steps=800)
+    >>> obs, _ = env.reset(seed=2)
+    >>> policy = LinePolicy.for_env(env)
+    >>> policy.reset()
+    >>> while env.agents:
+    ...     obs, *_ = env.step(policy.act(obs))
+    >>> int(env.tree.degrees().max())
+    2
+    """
+
+    name = "line"
+
+    # ------------------------------------------------------------------ per robot
+    def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
+        v = self.view(observation)
+        avoid = self._update_memory(v, memory)
+        if v.locked or v.degree < 3:
+            return 0
+        action = self._progress(v)
+        if action is None:
+            action = self._push(v, avoid)
+        return 0 if action is None else action
+
+    # ------------------------------------------------------------------ memory
+    def _update_memory(self, v: LocalView, memory: dict[str, Any]) -> int | None:
+        """Refresh the robot's memory; return the slot of the neighbour to avoid (or None)."""
+        slots = np.flatnonzero(v.present)
+        cur = v.rel[slots]
+        prev = memory.get("prev")
+        avoid_pos: np.ndarray | None = memory.get("avoid")
+        if prev is None or v.degree <= 2 or v.degree < prev["deg"]:
+            avoid_pos = None
+        elif v.degree == prev["deg"] + 1 and v.hidden == 0 and len(cur) == len(prev["rel"]) + 1:
+            avoid_pos = _sender_position(prev, cur)
+        elif avoid_pos is not None and len(cur):
+            avoid_pos = cur[int(np.argmin(np.hypot(*(cur - avoid_pos).T)))]
+        memory["prev"] = {
+            "deg": v.degree,
+            "rel": cur,
+            "hop2": [v.hop2_rel[s][v.hop2_present[s]] for s in slots],
+        }
+        memory["avoid"] = avoid_pos
+        if avoid_pos is None or not len(cur):
+            return None
+        return int(slots[int(np.argmin(np.hypot(*(cur - avoid_pos).T)))])
+
+    # ------------------------------------------------------------------ rules
+    def _progress(self, v: LocalView) -> int | None:
+        """Rule 1: move a neighbour (a leaf by preference) onto a leaf neighbour."""
+        free = v.present & ~v.nbr_locked
+        targets = np.flatnonzero(free & (v.nbr_degree == 1))
+        if len(targets) == 0:
+            return None
+        best: tuple[tuple[int, float], int] | None = None
+        for t in targets:
+            for ell in np.flatnonzero(free):
+                if ell == t:
+                    continue
+                kind = "LT" if v.nbr_degree[ell] == 1 else "SLT"
+                action = self.codec.encode(kind, int(ell), int(t))
+                if not v.mask[action]:
+                    continue
+                key = (0 if kind == "LT" else 1, float(np.hypot(*(v.rel[ell] - v.rel[t]))))
+                if best is None or key < best[0]:
+                    best = (key, action)
+        return None if best is None else best[1]
+
+    def _push(self, v: LocalView, avoid: int | None) -> int | None:
+        """Rule 2: hand a branch to the internal neighbour best placed to pass it to a leaf."""
+        free = v.present & ~v.nbr_locked
+        away = None
+        if avoid is not None:
+            a = v.rel[avoid]
+            away = a / max(float(np.hypot(*a)), 1e-12)
+        best: tuple[tuple[float, ...], int] | None = None
+        for k in np.flatnonzero(free):
+            if k == avoid:
+                continue
+            hop_leaf = bool(np.any(v.hop2_present[k] & (v.hop2_degree[k] == 1)))
+            rk = v.rel[k]
+            toward = 0.0 if away is None else float(rk @ away) / max(float(np.hypot(*rk)), 1e-12)
+            k_key = (0.0 if hop_leaf else 1.0, float(v.nbr_degree[k]), toward)
+            for ell in np.flatnonzero(free):
+                if ell == k:
+                    continue
+                kind = "LT" if v.nbr_degree[ell] == 1 else "SLT"
+                action = self.codec.encode(kind, int(ell), int(k))
+                if not v.mask[action]:
+                    continue
+                key = (
+                    *k_key,
+                    0.0 if ell == avoid else 1.0,
+                    float(np.hypot(*(v.rel[ell] - rk))),
+                )
+                if best is None or key < best[0]:
+                    best = (key, action)
+        return None if best is None else best[1]
+
+
+def _sender_position(prev: dict[str, Any], cur: np.ndarray) -> np.ndarray | None:
+    """Current position of the neighbour that handed this robot a branch (see module doc).
+
+    ``prev["rel"]`` are the previous neighbour positions, ``prev["hop2"][m]`` the 2-hop positions
+    under previous neighbour ``m``; ``cur`` has exactly one more row than ``prev["rel"]``.
+    """
+    old = prev["rel"]
+    if len(old) == 0:
+        return None
+    cost = np.hypot(*(cur[:, None, :] - old[None, :, :]).transpose(2, 0, 1))
+    rows, cols = linear_sum_assignment(cost)
+    new = int(np.setdiff1d(np.arange(len(cur)), rows)[0])
+    best_m, best_d = -1, np.inf
+    for m, hop in enumerate(prev["hop2"]):
+        if len(hop):
+            d = float(np.min(np.hypot(*(hop - cur[new]).T)))
+            if d < best_d:
+                best_m, best_d = m, d
+    if best_m < 0:
+        return None
+    return cur[int(rows[np.flatnonzero(cols == best_m)[0]])]
