@@ -9,8 +9,9 @@ policies, sizes and seeds), writes PNG files into ``out_dir`` and returns their 
   coverage against time, one column per swarm size (the paper's Figs. 3-4): the mean over
   seeds as a line, the min-max spread as a band, the mean times to topology (dashed) and
   arrangement (dotted) as vertical lines. ``lambda2_coverage_<policy>.png``.
-* :func:`plot_times` -- time to topology and to arrangement (seconds) and rounds to topology
-  per size, mean ± std, one column per policy that has a target (Fig. 2). ``times.png``.
+* :func:`plot_times` -- time to topology, to arrangement and to rest (seconds) and rounds to
+  topology per size, mean ± std, one column per policy that has a target (Fig. 2).
+  ``times.png``.
 * :func:`plot_degrees` -- per policy, robots of degree 1 and 2 (path), 1 and >= 2 (star), or
   1, 2 and >= 3 (other) against time, per size. ``degrees_<policy>.png``.
 * :func:`plot_trajectories` -- per size, one panel per policy for one episode (the lowest seed
@@ -146,7 +147,9 @@ def plot_times(records: Sequence[EpisodeRecord], out_dir: str | Path) -> list[Pa
     }
     if not groups:
         return []
-    fig, axes = plt.subplots(2, len(groups), figsize=(4.2 * len(groups), 6), squeeze=False)
+    fig, axes = plt.subplots(
+        2, len(groups), figsize=(max(5.0, 4.2 * len(groups)), 6), squeeze=False
+    )
     for c, (policy, by_n) in enumerate(groups.items()):
         sizes = list(by_n)
         x = np.arange(len(sizes))
@@ -162,11 +165,12 @@ def plot_times(records: Sequence[EpisodeRecord], out_dir: str | Path) -> list[Pa
 
         ax = axes[0, c]
         for off, key, label in (
-            (-0.2, "topology_time", "topology transformed"),
-            (0.2, "arrangement_time", "arrangement finished"),
+            (-0.27, "topology_time", "topology transformed"),
+            (0.0, "arrangement_time", "arrangement finished"),
+            (0.27, "rest_time", "formation at rest"),
         ):
             m, s = stat(key)
-            ax.bar(x + off, m, 0.4, yerr=s, capsize=3, label=label)
+            ax.bar(x + off, m, 0.27, yerr=s, capsize=3, label=label)
         ax.set_xticks(x, [str(n) for n in sizes])
         ax.set_title(policy)
         ax.set_ylabel("time [s]")
@@ -183,7 +187,7 @@ def plot_times(records: Sequence[EpisodeRecord], out_dir: str | Path) -> list[Pa
         ax.set_ylabel("rounds")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3, axis="y")
-    fig.suptitle("mean ± std over seeds (episodes that reached the event)")
+    fig.suptitle("mean ± std over the seeds that reached each event", fontsize=10)
     fig.tight_layout()
     p = Path(out_dir) / "times.png"
     fig.savefig(p, dpi=100)

@@ -162,14 +162,9 @@ def _make_planner(ctx: PolicyContext) -> Policy:
     from baselines.planner import PlannerPolicy
 
     assert ctx.target is not None
-    goal = ctx.target.tree
-    if goal is None:
-        tree = ctx.env.tree
-        if ctx.target.kind == "star":
-            # Centre the star on the initial tree's highest-degree robot: its links stay.
-            goal = Tree.star(tree.n, center=int(np.argmax(tree.degrees())))
-        else:
-            goal = Tree.path(tree.n)
+    # A given tree is the labelled goal; "star" / "path" the planner resolves itself (the star
+    # centred on the initial tree's highest-degree robot, the path Tree.path(N)).
+    goal = ctx.target.tree if ctx.target.tree is not None else ctx.target.kind
     return PlannerPolicy(ctx.env, goal)
 
 
