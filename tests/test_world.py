@@ -36,6 +36,7 @@ from swarm_env.world.safety import (
     advance,
     edge_lengths,
     filter_inplace,
+    pair_lengths,
     safety_filter,
 )
 from swarm_env.world.world import World
@@ -806,9 +807,14 @@ def attraction_set(n: int, edges: np.ndarray, rng: np.random.Generator) -> np.nd
 
 
 def scenario_start(kind: str, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    if kind == "random":
+    if kind in ("random", "forest"):
         pos = random_connected_positions(n, rng, P)
         tree = random_spanning_tree(pos, P.R_mission, rng)
+        if kind == "forest":  # a few edges dropped: some robots have no edge at all
+            e = np.array(tree.edge_array(), dtype=np.int64)
+            leaves = np.flatnonzero(tree.degrees() == 1)[:3]
+            keep = ~np.isin(e, leaves).any(axis=1)
+            return pos, e[keep]
     else:
         tree = Tree.star(n) if kind == "star" else caterpillar(max(2, n // 6), 5)
         pos = realise_tree(tree, rng, P)
@@ -817,13 +823,15 @@ def scenario_start(kind: str, n: int, rng: np.random.Generator) -> tuple[np.ndar
 
 def run_lockstep(
     worlds: list[World], edges: np.ndarray, rng: np.random.Generator, ticks: int
-) -> np.ndarray:
+) -> tuple[np.ndarray, Counter]:
     """Drive ``worlds`` with the same scripted inputs; assert they agree bit for bit every tick.
 
-    Returns the edge array in use at the end.
+    Returns the edge array in use at the end and counts of what the run exercised (ticks in
+    which the filter slowed someone, repulsion was active, a tether was pulled).
     """
     n = worlds[0].n
     att = None
+    seen: Counter = Counter()
     for t in range(ticks):
         if t % 23 == 0:
             att = attraction_set(n, edges, rng)
@@ -838,13 +846,22 @@ def run_lockstep(
                 edges = edges[rng.permutation(edges.shape[0])][:, ::-1].copy()  # same set
             for w in worlds:
                 w.set_edges(edges)
+        before = np.array(worlds[0].positions)
         for w in worlds:
             w.tick(att)
         for w in worlds[1:]:
             assert same_bits(w.positions, worlds[0].positions), f"tick {t}"
             assert same_bits(w.velocities, worlds[0].velocities), f"tick {t}"
             assert w.last_slowed == worlds[0].last_slowed
-    return edges
+        seen["slowed"] += worlds[0].last_slowed > 0
+        seen["repulsion"] += n > 1 and pdist(before).min() < P.r_repulsion
+        if att is not None and len(att) and edges.size:
+            d = edge_lengths(before, att)
+            on_edge = np.isin(att[:, 0] * n + att[:, 1], edges[:, 0] * n + edges[:, 1]) | np.isin(
+                att[:, 1] * n + att[:, 0], edges[:, 0] * n + edges[:, 1]
+            )
+            seen["tether"] += bool((on_edge & (d > P.R_transfer)).any())
+    return edges, seen
 
 
 @pytest.mark.parametrize("how", ["deepcopy", "copy", "pickle"])
@@ -861,7 +878,7 @@ def test_copies_keep_moving_like_the_original(how: str) -> None:
     rng = np.random.default_rng(7)
     pos, edges = scenario_start("random", 40, rng)
     w = World(P, pos, edges)
-    edges = run_lockstep([w], edges, rng, 60)
+    edges, _ = run_lockstep([w], edges, rng, 60)
     w2 = dup(w)
     assert not np.shares_memory(w2.positions, w.positions)
     before = w2.positions.copy()
@@ -875,3 +892,319 @@ def test_copies_keep_moving_like_the_original(how: str) -> None:
 
 def pickle_round_trip(w: World) -> World:
     return pickle.loads(pickle.dumps(w))
+
+
+# ---------------------------------------------------------------------------- reference world
+class ReferenceWorld:
+    """The world as first written, kept as the reference for the fast paths (never optimise it).
+
+    Same control law, same floating-point operations in the same order, computed the plain way:
+    half-edge tables rebuilt from scratch with ``lexsort`` on every edge change, per-half-edge
+    gain and floor arrays for the tethers, and a safety filter that re-integrates and re-measures
+    everything on every pass. :class:`World` must reproduce its trajectories bit for bit.
+    """
+
+    def __init__(self, params: WorldParams, positions: np.ndarray, edges: np.ndarray) -> None:
+        self.p = params
+        self._pos = np.array(positions, dtype=np.float64)
+        self.n = n = self._pos.shape[0]
+        self._z = self._pos.view(np.complex128)[:, 0]
+        self._vel = np.zeros(n, dtype=np.complex128)
+        self._new = np.empty(n, dtype=np.complex128)
+        self.radius = params.r_repulsion + params.pair_skin
+        self.half_skin = 0.5 * params.pair_skin * (1 - 1e-9)
+        self.travel = np.inf
+        self.pcat = np.zeros(0, dtype=np.intp)
+        self.attract: np.ndarray | None = None
+        self.au = self.aa = np.zeros(0, dtype=np.intp)
+        self.last_slowed = 0
+        self.set_edges(edges)
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self._pos
+
+    @property
+    def velocities(self) -> np.ndarray:
+        return self._vel.view(np.float64).reshape(self.n, 2)
+
+    def set_edges(self, edges: np.ndarray) -> None:
+        e = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
+        self.ecat = np.ascontiguousarray(e.T).reshape(-1)
+        eu, ev = e[:, 0].copy(), e[:, 1].copy()
+        n, m = self.n, eu.size
+        hc = np.concatenate((eu, ev))
+        hq = np.concatenate((ev, eu))
+        perm = np.lexsort((hq, hc))
+        inv = np.empty_like(perm)
+        inv[perm] = np.arange(2 * m)
+        hc, hq = hc[perm], hq[perm]
+        self.h = 2 * m
+        self.hc = hc
+        self.hcat = np.concatenate((hq, hc))
+        self.twin = inv[(perm + m) % (2 * m)] if m else perm
+        deg = np.bincount(hc, minlength=n)
+        starts = np.zeros(n, dtype=np.intp)
+        np.cumsum(deg[:-1], out=starts[1:])
+        self.starts = starts
+        self.all_have_edges = bool(m) and bool((deg > 0).all())
+        gdeg, gstart = deg[hc], starts[hc]
+        rank = np.arange(2 * m) - gstart
+        one = np.maximum(gdeg, 1)
+        self.prevnext = np.concatenate((gstart + (rank - 1) % one, gstart + (rank + 1) % one))
+        first = (rank == 0).astype(np.float64)
+        last = (rank == gdeg - 1).astype(np.float64)
+        self.shift2 = 2 * math.pi * (last - first)
+        self.key_off = hc.astype(np.float64) * 8.0
+        self.kw = np.where(gdeg >= 2, -0.5 * self.p.k_bearing * self.p.R_mission, 0.0)
+        self.hkey = hc.astype(np.int64) * n + hq
+        self._tables()
+
+    def _tables(self) -> None:
+        p, au, aa = self.p, self.au, self.aa
+        self.kt = np.full(self.h, p.k_spring * p.R_mission)
+        floor = np.full(self.h, -np.inf)
+        on_edge = np.zeros(au.size, dtype=bool)
+        ha = np.zeros(0, dtype=np.intp)
+        if au.size and self.h:
+
+            def lookup(a: np.ndarray, c: np.ndarray) -> np.ndarray:
+                key = a.astype(np.int64) * self.n + c
+                k = np.minimum(np.searchsorted(self.hkey, key), self.h - 1)
+                return np.where(self.hkey[k] == key, k, -1)
+
+            ha = lookup(au, aa)
+            on_edge = ha >= 0
+            ha = ha[on_edge]
+            for k in (ha, lookup(aa[on_edge], au[on_edge])):
+                self.kt[k] = p.k_spring * p.R_transfer
+                floor[k] = 0.0
+        self.floor = floor if ha.size else None
+        self.ha = ha
+        self.acat = np.concatenate((aa[~on_edge], au[~on_edge]))
+        self.au_off = au[~on_edge].copy()
+
+    def _attraction(self, attract: np.ndarray | None) -> None:
+        a = None if attract is None or np.asarray(attract).size == 0 else np.asarray(attract)
+        if (a is None) != (self.attract is None) or (
+            a is not None and not np.array_equal(a, self.attract)
+        ):
+            self.attract = None if a is None else a.copy()
+            self.au = np.zeros(0, np.intp) if a is None else a[:, 0].astype(np.intp)
+            self.aa = np.zeros(0, np.intp) if a is None else a[:, 1].astype(np.intp)
+            self._tables()
+
+    @staticmethod
+    def _clip(v: np.ndarray, vmax: float) -> float:
+        sp = np.abs(v)
+        top = float(sp.max()) if sp.size else 0.0
+        np.maximum(sp, vmax, out=sp)
+        np.divide(vmax, sp, out=sp)
+        v *= sp
+        return min(top, vmax)
+
+    def _command(self, z: np.ndarray, out: np.ndarray) -> float:
+        p, n, h = self.p, self.n, self.h
+        if h:
+            zz = z.take(self.hcat)
+            D = zz[:h] - zz[h:]
+            inv = 1.0 / np.abs(D)
+            theta = np.arctan2(D.imag, D.real)
+            order = np.argsort(theta + self.key_off)
+            ts = theta.take(order)
+            ab = ts.take(self.prevnext)
+            e2 = ab[:h] + ab[h:]
+            ts *= 2.0
+            e2 -= ts
+            e2 += self.shift2
+            berr = np.empty(h)
+            berr[order] = e2
+            berr *= self.kw
+            berr *= inv
+            re = p.k_spring - self.kt * inv
+            if self.floor is not None:
+                re = np.maximum(re, self.floor)
+                fa = inv.take(self.ha)
+                fa *= -p.k_attract * p.attract_target
+                fa += p.k_attract
+                np.maximum(fa, 0.0, out=fa)
+                np.add.at(re, self.ha, fa)
+            coef = np.empty(h, dtype=np.complex128)
+            coef.real = re
+            coef.imag = berr.take(self.twin) + berr
+            coef *= D
+            if self.all_have_edges:
+                np.add.reduceat(coef, self.starts, out=out)
+            else:
+                out.real = np.bincount(self.hc, coef.real, n)
+                out.imag = np.bincount(self.hc, coef.imag, n)
+        else:
+            out[:] = 0.0
+        m = self.acat.size // 2
+        if m:
+            zz = z.take(self.acat)
+            dz = zz[:m] - zz[m:]
+            f = np.abs(dz)
+            np.divide(-p.k_attract * p.attract_target, f, out=f)
+            f += p.k_attract
+            np.maximum(f, 0.0, out=f)
+            dz *= f
+            np.add.at(out, self.au_off, dz)
+        c = self.pcat.size // 2
+        self.pair_dist = np.zeros(0)
+        if c:
+            zz = z.take(self.pcat)
+            dz = zz[:c] - zz[c:]
+            d = np.abs(dz)
+            self.pair_dist = d
+            rep_r = p.r_repulsion
+            if d.min() < rep_r:
+                self._clip(out, p.v_max)
+                f = np.maximum(rep_r - d, 0.0)
+                f *= p.k_repulsion / (p.r_repulsion - p.r_collision)
+                f /= d
+                dz *= f
+                w = np.concatenate((dz, -dz))
+                out.real += np.bincount(self.pcat, w.real, n)
+                out.imag += np.bincount(self.pcat, w.imag, n)
+        return self._clip(out, p.v_max)
+
+    def _filter(self, v: np.ndarray) -> int:
+        z, new, R, dt, r_min = self._z, self._new, self.p.R_range, self.p.dt, self.p.r_collision
+        ecat, pcat, old = self.ecat, self.pcat, self.pair_dist
+        advance(z, v, dt, new)
+        if not (pcat.size and pair_lengths(new, pcat).min() < r_min) and (
+            ecat.size == 0 or pair_lengths(new, ecat).max() <= R
+        ):
+            return 0
+        e, c = ecat.size // 2, pcat.size // 2
+        slowed = np.zeros(self.n, dtype=bool)
+        halvings = 0
+        while True:
+            mark = np.zeros(self.n, dtype=bool)
+            bad = ~(pair_lengths(new, ecat) <= R)
+            mark[ecat[:e][bad]] = mark[ecat[e:][bad]] = True
+            if c:
+                nd = pair_lengths(new, pcat)
+                hit = ~(nd >= r_min) & ~(nd >= old)
+                mark[pcat[:c][hit]] = mark[pcat[c:][hit]] = True
+            if not mark.any():
+                return int(np.count_nonzero(slowed))
+            slowed |= mark
+            if halvings < MAX_HALVINGS:
+                v[mark] *= 0.5
+                halvings += 1
+            else:
+                assert v[mark].any(), "the reference filter is stuck"
+                v[mark] = 0.0
+            advance(z, v, dt, new)
+
+    def tick(self, attract: np.ndarray | None = None) -> None:
+        self._attraction(attract)
+        if self.travel > self.half_skin:
+            pairs = close_pairs(self._pos, self.radius)
+            self.pcat = np.ascontiguousarray(pairs.T).reshape(-1)
+            self.travel = 0.0
+        top = self._command(self._z, self._vel)
+        self.last_slowed = self._filter(self._vel)
+        self._z[...] = self._new
+        self.travel += top * self.p.dt
+        assert (pair_lengths(self._z, self.ecat) <= self.p.R_range).all()
+
+
+REFERENCE_CASES = [
+    ("random", 15, 1, 300),
+    ("random", 60, 2, 300),
+    ("star", 15, 4, 200),
+    ("star", 40, 7, 200),  # hub of degree 39: long reduction groups
+    ("caterpillar", 60, 5, 300),
+    ("forest", 60, 8, 300),  # isolated robots: the bincount path
+    ("random", 250, 6, 200),  # the filter re-measures incrementally from here on
+    ("random", 1000, 3, 300),
+]
+
+
+@pytest.mark.parametrize(("kind", "n", "seed", "ticks"), REFERENCE_CASES)
+def test_world_matches_the_reference_bit_for_bit(kind: str, n: int, seed: int, ticks: int) -> None:
+    rng = np.random.default_rng(seed)
+    pos, edges = scenario_start(kind, n, rng)
+    worlds = [World(P, pos, edges), ReferenceWorld(P, pos, edges)]
+    _, seen = run_lockstep(worlds, edges, rng, ticks)  # type: ignore[list-item]
+    assert worlds[0].ticks == ticks
+    if n >= 60 and kind != "forest":  # it exercised the filter, repulsion and tethers
+        assert min(seen["slowed"], seen["repulsion"], seen["tether"]) > 0, seen
+
+
+@st.composite
+def edge_sets(draw: st.DrawFn) -> tuple[int, np.ndarray]:
+    """A tree or a forest (some edges dropped), edges in random order and orientation."""
+    tree = draw(trees(min_n=1, max_n=40))
+    e = np.array(tree.edge_array(), dtype=np.int64).reshape(-1, 2)
+    if e.shape[0]:
+        keep = draw(st.lists(st.booleans(), min_size=e.shape[0], max_size=e.shape[0]))
+        if draw(st.booleans()):
+            e = e[np.array(keep)]
+        perm = draw(st.permutations(range(e.shape[0])))
+        flip = np.array(draw(st.lists(st.booleans(), min_size=len(perm), max_size=len(perm))))
+        e = e[list(perm)]
+        e[flip] = e[flip][:, ::-1]
+    return tree.n, e
+
+
+@FAST
+@given(edge_sets(), st.integers(0, 2**32 - 1))
+def test_controller_tables_match_the_reference_construction(case, seed: int) -> None:
+    n, edges = case
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(-0.8, 0.8, size=(n, 2))  # every pair within R_range: any edge set fits
+    w = World(P, pos, np.zeros((0, 2), dtype=np.int64))
+    w.set_edges(edges)
+    ref = ReferenceWorld(P, pos, edges)
+    c = w._ctrl
+    assert c.h == ref.h
+    for name in ("hkey", "hc", "hcat", "twin", "prevnext"):
+        assert np.array_equal(getattr(c, name), getattr(ref, name)), name
+    for name in ("shift2", "key_off", "kw"):
+        assert same_bits(getattr(c, name), getattr(ref, name)), name
+    assert c.all_have_edges == ref.all_have_edges
+    if c.all_have_edges:
+        assert np.array_equal(c.starts, ref.starts)
+    # Attraction tables: tethers where the reference changes the gain, the rest pulled apart.
+    if n >= 2:
+        att = rng.integers(0, n, size=(int(rng.integers(1, 8)), 2))
+        att = att[att[:, 0] != att[:, 1]]
+        if edges.shape[0]:
+            att = np.concatenate((att, edges[: int(rng.integers(0, edges.shape[0] + 1))]))
+        ref._attraction(att)
+        w.command(att)
+        assert np.array_equal(c._ha, ref.ha)
+        tethered = np.flatnonzero(ref.kt != P.k_spring * P.R_mission)
+        got = np.zeros(0, dtype=np.intp) if c._ht is None else np.unique(c._ht)
+        assert np.array_equal(got, tethered)
+        assert np.array_equal(c._acat, ref.acat) and np.array_equal(c._au_off, ref.au_off)
+
+
+@FAST
+@given(stretched_states(), st.integers(0, 2**32 - 1))
+def test_incremental_filter_is_bit_identical_to_full_re_measuring(state, seed: int) -> None:
+    tree, pos, vel, dt = state
+    e = tree.edge_array()
+    if not (edge_lengths(pos, e) <= P.R_range).all():
+        return  # outside the precondition (see test_safety_filter_keeps_edges_and_is_local)
+    rng = np.random.default_rng(seed)
+    vel = np.clip(vel, -3.0, 3.0)  # world-like speeds, so that pairs matter
+    z = pos.view(np.complex128)[:, 0]
+    ecat = np.ascontiguousarray(e.T).reshape(-1)
+    n = tree.n
+    pairs = rng.integers(0, n, size=(int(rng.integers(0, 3 * n)), 2))
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    pcat = np.ascontiguousarray(pairs.T).reshape(-1)
+    r_min = float(rng.choice([0.0, 0.25, 1.0]))
+    out = []
+    for inc in (False, True):
+        v = vel.copy().view(np.complex128)[:, 0]
+        new = np.empty_like(z)
+        s = filter_inplace(z, v, ecat, P.R_range, dt, new, pcat=pcat, r_min=r_min, incremental=inc)
+        out.append((s, v.view(np.float64), new.view(np.float64)))
+    assert out[0][0] == out[1][0]
+    assert same_bits(out[0][1], out[1][1]) and same_bits(out[0][2], out[1][2])

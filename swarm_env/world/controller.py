@@ -57,14 +57,37 @@ from scipy.spatial.distance import pdist
 
 from swarm_env.world.params import WorldParams
 
-__all__ = ["DENSE_PAIRS_MAX_N", "CandidatePairs", "TreeController", "close_pairs"]
+__all__ = [
+    "DENSE_PAIRS_MAX_N",
+    "CandidatePairs",
+    "TreeController",
+    "close_pairs",
+    "half_edge_keys",
+]
 
 #: Largest N for which candidate pairs are found by brute force rather than a k-d tree
 #: (measured, one thread: the two cost the same near N = 150-200).
 DENSE_PAIRS_MAX_N = 200
 
-_PI = float(np.pi)
+_TWO_PI = 2 * float(np.pi)
 _EMPTY = np.zeros(0, dtype=np.intp)
+_ZERO = np.zeros(1, dtype=np.intp)
+_INT16_MAX = int(np.iinfo(np.int16).max)
+_NO_C = np.zeros(0, dtype=np.complex128)
+
+
+def half_edge_keys(ecat: NDArray[np.intp], n: int) -> NDArray[np.int64]:
+    """Sorted keys ``c * n + q`` of both half-edges of every edge in ``ecat = [u.., v..]``.
+
+    Sorted keys order the half-edges by ``(centre, far end)``: the layout of
+    :meth:`TreeController.install`. A repeated key means a repeated edge.
+    """
+    m = ecat.size // 2
+    key = np.multiply(ecat, n, dtype=np.int64)
+    key[:m] += ecat[m:]
+    key[m:] += ecat[:m]
+    key.sort()
+    return key
 
 
 @lru_cache(maxsize=8)
@@ -152,6 +175,8 @@ class TreeController:
         self._rep_r = params.r_repulsion
         self.pair_dist = np.zeros(0)
         self.max_speed = 0.0
+        self._k_mission = params.k_spring * params.R_mission
+        self._k_transfer = params.k_spring * params.R_transfer
         self.au = _EMPTY
         self.aa = _EMPTY
         self.set_edges(_EMPTY, _EMPTY)
@@ -177,91 +202,119 @@ class TreeController:
 
     # ------------------------------------------------------------------ per-tree structures
     def set_edges(self, eu: NDArray[np.intp], ev: NDArray[np.intp]) -> None:
-        """Precompute the half-edge tables for edges ``(eu[e], ev[e])`` (validated upstream).
+        """Precompute the half-edge tables for edges ``(eu[e], ev[e])`` (validated upstream)."""
+        self.install(half_edge_keys(np.concatenate((eu, ev)), self.n))
+
+    def install(self, hkey: NDArray[np.int64]) -> None:
+        """Precompute the half-edge tables from :func:`half_edge_keys` (sorted, no duplicates).
 
         Half-edges ``h = (c -> q)`` are stored grouped by centre ``c`` (CSR order), so the sum over
         a robot's half-edges is one ``add.reduceat``. Sorting the half-edges by ``(centre,
         bearing)`` keeps each group in its index range, so the positions of a half-edge's previous
         and next neighbour in that order, and the unwrapping shift at each group's ends, are
-        static; only the sort itself is per tick.
+        static; only the sort itself is per tick. Every table is a function of the edge set
+        alone (not of the order the edges came in), derived from the group boundaries with a
+        fixed number of vectorised steps: O(E) work and no Python loop.
         """
         n = self.n
-        m = eu.size
+        h = hkey.size
         p = self.p
-        hc = np.concatenate((eu, ev)).astype(np.intp)
-        hq = np.concatenate((ev, eu)).astype(np.intp)
-        perm = np.lexsort((hq, hc))
-        inv = np.empty_like(perm)
-        inv[perm] = np.arange(2 * m)
-        hc = hc[perm]
-        hq = hq[perm]
-        self.h = 2 * m
+        hc, hq = np.divmod(hkey, n)
+        self.h = h
+        self.hkey = hkey  # sorted: half-edge lookup by searchsorted
         self.hc = hc
         self.hcat = np.concatenate((hq, hc))  # D = z[hq] - z[hc] from one take
-        # The twin of original half-edge k is k +/- m; map it through the permutation.
-        self.twin = inv[(perm + m) % (2 * m)] if m else _EMPTY
-        deg = np.bincount(hc, minlength=n)
-        starts = np.zeros(n, dtype=np.intp)
-        np.cumsum(deg[:-1], out=starts[1:])
-        self.starts = starts
-        self.all_have_edges = bool(m) and bool((deg > 0).all())
-        gdeg = deg[hc]
-        gstart = starts[hc]
-        rank = np.arange(2 * m) - gstart
-        one = np.maximum(gdeg, 1)
-        self.prevnext = np.concatenate((gstart + (rank - 1) % one, gstart + (rank + 1) % one))
-        # Sorted bearings lie in [-pi, pi] within a group: the previous neighbour of a group's
-        # first element is its last, 2*pi lower once unwrapped; the next of the last is the first,
-        # 2*pi higher. Twice the bisector is prev + next + shift2 with this static shift.
-        first = (rank == 0).astype(np.float64)
-        last = (rank == gdeg - 1).astype(np.float64)
-        self.shift2 = 2 * _PI * (last - first)
-        self.key_off = hc.astype(np.float64) * 8.0  # separates groups: bearings span 2*pi < 8
-        # -0.5 * k_bearing * R_mission: 0.5 because shift2 gives twice the error, the sign puts
-        # the push on the far end as -1j * D[twin] (see command); leaves (degree 1) spread nothing.
-        self.kw = np.where(gdeg >= 2, -0.5 * p.k_bearing * p.R_mission, 0.0)
-        self.hkey = hc.astype(np.int64) * n + hq  # sorted: half-edge lookup by searchsorted
-        self._D = np.empty(2 * m, dtype=np.complex128)
-        self._coef = np.empty(2 * m, dtype=np.complex128)
-        self._bind_views()
-        self._inv = np.empty(2 * m)
-        self._berr = np.empty(2 * m)
-        self.set_attraction(self.au, self.aa)
+        if h:
+            # Group boundaries: i_first[g] and i_last[g] are the first and last half-edge of
+            # the g-th centre that has any (aligned: one entry per such centre).
+            brk = np.flatnonzero(hc[1:] != hc[:-1])
+            i_first = np.concatenate((_ZERO, brk + 1))
+            i_last = np.concatenate((brk, (h - 1,)))
+            # The twin of (c -> q) is (q -> c), at the rank of (q, c) among the keys. Listing the
+            # half-edges by far end, stably, lists them in exactly that order (for one q, the
+            # centres c come in increasing order), so the twins invert a stable argsort of hq --
+            # a radix sort for 16-bit labels, much cheaper than searching each reversed key.
+            ar = np.arange(h)
+            order = np.argsort(hq.astype(np.int16 if n <= _INT16_MAX else np.int64), kind="stable")
+            twin = np.empty(h, dtype=np.intp)
+            twin[order] = ar
+            self.twin = twin
+            # Previous and next neighbour in (centre, bearing) order, cyclic within the group.
+            pn = np.empty(2 * h, dtype=np.intp)
+            np.subtract(ar, 1, out=pn[:h])
+            pn[i_first] = i_last
+            np.add(ar, 1, out=pn[h:])
+            pn[i_last + h] = i_first
+            self.prevnext = pn
+            # Sorted bearings lie in [-pi, pi] within a group: the previous neighbour of a
+            # group's first element is its last, 2*pi lower once unwrapped; the next of the last
+            # is the first, 2*pi higher. Twice the bisector is prev + next + shift2 with this
+            # static shift (0 for a leaf, whose one element is both).
+            shift2 = np.zeros(h)
+            shift2[i_last] = _TWO_PI
+            shift2[i_first] -= _TWO_PI
+            self.shift2 = shift2
+            # -0.5 * k_bearing * R_mission: 0.5 because shift2 gives twice the error, the sign
+            # puts the push on the far end as -1j * D[twin] (see command); leaves (degree 1)
+            # spread nothing.
+            kw = np.full(h, -0.5 * p.k_bearing * p.R_mission)
+            kw[i_first[i_first == i_last]] = 0.0
+            self.kw = kw
+            self.starts = i_first  # every robot's first half-edge, when every robot has one
+            self.all_have_edges = i_first.size == n
+        else:
+            self.twin = self.prevnext = self.starts = _EMPTY
+            self.shift2 = self.kw = np.zeros(0)
+            self.all_have_edges = False
+        self.key_off = hc * 8.0  # separates groups: bearings span 2*pi < 8
+        if getattr(self, "_D", _NO_C).size != h:
+            self._D = np.empty(h, dtype=np.complex128)
+            self._coef = np.empty(h, dtype=np.complex128)
+            self._bind_views()
+            self._inv = np.empty(h)
+            self._berr = np.empty(h)
+        self._attraction_stale = True  # half-edge indices moved
 
     def set_attraction(self, au: NDArray[np.intp], aa: NDArray[np.intp]) -> None:
-        """Set the attraction pairs ``au[k] -> aa[k]`` (validated upstream) and the tethers."""
-        p = self.p
+        """Set the attraction pairs ``au[k] -> aa[k]`` (validated upstream).
+
+        The tables (which pairs are tree edges, hence tethers) are derived at the next
+        :meth:`command`, so a topology change and new pairs in the same tick cost one derivation.
+        """
         self.au = au
         self.aa = aa
-        kt = np.full(self.h, p.k_spring * p.R_mission)
-        floor = np.full(self.h, -np.inf)
-        on_edge = np.zeros(au.size, dtype=bool)
+        self._attraction_stale = True
+
+    def _attraction_tables(self) -> None:
+        """Split the attraction pairs into tethers (tree edges) and the others."""
+        au, aa = self.au, self.aa
         ha = _EMPTY
+        off = None
         if au.size and self.h:
-
-            def lookup(a: NDArray[np.intp], c: NDArray[np.intp]) -> NDArray[np.intp]:
-                key = a.astype(np.int64) * self.n + c
-                k = np.minimum(np.searchsorted(self.hkey, key), self.h - 1)
-                return np.where(self.hkey[k] == key, k, -1)
-
-            ha = lookup(au, aa)
-            on_edge = ha >= 0
-            ha = ha[on_edge]
-            for k in (ha, lookup(aa[on_edge], au[on_edge])):
-                kt[k] = p.k_spring * p.R_transfer
-                floor[k] = 0.0
-        self._kt = kt
-        self._floor = floor if ha.size else None
-        self._ha = ha  # attraction along tree edges: folded into the half-edge coefficients
-        self._acat = np.concatenate((aa[~on_edge], au[~on_edge]))  # the other pairs
-        self._ma = int(np.count_nonzero(~on_edge))
-        self._au_off = np.ascontiguousarray(au[~on_edge])
+            key = au * self.n
+            key += aa
+            k = np.searchsorted(self.hkey, key)
+            np.minimum(k, self.h - 1, out=k)
+            on_edge = self.hkey.take(k) == key
+            ha = k[on_edge]
+            off = ~on_edge
+        # Attraction along tree edges is folded into the half-edge coefficients: ``_ha`` its
+        # half-edges (robot -> anchor, in pair order), ``_ht`` those and their twins, whose
+        # spring becomes the tether.
+        self._ha = ha
+        self._ht = np.concatenate((ha, self.twin.take(ha))) if ha.size else None
+        self._au_off = au if off is None else au[off]
+        self._acat = np.concatenate((aa if off is None else aa[off], self._au_off))
+        self._ma = self._au_off.size
+        self._attraction_stale = False
 
     # ------------------------------------------------------------------ per-tick command
     def command(
         self, z: NDArray[np.complex128], pairs: CandidatePairs, out: NDArray[np.complex128]
     ) -> NDArray[np.complex128]:
         """Write the commanded velocities (speed ``<= v_max``) for positions ``z`` into ``out``."""
+        if self._attraction_stale:
+            self._attraction_tables()
         p = self.p
         n = self.n
         h = self.h
@@ -291,10 +344,15 @@ class TreeController:
             # relative to D) plus the reaction of the push given (-1j * berr).
             np.add(berr.take(self.twin), berr, out=self._coef_im)
             re = self._coef_re
-            np.multiply(self._kt, inv, out=re)
+            np.multiply(inv, self._k_mission, out=re)
             np.subtract(p.k_spring, re, out=re)
-            if self._floor is not None:
-                np.maximum(re, self._floor, out=re)
+            if self._ht is not None:
+                # Tethers: target R_transfer and pull only (k_spring - k R_transfer / d, >= 0).
+                t = inv.take(self._ht)
+                t *= self._k_transfer
+                np.subtract(p.k_spring, t, out=t)
+                np.maximum(t, 0.0, out=t)
+                re[self._ht] = t
                 fa = inv.take(self._ha)
                 fa *= -p.k_attract * p.attract_target
                 fa += p.k_attract

@@ -48,6 +48,8 @@ __all__ = [
     "advance",
     "edge_lengths",
     "edges_within",
+    "filter_inplace",
+    "join_pairs",
     "pair_lengths",
     "safety_filter",
 ]
@@ -56,6 +58,12 @@ __all__ = [
 MAX_HALVINGS = 8
 
 _NO_PAIRS = np.zeros(0, dtype=np.intp)
+_NO_DIST = np.zeros(0)
+
+#: Edges plus pairs above which :func:`filter_inplace` re-measures only what a pass changed
+#: (measured with ``benchmarks/bench_world.py``: below it the extra index work costs more than
+#: re-measuring everything).
+INCREMENTAL_MIN = 400
 
 
 class ConnectivityViolation(AssertionError):
@@ -98,6 +106,13 @@ def edges_within(z: NDArray[np.complex128], cat: NDArray[np.intp], R: float) -> 
     return bool(pair_lengths(z, cat).max() <= R)
 
 
+def join_pairs(ecat: NDArray[np.intp], pcat: NDArray[np.intp]) -> NDArray[np.intp]:
+    """``ecat`` and ``pcat`` as one list ``[eu, pu, ev, pv]`` (see :func:`filter_inplace`)."""
+    e = ecat.size // 2
+    c = pcat.size // 2
+    return np.concatenate((ecat[:e], pcat[:c], ecat[e:], pcat[c:]))
+
+
 def filter_inplace(
     z: NDArray[np.complex128],
     v: NDArray[np.complex128],
@@ -110,6 +125,8 @@ def filter_inplace(
     old_pair_dist: NDArray[np.float64] | None = None,
     r_min: float = 0.0,
     max_halvings: int = MAX_HALVINGS,
+    joined: NDArray[np.intp] | None = None,
+    incremental: bool | None = None,
 ) -> int:
     """Core of :func:`safety_filter` on complex arrays, without input validation.
 
@@ -119,37 +136,59 @@ def filter_inplace(
     :func:`advance`) and returns how many robots were on a violating edge or pair. The caller
     guarantees the precondition (every edge of ``z`` is ``<= R``); if a violation persists with
     both ends standing still, :class:`ConnectivityViolation` is raised.
+
+    ``joined`` is ``join_pairs(ecat, pcat)`` if the caller keeps it (it is built here
+    otherwise): edges and pairs are measured together, one gather and one modulus per pass.
+    ``incremental`` chooses how a pass re-measures after shrinking some moves: ``False``
+    re-integrates every robot and re-measures every edge and pair; ``True`` only the shrunk
+    robots and the edges and pairs that touch them; ``None`` (default) the latter when there are
+    more than ``INCREMENTAL_MIN`` edges and pairs. Every number is computed by the same
+    elementwise operations either way (the others are unchanged because their positions are),
+    so the two give bit-identical results (tested); they differ only in cost.
     """
     advance(z, v, dt, new)
-    collide = False
-    if pcat.size:
+    e = ecat.size // 2
+    c = pcat.size // 2
+    if joined is None:
+        joined = join_pairs(ecat, pcat)
+    ec = e + c
+    lengths = pair_lengths(new, joined)  # edges then pairs, at the tentative positions
+    if c:
         if old_pair_dist is None:
             old_pair_dist = pair_lengths(z, pcat)
-        collide = bool(pair_lengths(new, pcat).min() < r_min)
-    if not collide and edges_within(new, ecat, R):
+        collide = bool(lengths[e:].min() < r_min)
+    else:
+        collide = False
+    if not collide and (e == 0 or bool(lengths[:e].max() <= R)):
         return 0  # the common case: nothing to do
 
+    if incremental is None:
+        incremental = ec > INCREMENTAL_MIN
     n = z.shape[0]
-    e = ecat.size // 2
-    eu, ev = ecat[:e], ecat[e:]
-    c = pcat.size // 2
-    pu, pv = pcat[:c], pcat[c:]
+    # One test for both kinds: an edge violates when not (length <= R), i.e. not (-length >= -R);
+    # a pair when not (d >= r_min) and not (d >= old), i.e. not (d >= fmin(old, r_min)) (fmin
+    # ignores a NaN old as the two-test form does). Negation is exact, so this is the same test.
+    sign = np.ones(ec)
+    sign[:e] = -1.0
+    bound = np.empty(ec)
+    bound[:e] = -R
+    if c:
+        np.fmin(old_pair_dist, r_min, out=bound[e:])
+    lo, hi = joined[:ec], joined[ec:]
+    scaled = np.empty(ec)
     slowed = np.zeros(n, dtype=bool)
     mark = np.empty(n, dtype=bool)
     halvings = 0
     zero_passes = 0
     while True:
-        bad = ~(pair_lengths(new, ecat) <= R)
-        mark[:] = False
-        mark[eu[bad]] = True
-        mark[ev[bad]] = True
-        if c:
-            nd = pair_lengths(new, pcat)
-            hit = ~(nd >= r_min) & ~(nd >= old_pair_dist)
-            mark[pu[hit]] = True
-            mark[pv[hit]] = True
-        if not mark.any():
+        # ``lengths`` are those at the current ``new`` (measured, or kept from the last pass).
+        np.multiply(lengths, sign, out=scaled)
+        bad = np.flatnonzero(~(scaled >= bound))
+        if not bad.size:
             return int(np.count_nonzero(slowed))
+        mark[:] = False
+        mark[lo.take(bad)] = True
+        mark[hi.take(bad)] = True
         slowed |= mark
         if halvings < max_halvings:
             v[mark] *= 0.5
@@ -166,7 +205,19 @@ def filter_inplace(
             zero_passes += 1
             if zero_passes > n + 1:  # cannot happen (see module docstring); never loop forever
                 raise ConnectivityViolation("safety filter did not converge")
-        advance(z, v, dt, new)
+        if not incremental:
+            advance(z, v, dt, new)
+            lengths = pair_lengths(new, joined)
+            continue
+        # Only the marked robots moved differently: re-integrate them, and re-measure the edges
+        # and pairs with a marked end (the same operations as ``advance`` and ``pair_lengths``).
+        idx = np.flatnonzero(mark)
+        step = v.take(idx).view(np.float64)
+        step *= dt
+        step += z.take(idx).view(np.float64)
+        new[idx] = step.view(np.complex128)
+        k = np.flatnonzero(mark.take(lo) | mark.take(hi))
+        lengths[k] = np.abs(new.take(lo.take(k)) - new.take(hi.take(k)))
 
 
 def _as_points(name: str, a: ArrayLike) -> NDArray[np.float64]:

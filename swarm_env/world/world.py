@@ -18,8 +18,11 @@ Contract
   snapshot. :meth:`World.set_positions` teleports (validated).
 * Cost per tick: O(N + E + P) numpy work (P the Verlet candidate pairs) plus a pair-list
   rebuild whenever the robots may have moved half the skin (at most every
-  ``pair_skin / (2 v_max dt)`` ticks, rarely once settled); ``set_edges`` costs O(E log E) once
-  per topology change.
+  ``pair_skin / (2 v_max dt)`` ticks, rarely once settled); ``set_edges`` costs one sort of the
+  2E integer half-edge keys and a fixed number of O(N + E) vectorised steps (no Python loop),
+  and the attraction tables are re-derived lazily, once, at the next tick.
+* Copies (:func:`copy.copy`, :func:`copy.deepcopy`, pickling) are independent worlds that
+  continue exactly as the original would (the internal views are rebuilt, never copied).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import copy
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarm_env.world.controller import CandidatePairs, TreeController
+from swarm_env.world.controller import CandidatePairs, TreeController, half_edge_keys
 from swarm_env.world.params import WorldParams
 from swarm_env.world.safety import (
     MAX_HALVINGS,
@@ -38,6 +41,7 @@ from swarm_env.world.safety import (
     as_index_pairs,
     edges_within,
     filter_inplace,
+    join_pairs,
     pair_lengths,
 )
 
@@ -115,6 +119,8 @@ class World:
         self._pairs = CandidatePairs(params)
         self._ctrl = TreeController(params, n)
         self._attract: NDArray[np.intp] | None = None
+        self._joined: NDArray[np.intp] | None = None  # edges and candidate pairs, for the filter
+        self._joined_at = -1  # pairs.builds when _joined was made
         self.ticks = 0
         self.last_slowed = 0
         self._set_edges(edges, error=ValueError)
@@ -196,21 +202,22 @@ class World:
         self._set_edges(edges, error=ConnectivityViolation)
 
     def _set_edges(self, edges: ArrayLike, error: type[Exception]) -> None:
-        e = as_index_pairs("edges", edges, self.n)
-        if e.shape[0]:
-            lo = np.minimum(e[:, 0], e[:, 1]).astype(np.int64)
-            hi = np.maximum(e[:, 0], e[:, 1]).astype(np.int64)
-            key = np.sort(lo * self.n + hi)
-            dup = np.flatnonzero(key[1:] == key[:-1])
-            if dup.size:
-                k = int(key[dup[0]])
-                raise ValueError(f"edges: duplicate edge {[k // self.n, k % self.n]}")
+        n = self.n
+        e = as_index_pairs("edges", edges, n)
         ecat = np.ascontiguousarray(e.T).reshape(-1)
+        # The controller's sorted half-edge keys double as the duplicate test: a repeated edge,
+        # in either orientation, repeats both of its keys.
+        hkey = half_edge_keys(ecat, n)
+        dup = np.flatnonzero(hkey[1:] == hkey[:-1])
+        if dup.size:
+            c, q = divmod(int(hkey[dup[0]]), n)
+            raise ValueError(f"edges: duplicate edge {[min(c, q), max(c, q)]}")
         self._require_within(self._z, ecat, error, "edges")
         self._ecat = ecat
         self._edges = e.copy()
         self._edges.flags.writeable = False
-        self._ctrl.set_edges(np.ascontiguousarray(e[:, 0]), np.ascontiguousarray(e[:, 1]))
+        self._joined = None
+        self._ctrl.install(hkey)
 
     def _require_within(
         self, z: NDArray[np.complex128], ecat: NDArray[np.intp], error: type[Exception], what: str
@@ -277,8 +284,12 @@ class World:
             If a tree edge exceeds ``R_range`` after the step (a bug).
         """
         self._set_attraction(attract_pairs)
-        self._pairs.update(self._pos)
-        v = self._ctrl.command(self._z, self._pairs, self._vel)
+        pairs = self._pairs
+        pairs.update(self._pos)
+        if self._joined is None or self._joined_at != pairs.builds:
+            self._joined = join_pairs(self._ecat, pairs.pcat)
+            self._joined_at = pairs.builds
+        v = self._ctrl.command(self._z, pairs, self._vel)
         self.last_slowed = filter_inplace(
             self._z,
             v,
@@ -290,6 +301,7 @@ class World:
             old_pair_dist=self._ctrl.pair_dist,
             r_min=self.params.r_collision,
             max_halvings=MAX_HALVINGS,
+            joined=self._joined,
         )
         self._z[...] = self._new
         # The filter only shrinks moves, so the commanded top speed bounds everyone's travel.
