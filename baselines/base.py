@@ -98,14 +98,15 @@ class LocalView:
     @classmethod
     def decode(cls, observation: Observation, layout: ObservationLayout) -> LocalView:
         """Decode ``{"observation": vector, "action_mask": mask}`` with ``layout``."""
-        try:
-            vec = np.asarray(observation["observation"])
-            mask = np.asarray(observation["action_mask"])
-        except (KeyError, TypeError):
+        if not isinstance(observation, Mapping) or not {"observation", "action_mask"} <= set(
+            observation
+        ):
             raise TypeError(
                 "an observation must be a dict with keys 'observation' and 'action_mask', got "
                 f"{type(observation).__name__}"
-            ) from None
+            )
+        vec = np.asarray(observation["observation"])
+        mask = np.asarray(observation["action_mask"])
         if vec.shape != (layout.size,):
             raise ValueError(
                 f"observation vector has shape {vec.shape}, the layout expects ({layout.size},)"

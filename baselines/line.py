@@ -7,8 +7,9 @@ another neighbour, ``LT(l, k)`` when the moved neighbour ``l`` is a leaf, ``SLT(
 otherwise, and only when the action mask allows it:
 
 1. **Progress.** If ``j`` has a visible leaf neighbour ``t``, it moves another neighbour onto
-   ``t`` -- a leaf if it has two (the paper's "leaf onto a leaf"), else a branch -- choosing
-   the closest pair (the shortest move, so the quickest commit).
+   ``t``: a non-leaf branch if it has one (that spends one of ``j``'s leaves, where moving a
+   leaf onto a leaf spends two, so ``j`` keeps leaves for later progress), else a leaf;
+   among those, the closest pair (the shortest move, so the quickest commit).
 2. **Push.** Otherwise ``j`` hands a branch to a neighbour ``k``, which becomes the branching
    robot instead of ``j``: ``k`` next to a leaf first (``k`` will then apply rule 1), then
    ``k`` of lowest degree, then ``k`` most nearly opposite to the neighbour the branching came
@@ -139,7 +140,9 @@ class LinePolicy(DecentralisedPolicy):
                 action = self.codec.encode(kind, int(ell), int(t))
                 if not v.mask[action]:
                     continue
-                key = (0 if kind == "LT" else 1, float(np.hypot(*(v.rel[ell] - v.rel[t]))))
+                # A branch onto a leaf spends one of j's leaves, a leaf onto a leaf two: keep
+                # leaves for later progress (fewer pushes), then take the shortest move.
+                key = (0 if kind == "SLT" else 1, float(np.hypot(*(v.rel[ell] - v.rel[t]))))
                 if best is None or key < best[0]:
                     best = (key, action)
         return None if best is None else best[1]
