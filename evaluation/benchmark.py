@@ -55,7 +55,7 @@ __all__ = ["QUICK", "BenchmarkResult", "main", "run_benchmark"]
 DEFAULT_POLICIES = ("star", "line", "planner", "random", "noop")
 DEFAULT_SIZES = (15, 30, 60)
 #: What ``--quick`` sets (each only where the option was not given explicitly).
-QUICK: dict[str, Any] = {"sizes": [8, 15], "seeds": 2, "max_steps": 300}
+QUICK: dict[str, Any] = {"sizes": [8, 15], "seeds": 3}
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 

@@ -9,9 +9,9 @@ policies, sizes and seeds), writes PNG files into ``out_dir`` and returns their 
   coverage against time, one column per swarm size (the paper's Figs. 3-4): the mean over
   seeds as a line, the min-max spread as a band, the mean times to topology (dashed) and
   arrangement (dotted) as vertical lines. ``lambda2_coverage_<policy>.png``.
-* :func:`plot_times` -- time to topology, to arrangement and to rest (seconds) and rounds to
-  topology per size, mean ± std, one column per policy that has a target (Fig. 2).
-  ``times.png``.
+* :func:`plot_times` -- time to topology, to arrangement and to rest (seconds), and rounds to
+  topology (with the operations committed and their lower bound) per size, mean ± std, one
+  column per policy that has a target (Fig. 2). ``times.png``.
 * :func:`plot_degrees` -- per policy, robots of degree 1 and 2 (path), 1 and >= 2 (star), or
   1, 2 and >= 3 (other) against time, per size. ``degrees_<policy>.png``.
 * :func:`plot_trajectories` -- per size, one panel per policy for one episode (the lowest seed
@@ -179,12 +179,14 @@ def plot_times(records: Sequence[EpisodeRecord], out_dir: str | Path) -> list[Pa
         ax = axes[1, c]
         m, s = stat("topology_rounds")
         ax.bar(x, m, 0.5, yerr=s, capsize=3, color="tab:green", label="rounds to topology")
+        mc, _ = stat("ops_committed_to_topology")
+        ax.plot(x, mc, "o", color="tab:purple", label="operations committed")
         mb, _ = stat("lower_bound")
         if np.isfinite(mb).any():
-            ax.plot(x, mb, "k_", ms=20, mew=2, label="mean ops lower bound")
+            ax.plot(x, mb, "k_", ms=20, mew=2, label="operations lower bound")
         ax.set_xticks(x, [str(n) for n in sizes])
         ax.set_xlabel("swarm size N")
-        ax.set_ylabel("rounds")
+        ax.set_ylabel("rounds / operations (mean)")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3, axis="y")
     fig.suptitle("mean ± std over the seeds that reached each event", fontsize=10)

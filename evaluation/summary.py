@@ -53,7 +53,7 @@ QUANTITIES: dict[str, tuple[str, str]] = {
     "final λ2 tree": ("final_lambda2_tree", ".4f"),
     "final λ2 graph": ("final_lambda2_graph", ".3f"),
     "final coverage [m²]": ("final_coverage", ".1f"),
-    "min λ2 tree": ("min_lambda2_tree", ".2e"),
+    "min λ2 tree": ("min_lambda2_tree", ".4f"),
     "link losses": ("link_losses", ".0f"),
 }
 _RATES = {"success": "success", "arranged": "arranged"}
