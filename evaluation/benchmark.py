@@ -259,7 +259,7 @@ def _parser() -> argparse.ArgumentParser:
         "--policies",
         nargs="+",
         default=list(DEFAULT_POLICIES),
-        help="policy names (star line planner random noop, or ppo:PATH once registered)",
+        help="policy names (star line planner random noop, or ppo:PATH for a trained model)",
     )
     ap.add_argument("--sizes", nargs="+", type=int, default=None, help="swarm sizes (15 30 60)")
     ap.add_argument("--seeds", type=int, default=None, help="seeds per policy × size (5)")

@@ -12,8 +12,10 @@ Contract
 * Policies are looked up by name: :data:`POLICIES` maps a name to a :class:`PolicyEntry`
   (which target it pursues and how to build it); :data:`PREFIX_HANDLERS` maps a prefix such as
   ``"ppo"`` to a function of the rest of the string (``"ppo:PATH"`` -> handler(``"PATH"``)).
-  ``ppo`` is reserved for the learned policy; its handler is registered by the training code
-  (:func:`register_prefix`). :func:`resolve_policy` raises ``KeyError`` naming the known names.
+  ``ppo:PATH`` loads a MaskablePPO model saved by ``python -m training.train``
+  (:class:`training.policy.PPOPolicy`; torch is imported only then); its target is the one it
+  was trained for (star / path / none for coverage). Other prefixes can be added with
+  :func:`register_prefix`. :func:`resolve_policy` raises ``KeyError`` naming the known names.
 
 When does an episode stop, and how does the env's termination fit in
 --------------------------------------------------------------------
@@ -177,9 +179,18 @@ POLICIES: dict[str, PolicyEntry] = {
     "noop": PolicyEntry(lambda o: None, _baseline("simple", "NoOpPolicy")),
 }
 
-#: Handlers of ``prefix:arg`` names: ``prefix -> (arg -> PolicyEntry)``. ``"ppo"`` is reserved.
-PREFIX_HANDLERS: dict[str, Callable[[str], PolicyEntry]] = {}
-_RESERVED_PREFIXES = ("ppo",)
+
+def _ppo_entry(path: str) -> PolicyEntry:
+    """``ppo:PATH``: a learned policy; its target is read from the model's training env."""
+    # Imported here so that evaluation without learned policies never loads torch.
+    from training.policy import load_cached, target_kind
+
+    kind = target_kind(path)
+    return PolicyEntry(lambda o, k=kind: k, lambda ctx: load_cached(path))
+
+
+#: Handlers of ``prefix:arg`` names: ``prefix -> (arg -> PolicyEntry)``.
+PREFIX_HANDLERS: dict[str, Callable[[str], PolicyEntry]] = {"ppo": _ppo_entry}
 
 
 def register_prefix(prefix: str, handler: Callable[[str], PolicyEntry]) -> None:
@@ -204,14 +215,9 @@ def resolve_policy(name: str) -> tuple[PolicyEntry, str]:
     prefix, sep, arg = name.partition(":")
     if sep and prefix in PREFIX_HANDLERS:
         return PREFIX_HANDLERS[prefix](arg), arg
-    if sep and prefix in _RESERVED_PREFIXES:
-        raise KeyError(
-            f"policy {name!r}: the {prefix!r} prefix is reserved for learned policies but no "
-            "handler is registered (evaluation.runner.register_prefix)"
-        )
     raise KeyError(
         f"unknown policy {name!r}; known: {sorted(POLICIES)} and prefixes "
-        f"{sorted(set(PREFIX_HANDLERS) | set(_RESERVED_PREFIXES))} as 'prefix:ARG'"
+        f"{sorted(PREFIX_HANDLERS)} as 'prefix:ARG'"
     )
 
 
