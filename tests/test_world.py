@@ -1145,7 +1145,8 @@ def edge_sets(draw: st.DrawFn) -> tuple[int, np.ndarray]:
         if draw(st.booleans()):
             e = e[np.array(keep)]
         perm = draw(st.permutations(range(e.shape[0])))
-        flip = np.array(draw(st.lists(st.booleans(), min_size=len(perm), max_size=len(perm))))
+        flips = draw(st.lists(st.booleans(), min_size=len(perm), max_size=len(perm)))
+        flip = np.array(flips, dtype=bool)
         e = e[list(perm)]
         e[flip] = e[flip][:, ::-1]
     return tree.n, e
@@ -1169,7 +1170,7 @@ def test_controller_tables_match_the_reference_construction(case, seed: int) -> 
     assert c.all_have_edges == ref.all_have_edges
     if c.all_have_edges:
         assert np.array_equal(c.starts, ref.starts)
-    # Attraction tables: tethers where the reference changes the gain, the rest pulled apart.
+    # Attraction tables: tether gains and floors, and the pairs off the tree.
     if n >= 2:
         att = rng.integers(0, n, size=(int(rng.integers(1, 8)), 2))
         att = att[att[:, 0] != att[:, 1]]
@@ -1178,9 +1179,10 @@ def test_controller_tables_match_the_reference_construction(case, seed: int) -> 
         ref._attraction(att)
         w.command(att)
         assert np.array_equal(c._ha, ref.ha)
-        tethered = np.flatnonzero(ref.kt != P.k_spring * P.R_mission)
-        got = np.zeros(0, dtype=np.intp) if c._ht is None else np.unique(c._ht)
-        assert np.array_equal(got, tethered)
+        assert same_bits(c._kt, ref.kt)
+        assert (c._floor is None) == (ref.floor is None)
+        if c._floor is not None:
+            assert same_bits(c._floor, ref.floor)
         assert np.array_equal(c._acat, ref.acat) and np.array_equal(c._au_off, ref.au_off)
 
 

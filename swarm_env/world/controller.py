@@ -74,6 +74,7 @@ _EMPTY = np.zeros(0, dtype=np.intp)
 _ZERO = np.zeros(1, dtype=np.intp)
 _INT16_MAX = int(np.iinfo(np.int16).max)
 _NO_C = np.zeros(0, dtype=np.complex128)
+_NO_F = np.zeros(0)
 
 
 def half_edge_keys(ecat: NDArray[np.intp], n: int) -> NDArray[np.int64]:
@@ -173,8 +174,9 @@ class TreeController:
         self.n = n
         self._rep_gain = params.k_repulsion / (params.r_repulsion - params.r_collision)
         self._rep_r = params.r_repulsion
-        self.pair_dist = np.zeros(0)
+        self.pair_dist = _NO_F
         self.max_speed = 0.0
+        self._g_builds = -1  # CandidatePairs.builds when the gather tables were made
         self._k_mission = params.k_spring * params.R_mission
         self._k_transfer = params.k_spring * params.R_transfer
         self.au = _EMPTY
@@ -267,13 +269,14 @@ class TreeController:
             self.shift2 = self.kw = np.zeros(0)
             self.all_have_edges = False
         self.key_off = hc * 8.0  # separates groups: bearings span 2*pi < 8
-        if getattr(self, "_D", _NO_C).size != h:
-            self._D = np.empty(h, dtype=np.complex128)
+        if getattr(self, "_coef", _NO_C).size != h:
             self._coef = np.empty(h, dtype=np.complex128)
             self._bind_views()
-            self._inv = np.empty(h)
             self._berr = np.empty(h)
+        self._kt_mission = np.full(h, self._k_mission)
+        self._no_floor = np.full(h, -np.inf)
         self._attraction_stale = True  # half-edge indices moved
+        self._gather_stale = True
 
     def set_attraction(self, au: NDArray[np.intp], aa: NDArray[np.intp]) -> None:
         """Set the attraction pairs ``au[k] -> aa[k]`` (validated upstream).
@@ -299,14 +302,54 @@ class TreeController:
             ha = k[on_edge]
             off = ~on_edge
         # Attraction along tree edges is folded into the half-edge coefficients: ``_ha`` its
-        # half-edges (robot -> anchor, in pair order), ``_ht`` those and their twins, whose
-        # spring becomes the tether.
+        # half-edges (robot -> anchor, in pair order); their springs and their twins' become
+        # tethers (gain k_spring * R_transfer, floor 0; the others: k_spring * R_mission, -inf).
         self._ha = ha
-        self._ht = np.concatenate((ha, self.twin.take(ha))) if ha.size else None
+        if ha.size:
+            self._kt = self._kt_mission.copy()
+            self._kt[ha] = self._k_transfer
+            self._kt[self.twin.take(ha)] = self._k_transfer
+            self._floor = self._no_floor.copy()
+            self._floor[ha] = 0.0
+            self._floor[self.twin.take(ha)] = 0.0
+        else:
+            self._kt = self._kt_mission
+            self._floor = None
         self._au_off = au if off is None else au[off]
         self._acat = np.concatenate((aa if off is None else aa[off], self._au_off))
         self._ma = self._au_off.size
         self._attraction_stale = False
+        self._gather_stale = True
+
+    def _gather_tables(self, pairs: CandidatePairs) -> None:
+        """One gather for every difference a tick needs: half-edges, attraction, pairs.
+
+        ``_g`` is ``[hq, anchors, pair firsts, hc, attracted, pair seconds]``, so
+        ``z[_g[:K]] - z[_g[K:]]`` holds ``D`` of every half-edge, then the attraction offsets,
+        then the pair offsets; one modulus call measures them all (elementwise, so the numbers
+        are those of separate calls). ``_pidx2`` scatters a pair term's real and imaginary parts
+        with one ``bincount`` into the float view of the result, each bin summed in the same
+        order as two separate bincounts would.
+        """
+        h, ma, c = self.h, self._ma, pairs.c
+        self._g = np.concatenate(
+            (
+                self.hcat[:h],
+                self._acat[:ma],
+                pairs.pcat[:c],
+                self.hcat[h:],
+                self._au_off,
+                pairs.pcat[c:],
+            )
+        )
+        self._gk = (h, h + ma, h + ma + c)
+        if self._g_builds != pairs.builds:
+            idx2 = np.empty(4 * c, dtype=np.intp)
+            np.multiply(pairs.pcat, 2, out=idx2[0::2])
+            np.add(idx2[0::2], 1, out=idx2[1::2])
+            self._pidx2 = idx2
+        self._g_builds = pairs.builds
+        self._gather_stale = False
 
     # ------------------------------------------------------------------ per-tick command
     def command(
@@ -315,16 +358,18 @@ class TreeController:
         """Write the commanded velocities (speed ``<= v_max``) for positions ``z`` into ``out``."""
         if self._attraction_stale:
             self._attraction_tables()
+        if self._gather_stale or self._g_builds != pairs.builds:
+            self._gather_tables(pairs)
         p = self.p
         n = self.n
-        h = self.h
+        h, ha_end, k = self._gk
         vmax = p.v_max
+        zz = z.take(self._g)
+        diff = np.subtract(zz[:k], zz[k:])
+        dist = np.abs(diff)
         if h:
-            zz = z.take(self.hcat)
-            D = self._D
-            np.subtract(zz[:h], zz[h:], out=D)
-            inv = self._inv
-            np.abs(D, out=inv)
+            D = diff[:h]
+            inv = dist[:h]
             np.divide(1.0, inv, out=inv)
             # Bearing spreading, in (centre, bearing) order.
             theta = np.arctan2(D.imag, D.real)
@@ -344,15 +389,11 @@ class TreeController:
             # relative to D) plus the reaction of the push given (-1j * berr).
             np.add(berr.take(self.twin), berr, out=self._coef_im)
             re = self._coef_re
-            np.multiply(inv, self._k_mission, out=re)
+            np.multiply(self._kt, inv, out=re)
             np.subtract(p.k_spring, re, out=re)
-            if self._ht is not None:
-                # Tethers: target R_transfer and pull only (k_spring - k R_transfer / d, >= 0).
-                t = inv.take(self._ht)
-                t *= self._k_transfer
-                np.subtract(p.k_spring, t, out=t)
-                np.maximum(t, 0.0, out=t)
-                re[self._ht] = t
+            if self._floor is not None:
+                # Tethers: target R_transfer and pull only (floor 0); the others keep their sign.
+                np.maximum(re, self._floor, out=re)
                 fa = inv.take(self._ha)
                 fa *= -p.k_attract * p.attract_target
                 fa += p.k_attract
@@ -367,21 +408,17 @@ class TreeController:
                 out.imag = np.bincount(self.hc, coef.imag, n)
         else:
             out[:] = 0.0
-        if self._ma:
-            m = self._ma
-            zz = z.take(self._acat)
-            dz = zz[:m] - zz[m:]
-            f = np.abs(dz)
+        if ha_end > h:
+            dz = diff[h:ha_end]
+            f = dist[h:ha_end]
             np.divide(-p.k_attract * p.attract_target, f, out=f)
             f += p.k_attract
             np.maximum(f, 0.0, out=f)
             dz *= f
             np.add.at(out, self._au_off, dz)
-        c = pairs.c
-        if c:
-            zz = z.take(pairs.pcat)
-            dz = zz[:c] - zz[c:]
-            d = np.abs(dz)
+        if k > ha_end:
+            dz = diff[ha_end:]
+            d = dist[ha_end:]
             self.pair_dist = d
             if d.min() < self._rep_r:
                 _clip(out, vmax)
@@ -391,10 +428,9 @@ class TreeController:
                 f /= d
                 dz *= f
                 w = np.concatenate((dz, -dz))
-                out.real += np.bincount(pairs.pcat, w.real, n)
-                out.imag += np.bincount(pairs.pcat, w.imag, n)
+                out += np.bincount(self._pidx2, w.view(np.float64), 2 * n).view(np.complex128)
         else:
-            self.pair_dist = np.zeros(0)
+            self.pair_dist = _NO_F
         self.max_speed = _clip(out, vmax)
         return out
 

@@ -243,8 +243,11 @@ class World:
             return
         a = np.asarray(attract_pairs)
         last = self._attract
-        if last is not None and a.shape == last.shape and np.array_equal(a, last):
-            return
+        if last is None:
+            if a.size == 0:
+                return  # still nobody attracted
+        elif a.shape == last.shape and bool((a == last).all()):
+            return  # unchanged (compared by value: the caller may reuse and mutate its array)
         pairs = as_index_pairs("attract_pairs", a, self.n)
         if pairs.shape[0] == 0:
             self._set_attraction(None)
