@@ -44,6 +44,7 @@ from evaluation.metrics import ArrangementCriteria, EpisodeRecord
 from evaluation.runner import (
     DISTANCES,
     PLANNER_TARGETS,
+    STOP_AT,
     EpisodeSpec,
     resolve_policy,
     run_episode,
@@ -142,6 +143,7 @@ def run_benchmark(
     criteria: ArrangementCriteria | None = None,
     plots: bool = True,
     progress: bool = True,
+    stop_at: str = "arrangement",
 ) -> BenchmarkResult:
     """Run the benchmark and write ``results.csv``, ``summary.md`` and ``plots/*.png``.
 
@@ -167,6 +169,8 @@ def run_benchmark(
         raise ValueError(f"seeds must be >= 1, got {seeds}")
     if max_steps is not None and max_steps < 1:
         raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+    if stop_at not in STOP_AT:
+        raise ValueError(f"stop_at = {stop_at!r} is invalid: must be one of {STOP_AT}")
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
@@ -184,6 +188,7 @@ def run_benchmark(
             planner_target=planner_target,
             criteria=criteria,
             record_trajectory=s == 0,
+            stop_at=stop_at,
         )
         for p in policies
         for n in sizes
@@ -277,6 +282,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--workers", type=int, default=None, help="processes (CPU count)")
     ap.add_argument(
+        "--stop-at",
+        choices=STOP_AT,
+        default="arrangement",
+        help="end an episode once arranged and at rest (default) or once the topology is reached",
+    )
+    ap.add_argument(
         "--quick",
         action="store_true",
         help=f"small run for a first look: {QUICK} where not given explicitly",
@@ -308,6 +319,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             seed_base=args.seed_base,
             plots=not args.no_plots,
             progress=not args.no_progress,
+            stop_at=args.stop_at,
         )
     except (ValueError, KeyError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -70,6 +70,7 @@ __all__ = [
     "EpisodeSpec",
     "Policy",
     "PolicyContext",
+    "STOP_AT",
     "PolicyEntry",
     "default_max_steps",
     "distances_for",
@@ -169,6 +170,9 @@ def _make_planner(ctx: PolicyContext) -> Policy:
     goal = ctx.target.tree if ctx.target.tree is not None else ctx.target.kind
     return PlannerPolicy(ctx.env, goal)
 
+
+#: When an episode may stop early (see :func:`run_policy`).
+STOP_AT = ("arrangement", "topology")
 
 #: Built-in policies by name (the baselines of ``baselines/``).
 POLICIES: dict[str, PolicyEntry] = {
@@ -299,6 +303,7 @@ def run_policy(
     record_trajectory: bool = False,
     meta: Mapping[str, Any] | None = None,
     options: Mapping[str, Any] | None = None,
+    stop_at: str = "arrangement",
 ) -> EpisodeRecord:
     """Run one measured episode.
 
@@ -321,6 +326,11 @@ def run_policy(
         Extra ``meta`` entries for the record (policy name, ...).
     options : mapping, optional
         Passed to a policy factory as ``PolicyContext.options``.
+    stop_at : {"arrangement", "topology"}
+        ``"arrangement"`` (default): keep going after the env terminates until the formation
+        is arranged and at rest (or the cap). ``"topology"``: stop as soon as the env
+        terminates (its target is met and nothing is pending); arrangement measures are then
+        missing. Episodes without a target always run to the cap.
 
     Returns
     -------
@@ -329,6 +339,8 @@ def run_policy(
         ``max_steps``, ``env_terminated_step`` and ``violation``; ``measures`` also
         ``wall_time`` (seconds).
     """
+    if stop_at not in STOP_AT:
+        raise ValueError(f"stop_at = {stop_at!r} is invalid: must be one of {STOP_AT}")
     cfg = env.config
     cap = cfg.max_steps if max_steps is None else int(max_steps)
     if not 1 <= cap <= cfg.max_steps:
@@ -377,6 +389,16 @@ def run_policy(
             last = counters(infos[agent0])
             if any(terms.values()):
                 terminated_at = step
+                if stop_at == "topology":
+                    rec.record(
+                        time=env.time,
+                        step=step,
+                        tree=env.tree,
+                        positions=env.positions,
+                        counters=last,
+                        n_pending=len(env.pending),
+                    )
+                    break
             elif any(truncs.values()) and step < cap:  # cap <= cfg.max_steps forbids it
                 raise RuntimeError(f"the env truncated at step {step} before the cap {cap}")
             positions = env.positions
@@ -440,6 +462,8 @@ class EpisodeSpec:
     record_trajectory : bool
     env_options : tuple of (str, value)
         Extra :class:`~swarm_env.env.config.SwarmConfig` fields (override everything else).
+    stop_at : {"arrangement", "topology"}
+        See :func:`run_policy`.
     """
 
     policy: str
@@ -451,6 +475,7 @@ class EpisodeSpec:
     criteria: ArrangementCriteria = field(default_factory=ArrangementCriteria)
     record_trajectory: bool = False
     env_options: tuple[tuple[str, Any], ...] = ()
+    stop_at: str = "arrangement"
 
 
 def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
@@ -487,6 +512,7 @@ def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
                 "planner_target": spec.planner_target if spec.policy == "planner" else "",
             },
             options=options,
+            stop_at=spec.stop_at,
         )
     finally:
         env.close()

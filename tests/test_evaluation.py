@@ -500,3 +500,18 @@ def test_process_pool_gives_the_same_rows_as_in_process(tmp_path):
 
     assert strip(one.rows) == strip(two.rows)
     assert not one.errors and not two.errors
+
+
+def test_stop_at_topology_ends_when_the_env_terminates():
+    full = runner_mod.run_episode(runner_mod.EpisodeSpec(policy="star", n=8, seed=3, max_steps=300))
+    short = runner_mod.run_episode(
+        runner_mod.EpisodeSpec(policy="star", n=8, seed=3, max_steps=300, stop_at="topology")
+    )
+    # Same seed, same policy: the same operations reach the star at the same step ...
+    assert short.measures["topology_step"] == full.measures["topology_step"]
+    assert short.measures["ops_committed_to_topology"] == full.measures["ops_committed_to_topology"]
+    # ... but the short run stops there, before the formation is arranged.
+    assert short.meta["env_terminated_step"] == len(short.series["time"]) - 1
+    assert len(short.series["time"]) < len(full.series["time"])
+    with pytest.raises(ValueError, match="stop_at"):
+        runner_mod.run_episode(runner_mod.EpisodeSpec(policy="star", n=8, seed=3, stop_at="never"))
