@@ -285,7 +285,8 @@ def _parser() -> argparse.ArgumentParser:
         "--stop-at",
         choices=STOP_AT,
         default="arrangement",
-        help="end an episode once arranged and at rest (default) or once the topology is reached",
+        help="end an episode once arranged and at rest (default), once the topology is reached, "
+        "or only at the cap",
     )
     ap.add_argument(
         "--quick",

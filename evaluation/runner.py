@@ -172,7 +172,7 @@ def _make_planner(ctx: PolicyContext) -> Policy:
 
 
 #: When an episode may stop early (see :func:`run_policy`).
-STOP_AT = ("arrangement", "topology")
+STOP_AT = ("arrangement", "topology", "cap")
 
 #: Built-in policies by name (the baselines of ``baselines/``).
 POLICIES: dict[str, PolicyEntry] = {
@@ -330,7 +330,8 @@ def run_policy(
         ``"arrangement"`` (default): keep going after the env terminates until the formation
         is arranged and at rest (or the cap). ``"topology"``: stop as soon as the env
         terminates (its target is met and nothing is pending); arrangement measures are then
-        missing. Episodes without a target always run to the cap.
+        missing. ``"cap"``: always run to the cap (e.g. to compare coverage at equal time).
+        Episodes without a target always run to the cap.
 
     Returns
     -------
@@ -374,7 +375,7 @@ def run_policy(
     terminated_at: float = math.nan
     violation = False
     step = 0
-    while step < cap and not rec.finished:
+    while step < cap and not (rec.finished and stop_at == "arrangement"):
         step += 1
         if math.isnan(terminated_at):
             before = env.tree

@@ -513,5 +513,10 @@ def test_stop_at_topology_ends_when_the_env_terminates():
     # ... but the short run stops there, before the formation is arranged.
     assert short.meta["env_terminated_step"] == len(short.series["time"]) - 1
     assert len(short.series["time"]) < len(full.series["time"])
+    capped = runner_mod.run_episode(
+        runner_mod.EpisodeSpec(policy="star", n=8, seed=3, max_steps=120, stop_at="cap")
+    )
+    assert capped.measures["steps"] == 120
+    assert capped.measures["topology_step"] == full.measures["topology_step"]
     with pytest.raises(ValueError, match="stop_at"):
         runner_mod.run_episode(runner_mod.EpisodeSpec(policy="star", n=8, seed=3, stop_at="never"))
