@@ -22,6 +22,7 @@ from scipy.stats import chisquare
 from strategies import trees
 
 from swarm_env.topology.tree import Tree
+from swarm_env.world import _kernels
 from swarm_env.world import world as world_module
 from swarm_env.world.controller import DENSE_PAIRS_MAX_N, close_pairs
 from swarm_env.world.params import WorldParams
@@ -1124,11 +1125,14 @@ REFERENCE_CASES = [
 ]
 
 
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
 @pytest.mark.parametrize(("kind", "n", "seed", "ticks"), REFERENCE_CASES)
-def test_world_matches_the_reference_bit_for_bit(kind: str, n: int, seed: int, ticks: int) -> None:
+def test_world_matches_the_reference_bit_for_bit(
+    kind: str, n: int, seed: int, ticks: int, backend: str
+) -> None:
     rng = np.random.default_rng(seed)
     pos, edges = scenario_start(kind, n, rng)
-    worlds = [World(P, pos, edges), ReferenceWorld(P, pos, edges)]
+    worlds = [World(P, pos, edges, backend=backend), ReferenceWorld(P, pos, edges)]
     _, seen = run_lockstep(worlds, edges, rng, ticks)  # type: ignore[list-item]
     assert worlds[0].ticks == ticks
     if n >= 60 and kind != "forest":  # it exercised the filter, repulsion and tethers
@@ -1188,7 +1192,9 @@ def test_controller_tables_match_the_reference_construction(case, seed: int) -> 
 
 @FAST
 @given(stretched_states(), st.integers(0, 2**32 - 1))
-def test_incremental_filter_is_bit_identical_to_full_re_measuring(state, seed: int) -> None:
+def test_incremental_and_compiled_filters_are_bit_identical_to_the_plain_one(
+    state, seed: int
+) -> None:
     tree, pos, vel, dt = state
     e = tree.edge_array()
     if not (edge_lengths(pos, e) <= P.R_range).all():
@@ -1203,10 +1209,79 @@ def test_incremental_filter_is_bit_identical_to_full_re_measuring(state, seed: i
     pcat = np.ascontiguousarray(pairs.T).reshape(-1)
     r_min = float(rng.choice([0.0, 0.25, 1.0]))
     out = []
-    for inc in (False, True):
+    for inc, compiled in ((False, False), (True, False), (False, True)):
         v = vel.copy().view(np.complex128)[:, 0]
         new = np.empty_like(z)
-        s = filter_inplace(z, v, ecat, P.R_range, dt, new, pcat=pcat, r_min=r_min, incremental=inc)
+        s = filter_inplace(
+            z,
+            v,
+            ecat,
+            P.R_range,
+            dt,
+            new,
+            pcat=pcat,
+            r_min=r_min,
+            incremental=inc,
+            compiled=compiled,
+        )
         out.append((s, v.view(np.float64), new.view(np.float64)))
-    assert out[0][0] == out[1][0]
-    assert same_bits(out[0][1], out[1][1]) and same_bits(out[0][2], out[1][2])
+    for other in out[1:]:
+        assert other[0] == out[0][0]
+        assert same_bits(other[1], out[0][1]) and same_bits(other[2], out[0][2])
+
+
+def _shaken_state(seed: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A realised random tree, shaken so every term (tether, attraction, repulsion) is active."""
+    rng = np.random.default_rng(seed)
+    tree = Tree(n, [(i, int(rng.integers(i))) for i in range(1, n)])
+    edges = np.array(tree.edge_array())
+    pos = realise_tree(tree, rng, P, min_separation=0.3) + rng.normal(scale=0.15, size=(n, 2))
+    pick = edges[rng.choice(n - 1, size=min(4, n - 1), replace=False)]
+    extra = rng.integers(0, n, size=(3, 2))
+    attract = np.concatenate((pick, extra[extra[:, 0] != extra[:, 1]]))
+    return pos, edges, attract
+
+
+@FAST
+@given(st.integers(0, 2**32 - 1), st.integers(2, 70))
+def test_compiled_command_is_bit_identical_to_numpy(seed: int, n: int) -> None:
+    pos, edges, attract = _shaken_state(seed, n)
+    try:
+        worlds = [World(P, pos, edges, backend=b) for b in ("numpy", "numba")]
+    except ValueError:
+        return  # the shake stretched an edge past R_range (rare): not a valid state
+    got = [w.command(attract) for w in worlds]
+    assert same_bits(got[0], got[1])
+    for _ in range(5):
+        for w in worlds:
+            w.tick(attract)
+    assert same_bits(worlds[0].positions, worlds[1].positions)
+
+
+def test_compiled_command_defers_to_numpy_on_a_bearing_tie(monkeypatch) -> None:
+    # Robots 1 and 2 on one ray from hub 0: equal bearings, so the sort order is numpy's call.
+    pos = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.5], [-1.2, -0.4]])
+    edges = np.array([[0, 1], [0, 2], [0, 3], [0, 4]])
+    seen: list[int] = []
+    real = _kernels.tree_terms
+
+    def spy(*args):
+        seen.append(int(real(*args)))
+        return seen[-1]
+
+    monkeypatch.setattr(_kernels, "tree_terms", spy)
+    fast, slow = World(P, pos, edges, backend="numba"), World(P, pos, edges, backend="numpy")
+    assert same_bits(fast.command(), slow.command())
+    assert seen == [_kernels.TIE]
+    for _ in range(30):
+        fast.tick()
+        slow.tick()
+        assert same_bits(fast.positions, slow.positions)
+    assert seen[-1] != _kernels.TIE  # the spread broke the tie; compiled again
+
+
+def test_backend_validation() -> None:
+    two = np.array([[0.0, 0.0], [1.0, 0.0]])
+    with pytest.raises(ValueError, match="backend"):
+        World(P, two, [[0, 1]], backend="fortran")
+    assert World(P, two, [[0, 1]], backend="auto")._ctrl._use_numba == _kernels.HAVE_NUMBA

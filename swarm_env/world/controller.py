@@ -55,6 +55,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist
 
+from swarm_env.world import _kernels
 from swarm_env.world.params import WorldParams
 
 __all__ = [
@@ -73,7 +74,6 @@ _TWO_PI = 2 * float(np.pi)
 _EMPTY = np.zeros(0, dtype=np.intp)
 _ZERO = np.zeros(1, dtype=np.intp)
 _INT16_MAX = int(np.iinfo(np.int16).max)
-_NO_C = np.zeros(0, dtype=np.complex128)
 _NO_F = np.zeros(0)
 
 
@@ -169,14 +169,25 @@ class TreeController:
         Largest commanded speed of the last :meth:`command` (``<= v_max``).
     """
 
-    def __init__(self, params: WorldParams, n: int) -> None:
+    def __init__(self, params: WorldParams, n: int, backend: str = "auto") -> None:
         self.p = params
         self.n = n
+        self.backend = backend
+        self._use_numba = use_numba(backend)
         self._rep_gain = params.k_repulsion / (params.r_repulsion - params.r_collision)
         self._rep_r = params.r_repulsion
         self.pair_dist = _NO_F
         self.max_speed = 0.0
         self._g_builds = -1  # CandidatePairs.builds when the gather tables were made
+        self._consts = np.array(
+            [
+                params.k_spring,
+                -params.k_attract * params.attract_target,
+                params.k_attract,
+                params.r_repulsion,
+                self._rep_gain,
+            ]
+        )
         self._k_mission = params.k_spring * params.R_mission
         self._k_transfer = params.k_spring * params.R_transfer
         self.au = _EMPTY
@@ -264,15 +275,19 @@ class TreeController:
             self.kw = kw
             self.starts = i_first  # every robot's first half-edge, when every robot has one
             self.all_have_edges = i_first.size == n
+            self._gbounds = np.concatenate((i_first, (h,)))
         else:
-            self.twin = self.prevnext = self.starts = _EMPTY
+            self.twin = self.prevnext = self.starts = self._gbounds = _EMPTY
             self.shift2 = self.kw = np.zeros(0)
             self.all_have_edges = False
         self.key_off = hc * 8.0  # separates groups: bearings span 2*pi < 8
-        if getattr(self, "_coef", _NO_C).size != h:
+        scratch = getattr(self, "_coef", None)
+        if scratch is None or scratch.size != h:
             self._coef = np.empty(h, dtype=np.complex128)
             self._bind_views()
             self._berr = np.empty(h)
+            self._order = np.empty(h, dtype=np.intp)
+            self._keys = np.empty(h)
         self._kt_mission = np.full(h, self._k_mission)
         self._no_floor = np.full(h, -np.inf)
         self._attraction_stale = True  # half-edge indices moved
@@ -348,6 +363,7 @@ class TreeController:
             np.multiply(pairs.pcat, 2, out=idx2[0::2])
             np.add(idx2[0::2], 1, out=idx2[1::2])
             self._pidx2 = idx2
+            self._frep = np.empty(c)
         self._g_builds = pairs.builds
         self._gather_stale = False
 
@@ -360,19 +376,101 @@ class TreeController:
             self._attraction_tables()
         if self._gather_stale or self._g_builds != pairs.builds:
             self._gather_tables(pairs)
+        h, ha_end, k = self._gk
+        zz = z.take(self._g)
+        diff = np.subtract(zz[:k], zz[k:])
+        dist = np.abs(diff)
+        theta = np.arctan2(diff[:h].imag, diff[:h].real)
+        if self._use_numba and self._command_numba(diff, dist, theta, pairs, out):
+            return out
+        return self._command_numpy(diff, dist, theta, pairs, out)
+
+    def _command_numba(
+        self,
+        diff: NDArray[np.complex128],
+        dist: NDArray[np.float64],
+        theta: NDArray[np.float64],
+        pairs: CandidatePairs,
+        out: NDArray[np.complex128],
+    ) -> bool:
+        """:meth:`_command_numpy` with its real-valued stretches compiled (bit-identical).
+
+        Returns False, having changed nothing, if the bearing sort has a tie (see
+        :mod:`swarm_env.world._kernels`); the caller then runs the numpy path.
+        """
+        h, ha_end, k = self._gk
+        floor = self._floor
+        state = _kernels.tree_terms(
+            dist,
+            theta,
+            self.key_off,
+            self._gbounds,
+            self.prevnext,
+            self.shift2,
+            self.kw,
+            self.twin,
+            self._kt,
+            self._kt if floor is None else floor,
+            floor is not None,
+            self._ha,
+            h,
+            ha_end - h,
+            self._consts,
+            self._coef.view(np.float64),
+            self._berr,
+            self._order,
+            self._keys,
+            self._frep,
+        )
+        if state == _kernels.TIE:
+            return False
+        n = self.n
+        vmax = self.p.v_max
+        if h:
+            coef = self._coef
+            coef *= diff[:h]
+            if self.all_have_edges:
+                np.add.reduceat(coef, self.starts, out=out)
+            else:
+                out.real = np.bincount(self.hc, coef.real, n)
+                out.imag = np.bincount(self.hc, coef.imag, n)
+        else:
+            out[:] = 0.0
+        if ha_end > h:
+            dz = diff[h:ha_end]
+            dz *= dist[h:ha_end]
+            np.add.at(out, self._au_off, dz)
+        if k > ha_end:
+            self.pair_dist = dist[ha_end:]
+            if state & _kernels.REPULSION:
+                _clip_nb(out, vmax)
+                dz = diff[ha_end:]
+                dz *= self._frep
+                _kernels.scatter_pairs(out.view(np.float64), pairs.pcat, dz.view(np.float64))
+        else:
+            self.pair_dist = _NO_F
+        self.max_speed = _clip_nb(out, vmax)
+        return True
+
+    def _command_numpy(
+        self,
+        diff: NDArray[np.complex128],
+        dist: NDArray[np.float64],
+        theta: NDArray[np.float64],
+        pairs: CandidatePairs,
+        out: NDArray[np.complex128],
+    ) -> NDArray[np.complex128]:
+        """The command from the offsets ``diff``, their moduli ``dist`` and the half-edge
+        bearings ``theta`` (see :meth:`_gather_tables`), vectorised with numpy."""
         p = self.p
         n = self.n
         h, ha_end, k = self._gk
         vmax = p.v_max
-        zz = z.take(self._g)
-        diff = np.subtract(zz[:k], zz[k:])
-        dist = np.abs(diff)
         if h:
             D = diff[:h]
             inv = dist[:h]
             np.divide(1.0, inv, out=inv)
             # Bearing spreading, in (centre, bearing) order.
-            theta = np.arctan2(D.imag, D.real)
             order = np.argsort(theta + self.key_off)
             ts = theta.take(order)
             ab = ts.take(self.prevnext)
@@ -433,6 +531,27 @@ class TreeController:
             self.pair_dist = _NO_F
         self.max_speed = _clip(out, vmax)
         return out
+
+
+def _clip_nb(v: NDArray[np.complex128], vmax: float) -> float:
+    """:func:`_clip` with its real-valued middle compiled (bit-identical)."""
+    sp = np.abs(v)
+    top = _kernels.clip_scale(sp, vmax)
+    v *= sp
+    return min(top, vmax)
+
+
+def use_numba(backend: str) -> bool:
+    """Whether ``backend`` (``"auto"``, ``"numba"`` or ``"numpy"``) runs the compiled kernels."""
+    if backend == "auto":
+        return _kernels.HAVE_NUMBA
+    if backend == "numba":
+        if not _kernels.HAVE_NUMBA:
+            raise ValueError("backend='numba' needs numba, which is not importable")
+        return True
+    if backend == "numpy":
+        return False
+    raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
 
 
 def _clip(v: NDArray[np.complex128], vmax: float) -> float:

@@ -43,6 +43,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from swarm_env.world import _kernels
+
 __all__ = [
     "ConnectivityViolation",
     "advance",
@@ -127,6 +129,7 @@ def filter_inplace(
     max_halvings: int = MAX_HALVINGS,
     joined: NDArray[np.intp] | None = None,
     incremental: bool | None = None,
+    compiled: bool = False,
 ) -> int:
     """Core of :func:`safety_filter` on complex arrays, without input validation.
 
@@ -144,7 +147,9 @@ def filter_inplace(
     robots and the edges and pairs that touch them; ``None`` (default) the latter when there are
     more than ``INCREMENTAL_MIN`` edges and pairs. Every number is computed by the same
     elementwise operations either way (the others are unchanged because their positions are),
-    so the two give bit-identical results (tested); they differ only in cost.
+    so the two give bit-identical results (tested); they differ only in cost. ``compiled``
+    runs the passes' index work with the numba kernels of :mod:`swarm_env.world._kernels`
+    (incrementally; the halvings and the moduli stay numpy's), again bit-identically.
     """
     advance(z, v, dt, new)
     e = ecat.size // 2
@@ -175,6 +180,8 @@ def filter_inplace(
     if c:
         np.fmin(old_pair_dist, r_min, out=bound[e:])
     lo, hi = joined[:ec], joined[ec:]
+    if compiled:
+        return _passes_compiled(z, v, dt, new, lo, hi, lengths, sign, bound, max_halvings)
     scaled = np.empty(ec)
     slowed = np.zeros(n, dtype=bool)
     mark = np.empty(n, dtype=bool)
@@ -218,6 +225,62 @@ def filter_inplace(
         new[idx] = step.view(np.complex128)
         k = np.flatnonzero(mark.take(lo) | mark.take(hi))
         lengths[k] = np.abs(new.take(lo.take(k)) - new.take(hi.take(k)))
+
+
+def _passes_compiled(
+    z: NDArray[np.complex128],
+    v: NDArray[np.complex128],
+    dt: float,
+    new: NDArray[np.complex128],
+    lo: NDArray[np.intp],
+    hi: NDArray[np.intp],
+    lengths: NDArray[np.float64],
+    sign: NDArray[np.float64],
+    bound: NDArray[np.float64],
+    max_halvings: int,
+) -> int:
+    """The filter's passes with the index work compiled (see :func:`filter_inplace`).
+
+    After the first pass, a pass costs O(robots slowed + constraints touching them): only those
+    are re-integrated, re-measured and re-tested.
+    """
+    n = z.shape[0]
+    ec = lengths.size
+    start, items = _kernels.incidence(lo, hi, n)
+    mark = np.zeros(n, dtype=bool)
+    slowed = np.zeros(n, dtype=bool)
+    idx = np.empty(n, dtype=np.intp)
+    stamp = np.full(ec, -1, dtype=np.intp)
+    kbuf = np.empty(ec, dtype=np.intp)
+    dbuf = np.empty(ec, dtype=np.complex128)
+    cand = np.arange(ec)
+    cnt = 0
+    halvings = 0
+    zero_passes = 0
+    while True:
+        cnt = _kernels.mark_violations(lengths, sign, bound, lo, hi, cand, mark, slowed, idx, cnt)
+        if not cnt:
+            return int(np.count_nonzero(slowed))
+        sel = idx[:cnt]
+        if halvings < max_halvings:
+            v[sel] *= 0.5
+            halvings += 1
+        else:
+            if not v[sel].any():
+                raise ConnectivityViolation(
+                    "safety filter precondition failed: a tree edge (or a guarded pair) violates "
+                    "its bound with both endpoints standing still; robots "
+                    f"{sel.tolist()[:16]}"
+                )
+            v[sel] = 0.0
+            zero_passes += 1
+            if zero_passes > n + 1:  # cannot happen (see module docstring); never loop forever
+                raise ConnectivityViolation("safety filter did not converge")
+        m = _kernels.remeasure(
+            z, v, dt, new, sel, lo, hi, start, items, stamp, zero_passes + halvings, kbuf, dbuf
+        )
+        cand = kbuf[:m]
+        lengths[cand] = np.abs(dbuf[:m])
 
 
 def _as_points(name: str, a: ArrayLike) -> NDArray[np.float64]:

@@ -66,6 +66,10 @@ class World:
     edges : array_like, shape (E, 2)
         Tree edges as robot index pairs (any simple graph is accepted; the environment passes
         spanning trees). Every edge must be ``<= R_range`` long.
+    backend : {"auto", "numba", "numpy"}, optional
+        Who runs the controller's real-valued stretches: compiled kernels
+        (:mod:`swarm_env.world._kernels`; ``"auto"`` when numba is importable) or numpy. The
+        two give bit-identical trajectories (tested); only the cost differs.
 
     Attributes
     ----------
@@ -82,8 +86,8 @@ class World:
     ------
     ValueError
         On malformed positions or edges (shape, dtype, non-finite, index out of range, self-loop,
-        duplicate edge), two robots at the same point, or an edge longer than ``R_range``; the
-        message names the fault.
+        duplicate edge), two robots at the same point, an edge longer than ``R_range``, or an
+        unknown ``backend`` (or ``"numba"`` without numba); the message names the fault.
 
     Notes
     -----
@@ -101,7 +105,14 @@ class World:
     1.5
     """
 
-    def __init__(self, params: WorldParams, positions: ArrayLike, edges: ArrayLike) -> None:
+    def __init__(
+        self,
+        params: WorldParams,
+        positions: ArrayLike,
+        edges: ArrayLike,
+        *,
+        backend: str = "auto",
+    ) -> None:
         if not isinstance(params, WorldParams):
             raise TypeError(f"params must be a WorldParams, got {type(params).__name__}")
         pos = _as_points("positions", positions)
@@ -117,7 +128,7 @@ class World:
         self._vel = np.zeros(n, dtype=np.complex128)
         self._bind_views()
         self._pairs = CandidatePairs(params)
-        self._ctrl = TreeController(params, n)
+        self._ctrl = TreeController(params, n, backend)
         self._attract: NDArray[np.intp] | None = None
         self._joined: NDArray[np.intp] | None = None  # edges and candidate pairs, for the filter
         self._joined_at = -1  # pairs.builds when _joined was made
@@ -305,6 +316,7 @@ class World:
             r_min=self.params.r_collision,
             max_halvings=MAX_HALVINGS,
             joined=self._joined,
+            compiled=self._ctrl._use_numba,
         )
         self._z[...] = self._new
         # The filter only shrinks moves, so the commanded top speed bounds everyone's travel.

@@ -1,0 +1,333 @@
+"""Compiled (numba, optional) parts of the controller's command and of the safety filter.
+
+Contract
+--------
+Each kernel performs a stretch of :meth:`swarm_env.world.controller.TreeController.command`
+or of the safety filter's passes (:func:`swarm_env.world.safety.filter_inplace`) that is made of
+real IEEE operations only -- ``+ - * /``, comparisons, gathers, scatters and
+sums taken in a fixed order -- exactly as the numpy path performs them, element by element and
+in the same order, so the results are bit-identical (tested on the reference scenarios and on
+random states). The operations whose numpy implementation is dispatched to CPU-specific SIMD code
+stay in numpy between the kernels: the complex modulus (a scaled ``sqrt`` with a fused
+multiply-add), ``arctan2`` (SVML on AVX-512), complex products (fused multiply-add/subtract;
+this includes the filter's halving ``v *= 0.5``, a complex-by-real product), ``add.reduceat``
+(pairwise summation); numba's versions of these differ in the last bit.
+
+The one place where two correct implementations could differ is the order of equal keys in the
+bearing sort: :func:`tree_terms` reports a tie instead of guessing, and the caller then runs the
+numpy path for that tick.
+
+The functions are plain Python in the numba subset; ``HAVE_NUMBA`` says whether they are
+compiled (``cache=True``: compiled once per machine, then loaded).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+try:  # numba is an optional accelerator; the numpy path computes the same numbers.
+    from numba import njit as _njit
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba is absent
+    _njit = None
+    HAVE_NUMBA = False
+
+__all__ = [
+    "HAVE_NUMBA",
+    "REPULSION",
+    "TIE",
+    "clip_scale",
+    "incidence",
+    "mark_violations",
+    "remeasure",
+    "scatter_pairs",
+    "tree_terms",
+]
+
+#: :func:`tree_terms` return value when two half-edges of one centre have equal sort keys.
+TIE = 0
+#: Bit set in the return value of :func:`tree_terms` when some pair is within ``r_repulsion``.
+REPULSION = 2
+#: Groups up to this size are sorted by insertion; larger ones with ``np.argsort`` (any correct
+#: sort gives the same order, keys being distinct within a group).
+_INSERTION_MAX = 16
+
+
+def _tree_terms(
+    dist: NDArray[np.float64],
+    theta: NDArray[np.float64],
+    key_off: NDArray[np.float64],
+    gbounds: NDArray[np.intp],
+    prevnext: NDArray[np.intp],
+    shift2: NDArray[np.float64],
+    kw: NDArray[np.float64],
+    twin: NDArray[np.intp],
+    kt: NDArray[np.float64],
+    floor: NDArray[np.float64],
+    use_floor: bool,
+    ha: NDArray[np.intp],
+    h: int,
+    ma: int,
+    consts: NDArray[np.float64],
+    coef_f: NDArray[np.float64],
+    berr: NDArray[np.float64],
+    order: NDArray[np.intp],
+    keys: NDArray[np.float64],
+    frep: NDArray[np.float64],
+) -> int:
+    """The real-valued middle of a command: bearing sort, spring, tether, attraction, repulsion.
+
+    ``dist`` holds the moduli of the half-edge, attraction and pair offsets (``h``, ``ma`` and
+    the rest). On return, as in the numpy path: ``dist[:h]`` is ``1 / d``, ``dist[h:h+ma]`` the
+    attraction factors, ``coef_f`` the float view of the half-edge coefficients (real: spring,
+    imaginary: bearing), ``frep`` the repulsion factors (only if the return value has the
+    ``REPULSION`` bit). Returns ``TIE`` (and changes nothing) when the bearing sort is ambiguous,
+    else ``1 | REPULSION`` if the closest pair is within ``r_repulsion``, else ``1``.
+    ``consts`` = ``[k_spring, -k_attract * attract_target, k_attract, r_repulsion, rep_gain]``.
+    """
+    # Sort keys, sorted per group (the groups are the centres' index ranges).
+    for i in range(h):
+        keys[i] = theta[i] + key_off[i]
+    for g in range(gbounds.size - 1):
+        a = gbounds[g]
+        b = gbounds[g + 1]
+        if b - a <= _INSERTION_MAX:
+            for i in range(a, b):
+                order[i] = i
+            for i in range(a + 1, b):
+                j = order[i]
+                kj = keys[j]
+                m = i - 1
+                while m >= a and keys[order[m]] > kj:
+                    order[m + 1] = order[m]
+                    m -= 1
+                order[m + 1] = j
+        else:
+            sub = np.argsort(keys[a:b])
+            for i in range(b - a):
+                order[a + i] = a + sub[i]
+        for i in range(a + 1, b):
+            if not keys[order[i - 1]] < keys[order[i]]:
+                return TIE  # equal keys (or NaN): let numpy decide the order
+    k_spring = consts[0]
+    c_att = consts[1]
+    k_att = consts[2]
+    rep_r = consts[3]
+    rep_gain = consts[4]
+    for i in range(h):
+        dist[i] = 1.0 / dist[i]
+    # Bearing errors, in (centre, bearing) order, scattered back to half-edge order.
+    for j in range(h):
+        e2 = theta[order[prevnext[j]]] + theta[order[prevnext[h + j]]]
+        e2 = e2 - theta[order[j]] * 2.0
+        e2 = e2 + shift2[j]
+        i = order[j]
+        berr[i] = (e2 * kw[i]) * dist[i]
+    for k in range(h):
+        coef_f[2 * k + 1] = berr[twin[k]] + berr[k]
+        r = k_spring - kt[k] * dist[k]
+        if use_floor:
+            f = floor[k]
+            if not (r >= f or r != r):  # np.maximum(r, f), NaN-propagating
+                r = f
+        coef_f[2 * k] = r
+    if use_floor:
+        for q in range(ha.size):
+            k = ha[q]
+            fa = dist[k] * c_att + k_att
+            if not (fa >= 0.0 or fa != fa):
+                fa = 0.0
+            coef_f[2 * k] += fa
+    for i in range(h, h + ma):
+        f = c_att / dist[i]
+        f = f + k_att
+        if not (f >= 0.0 or f != f):
+            f = 0.0
+        dist[i] = f
+    c = dist.size - h - ma
+    if c == 0:
+        return 1
+    # The closest pair, NaN-propagating like ndarray.min.
+    dmin = np.inf
+    for i in range(h + ma, h + ma + c):
+        d = dist[i]
+        if d != d:
+            return 1
+        if d < dmin:
+            dmin = d
+    if not dmin < rep_r:
+        return 1
+    for j in range(c):
+        d = dist[h + ma + j]
+        f = rep_r - d
+        if not (f >= 0.0 or f != f):
+            f = 0.0
+        f = f * rep_gain
+        f = f / d
+        frep[j] = f
+    return 1 | REPULSION
+
+
+def _clip_scale(sp: NDArray[np.float64], vmax: float) -> float:
+    """``vmax / max(sp, vmax)`` in place; returns ``sp.max()`` (NaN if any, 0 if empty)."""
+    top = 0.0
+    if sp.size:
+        top = sp[0]
+    for i in range(sp.size):
+        s = sp[i]
+        if s != s or (top == top and s > top):
+            top = s
+        if not (s >= vmax or s != s):
+            s = vmax
+        sp[i] = vmax / s
+    return top
+
+
+def _scatter_pairs(
+    out_f: NDArray[np.float64], pcat: NDArray[np.intp], dz_f: NDArray[np.float64]
+) -> None:
+    """Add ``+dz`` to each pair's first robot and ``-dz`` to its second, summed per robot in
+    pair order (first robots, then second robots) before being added to ``out``: the order of
+    ``np.bincount`` over ``[dz, -dz]``."""
+    c = pcat.size // 2
+    bins = np.zeros(out_f.size)
+    for j in range(c):
+        r = pcat[j]
+        bins[2 * r] += dz_f[2 * j]
+        bins[2 * r + 1] += dz_f[2 * j + 1]
+    for j in range(c):
+        r = pcat[c + j]
+        bins[2 * r] += -dz_f[2 * j]
+        bins[2 * r + 1] += -dz_f[2 * j + 1]
+    for i in range(out_f.size):
+        out_f[i] += bins[i]
+
+
+def _incidence(
+    lo: NDArray[np.intp], hi: NDArray[np.intp], n: int
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """CSR robot -> constraints: constraint ids touching robot ``i`` are
+    ``items[start[i]:start[i + 1]]``."""
+    start = np.zeros(n + 1, dtype=np.intp)
+    for j in range(lo.size):
+        start[lo[j] + 1] += 1
+        start[hi[j] + 1] += 1
+    for i in range(n):
+        start[i + 1] += start[i]
+    fill = start[:n].copy()
+    items = np.empty(2 * lo.size, dtype=np.intp)
+    for j in range(lo.size):
+        items[fill[lo[j]]] = j
+        fill[lo[j]] += 1
+        items[fill[hi[j]]] = j
+        fill[hi[j]] += 1
+    return start, items
+
+
+def _mark_violations(
+    lengths: NDArray[np.float64],
+    sign: NDArray[np.float64],
+    bound: NDArray[np.float64],
+    lo: NDArray[np.intp],
+    hi: NDArray[np.intp],
+    cand: NDArray[np.intp],
+    mark: NDArray[np.bool_],
+    slowed: NDArray[np.bool_],
+    idx: NDArray[np.intp],
+    prev: int,
+) -> int:
+    """One pass of the safety filter's test: mark both ends of every violated constraint.
+
+    Constraint ``j`` (an edge or a guarded pair, ends ``lo[j]``, ``hi[j]``) is violated when
+    ``not (lengths[j] * sign[j] >= bound[j])`` (see :func:`swarm_env.world.safety.filter_inplace`).
+    Only the candidates ``cand`` are tested: every constraint if it is the first pass, else those
+    re-measured in the last one (no other can violate: its ends were not marked, so it was not
+    violated, and they did not move). Clears the ``prev`` marks listed in ``idx``, then writes
+    ``mark``, ors it into ``slowed``, lists the marked robots in ``idx`` in increasing order
+    (the order of a boolean-mask selection, so that the caller's ``v[idx] *= 0.5`` is the very
+    numpy call of the plain path: numpy's complex product can depend on an element's position
+    for subnormal inputs) and returns how many there are (0: nothing violates).
+    """
+    for q in range(prev):
+        mark[idx[q]] = False
+    cnt = 0
+    for q in range(cand.size):
+        j = cand[q]
+        if not lengths[j] * sign[j] >= bound[j]:
+            for r in (lo[j], hi[j]):
+                if not mark[r]:
+                    mark[r] = True
+                    slowed[r] = True
+                    idx[cnt] = r
+                    cnt += 1
+    if cnt > _INSERTION_MAX:
+        idx[:cnt] = np.sort(idx[:cnt])
+    else:
+        for i in range(1, cnt):
+            r = idx[i]
+            m = i - 1
+            while m >= 0 and idx[m] > r:
+                idx[m + 1] = idx[m]
+                m -= 1
+            idx[m + 1] = r
+    return cnt
+
+
+def _remeasure(
+    z: NDArray[np.complex128],
+    v: NDArray[np.complex128],
+    dt: float,
+    new: NDArray[np.complex128],
+    moved: NDArray[np.intp],
+    lo: NDArray[np.intp],
+    hi: NDArray[np.intp],
+    start: NDArray[np.intp],
+    items: NDArray[np.intp],
+    stamp: NDArray[np.intp],
+    pass_id: int,
+    kbuf: NDArray[np.intp],
+    dbuf: NDArray[np.complex128],
+) -> int:
+    """Re-integrate the ``moved`` robots (``z + v * dt`` per component, as ``advance``) and
+    write the offsets ``new[lo[j]] - new[hi[j]]`` of the constraints touching them (each once:
+    ``stamp`` marks those listed in pass ``pass_id``) into ``dbuf``, their ids into ``kbuf``;
+    returns how many. Their moduli are numpy's to take.
+    """
+    zf = z.view(np.float64)
+    vf = v.view(np.float64)
+    nf = new.view(np.float64)
+    for q in range(moved.size):
+        i = moved[q]
+        nf[2 * i] = zf[2 * i] + vf[2 * i] * dt
+        nf[2 * i + 1] = zf[2 * i + 1] + vf[2 * i + 1] * dt
+    m = 0
+    for q in range(moved.size):
+        i = moved[q]
+        for t in range(start[i], start[i + 1]):
+            j = items[t]
+            if stamp[j] != pass_id:
+                stamp[j] = pass_id
+                a = new[lo[j]]
+                b = new[hi[j]]
+                kbuf[m] = j
+                dbuf[m] = complex(a.real - b.real, a.imag - b.imag)
+                m += 1
+    return m
+
+
+if HAVE_NUMBA:
+    tree_terms = _njit(cache=True)(_tree_terms)
+    clip_scale = _njit(cache=True)(_clip_scale)
+    scatter_pairs = _njit(cache=True)(_scatter_pairs)
+    mark_violations = _njit(cache=True)(_mark_violations)
+    remeasure = _njit(cache=True)(_remeasure)
+    incidence = _njit(cache=True)(_incidence)
+else:  # pragma: no cover - the world does not call them without numba
+    tree_terms = _tree_terms
+    clip_scale = _clip_scale
+    scatter_pairs = _scatter_pairs
+    mark_violations = _mark_violations
+    remeasure = _remeasure
+    incidence = _incidence
