@@ -27,9 +27,13 @@ Contract
     it. The plan's final tree is unchanged by this reordering.
   - **Re-planning.** When an issued operation aborts or is refused, or the tree is not the one
     the plan expects, the planner waits for its pending operations to end and plans again from
-    the current tree. When the next operation addresses a robot hidden beyond its initiator's
-    ``K`` slots and nothing else can run, the initiator first hands one of its visible
-    neighbours to another (a *visibility repair*, counted in ``repairs``), then re-plans.
+    the current tree.
+  - **Hidden neighbours.** When the next operation names a robot hidden beyond its initiator's
+    ``K`` slots, it is rewritten by :func:`detour`: the initiator first parks some visible
+    neighbours on another one until it has at most ``K`` neighbours (all visible), the
+    operation runs, and the parked robots are moved on to where the operation would have left
+    them -- the same tree in the end. If no detour fits for ``patience`` steps, the initiator
+    hands one visible neighbour to another (a *visibility repair*) and the planner re-plans.
 * ``done`` is ``True`` once the tree equals the target and nothing it issued is pending; from
   then on every action is the no-op.
 """
@@ -54,7 +58,7 @@ from swarm_env.topology.operations import (
 from swarm_env.topology.prufer import plan, tree_from_prufer
 from swarm_env.topology.tree import Tree
 
-__all__ = ["PlannerPolicy", "decompose", "resolve_target", "to_action"]
+__all__ = ["PlannerPolicy", "decompose", "detour", "resolve_target", "to_action"]
 
 
 def decompose(op: Operation, tree: Tree) -> list[Operation]:
@@ -120,6 +124,45 @@ def to_action(op: Operation, slots_j: np.ndarray, codec: ActionCodec) -> int | N
     raise TypeError(f"not an operation: {op!r}")
 
 
+def detour(op: Operation, tree: Tree, visible: Sequence[int], K: int) -> list[Operation] | None:
+    """``op`` rewritten so that its initiator ``j`` needs to address only ``visible`` robots.
+
+    When ``j`` has more than ``K`` neighbours and ``op`` names one outside ``visible`` (``j``'s
+    slots), ``j`` first hands some visible neighbours ``v`` it does not name to one visible
+    neighbour ``w`` it does not name (``T(v, j, w)``), which lowers its degree toward ``K``
+    (with at most ``K`` neighbours every one is visible); then ``op``; then each ``v`` is moved
+    on from ``w`` to where ``op`` would have left it: back to ``j`` after a transfer, to ``k``
+    after a (super) leafization, which moved ``w`` to ``k`` (``T(v, w, j or k)``). Applied in
+    order, the result is ``op.apply(tree)``, every step legal (tested). ``w`` is the named-free
+    neighbour of lowest degree and receives at most ``K - deg(w)`` robots, so that it can
+    address them again; fewer than ``deg(j) - K`` may move, and another detour can follow.
+
+    Returns ``None`` when nothing needs rewriting (``op`` is addressable) or no detour fits.
+    """
+    op.check(tree)
+    j = op.initiator
+    named = set(_addressed(op)) - {j}
+    seen = set(visible)
+    if named <= seen:
+        return None
+    need = tree.degree(j) - K
+    free = sorted((x for x in seen if x not in named), key=lambda x: (tree.degree(x), x))
+    if need <= 0 or len(free) < 2:
+        return None
+    w = free[0]
+    room = K - tree.degree(w)
+    # Leaves first: a leaf's move is a quick LT.
+    movers = sorted(free[1:], key=lambda x: (tree.degree(x) != 1, x))[: min(need, room)]
+    if not movers:
+        return None
+    back = op.k if isinstance(op, Leafization | SuperLeafization) else j
+    return (
+        [_transfer(tree, v, j, w) for v in movers]
+        + [op]
+        + [_transfer(tree, v, w, back) for v in movers]
+    )
+
+
 def resolve_target(target: Any, tree: Tree) -> Tree:
     """The target tree for ``target`` (see the module) given the current ``tree``."""
     n = tree.n
@@ -161,8 +204,9 @@ class PlannerPolicy:
 
     Attributes
     ----------
-    replans, repairs : int
-        Plans made after the first one, and visibility repairs issued, this episode.
+    replans, detours, repairs : int
+        This episode: plans made after the first one, operations rewritten by :func:`detour`,
+        and visibility repairs issued (the last resort when no detour fits).
     """
 
     name = "planner"
@@ -196,6 +240,7 @@ class PlannerPolicy:
         self._blocked_steps = 0
         self.replans = -1
         self.repairs = 0
+        self.detours = 0
 
     @property
     def done(self) -> bool:
@@ -205,7 +250,6 @@ class PlannerPolicy:
     # ------------------------------------------------------------------ the step
     def act(self, observations: Mapping[str, Observation]) -> dict[str, int]:
         env = self.env
-        agents = env.possible_agents
         actions = {a: 0 for a in observations}
         tree = env.tree
         if self.goal is None:
@@ -216,13 +260,48 @@ class PlannerPolicy:
         if self._queue is None or (not self._queue and not self._inflight):
             return actions
 
-        slots, locked, codec = env.slots, env.locked, env.codec
-        sim = tree
+        issued, hidden_head = self._scan(observations, actions)
+        if hidden_head and not issued:
+            # The head operation names a robot hidden from its initiator: rewrite it with
+            # detours that bring the initiator down to K neighbours, then scan again.
+            op = self._queue[0]
+            j = op.initiator
+            visible = [int(r) for r in env.slots[j] if r < tree.n]
+            rewritten = detour(op, self._sim(tree), visible, env.K)
+            if rewritten is not None:
+                self._queue[0:1] = rewritten
+                self.detours += 1
+                issued, hidden_head = self._scan(observations, actions)
+        if issued or self._inflight:
+            self._blocked_steps = 0
+        elif hidden_head:
+            self._blocked_steps += 1
+            if self._blocked_steps > self.patience:
+                self._repair(self._queue[0], observations, actions)
+        return actions
+
+    def _sim(self, tree: Tree) -> Tree:
+        """The tree once every pending operation of ours has committed."""
         for op in self._inflight:
-            sim = op.apply(sim)
+            tree = op.apply(tree)
+        return tree
+
+    def _scan(
+        self, observations: Mapping[str, Observation], actions: dict[str, int]
+    ) -> tuple[list[int], bool]:
+        """Issue the window's issuable operations into ``actions``.
+
+        Returns the issued window positions (already moved to the in-flight list) and whether
+        the head operation was free to run but names a robot hidden from its initiator.
+        """
+        env = self.env
+        agents = env.possible_agents
+        slots, locked, codec = env.slots, env.locked, env.codec
+        assert self._queue is not None
+        sim = self._sim(env.tree)
         blocked = set(np.flatnonzero(locked).tolist())
         issued: list[int] = []
-        hidden_block = False
+        hidden_head = False
         for idx, op in enumerate(self._queue[: self.window]):
             try:
                 inv = op.involved(sim)
@@ -232,30 +311,20 @@ class PlannerPolicy:
                 # as a safety net): stop here and plan afresh once the pending ones end.
                 self._stale = True
                 break
-            ok = not (inv & blocked)
-            if ok:
+            if not (inv & blocked):
                 j = op.initiator
                 agent = agents[j]
                 action = to_action(op, slots[j], codec) if agent in observations else None
                 if action is None:
-                    hidden_block = hidden_block or idx == 0
-                    ok = False
-                elif not observations[agent]["action_mask"][action] or actions[agent]:
-                    ok = False
-                else:
+                    hidden_head = hidden_head or idx == 0
+                elif observations[agent]["action_mask"][action] and not actions[agent]:
                     actions[agent] = action
                     issued.append(idx)
             blocked |= inv
             sim = nxt
         for idx in reversed(issued):
             self._inflight.append(self._queue.pop(idx))
-        if issued or self._inflight:
-            self._blocked_steps = 0
-        elif hidden_block:
-            self._blocked_steps += 1
-            if self._blocked_steps > self.patience:
-                self._repair(self._queue[0], observations, actions)
-        return actions
+        return issued, hidden_head
 
     # ------------------------------------------------------------------ bookkeeping
     def _account(self, tree: Tree) -> None:

@@ -13,7 +13,7 @@ from strategies import tree_and_legal_operation, trees
 
 from baselines.base import DecentralisedPolicy, LocalView, Policy
 from baselines.line import LinePolicy
-from baselines.planner import PlannerPolicy, decompose, resolve_target, to_action
+from baselines.planner import PlannerPolicy, decompose, detour, resolve_target, to_action
 from baselines.simple import NoOpPolicy, RandomPolicy
 from baselines.star import StarPolicy, beats
 from swarm_env.env.parallel_env import parallel_env
@@ -412,6 +412,71 @@ def test_decompose_keeps_every_operation_and_leaf_moves_become_leaf_transfers(da
             assert tree.degree(part.l) >= 2
         t = part.apply(t)
     assert t == op.apply(tree)
+
+
+@st.composite
+def hub_operation(draw):
+    """(tree, op by the hub 0 of degree > K, K, the hub's K visible neighbours)."""
+    K = draw(st.integers(3, 6))
+    d = draw(st.integers(K + 1, K + 6))
+    extra = draw(st.integers(0, 10))
+    edges = [(0, i) for i in range(1, d + 1)]
+    edges += [(draw(st.integers(1, i - 1)), i) for i in range(d + 1, d + 1 + extra)]
+    tree = Tree(1 + d + extra, edges)
+    nb = list(tree.neighbors(0))
+    kind = draw(st.sampled_from(["L", "LT", "SL", "SLT"]))
+    k = draw(st.sampled_from(nb))
+    other = draw(st.sampled_from([x for x in nb if x != k]))
+    if kind == "L":
+        op = Leafization(0, k)
+    elif kind == "SL":
+        op = SuperLeafization(0, k, (other,))
+    else:
+        op = decompose(SuperLeafTransfer(other, 0, k), tree)[0]
+    visible = draw(st.permutations(nb))[:K]
+    return tree, op, K, visible
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=hub_operation())
+def test_detour_reaches_the_same_tree_naming_only_visible_robots(data):
+    tree, op, K, visible = data
+    rewritten = detour(op, tree, visible, K)
+    named = {x for x in (getattr(op, "k", None), getattr(op, "l", None), *getattr(op, "keep", ()))}
+    if named - {None} <= set(visible):
+        assert rewritten is None  # nothing hidden: nothing to rewrite
+        return
+    free = set(visible) - named
+    fits = len(free) >= 2 and K > min(tree.degree(x) for x in free)
+    assert (rewritten is not None) == fits
+    if rewritten is None:
+        return
+    i = rewritten.index(op)
+    assert i > 0
+    t = tree
+    for step, part in enumerate(rewritten):
+        if step < i:  # the hub parks robots it sees on a robot it sees
+            assert part.j == 0 and {part.l, part.k} <= set(visible) - named
+        elif step > i:  # the receiver then has at most K neighbours, so it sees them all
+            assert t.degree(part.j) <= K
+        t = part.apply(t)
+    assert t == op.apply(tree)
+    # It parks as many as the receiver's room allows, up to the excess over K.
+    w = rewritten[0].k
+    assert i == min(tree.degree(0) - K, K - tree.degree(w), len(set(visible) - named) - 1)
+
+
+def test_planner_reaches_random_targets_with_few_slots():
+    rng = np.random.default_rng(1)
+    for K, seed in ((3, 0), (3, 1), (4, 2)):
+        env = make_env(10, objective="coverage", max_neighbors=K, max_steps=800)
+        obs, _ = env.reset(seed=seed)
+        seq = rng.integers(0, 10, size=8).tolist()
+        policy = PlannerPolicy(env, seq)
+        policy.reset()
+        while env.agents and not policy.done:
+            obs, *_ = env.step(policy.act(obs))
+        assert policy.done and env.tree == tree_from_prufer(seq)
 
 
 def test_to_action_round_trips_through_the_codec():
