@@ -573,12 +573,16 @@ def test_connectivity_violation_on_forced_bad_state_and_bad_set_edges() -> None:
         w.tick(np.array([[2, 0]]))  # the broken edge cannot be repaired by standing still
 
 
-def test_world_input_validation() -> None:
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_world_input_validation(backend: str) -> None:
     two = np.array([[0.0, 0.0], [1.0, 0.0]])
     with pytest.raises(ValueError, match="R_range"):
-        World(P, np.array([[0.0, 0.0], [3.0, 0.0]]), [[0, 1]])
-    with pytest.raises(ValueError, match="duplicate"):
-        World(P, two, [[0, 1], [1, 0]])
+        World(P, np.array([[0.0, 0.0], [3.0, 0.0]]), [[0, 1]], backend=backend)
+    with pytest.raises(ValueError, match=re.escape("duplicate edge [0, 1]")):
+        World(P, two, [[0, 1], [1, 0]], backend=backend)
+    three = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    with pytest.raises(ValueError, match=re.escape("duplicate edge [1, 2]")):
+        World(P, three, [[2, 1], [0, 1], [1, 2], [0, 2]], backend=backend)
     with pytest.raises(ValueError, match="itself"):
         World(P, two, [[1, 1]])
     with pytest.raises(ValueError, match="outside"):
@@ -1157,12 +1161,12 @@ def edge_sets(draw: st.DrawFn) -> tuple[int, np.ndarray]:
 
 
 @FAST
-@given(edge_sets(), st.integers(0, 2**32 - 1))
-def test_controller_tables_match_the_reference_construction(case, seed: int) -> None:
+@given(edge_sets(), st.integers(0, 2**32 - 1), st.sampled_from(["numpy", "numba"]))
+def test_controller_tables_match_the_reference_construction(case, seed: int, backend: str) -> None:
     n, edges = case
     rng = np.random.default_rng(seed)
     pos = rng.uniform(-0.8, 0.8, size=(n, 2))  # every pair within R_range: any edge set fits
-    w = World(P, pos, np.zeros((0, 2), dtype=np.int64))
+    w = World(P, pos, np.zeros((0, 2), dtype=np.int64), backend=backend)
     w.set_edges(edges)
     ref = ReferenceWorld(P, pos, edges)
     c = w._ctrl

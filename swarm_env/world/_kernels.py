@@ -39,6 +39,7 @@ __all__ = [
     "REPULSION",
     "TIE",
     "clip_scale",
+    "edge_tables",
     "incidence",
     "mark_violations",
     "remeasure",
@@ -317,6 +318,72 @@ def _remeasure(
     return m
 
 
+def _edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # type: ignore[type-arg]
+    """:func:`swarm_env.world.controller.edge_tables_numpy` from the sorted half-edge keys
+    (numpy sorts them: numba's sort is several times slower), one half-edge at a time.
+
+    Integer work plus constant assignments (``key_off = 8.0 * c`` is exact): the same tables.
+    """
+    h = key.size
+    dup = -1
+    for i in range(1, h):
+        if key[i] == key[i - 1]:
+            dup = key[i]
+            break
+    hc = np.empty(h, dtype=np.intp)
+    hq = np.empty(h, dtype=np.intp)
+    hcat = np.empty(2 * h, dtype=np.intp)
+    key_off = np.empty(h)
+    for i in range(h):
+        c = key[i] // n
+        hc[i] = c
+        hq[i] = key[i] - c * n
+        hcat[i] = hq[i]
+        hcat[h + i] = c
+        key_off[i] = c * 8.0
+    twin = np.empty(0, dtype=np.intp)
+    pn = np.empty(0, dtype=np.intp)
+    shift2 = np.empty(0)
+    kw = np.empty(0)
+    if dup >= 0 or h == 0:
+        return dup, key, hc, hcat, twin, pn, shift2, kw, key_off, np.zeros(1, dtype=np.intp)
+    bounds = np.empty(h + 1, dtype=np.intp)
+    ng = 0
+    for i in range(h):
+        if i == 0 or hc[i] != hc[i - 1]:
+            bounds[ng] = i
+            ng += 1
+    bounds[ng] = h
+    gbounds = bounds[: ng + 1].copy()
+    # Twins: the half-edges into q, in index order, have increasing centres, as q's own group.
+    cursor = np.zeros(n, dtype=np.intp)
+    for g in range(ng):
+        cursor[hc[gbounds[g]]] = gbounds[g]
+    twin = np.empty(h, dtype=np.intp)
+    for k in range(h):
+        q = hq[k]
+        twin[k] = cursor[q]
+        cursor[q] += 1
+    pn = np.empty(2 * h, dtype=np.intp)
+    shift2 = np.zeros(h)
+    kw = np.empty(h)
+    for i in range(h):
+        pn[i] = i - 1
+        pn[h + i] = i + 1
+        kw[i] = kw_value
+    two_pi = 2 * np.pi
+    for g in range(ng):
+        a = gbounds[g]
+        b = gbounds[g + 1] - 1
+        pn[a] = b
+        pn[h + b] = a
+        shift2[b] = two_pi
+        shift2[a] -= two_pi
+        if a == b:
+            kw[a] = 0.0
+    return dup, key, hc, hcat, twin, pn, shift2, kw, key_off, gbounds
+
+
 if HAVE_NUMBA:
     tree_terms = _njit(cache=True)(_tree_terms)
     clip_scale = _njit(cache=True)(_clip_scale)
@@ -324,6 +391,7 @@ if HAVE_NUMBA:
     mark_violations = _njit(cache=True)(_mark_violations)
     remeasure = _njit(cache=True)(_remeasure)
     incidence = _njit(cache=True)(_incidence)
+    edge_tables = _njit(cache=True)(_edge_tables)
 else:  # pragma: no cover - the world does not call them without numba
     tree_terms = _tree_terms
     clip_scale = _clip_scale
@@ -331,3 +399,4 @@ else:  # pragma: no cover - the world does not call them without numba
     mark_violations = _mark_violations
     remeasure = _remeasure
     incidence = _incidence
+    edge_tables = _edge_tables

@@ -49,6 +49,7 @@ measured with ``benchmarks/bench_world.py --pairs``.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,8 +63,9 @@ __all__ = [
     "DENSE_PAIRS_MAX_N",
     "CandidatePairs",
     "TreeController",
+    "EdgeTables",
     "close_pairs",
-    "half_edge_keys",
+    "edge_tables_numpy",
 ]
 
 #: Largest N for which candidate pairs are found by brute force rather than a k-d tree
@@ -77,18 +79,88 @@ _INT16_MAX = int(np.iinfo(np.int16).max)
 _NO_F = np.zeros(0)
 
 
-def half_edge_keys(ecat: NDArray[np.intp], n: int) -> NDArray[np.int64]:
-    """Sorted keys ``c * n + q`` of both half-edges of every edge in ``ecat = [u.., v..]``.
+class EdgeTables(NamedTuple):
+    """Half-edge tables of an edge set (see :meth:`TreeController.command`).
 
-    Sorted keys order the half-edges by ``(centre, far end)``: the layout of
-    :meth:`TreeController.install`. A repeated key means a repeated edge.
+    Half-edges ``(c -> q)`` are stored grouped by centre ``c`` (CSR order), sorted by ``(c, q)``,
+    so the sum over a robot's half-edges is one ``add.reduceat``. Sorting the half-edges by
+    ``(centre, bearing)`` keeps each group in its index range, so the positions of a half-edge's
+    previous and next neighbour in that order, and the unwrapping shift at each group's ends,
+    are static; only the sort itself is per tick. Every table is a function of the edge set
+    alone, not of the order or orientation the edges came in.
     """
+
+    dup: int  #: smallest repeated key ``c * n + q`` (a repeated edge), or -1; then ignore the rest
+    hkey: NDArray[np.int64]  #: sorted keys ``c * n + q``
+    hc: NDArray[np.intp]  #: centres
+    hcat: NDArray[np.intp]  #: ``[hq, hc]``: ``D = z[hq] - z[hc]`` from one take
+    twin: NDArray[np.intp]  #: index of ``(q -> c)``
+    prevnext: NDArray[np.intp]  #: previous then next position in the group, cyclic
+    shift2: NDArray[np.float64]  #: unwrapping shift of twice the bisector (-2 pi, 0, 2 pi)
+    kw: NDArray[np.float64]  #: bearing gain factor (0 on a leaf's single half-edge)
+    key_off: NDArray[np.float64]  #: ``8 * c``: separates the groups' sort keys
+    gbounds: NDArray[np.intp]  #: first half-edge of each group, then ``h``
+
+
+def duplicate_pair(key: int, n: int) -> list[int]:
+    """The edge ``[lo, hi]`` of a repeated half-edge key."""
+    c, q = divmod(int(key), n)
+    return [min(c, q), max(c, q)]
+
+
+def half_edge_keys(ecat: NDArray[np.intp], n: int) -> NDArray[np.int64]:
+    """Sorted keys ``c * n + q`` of both half-edges of every edge in ``ecat = [u.., v..]``."""
     m = ecat.size // 2
     key = np.multiply(ecat, n, dtype=np.int64)
     key[:m] += ecat[m:]
     key[m:] += ecat[:m]
     key.sort()
     return key
+
+
+def edge_tables_numpy(ecat: NDArray[np.intp], n: int, kw_value: float) -> EdgeTables:
+    """:class:`EdgeTables` of ``ecat = [u.., v..]`` with a fixed number of vectorised steps."""
+    key = half_edge_keys(ecat, n)
+    h = key.size
+    dups = np.flatnonzero(key[1:] == key[:-1])
+    dup = int(key[dups[0]]) if dups.size else -1
+    hc, hq = np.divmod(key, n)
+    hcat = np.concatenate((hq, hc))
+    key_off = hc * 8.0  # bearings span 2*pi < 8
+    if dup >= 0 or not h:
+        return EdgeTables(dup, key, hc, hcat, _EMPTY, _EMPTY, _NO_F, _NO_F, key_off, _ZERO)
+    # Group boundaries: i_first[g] and i_last[g] are the first and last half-edge of the g-th
+    # centre that has any (aligned: one entry per such centre).
+    brk = np.flatnonzero(hc[1:] != hc[:-1])
+    i_first = np.concatenate((_ZERO, brk + 1))
+    i_last = np.concatenate((brk, (h - 1,)))
+    # The twin of (c -> q) is (q -> c), at the rank of (q, c) among the keys. Listing the
+    # half-edges by far end, stably, lists them in exactly that order (for one q, the centres c
+    # come in increasing order), so the twins invert a stable argsort of hq -- a radix sort for
+    # 16-bit labels, much cheaper than searching each reversed key.
+    ar = np.arange(h)
+    order = np.argsort(hq.astype(np.int16 if n <= _INT16_MAX else np.int64), kind="stable")
+    twin = np.empty(h, dtype=np.intp)
+    twin[order] = ar
+    # Previous and next neighbour in (centre, bearing) order, cyclic within the group.
+    pn = np.empty(2 * h, dtype=np.intp)
+    np.subtract(ar, 1, out=pn[:h])
+    pn[i_first] = i_last
+    np.add(ar, 1, out=pn[h:])
+    pn[i_last + h] = i_first
+    # Sorted bearings lie in [-pi, pi] within a group: the previous neighbour of a group's first
+    # element is its last, 2*pi lower once unwrapped; the next of the last is the first, 2*pi
+    # higher. Twice the bisector is prev + next + shift2 with this static shift (0 for a leaf,
+    # whose one element is both).
+    shift2 = np.zeros(h)
+    shift2[i_last] = _TWO_PI
+    shift2[i_first] -= _TWO_PI
+    # kw_value = -0.5 * k_bearing * R_mission: 0.5 because shift2 gives twice the error, the sign
+    # puts the push on the far end as -1j * D[twin] (see command); leaves spread nothing.
+    kw = np.full(h, kw_value)
+    kw[i_first[i_first == i_last]] = 0.0
+    gbounds = np.concatenate((i_first, (h,)))
+    return EdgeTables(dup, key, hc, hcat, twin, pn, shift2, kw, key_off, gbounds)
 
 
 @lru_cache(maxsize=8)
@@ -216,71 +288,38 @@ class TreeController:
     # ------------------------------------------------------------------ per-tree structures
     def set_edges(self, eu: NDArray[np.intp], ev: NDArray[np.intp]) -> None:
         """Precompute the half-edge tables for edges ``(eu[e], ev[e])`` (validated upstream)."""
-        self.install(half_edge_keys(np.concatenate((eu, ev)), self.n))
+        tables = self.edge_tables(np.concatenate((eu, ev)))
+        if tables.dup >= 0:
+            raise ValueError(f"edges: duplicate edge {duplicate_pair(tables.dup, self.n)}")
+        self.install(tables)
 
-    def install(self, hkey: NDArray[np.int64]) -> None:
-        """Precompute the half-edge tables from :func:`half_edge_keys` (sorted, no duplicates).
+    def edge_tables(self, ecat: NDArray[np.intp]) -> EdgeTables:
+        """The half-edge tables of the edges ``ecat = [u.., v..]`` (see :class:`EdgeTables`).
 
-        Half-edges ``h = (c -> q)`` are stored grouped by centre ``c`` (CSR order), so the sum over
-        a robot's half-edges is one ``add.reduceat``. Sorting the half-edges by ``(centre,
-        bearing)`` keeps each group in its index range, so the positions of a half-edge's previous
-        and next neighbour in that order, and the unwrapping shift at each group's ends, are
-        static; only the sort itself is per tick. Every table is a function of the edge set
-        alone (not of the order the edges came in), derived from the group boundaries with a
-        fixed number of vectorised steps: O(E) work and no Python loop.
+        Pure: nothing is installed (the world validates the edges in between). Compiled when
+        the backend is numba; both implementations give the same tables (tested).
         """
+        kw = -0.5 * self.p.k_bearing * self.p.R_mission
+        if self._use_numba:
+            return EdgeTables(*_kernels.edge_tables(half_edge_keys(ecat, self.n), self.n, kw))
+        return edge_tables_numpy(ecat, self.n, kw)
+
+    def install(self, t: EdgeTables) -> None:
+        """Adopt the tables of :meth:`edge_tables` (no duplicate edge) for the next commands."""
         n = self.n
-        h = hkey.size
-        p = self.p
-        hc, hq = np.divmod(hkey, n)
+        h = t.hkey.size
         self.h = h
-        self.hkey = hkey  # sorted: half-edge lookup by searchsorted
-        self.hc = hc
-        self.hcat = np.concatenate((hq, hc))  # D = z[hq] - z[hc] from one take
-        if h:
-            # Group boundaries: i_first[g] and i_last[g] are the first and last half-edge of
-            # the g-th centre that has any (aligned: one entry per such centre).
-            brk = np.flatnonzero(hc[1:] != hc[:-1])
-            i_first = np.concatenate((_ZERO, brk + 1))
-            i_last = np.concatenate((brk, (h - 1,)))
-            # The twin of (c -> q) is (q -> c), at the rank of (q, c) among the keys. Listing the
-            # half-edges by far end, stably, lists them in exactly that order (for one q, the
-            # centres c come in increasing order), so the twins invert a stable argsort of hq --
-            # a radix sort for 16-bit labels, much cheaper than searching each reversed key.
-            ar = np.arange(h)
-            order = np.argsort(hq.astype(np.int16 if n <= _INT16_MAX else np.int64), kind="stable")
-            twin = np.empty(h, dtype=np.intp)
-            twin[order] = ar
-            self.twin = twin
-            # Previous and next neighbour in (centre, bearing) order, cyclic within the group.
-            pn = np.empty(2 * h, dtype=np.intp)
-            np.subtract(ar, 1, out=pn[:h])
-            pn[i_first] = i_last
-            np.add(ar, 1, out=pn[h:])
-            pn[i_last + h] = i_first
-            self.prevnext = pn
-            # Sorted bearings lie in [-pi, pi] within a group: the previous neighbour of a
-            # group's first element is its last, 2*pi lower once unwrapped; the next of the last
-            # is the first, 2*pi higher. Twice the bisector is prev + next + shift2 with this
-            # static shift (0 for a leaf, whose one element is both).
-            shift2 = np.zeros(h)
-            shift2[i_last] = _TWO_PI
-            shift2[i_first] -= _TWO_PI
-            self.shift2 = shift2
-            # -0.5 * k_bearing * R_mission: 0.5 because shift2 gives twice the error, the sign
-            # puts the push on the far end as -1j * D[twin] (see command); leaves (degree 1)
-            # spread nothing.
-            kw = np.full(h, -0.5 * p.k_bearing * p.R_mission)
-            kw[i_first[i_first == i_last]] = 0.0
-            self.kw = kw
-            self.starts = i_first  # every robot's first half-edge, when every robot has one
-            self.all_have_edges = i_first.size == n
-            self._gbounds = np.concatenate((i_first, (h,)))
-        else:
-            self.twin = self.prevnext = self.starts = self._gbounds = _EMPTY
-            self.shift2 = self.kw = np.zeros(0)
-            self.all_have_edges = False
-        self.key_off = hc * 8.0  # separates groups: bearings span 2*pi < 8
+        self.hkey = t.hkey  # sorted: half-edge lookup by searchsorted
+        self.hc = t.hc
+        self.hcat = t.hcat
+        self.twin = t.twin
+        self.prevnext = t.prevnext
+        self.shift2 = t.shift2
+        self.kw = t.kw
+        self.key_off = t.key_off
+        self._gbounds = t.gbounds
+        self.starts = t.gbounds[:-1]  # every robot's first half-edge, when every robot has one
+        self.all_have_edges = bool(h) and self.starts.size == n
         scratch = getattr(self, "_coef", None)
         if scratch is None or scratch.size != h:
             self._coef = np.empty(h, dtype=np.complex128)
@@ -288,8 +327,8 @@ class TreeController:
             self._berr = np.empty(h)
             self._order = np.empty(h, dtype=np.intp)
             self._keys = np.empty(h)
-        self._kt_mission = np.full(h, self._k_mission)
-        self._no_floor = np.full(h, -np.inf)
+            self._kt_mission = np.full(h, self._k_mission)
+            self._no_floor = np.full(h, -np.inf)
         self._attraction_stale = True  # half-edge indices moved
         self._gather_stale = True
 

@@ -32,7 +32,7 @@ import copy
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarm_env.world.controller import CandidatePairs, TreeController, half_edge_keys
+from swarm_env.world.controller import CandidatePairs, TreeController, duplicate_pair
 from swarm_env.world.params import WorldParams
 from swarm_env.world.safety import (
     MAX_HALVINGS,
@@ -218,17 +218,15 @@ class World:
         ecat = np.ascontiguousarray(e.T).reshape(-1)
         # The controller's sorted half-edge keys double as the duplicate test: a repeated edge,
         # in either orientation, repeats both of its keys.
-        hkey = half_edge_keys(ecat, n)
-        dup = np.flatnonzero(hkey[1:] == hkey[:-1])
-        if dup.size:
-            c, q = divmod(int(hkey[dup[0]]), n)
-            raise ValueError(f"edges: duplicate edge {[min(c, q), max(c, q)]}")
+        tables = self._ctrl.edge_tables(ecat)
+        if tables.dup >= 0:
+            raise ValueError(f"edges: duplicate edge {duplicate_pair(tables.dup, n)}")
         self._require_within(self._z, ecat, error, "edges")
         self._ecat = ecat
         self._edges = e.copy()
         self._edges.flags.writeable = False
         self._joined = None
-        self._ctrl.install(hkey)
+        self._ctrl.install(tables)
 
     def _require_within(
         self, z: NDArray[np.complex128], ecat: NDArray[np.intp], error: type[Exception], what: str
