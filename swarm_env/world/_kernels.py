@@ -37,6 +37,8 @@ except ImportError:  # pragma: no cover - exercised only where numba is absent
 __all__ = [
     "HAVE_NUMBA",
     "REPULSION",
+    "advance_offsets",
+    "attraction_tables",
     "TIE",
     "clip_scale",
     "edge_tables",
@@ -45,6 +47,7 @@ __all__ = [
     "remeasure",
     "scatter_pairs",
     "tree_terms",
+    "within_bounds",
 ]
 
 #: :func:`tree_terms` return value when two half-edges of one centre have equal sort keys.
@@ -384,6 +387,105 @@ def _edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # t
     return dup, key, hc, hcat, twin, pn, shift2, kw, key_off, gbounds
 
 
+def _attraction_tables(
+    au: NDArray[np.intp],
+    aa: NDArray[np.intp],
+    hkey: NDArray[np.int64],
+    twin: NDArray[np.intp],
+    n: int,
+    k_mission: float,
+    k_transfer: float,
+) -> tuple:  # type: ignore[type-arg]
+    """The controller's attraction tables (see ``TreeController._attraction_tables``).
+
+    Returns ``(ha, kt, floor, au_off, acat)``: the half-edges ``robot -> anchor`` of the pairs
+    that are tree edges (in pair order), the per-half-edge spring gains and floors (tethers on
+    those and their twins), and the other pairs' robots and ``[anchors, robots]``.
+    """
+    h = hkey.size
+    m = au.size
+    ha = np.empty(m, dtype=np.intp)
+    on = np.zeros(m, dtype=np.bool_)
+    nh = 0
+    if h:
+        for q in range(m):
+            key = au[q] * n + aa[q]
+            k = np.searchsorted(hkey, key)
+            if k < h and hkey[k] == key:
+                ha[nh] = k
+                nh += 1
+                on[q] = True
+    ha = ha[:nh].copy()
+    kt = np.full(h, k_mission)
+    floor = np.full(h, -np.inf)
+    for q in range(nh):
+        for k in (ha[q], twin[ha[q]]):
+            kt[k] = k_transfer
+            floor[k] = 0.0
+    moff = m - nh
+    au_off = np.empty(moff, dtype=np.intp)
+    acat = np.empty(2 * moff, dtype=np.intp)
+    t = 0
+    for q in range(m):
+        if not on[q]:
+            au_off[t] = au[q]
+            acat[t] = aa[q]
+            acat[moff + t] = au[q]
+            t += 1
+    return ha, kt, floor, au_off, acat
+
+
+def _advance_offsets(
+    z: NDArray[np.complex128],
+    v: NDArray[np.complex128],
+    dt: float,
+    new: NDArray[np.complex128],
+    joined: NDArray[np.intp],
+    offsets: NDArray[np.complex128],
+) -> None:
+    """``new = z + v * dt`` per component (as ``advance``), then the constraint offsets
+    ``new[lo[j]] - new[hi[j]]`` for ``joined = [lo, hi]`` (as ``pair_lengths`` before its
+    modulus, which is numpy's to take)."""
+    zf = z.view(np.float64)
+    vf = v.view(np.float64)
+    nf = new.view(np.float64)
+    for i in range(nf.size):
+        nf[i] = zf[i] + vf[i] * dt
+    ec = offsets.size
+    for j in range(ec):
+        a = new[joined[j]]
+        b = new[joined[ec + j]]
+        offsets[j] = complex(a.real - b.real, a.imag - b.imag)
+
+
+def _within_bounds(lengths: NDArray[np.float64], e: int, R: float, r_min: float) -> bool:
+    """The filter's quick test, as numpy evaluates it: ``not (min(pairs) < r_min)`` and
+    ``max(edges) <= R``, where a NaN makes the minimum or the maximum NaN."""
+    c = lengths.size - e
+    if c:
+        lo = np.inf
+        for j in range(e, e + c):
+            d = lengths[j]
+            if d != d:
+                lo = d
+                break
+            if d < lo:
+                lo = d
+        if lo < r_min:
+            return False
+    if e:
+        hi = -np.inf
+        for j in range(e):
+            d = lengths[j]
+            if d != d:
+                return False
+            if d > hi:
+                hi = d
+        if not hi <= R:
+            return False
+    return True
+
+
 if HAVE_NUMBA:
     tree_terms = _njit(cache=True)(_tree_terms)
     clip_scale = _njit(cache=True)(_clip_scale)
@@ -392,6 +494,9 @@ if HAVE_NUMBA:
     remeasure = _njit(cache=True)(_remeasure)
     incidence = _njit(cache=True)(_incidence)
     edge_tables = _njit(cache=True)(_edge_tables)
+    attraction_tables = _njit(cache=True)(_attraction_tables)
+    advance_offsets = _njit(cache=True)(_advance_offsets)
+    within_bounds = _njit(cache=True)(_within_bounds)
 else:  # pragma: no cover - the world does not call them without numba
     tree_terms = _tree_terms
     clip_scale = _clip_scale
@@ -400,3 +505,6 @@ else:  # pragma: no cover - the world does not call them without numba
     remeasure = _remeasure
     incidence = _incidence
     edge_tables = _edge_tables
+    attraction_tables = _attraction_tables
+    advance_offsets = _advance_offsets
+    within_bounds = _within_bounds

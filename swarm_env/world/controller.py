@@ -345,6 +345,16 @@ class TreeController:
     def _attraction_tables(self) -> None:
         """Split the attraction pairs into tethers (tree edges) and the others."""
         au, aa = self.au, self.aa
+        if self._use_numba:
+            ha, kt, floor, self._au_off, self._acat = _kernels.attraction_tables(
+                au, aa, self.hkey, self.twin, self.n, self._k_mission, self._k_transfer
+            )
+            self._ha = ha
+            self._kt, self._floor = (kt, floor) if ha.size else (self._kt_mission, None)
+            self._ma = self._au_off.size
+            self._attraction_stale = False
+            self._gather_stale = True
+            return
         ha = _EMPTY
         off = None
         if au.size and self.h:

@@ -151,21 +151,26 @@ def filter_inplace(
     runs the passes' index work with the numba kernels of :mod:`swarm_env.world._kernels`
     (incrementally; the halvings and the moduli stay numpy's), again bit-identically.
     """
-    advance(z, v, dt, new)
     e = ecat.size // 2
     c = pcat.size // 2
     if joined is None:
         joined = join_pairs(ecat, pcat)
     ec = e + c
-    lengths = pair_lengths(new, joined)  # edges then pairs, at the tentative positions
-    if c:
-        if old_pair_dist is None:
-            old_pair_dist = pair_lengths(z, pcat)
-        collide = bool(lengths[e:].min() < r_min)
+    if c and old_pair_dist is None:
+        old_pair_dist = pair_lengths(z, pcat)
+    # The lengths of the edges, then the pairs, at the tentative positions.
+    if compiled:
+        offsets = np.empty(ec, dtype=np.complex128)
+        _kernels.advance_offsets(z, v, dt, new, joined, offsets)
+        lengths = np.abs(offsets)
+        if _kernels.within_bounds(lengths, e, R, r_min):
+            return 0  # the common case: nothing to do
     else:
-        collide = False
-    if not collide and (e == 0 or bool(lengths[:e].max() <= R)):
-        return 0  # the common case: nothing to do
+        advance(z, v, dt, new)
+        lengths = pair_lengths(new, joined)
+        collide = bool(lengths[e:].min() < r_min) if c else False
+        if not collide and (e == 0 or bool(lengths[:e].max() <= R)):
+            return 0  # the common case: nothing to do
 
     if incremental is None:
         incremental = ec > INCREMENTAL_MIN
