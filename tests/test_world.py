@@ -392,6 +392,26 @@ def test_close_pairs_matches_brute_force(n: int) -> None:
     assert got == set(zip(iu[d <= r].tolist(), ju[d <= r].tolist(), strict=True))
 
 
+@FAST
+@given(
+    st.integers(2, DENSE_PAIRS_MAX_N),
+    st.integers(0, 2**32 - 1),
+    st.sampled_from([0.1, 1.0, 30.0, 1e4]),
+)
+def test_compiled_dense_pairs_are_close_pairs_in_the_same_order(n: int, seed: int, scale: float):
+    rng = np.random.default_rng(seed)
+    pos = rng.normal(scale=scale, size=(n, 2)) + rng.choice([0.0, 1e3])
+    r = float(np.quantile(pdist(pos), 0.2))  # a radius that keeps about a fifth of the pairs
+    pos[1] = pos[0] + [r, 0.0]  # a pair at exactly the radius (dy = 0: d^2 = r^2 if exact)
+    # The premise: pdist's squared distances are dx * dx + dy * dy, bit for bit.
+    iu, ju = np.triu_indices(n, 1)
+    dx = pos[iu, 0] - pos[ju, 0]
+    dy = pos[iu, 1] - pos[ju, 1]
+    assert same_bits(dx * dx + dy * dy, pdist(pos, "sqeuclidean"))
+    want = np.ascontiguousarray(close_pairs(pos, r).T).reshape(-1)
+    assert np.array_equal(_kernels.dense_pairs(pos, r * r), want)
+
+
 # ---------------------------------------------------------------------------- world dynamics
 def test_two_robots_settle_at_r_mission() -> None:
     w = World(P, np.array([[0.0, 0.0], [2.4, 0.0]]), [[0, 1]])

@@ -41,6 +41,7 @@ __all__ = [
     "attraction_tables",
     "TIE",
     "clip_scale",
+    "dense_pairs",
     "edge_tables",
     "incidence",
     "mark_violations",
@@ -486,6 +487,31 @@ def _within_bounds(lengths: NDArray[np.float64], e: int, R: float, r_min: float)
     return True
 
 
+def _dense_pairs(points: NDArray[np.float64], r2: float) -> NDArray[np.intp]:
+    """``close_pairs`` by brute force, as ``[firsts, seconds]``: pairs ``i < j`` in row-major
+    order with ``dx * dx + dy * dy <= r2`` -- scipy's ``pdist(points, "sqeuclidean")``, whose
+    squared distances are these very operations (tested bit for bit)."""
+    n = points.shape[0]
+    cap = n * (n - 1) // 2
+    first = np.empty(cap, dtype=np.intp)
+    second = np.empty(cap, dtype=np.intp)
+    m = 0
+    for i in range(n):
+        xi = points[i, 0]
+        yi = points[i, 1]
+        for j in range(i + 1, n):
+            dx = xi - points[j, 0]
+            dy = yi - points[j, 1]
+            if dx * dx + dy * dy <= r2:
+                first[m] = i
+                second[m] = j
+                m += 1
+    out = np.empty(2 * m, dtype=np.intp)
+    out[:m] = first[:m]
+    out[m:] = second[:m]
+    return out
+
+
 if HAVE_NUMBA:
     tree_terms = _njit(cache=True)(_tree_terms)
     clip_scale = _njit(cache=True)(_clip_scale)
@@ -497,6 +523,7 @@ if HAVE_NUMBA:
     attraction_tables = _njit(cache=True)(_attraction_tables)
     advance_offsets = _njit(cache=True)(_advance_offsets)
     within_bounds = _njit(cache=True)(_within_bounds)
+    dense_pairs = _njit(cache=True)(_dense_pairs)
 else:  # pragma: no cover - the world does not call them without numba
     tree_terms = _tree_terms
     clip_scale = _clip_scale
@@ -508,3 +535,4 @@ else:  # pragma: no cover - the world does not call them without numba
     attraction_tables = _attraction_tables
     advance_offsets = _advance_offsets
     within_bounds = _within_bounds
+    dense_pairs = _dense_pairs

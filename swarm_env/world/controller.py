@@ -199,7 +199,8 @@ class CandidatePairs:
     ``pair_skin / (2 * v_max * dt)`` ticks.
     """
 
-    def __init__(self, params: WorldParams) -> None:
+    def __init__(self, params: WorldParams, compiled: bool = False) -> None:
+        self.compiled = compiled  # brute force in a compiled loop (the same pairs, same order)
         self.radius = params.r_repulsion + params.pair_skin
         # The factor absorbs the rounding of the clipped speeds and of the sum.
         self.half_skin = 0.5 * params.pair_skin * (1 - 1e-9)
@@ -215,9 +216,12 @@ class CandidatePairs:
     def update(self, points: NDArray[np.float64]) -> None:
         """Rebuild the list from ``points`` if robots may have moved more than half the skin."""
         if self.travel > self.half_skin:
-            pairs = close_pairs(points, self.radius)
-            self.pcat = np.ascontiguousarray(pairs.T).reshape(-1)
-            self.c = pairs.shape[0]
+            if self.compiled and points.shape[0] <= DENSE_PAIRS_MAX_N:
+                self.pcat = _kernels.dense_pairs(points, self.radius * self.radius)
+            else:
+                pairs = close_pairs(points, self.radius)
+                self.pcat = np.ascontiguousarray(pairs.T).reshape(-1)
+            self.c = self.pcat.size // 2
             self.travel = 0.0
             self.builds += 1
 

@@ -127,8 +127,8 @@ class World:
         self._new = np.empty(n, dtype=np.complex128)
         self._vel = np.zeros(n, dtype=np.complex128)
         self._bind_views()
-        self._pairs = CandidatePairs(params)
         self._ctrl = TreeController(params, n, backend)
+        self._pairs = CandidatePairs(params, compiled=self._ctrl._use_numba)
         self._attract: NDArray[np.intp] | None = None
         self._joined: NDArray[np.intp] | None = None  # edges and candidate pairs, for the filter
         self._joined_at = -1  # pairs.builds when _joined was made
