@@ -338,8 +338,10 @@ def _edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # t
     hq = np.empty(h, dtype=np.intp)
     hcat = np.empty(2 * h, dtype=np.intp)
     key_off = np.empty(h)
+    c = 0
     for i in range(h):
-        c = key[i] // n
+        while key[i] >= (c + 1) * n:  # keys ascend: the centre only ever steps up (no division)
+            c += 1
         hc[i] = c
         hq[i] = key[i] - c * n
         hcat[i] = hq[i]
