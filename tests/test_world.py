@@ -1309,3 +1309,19 @@ def test_backend_validation() -> None:
     with pytest.raises(ValueError, match="backend"):
         World(P, two, [[0, 1]], backend="fortran")
     assert World(P, two, [[0, 1]], backend="auto")._ctrl._use_numba == _kernels.HAVE_NUMBA
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_trajectory_does_not_depend_on_edge_order_or_orientation(backend: str) -> None:
+    rng = np.random.default_rng(11)
+    pos, edges = scenario_start("random", 60, rng)
+    shuffled = edges[rng.permutation(edges.shape[0])]
+    flip = rng.random(edges.shape[0]) < 0.5
+    shuffled[flip] = shuffled[flip][:, ::-1]
+    a = World(P, pos, edges, backend=backend)
+    b = World(P, pos, shuffled, backend=backend)
+    att = attraction_set(60, edges, rng)
+    for _ in range(150):
+        a.tick(att)
+        b.tick(att)
+    assert same_bits(a.positions, b.positions) and a.last_slowed == b.last_slowed

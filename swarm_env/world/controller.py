@@ -3,10 +3,16 @@
 Contract
 --------
 :class:`TreeController` turns positions into commanded velocities of speed ``<= v_max``. It
-holds structures precomputed once per tree (:meth:`TreeController.set_edges`) and once per set
-of attraction pairs (:meth:`TreeController.set_attraction`), so :meth:`TreeController.command`
-is a fixed sequence of vectorised numpy operations over half-edges and pairs, with no Python loop
-over robots. Positions and velocities are complex (``x + iy``): an ``(N, 2)`` float64 array and
+holds structures precomputed once per tree (:meth:`TreeController.install` of
+:class:`EdgeTables`) and once per set of attraction pairs (derived lazily at the first command
+after :meth:`TreeController.set_attraction` or a new tree), so :meth:`TreeController.command` is
+a fixed sequence of vectorised operations over half-edges and pairs, with no Python loop over
+robots: one gather and one modulus for every offset of the tick, then either numpy or (backend
+``"numba"``, the default when numba is importable) compiled kernels for the real-valued
+stretches (:mod:`swarm_env.world._kernels`). The two backends give bit-identical commands
+(tested): the kernels repeat numpy's operations element by element, and the operations whose
+numpy implementation is CPU-specific (complex modulus and products, ``arctan2``, ``reduceat``)
+stay in numpy. Positions and velocities are complex (``x + iy``): an ``(N, 2)`` float64 array and
 its ``(N,)`` complex128 view are the same memory. Robots must be at distinct positions (the
 world guarantees it).
 
@@ -41,9 +47,16 @@ descend their energies after clipping (and after the safety filter, which also o
 
 Candidate pairs for repulsion come from :class:`CandidatePairs`, a Verlet list: all pairs within
 ``r_repulsion + pair_skin``, rebuilt before any pair can have closed by the skin (tracked with
-the largest speed of each tick). Small swarms rebuild by brute force (``scipy`` ``pdist``),
-large ones with a k-d tree (``cKDTree.query_pairs``); the crossover ``DENSE_PAIRS_MAX_N`` was
-measured with ``benchmarks/bench_world.py --pairs``.
+the largest speed of each tick). Small swarms rebuild by brute force (``scipy`` ``pdist``, or
+the same squared distances and order in a compiled loop), large ones with a k-d tree
+(``cKDTree.query_pairs``); the crossover ``DENSE_PAIRS_MAX_N`` was measured with
+``benchmarks/bench_world.py --pairs``. The order of the pairs matters (a robot's repulsion terms
+are summed in it), so both ways list them alike.
+
+Measured (``benchmarks/bench_world.py``, one thread, CPU time, a shared machine): a tick at
+N = 60 about 26 µs compiled / 54 µs numpy (58 µs before the rewrite of this module), at
+N = 1000 about 230 / 320 µs (345 µs); ``set_edges`` about 30 µs at N = 60 and 100 µs at
+N = 1000 (100 and 410 µs before).
 """
 
 from __future__ import annotations
@@ -62,10 +75,12 @@ from swarm_env.world.params import WorldParams
 __all__ = [
     "DENSE_PAIRS_MAX_N",
     "CandidatePairs",
-    "TreeController",
     "EdgeTables",
+    "TreeController",
     "close_pairs",
     "edge_tables_numpy",
+    "half_edge_keys",
+    "use_numba",
 ]
 
 #: Largest N for which candidate pairs are found by brute force rather than a k-d tree
@@ -235,6 +250,14 @@ class TreeController:
         Gains and distances.
     n : int
         Number of robots.
+    backend : {"auto", "numba", "numpy"}, optional
+        Compiled kernels or numpy for the real-valued stretches (bit-identical; see the module
+        docstring). ``"auto"``: numba when importable.
+
+    Raises
+    ------
+    ValueError
+        On an unknown backend, or ``"numba"`` without numba.
 
     Attributes
     ----------

@@ -36,6 +36,14 @@ from ``np.hypot(dx, dy)`` in the last bit, which is why the filter and the world
 one function. :func:`edge_lengths` gives the same numbers for ``(N, 2)`` inputs.
 
 NaN never passes a test here (comparisons are written so that NaN counts as a violation).
+
+Cost: :func:`filter_inplace` measures the edges and the guarded pairs together (one gather, one
+modulus); when nothing violates, that is all. Otherwise each pass re-integrates and re-measures
+either everything (plain), or only the slowed robots and the edges and pairs touching them
+(``incremental``, or ``compiled``: the index work in numba kernels, the halvings and moduli in
+numpy). All three give bit-identical results (tested): the numbers that are recomputed come
+from the same elementwise operations, and the others are unchanged because their inputs are.
+:func:`safety_filter` runs the numpy forms (chosen by size).
 """
 
 from __future__ import annotations

@@ -16,11 +16,16 @@ Contract
   the rule that makes its candidate list complete).
 * :attr:`World.positions` is a read-only view that ``tick`` updates in place; copy it to keep a
   snapshot. :meth:`World.set_positions` teleports (validated).
-* Cost per tick: O(N + E + P) numpy work (P the Verlet candidate pairs) plus a pair-list
+* Determinism: for the same inputs (initial state, then the same sequence of ``tick`` and
+  ``set_edges`` calls) the trajectory is the same bit for bit, whichever ``backend`` runs it and
+  in whatever order or orientation the edges are given; ``tests/test_world.py`` checks both
+  backends against a plain reference implementation kept there.
+* Cost per tick: O(N + E + P) vectorised work (P the Verlet candidate pairs) plus a pair-list
   rebuild whenever the robots may have moved half the skin (at most every
-  ``pair_skin / (2 v_max dt)`` ticks, rarely once settled); ``set_edges`` costs one sort of the
-  2E integer half-edge keys and a fixed number of O(N + E) vectorised steps (no Python loop),
-  and the attraction tables are re-derived lazily, once, at the next tick.
+  ``pair_skin / (2 v_max dt)`` ticks, rarely once settled), plus, when the safety filter
+  engages, a few passes over the robots it slows; ``set_edges`` costs one sort of the 2E
+  integer half-edge keys and O(N + E) table work, and the attraction tables are re-derived
+  lazily, once, at the next tick.
 * Copies (:func:`copy.copy`, :func:`copy.deepcopy`, pickling) are independent worlds that
   continue exactly as the original would (the internal views are rebuilt, never copied).
 """
