@@ -564,7 +564,7 @@ def test_planner_replans_after_an_abort():
 def test_resolve_target_accepts_trees_and_prufer_sequences(tree):
     n = tree.n
     assert resolve_target(tree, Tree.path(n)) == tree
-    if n >= 2:
-        assert resolve_target(prufer_sequence(tree), Tree.path(n)) == tree
+    assert resolve_target(prufer_sequence(tree), Tree.path(n)) == tree
+    assert resolve_target("path", tree) == Tree.path(n)
     star = resolve_target("star", tree)
     assert is_star(star) and (n <= 2 or star.degree(int(np.argmax(tree.degrees()))) == n - 1)
