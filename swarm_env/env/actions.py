@@ -45,14 +45,8 @@ from typing import Any
 
 import numpy as np
 
-try:  # numba is an optional accelerator; the numpy path computes the same masks.
-    from numba import njit as _njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only where numba is absent
-    _njit = None
-    HAVE_NUMBA = False
-
+from swarm_env._accel import HAVE_NUMBA
+from swarm_env._accel import njit as _njit
 from swarm_env.topology.operations import (
     Leafization,
     LeafTransfer,

@@ -51,13 +51,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-try:  # numba is an optional accelerator; the numpy path below computes the same thing.
-    from numba import njit as _njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only where numba is absent
-    _njit = None
-    HAVE_NUMBA = False
+from swarm_env._accel import HAVE_NUMBA, resolve_backend
+from swarm_env._accel import njit as _njit
 
 __all__ = ["HAVE_NUMBA", "convex_hull_area", "coverage_area"]
 
@@ -224,15 +219,8 @@ _union_area_nb = _njit(cache=True)(_union_area_py) if HAVE_NUMBA else None
 
 
 def _resolve_backend(backend: str) -> str:
-    if backend == "auto":
-        return "numba" if HAVE_NUMBA else "numpy"
-    if backend == "numba":
-        if not HAVE_NUMBA:
-            raise RuntimeError("backend='numba' requested but numba is not importable")
-        return backend
-    if backend == "numpy":
-        return backend
-    raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+    # HAVE_NUMBA is read at call time, so tests can run this module as if numba were absent.
+    return resolve_backend(backend, HAVE_NUMBA)
 
 
 def coverage_area(positions: ArrayLike, r: float, *, backend: Backend = "auto") -> float:

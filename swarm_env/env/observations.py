@@ -52,16 +52,10 @@ from functools import lru_cache
 
 import numpy as np
 
+from swarm_env._accel import HAVE_NUMBA
+from swarm_env._accel import njit as _njit
 from swarm_env.env.actions import _use_numba
 from swarm_env.topology.tree import Tree
-
-try:  # numba is an optional accelerator; the numpy path builds the same observations.
-    from numba import njit as _njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only where numba is absent
-    _njit = None
-    HAVE_NUMBA = False
 
 __all__ = [
     "HAVE_NUMBA",

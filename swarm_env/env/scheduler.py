@@ -30,18 +30,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarm_env._accel import HAVE_NUMBA
+from swarm_env._accel import njit as _njit
 from swarm_env.env.actions import LT, SL, SLT, ActionCodec, _use_numba
 from swarm_env.topology.errors import InvalidOperationError
 from swarm_env.topology.operations import Operation
 from swarm_env.topology.tree import Tree
-
-try:  # numba is an optional accelerator; the numpy path takes the same decisions.
-    from numba import njit as _njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only where numba is absent
-    _njit = None
-    HAVE_NUMBA = False
 
 __all__ = ["PendingOperation", "Scheduler", "request_footprint"]
 

@@ -119,13 +119,8 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 from scipy.sparse.linalg import LinearOperator, eigsh, splu
 
-try:  # numba is an optional accelerator: everything below also runs without it.
-    from numba import njit as _njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only where numba is absent
-    _njit = None
-    HAVE_NUMBA = False
+from swarm_env._accel import HAVE_NUMBA, resolve_backend
+from swarm_env._accel import njit as _njit
 
 __all__ = [
     "HAVE_NUMBA",
@@ -701,15 +696,8 @@ def _tree_input(tree: _TreeLike) -> tuple[int, np.ndarray]:
 
 
 def _resolve_backend(backend: str) -> str:
-    if backend == "auto":
-        return "numba" if HAVE_NUMBA else "numpy"
-    if backend == "numba":
-        if not HAVE_NUMBA:
-            raise RuntimeError("backend='numba' requested but numba is not importable")
-        return backend
-    if backend == "numpy":
-        return backend
-    raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+    # HAVE_NUMBA is read at call time, so tests can run this module as if numba were absent.
+    return resolve_backend(backend, HAVE_NUMBA)
 
 
 def algebraic_connectivity(tree: _TreeLike, *, backend: Backend = "auto") -> float:

@@ -26,13 +26,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-try:  # numba is an optional accelerator; the numpy path computes the same numbers.
-    from numba import njit as _njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only where numba is absent
-    _njit = None
-    HAVE_NUMBA = False
+from swarm_env._accel import HAVE_NUMBA
+from swarm_env._accel import njit as _njit
 
 __all__ = [
     "HAVE_NUMBA",
