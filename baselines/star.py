@@ -15,11 +15,13 @@ An idle internal robot ``j`` (``deg(j) >= 2``, not locked) requests, if the mask
 1. the leafization ``L(j, k)`` onto the best (largest key) visible internal neighbour ``k``
    that beats it, if there is one;
 2. otherwise ``L(j, k)`` onto a visible internal neighbour ``k`` with ``deg(k) > K`` that
-   might not see ``j`` (``j`` is at least as far from ``k`` as every robot ``k`` lists in its
-   slots, which holds whenever ``j`` is among ``k``'s hidden neighbours), since ``k`` may be
-   unable to address ``j``;
-3. otherwise, if it has hidden neighbours, sees only leaves and its degree has not changed for
-   ``probe_after`` steps, a *relocation* ``L(j, t)`` onto its nearest leaf ``t`` (below).
+   might not see ``j``, since ``k`` may be unable to address ``j``. The test is the env's
+   visibility rule read backwards: ``j`` is at least as far from ``k`` as every robot ``k``
+   lists in its slots, and (with ``slot_visibility="internal_first"``) all of them are
+   internal; both hold whenever ``j`` is among ``k``'s hidden neighbours;
+3. only with ``slot_visibility="nearest"`` (the v0 env): otherwise, if it has hidden
+   neighbours, sees only leaves and its degree has not changed for ``probe_after`` steps, a
+   *relocation* ``L(j, t)`` onto its nearest leaf ``t`` (below).
 
 Leaves never act. Many robots request in the same step; the env accepts those whose involved
 robots are disjoint, so leafizations run in parallel.
@@ -38,23 +40,28 @@ Let ``I`` be the set of internal robots (``n >= 3``); the tree is a star iff ``|
   none below 2 (SL), and so removes at most one internal robot. A relocation leaves ``|I|``
   unchanged (``j`` becomes a leaf, ``t`` internal): ``committed = internal_nodes - 1 +
   relocations``.
-* **It never stops early when every internal edge is visible from one side.** Removing the
+* **It never stops early when an internal edge is visible from one side.** Removing the
   leaves of a tree leaves a tree, so ``I`` induces a connected subtree with an edge when
   ``|I| >= 2``. Take an internal edge ``(j, k)``, ``k`` beating ``j``: ``j`` requests if it sees
   ``k`` (rule 1; always so when ``deg(j) <= K``, and ``deg(j) > K`` forces ``deg(k) > K`` by the
   degree-first key); if ``k`` is hidden from ``j`` but ``k`` sees ``j``, then ``j`` lists only
-  robots nearer than ``k`` and ``k`` requests by rule 2. Requests are refused only while robots
-  are locked, and locks end (commit or abort) within ``op_timeout``.
-* **The invisible edge.** With more than ``K`` neighbours a robot sees only its ``K`` nearest
-  (``swarm_env.env.observations``). Two adjacent hubs of degree ``> K``, each with ``K`` leaves
-  nearer than the other, cannot see their common edge, and no robot's observation shows it:
-  such a hub is indistinguishable from the centre of a star with hidden leaves. Rules 1-2 then
-  stall; this is common from ``N = 30`` with ``K = 8`` (hubs grow in parallel and meet). Rule 3
-  is the way out: a relocation drags every neighbour of ``j``, the hidden hub included, toward
-  ``j`` and hands them to a robot that sees them differently; repeated, it makes the edge
-  visible (measured, ``docs/baselines.md``), at one extra operation each. It never fires in an
-  episode that terminates at the star (the star is met the moment it forms); in an env that
-  does not terminate there, the centre relocates every ``probe_after`` quiet steps.
+  robots that rank before ``k`` and ``k`` requests by rule 2. Requests are refused only while
+  robots are locked, and locks end (commit or abort) within ``op_timeout``.
+* **With ``slot_visibility="internal_first"`` such an edge always exists.** The subtree on
+  ``I`` has a leaf ``j``: an internal robot with exactly one internal neighbour ``k``, which
+  ``j`` sees because internal neighbours are shown first. So rules 1-2 alone reach the star,
+  with exactly ``internal_nodes - 1`` commits (tested up to ``N = 120``).
+* **The invisible edge (``slot_visibility="nearest"``, the v0 env).** There a robot with
+  more than ``K`` neighbours sees only its ``K`` nearest. Two adjacent hubs of degree ``> K``,
+  each with ``K`` leaves nearer than the other, cannot see their common edge, and no robot's
+  observation shows it: such a hub is indistinguishable from the centre of a star with hidden
+  leaves. Rules 1-2 then stall; this is common from ``N = 30`` with ``K = 8`` (hubs grow in
+  parallel and meet). Rule 3 is the way out: a relocation drags every neighbour of ``j``, the
+  hidden hub included, toward ``j`` and hands them to a robot that sees them differently;
+  repeated, it often makes the edge visible, at one extra operation each, but it fails at
+  ``N = 120`` (``docs/baselines.md``). It never fires in an episode that terminates at the
+  star (the star is met the moment it forms); in an env that does not terminate there, the
+  centre relocates every ``probe_after`` quiet steps.
 * **It stops at the star.** The centre of a star has only leaves as neighbours and leaves never
   act, so nothing is pending and the ``lambda2``/``max`` objective terminates the episode.
 """
@@ -98,6 +105,9 @@ class StarPolicy(DecentralisedPolicy):
     probe_after : int
         Quiet steps before a hub that sees only leaves but has hidden neighbours relocates
         (rule 3); ``>= 1``.
+    slot_visibility : {"internal_first", "nearest"}
+        The env's ``slot_visibility`` (a fact about the observation, like ``K``):
+        :meth:`for_env` reads it from the env's config.
 
     Examples
     --------
@@ -114,11 +124,34 @@ class StarPolicy(DecentralisedPolicy):
 
     name = "star"
 
-    def __init__(self, *args: Any, probe_after: int = 10, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        *args: Any,
+        probe_after: int = 10,
+        slot_visibility: str = "internal_first",
+        **kwargs: Any,
+    ) -> None:
         super().__init__(*args, **kwargs)
         if isinstance(probe_after, bool) or not isinstance(probe_after, int) or probe_after < 1:
             raise ValueError(f"probe_after must be an integer >= 1, got {probe_after!r}")
+        if slot_visibility not in ("internal_first", "nearest"):
+            raise ValueError(
+                f"slot_visibility must be 'internal_first' or 'nearest', got {slot_visibility!r}"
+            )
         self.probe_after = probe_after
+        self.slot_visibility = slot_visibility
+
+    @classmethod
+    def for_env(cls, env: Any, **kwargs: Any) -> StarPolicy:
+        """Build the policy from the env's space facts: ``K``, layout and visibility rule."""
+        kwargs.setdefault("slot_visibility", env.config.slot_visibility)
+        return super().for_env(env, **kwargs)
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(max_neighbors={self.K}, "
+            f"slot_visibility={self.slot_visibility!r})"
+        )
 
     def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
         v = self.view(observation)
@@ -132,7 +165,8 @@ class StarPolicy(DecentralisedPolicy):
         # Rule 3: an idle hub with hidden neighbours that sees only leaves, unchanged for
         # `probe_after` steps, may have a hidden hub beside it; relocate to shuffle visibility.
         stuck = (
-            not v.locked
+            self.slot_visibility == "nearest"
+            and not v.locked
             and v.degree >= 2
             and v.hidden > 0
             and same_degree
@@ -163,6 +197,8 @@ class StarPolicy(DecentralisedPolicy):
         for s in internal:
             if v.nbr_degree[s] <= K or not v.hop2_present[s].all():
                 continue
+            if self.slot_visibility == "internal_first" and np.any(v.hop2_degree[s] < 2):
+                continue  # k lists a leaf, so every internal neighbour of k, j too, is visible
             mine = float(np.hypot(*v.rel[s]))
             listed = np.hypot(*(v.hop2_rel[s] - v.rel[s]).T)
             if mine >= float(listed.max()) * (1.0 - _HIDDEN_SLACK):

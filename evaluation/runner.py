@@ -24,7 +24,7 @@ The env terminates when its objective's target is met and nothing is pending (af
 robots have moved into formation, so the episode must outlive that termination:
 
 * The env is built with the objective of the policy's target -- ``lambda2``/``"max"`` for a
-  star, ``lambda2``/``"min"`` (``lambda2_tol = 1e-9``, as ``SwarmTopo/Line-v0``) for a path --
+  star, ``lambda2``/``"min"`` (``lambda2_tol = 1e-9``, as ``SwarmTopo/Line-v1``) for a path --
   so a policy (a learned one included) sees the task features it was trained on. A given tree
   or no target uses ``coverage``, which never terminates, so those episodes run to
   ``max_steps`` unless the arrangement completes first.
@@ -74,6 +74,7 @@ __all__ = [
     "PolicyEntry",
     "default_max_steps",
     "distances_for",
+    "timing_for",
     "env_options_for",
     "random_target_tree",
     "register_prefix",
@@ -237,6 +238,17 @@ def distances_for(n: int, preset: str) -> dict[str, float]:
 
         return dict(paper_distances(n))
     raise ValueError(f"distances = {preset!r} is invalid: must be one of {DISTANCES}")
+
+
+def timing_for(n: int, preset: str) -> dict[str, float]:
+    """Env timing of a distance preset: ``{}`` for ``"default"``; for ``"paper"`` the
+    ``op_timeout`` of :func:`swarm_env.registry.paper_preset` (scaled with the distances)."""
+    if preset == "paper":
+        from swarm_env.registry import paper_preset
+
+        return {"op_timeout": paper_preset(n)["op_timeout"]}
+    distances_for(n, preset)  # validates the name
+    return {}
 
 
 def env_options_for(target_kind: str | None) -> dict[str, Any]:
@@ -491,13 +503,14 @@ def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
     else:
         target = Target(kind)
     cap = default_max_steps(spec.n) if spec.max_steps is None else spec.max_steps
-    env = parallel_env(
-        n_robots=spec.n,
-        max_steps=cap,
+    # Later entries win: a spec's own env_options override the preset's distances and timing.
+    env_kwargs = {
         **distances_for(spec.n, spec.distances),
+        **timing_for(spec.n, spec.distances),
         **env_options_for(kind),
         **dict(spec.env_options),
-    )
+    }
+    env = parallel_env(n_robots=spec.n, max_steps=cap, **env_kwargs)
     try:
         return run_policy(
             env,

@@ -5,12 +5,12 @@ Contract
 * :func:`register_envs` registers every id of :data:`ENV_IDS` in PettingZoo 1.27's parallel
   registry (``pettingzoo.make("parallel", id, **kwargs)`` gives a
   :class:`~swarm_env.env.parallel_env.SwarmEnv`) and its AEC registry
-  (``pettingzoo.make("aec", id, **kwargs)`` gives :func:`swarm_env.topology_v0.env`). It runs
+  (``pettingzoo.make("aec", id, **kwargs)`` gives :func:`swarm_env.topology_v1.env`). It runs
   when this module is imported and is idempotent: an id already registered with the same
   entry point and preset is left alone, so re-importing or reloading never warns.
 * Entry points are ``"module:function"`` strings, so registering imports nothing of the env.
 * Keyword arguments given to ``make`` override the preset's: ``pettingzoo.make("parallel",
-  "SwarmTopo/Star-v0", n_robots=30)`` is the star task with 30 robots. Any
+  "SwarmTopo/Star-v1", n_robots=30)`` is the star task with 30 robots. Any
   :class:`~swarm_env.env.config.SwarmConfig` field may be passed.
 * Unknown ids raise PettingZoo's own errors (``NameNotFound``, ``VersionNotFound``, ...,
   subclasses of ``pettingzoo.env_registry.exceptions.PettingZooRegistryError``).
@@ -20,20 +20,21 @@ Ids
 ================================  ===============================================================
 id                                preset (on top of the :class:`SwarmConfig` defaults)
 ================================  ===============================================================
-``SwarmTopo/Topology-v0``         none: every option at its default, all configurable
-``SwarmTopo/Star-v0``             ``objective="lambda2", target="max"``
-``SwarmTopo/Line-v0``             ``objective="lambda2", target="min"``
-``SwarmTopo/Coverage-v0``         ``objective="coverage", target="max"``
-``SwarmTopo/StarScaled-v0``       Star-v0 with :func:`paper_distances` ``(n_robots)``
+``SwarmTopo/Topology-v1``         none: every option at its default, all configurable
+``SwarmTopo/Star-v1``             ``objective="lambda2", target="max"``
+``SwarmTopo/Line-v1``             ``objective="lambda2", target="min"``
+``SwarmTopo/Coverage-v1``         ``objective="coverage", target="max"``
+``SwarmTopo/StarScaled-v1``       Star-v1 with :func:`paper_preset` ``(n_robots)``
 ================================  ===============================================================
 
-``Line-v0`` and ``Star-v0`` terminate exactly on the path / the star (decided by degrees, see
+``Line-v1`` and ``Star-v1`` terminate exactly on the path / the star (decided by degrees, see
 :mod:`swarm_env.env.objectives`); ``lambda2_tol`` matters only for float targets.
 
-``StarScaled-v0`` is the paper's star setting for larger swarms: every distance grows with
+``StarScaled-v1`` is the paper's star setting for larger swarms: every distance grows with
 ``N / 15`` (from ``N = 15`` up) so that the hub's ``N - 1`` leaves fit around it at
-``R_mission`` (at the 15-robot distances 59 leaves would stand 0.16 m apart). Explicit
-``R_range`` / ``R_mission`` / ``R_transfer`` kwargs still override the scaled values.
+``R_mission`` as in the paper, and ``op_timeout`` grows alike (:func:`paper_preset`). Explicit
+``R_range`` / ``R_mission`` / ``R_transfer`` / ``op_timeout`` kwargs still override the scaled
+values.
 
 Why not ``gymnasium.register``
 ------------------------------
@@ -57,24 +58,25 @@ __all__ = [
     "ENV_IDS",
     "PRESETS",
     "paper_distances",
+    "paper_preset",
     "register_envs",
     "star_scaled_env",
     "star_scaled_parallel_env",
 ]
 
-_PARALLEL_ENTRY = "swarm_env.topology_v0:parallel_env"
-_AEC_ENTRY = "swarm_env.topology_v0:env"
+_PARALLEL_ENTRY = "swarm_env.topology_v1:parallel_env"
+_AEC_ENTRY = "swarm_env.topology_v1:env"
 
 #: Preset keyword arguments of every id (read-only).
 PRESETS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
     {
-        "SwarmTopo/Topology-v0": MappingProxyType({}),
-        "SwarmTopo/Star-v0": MappingProxyType({"objective": "lambda2", "target": "max"}),
-        "SwarmTopo/Line-v0": MappingProxyType(
+        "SwarmTopo/Topology-v1": MappingProxyType({}),
+        "SwarmTopo/Star-v1": MappingProxyType({"objective": "lambda2", "target": "max"}),
+        "SwarmTopo/Line-v1": MappingProxyType(
             {"objective": "lambda2", "target": "min"}
         ),
-        "SwarmTopo/Coverage-v0": MappingProxyType({"objective": "coverage", "target": "max"}),
-        "SwarmTopo/StarScaled-v0": MappingProxyType({"objective": "lambda2", "target": "max"}),
+        "SwarmTopo/Coverage-v1": MappingProxyType({"objective": "coverage", "target": "max"}),
+        "SwarmTopo/StarScaled-v1": MappingProxyType({"objective": "lambda2", "target": "max"}),
     }
 )
 
@@ -84,7 +86,7 @@ ENV_IDS: tuple[str, ...] = tuple(PRESETS)
 _ENTRY_POINTS: Mapping[str, tuple[str, str]] = MappingProxyType(
     {
         **{i: (_PARALLEL_ENTRY, _AEC_ENTRY) for i in ENV_IDS},
-        "SwarmTopo/StarScaled-v0": (
+        "SwarmTopo/StarScaled-v1": (
             "swarm_env.registry:star_scaled_parallel_env",
             "swarm_env.registry:star_scaled_env",
         ),
@@ -94,6 +96,7 @@ _ENTRY_POINTS: Mapping[str, tuple[str, str]] = MappingProxyType(
 # The paper's 15-robot distances (metres); larger swarms scale them by N / 15.
 _BASE_N = 15
 _BASE_DISTANCES = {"R_range": 2.5, "R_transfer": 1.0, "R_mission": 1.5}
+_BASE_OP_TIMEOUT = 10.0  # s, the SwarmConfig default
 
 
 def paper_distances(n: int) -> dict[str, float]:
@@ -136,21 +139,39 @@ def paper_distances(n: int) -> dict[str, float]:
     return {k: v * scale for k, v in _BASE_DISTANCES.items()}
 
 
+def paper_preset(n: int) -> dict[str, float]:
+    """:func:`paper_distances` plus ``op_timeout`` scaled alike (``10 s * max(n, 15) / 15``).
+
+    The robots of an operation travel distances that grow with the ranges at a fixed speed
+    ``v_max``, so a fixed timeout would abort every operation of a large scaled swarm (at
+    ``n = 120`` operations need tens of seconds). This is what ``SwarmTopo/StarScaled-v1`` and
+    the benchmark's ``--distances paper`` use.
+
+    Examples
+    --------
+    >>> paper_preset(60)
+    {'R_range': 10.0, 'R_transfer': 4.0, 'R_mission': 6.0, 'op_timeout': 40.0}
+    """
+    out = paper_distances(n)
+    out["op_timeout"] = _BASE_OP_TIMEOUT * out["R_range"] / _BASE_DISTANCES["R_range"]
+    return out
+
+
 def _scaled_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
     n = kwargs.get("n_robots", _BASE_N)
-    return {**paper_distances(n), **kwargs}
+    return {**paper_preset(n), **kwargs}
 
 
 def star_scaled_parallel_env(**kwargs: Any) -> Any:
-    """``SwarmTopo/StarScaled-v0``: the star task with distances scaled by ``n_robots / 15``."""
-    from swarm_env.topology_v0 import parallel_env
+    """``SwarmTopo/StarScaled-v1``: the star task with distances scaled by ``n_robots / 15``."""
+    from swarm_env.topology_v1 import parallel_env
 
     return parallel_env(**_scaled_kwargs(kwargs))
 
 
 def star_scaled_env(**kwargs: Any) -> Any:
-    """AEC form of :func:`star_scaled_parallel_env`, wrapped like ``topology_v0.env``."""
-    from swarm_env.topology_v0 import env
+    """AEC form of :func:`star_scaled_parallel_env`, wrapped like ``topology_v1.env``."""
+    from swarm_env.topology_v1 import env
 
     return env(**_scaled_kwargs(kwargs))
 

@@ -42,7 +42,7 @@ def test_pettingzoo_aec_api() -> None:
 
 def test_metadata_agents_and_spaces() -> None:
     env = parallel_env(n_robots=4, max_neighbors=3)
-    assert env.metadata["name"] == "swarm_topology_v0"
+    assert env.metadata["name"] == "swarm_topology_v1"
     assert env.metadata["is_parallelizable"] is True
     assert env.metadata["render_modes"] == ["human", "rgb_array"]
     assert env.metadata["render_fps"] == pytest.approx(2.0)
@@ -380,16 +380,18 @@ def test_locality_through_reset_with_moved_far_robots() -> None:
 # ---------------------------------------------------------------------------- slot order
 
 
-def _ref_slots(tree: Tree, pos: np.ndarray, K: int) -> np.ndarray:
+def _ref_slots(tree: Tree, pos: np.ndarray, K: int, visibility: str) -> np.ndarray:
     """The documented slot rule, one robot at a time."""
     n = tree.n
     slots = np.full((n, K), n)
+    first = visibility == "internal_first"
     for i in range(n):
         key = {}
         for p in tree.neighbors(i):
             d = pos[p] - pos[i]
             key[p] = (float(np.hypot(d[0], d[1])), float(np.arctan2(d[1], d[0]) % (2 * np.pi)))
-        nb = sorted(key, key=lambda p: key[p])[:K]  # nearest K, ties by bearing
+        # Visible: (leaf last if internal_first, nearest, ties by bearing), the first K.
+        nb = sorted(key, key=lambda p: (first and tree.degree(p) == 1, *key[p]))[:K]
         nb.sort(key=lambda p: (key[p][1], key[p][0]))  # by bearing, ties by distance
         slots[i, : len(nb)] = nb
     return slots
@@ -408,8 +410,9 @@ def _ref_hop2(slots: np.ndarray) -> np.ndarray:
     return out
 
 
+@pytest.mark.parametrize("visibility", ["internal_first", "nearest"])
 @pytest.mark.parametrize("K", [2, 3, 8])
-def test_slots_follow_the_documented_rule(K: int) -> None:
+def test_slots_follow_the_documented_rule(K: int, visibility: str) -> None:
     from strategies import decode_prufer
 
     from swarm_env.env.observations import neighbor_slots, two_hop_slots
@@ -430,9 +433,53 @@ def test_slots_follow_the_documented_rule(K: int) -> None:
                     a = 2 * np.pi * r / (tree.degree(hub) + 1)
                     off = np.array([np.cos(a), np.sin(a)])
                 pos[p] = pos[hub] + off
-        slots, back = neighbor_slots(TreeArrays.from_tree(tree), pos, K)
-        np.testing.assert_array_equal(slots, _ref_slots(tree, pos, K))
+        slots, back = neighbor_slots(TreeArrays.from_tree(tree), pos, K, visibility)
+        np.testing.assert_array_equal(slots, _ref_slots(tree, pos, K, visibility))
         np.testing.assert_array_equal(two_hop_slots(slots, back), _ref_hop2(slots))
+
+
+def _two_hubs(K: int) -> tuple[Tree, np.ndarray]:
+    """Hubs 0 and 1, 2 m apart, each with K + 2 leaves on a 0.8 m circle around it."""
+    edges = [(0, 1)]
+    pos = [(0.0, 0.0), (2.0, 0.0)]
+    for hub in (0, 1):
+        for r in range(K + 2):
+            a = 2 * np.pi * (r + 0.5) / (K + 2)
+            edges.append((hub, len(pos)))
+            pos.append((pos[hub][0] + 0.8 * np.cos(a), 0.8 * np.sin(a)))
+    return Tree(len(pos), edges), np.array(pos)
+
+
+@pytest.mark.parametrize("K", [2, 8])
+def test_internal_first_shows_the_link_between_crowded_hubs(K: int) -> None:
+    from swarm_env.env.observations import neighbor_slots
+
+    tree, pos = _two_hubs(K)
+    arrays = TreeArrays.from_tree(tree)
+    near, _ = neighbor_slots(arrays, pos, K, "nearest")
+    assert 1 not in near[0] and 0 not in near[1]  # the v0 rule hides the edge from both sides
+    first, _ = neighbor_slots(arrays, pos, K, "internal_first")
+    assert 1 in first[0] and 0 in first[1]
+    # Everything else visible is a leaf, and the K - 1 nearest of them are shown.
+    for hub, other in ((0, 1), (1, 0)):
+        leaves = [p for p in first[hub] if p != other]
+        assert len(leaves) == K - 1 and all(tree.degree(p) == 1 for p in leaves)
+
+
+def test_slot_visibility_reaches_the_env_and_is_validated() -> None:
+    from swarm_env.env.observations import neighbor_slots
+
+    tree, pos = _two_hubs(8)
+    for rule, sees in (("internal_first", True), ("nearest", False)):
+        env = parallel_env(
+            n_robots=tree.n, initial_tree=tree, positions=pos, slot_visibility=rule
+        )
+        env.reset(seed=0)
+        assert (1 in env.slots[0]) is sees
+    with pytest.raises(ValueError, match="slot_visibility"):
+        parallel_env(slot_visibility="farthest")
+    with pytest.raises(ValueError, match="visibility"):
+        neighbor_slots(TreeArrays.from_tree(tree), pos, 8, "farthest")
 
 
 @pytest.mark.parametrize("K", [2, 3, 8])

@@ -16,7 +16,7 @@ from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper, OrderEnforcingWrapper
 
 import swarm_env
-from swarm_env import registry, topology_v0
+from swarm_env import registry, topology_v1
 from swarm_env.env.parallel_env import SwarmEnv
 from swarm_env.registry import ENV_IDS, PRESETS, paper_distances
 
@@ -43,10 +43,10 @@ def test_every_id_makes_a_wrapped_aec_env(env_id: str) -> None:
 
 
 def test_presets() -> None:
-    star = pettingzoo.make("parallel", "SwarmTopo/Star-v0").config
-    line = pettingzoo.make("parallel", "SwarmTopo/Line-v0").config
-    cover = pettingzoo.make("parallel", "SwarmTopo/Coverage-v0").config
-    topo = pettingzoo.make("parallel", "SwarmTopo/Topology-v0").config
+    star = pettingzoo.make("parallel", "SwarmTopo/Star-v1").config
+    line = pettingzoo.make("parallel", "SwarmTopo/Line-v1").config
+    cover = pettingzoo.make("parallel", "SwarmTopo/Coverage-v1").config
+    topo = pettingzoo.make("parallel", "SwarmTopo/Topology-v1").config
     assert (star.objective, star.target) == ("lambda2", "max")
     assert (line.objective, line.target) == ("lambda2", "min")
     assert (cover.objective, cover.target) == ("coverage", "max")
@@ -54,17 +54,17 @@ def test_presets() -> None:
 
 
 def test_kwargs_override_presets() -> None:
-    env = pettingzoo.make("parallel", "SwarmTopo/Star-v0", n_robots=30)
+    env = pettingzoo.make("parallel", "SwarmTopo/Star-v1", n_robots=30)
     assert len(env.possible_agents) == 30 and env.config.target == "max"
-    env = pettingzoo.make("parallel", "SwarmTopo/Star-v0", target="min", max_steps=7)
+    env = pettingzoo.make("parallel", "SwarmTopo/Star-v1", target="min", max_steps=7)
     assert (env.config.target, env.config.max_steps) == ("min", 7)
     # The preset itself is unchanged by an override.
-    assert pettingzoo.make("parallel", "SwarmTopo/Star-v0").config.target == "max"
+    assert pettingzoo.make("parallel", "SwarmTopo/Star-v1").config.target == "max"
 
 
 def test_bad_override_names_the_field() -> None:
     with pytest.raises(ValueError, match="n_robots"):
-        pettingzoo.make("parallel", "SwarmTopo/Star-v0", n_robots=1)
+        pettingzoo.make("parallel", "SwarmTopo/Star-v1", n_robots=1)
 
 
 @pytest.mark.parametrize(
@@ -89,14 +89,14 @@ def test_paper_distances_rejects_bad_n(bad: object) -> None:
 
 
 def test_star_scaled_scales_with_n_and_explicit_distances_win() -> None:
-    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v0", n_robots=30).config
+    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=30).config
     assert (cfg.R_range, cfg.R_transfer, cfg.R_mission) == (5.0, 2.0, 3.0)
     assert (cfg.objective, cfg.target) == ("lambda2", "max")
-    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v0").config
+    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1").config
     assert (cfg.R_range, cfg.R_transfer, cfg.R_mission) == (2.5, 1.0, 1.5)
-    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v0", n_robots=60, R_range=12.0).config
+    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=60, R_range=12.0).config
     assert (cfg.R_range, cfg.R_transfer, cfg.R_mission) == (12.0, 4.0, 6.0)
-    aec = pettingzoo.make("aec", "SwarmTopo/StarScaled-v0", n_robots=30)
+    aec = pettingzoo.make("aec", "SwarmTopo/StarScaled-v1", n_robots=30)
     assert aec.unwrapped.config.R_range == 5.0
 
 
@@ -116,19 +116,19 @@ def test_registration_is_idempotent() -> None:
 
 def test_unknown_ids_raise_registry_errors() -> None:
     with pytest.raises(NameNotFound):
-        pettingzoo.make("parallel", "SwarmTopo/Nope-v0")
-    with pytest.raises(VersionNotFound, match="v0"):
+        pettingzoo.make("parallel", "SwarmTopo/Nope-v1")
+    with pytest.raises(VersionNotFound, match="v1"):
         pettingzoo.make("parallel", "SwarmTopo/Star-v9")
 
 
-def test_unversioned_id_resolves_to_v0() -> None:
+def test_unversioned_id_resolves_to_v1() -> None:
     assert isinstance(pettingzoo.make("parallel", "SwarmTopo/Line"), SwarmEnv)
 
 
 def test_import_registers_and_stays_light() -> None:
     code = (
         "import sys, pettingzoo, swarm_env\n"
-        "assert 'SwarmTopo/Star-v0' in pettingzoo.parallel_registry\n"
+        "assert 'SwarmTopo/Star-v1' in pettingzoo.parallel_registry\n"
         "heavy = [m for m in ('matplotlib', 'torch', 'stable_baselines3') if m in sys.modules]\n"
         "assert not heavy, heavy\n"
         "assert 'swarm_env.env.parallel_env' not in sys.modules\n"
@@ -141,9 +141,9 @@ def test_import_registers_and_stays_light() -> None:
 
 
 def test_package_exports() -> None:
-    assert swarm_env.parallel_env is topology_v0.parallel_env
-    assert swarm_env.aec_env is topology_v0.env
-    assert swarm_env.raw_env is topology_v0.raw_env
+    assert swarm_env.parallel_env is topology_v1.parallel_env
+    assert swarm_env.aec_env is topology_v1.env
+    assert swarm_env.raw_env is topology_v1.raw_env
     assert swarm_env.SwarmConfig().n_robots == 15
     assert swarm_env.env.__name__ == "swarm_env.env"  # the subpackage keeps its name
     with pytest.raises(AttributeError, match="no attribute"):
@@ -151,13 +151,13 @@ def test_package_exports() -> None:
 
 
 def test_versioned_module_wrappers() -> None:
-    raw = topology_v0.raw_env(n_robots=4)
+    raw = topology_v1.raw_env(n_robots=4)
     assert isinstance(raw, parallel_to_aec_wrapper)
-    wrapped = topology_v0.env(n_robots=4)
+    wrapped = topology_v1.env(n_robots=4)
     assert isinstance(wrapped, OrderEnforcingWrapper)
     assert isinstance(wrapped.env, AssertOutOfBoundsWrapper)
-    assert wrapped.metadata["name"] == "swarm_topology_v0"
-    par = topology_v0.parallel_env(n_robots=4)
+    assert wrapped.metadata["name"] == "swarm_topology_v1"
+    par = topology_v1.parallel_env(n_robots=4)
     assert isinstance(par, SwarmEnv) and par.metadata["is_parallelizable"]
     # The summary table's shapes hold for the default K = 8.
     par.reset(seed=0)
@@ -167,7 +167,7 @@ def test_versioned_module_wrappers() -> None:
 
 
 def test_aec_env_rejects_out_of_bounds_actions() -> None:
-    env = topology_v0.env(n_robots=4)
+    env = topology_v1.env(n_robots=4)
     env.reset(seed=0)
     with pytest.raises(AssertionError, match="action space"):
         env.step(10_000)

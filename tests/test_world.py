@@ -149,7 +149,7 @@ def test_params_validation_names_field_and_rule(kwargs: dict, field: str) -> Non
 
 def test_params_from_ranges_scales_derived_lengths() -> None:
     q = WorldParams.from_ranges(5.0, 3.0, 2.0)
-    assert (q.r_collision, q.r_repulsion, q.pair_skin, q.commit_margin) == (0.5, 1.0, 1.0, 0.25)
+    assert (q.r_collision, q.r_repulsion, q.pair_skin, q.commit_margin) == (0.5, 0.8, 1.0, 0.25)
     assert WorldParams.from_ranges(2.5, 1.5, 1.0) == P
     with pytest.raises(ValueError, match="R_transfer"):
         WorldParams.from_ranges(2.5, 1.5, 1.3)

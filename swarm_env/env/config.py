@@ -31,9 +31,12 @@ from swarm_env.topology.spectral import path_lambda2
 from swarm_env.topology.tree import Tree
 from swarm_env.world.params import WorldParams
 
-__all__ = ["OBJECTIVES", "SwarmConfig", "star_lambda2"]
+__all__ = ["OBJECTIVES", "SLOT_VISIBILITY", "SwarmConfig", "star_lambda2"]
 
 OBJECTIVES: tuple[str, ...] = ("lambda2", "coverage")
+#: Rules choosing the ``K`` visible neighbours of a robot with more than ``K`` (see
+#: :mod:`swarm_env.env.observations`); the first is the default (``topology_v1``).
+SLOT_VISIBILITY: tuple[str, ...] = ("internal_first", "nearest")
 _TREE_NAMES = ("random", "path", "star")
 _RENDER_MODES = (None, "human", "rgb_array")
 
@@ -98,6 +101,13 @@ class SwarmConfig:
     max_neighbors : int
         ``K >= 2``: neighbour slots a robot observes and addresses; neighbours beyond ``K`` are
         counted, not addressable (8).
+    slot_visibility : {"internal_first", "nearest"}
+        Which ``K`` neighbours a robot with more than ``K`` sees: ``"internal_first"`` (default,
+        ``topology_v1``) the non-leaf ones first, nearest first, then the nearest leaves;
+        ``"nearest"`` (the v0 env) the ``K`` nearest. With ``"nearest"`` two adjacent hubs
+        can each hide their common link behind ``K`` nearer leaves, so that no robot observes
+        it; with ``"internal_first"`` a robot with at most ``K`` non-leaf neighbours sees all of
+        them.
     op_timeout : float
         A pending operation that has not committed after this long aborts, ``>= dt`` (10 s).
     max_steps : int
@@ -168,6 +178,7 @@ class SwarmConfig:
     dt: float = 0.1  # s per tick
     ticks_per_step: int = 5
     max_neighbors: int = 8
+    slot_visibility: str = "internal_first"
     op_timeout: float = 10.0  # s
     max_steps: int = 500
     objective: str = "lambda2"
@@ -195,6 +206,11 @@ class SwarmConfig:
         put(self, "ticks_per_step", _int("ticks_per_step", self.ticks_per_step, 1))
         put(self, "max_neighbors", _int("max_neighbors", self.max_neighbors, 2))
         put(self, "max_steps", _int("max_steps", self.max_steps, 1))
+        put(
+            self,
+            "slot_visibility",
+            _choice("slot_visibility", self.slot_visibility, SLOT_VISIBILITY),
+        )
         put(self, "op_timeout", _real("op_timeout", self.op_timeout, positive=True))
         if self.op_timeout < self.dt:
             raise ValueError(

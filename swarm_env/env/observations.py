@@ -4,8 +4,16 @@ Contract
 --------
 **Slot order** (shared by observation and action; depends on geometry only, never on robot ids):
 
-1. If robot ``i`` has more than ``K`` tree neighbours, the ``K`` visible ones are the nearest,
-   ties broken by bearing; the others are *hidden*: counted, not observed, not addressable.
+1. If robot ``i`` has more than ``K`` tree neighbours, only ``K`` are *visible*; the others are
+   *hidden*: counted, not observed, not addressable. Which ones, is the config's
+   ``slot_visibility``:
+
+   * ``"internal_first"`` (default, ``topology_v1``): non-leaf neighbours before leaves, each
+     group nearest first, ties broken by bearing. A robot with at most ``K`` non-leaf
+     neighbours therefore sees all of them, so the tree that remains without the leaves can
+     be explored locally however many leaves crowd around a hub.
+   * ``"nearest"`` (the v0 env): the ``K`` nearest, ties broken by bearing. Two adjacent
+     hubs, each with ``K`` nearer leaves, then hide their common link from every robot.
 2. The visible neighbours fill slots ``0..deg-1`` by **bearing** ``atan2(dy, dx)`` taken in
    ``[0, 2π)``, i.e. counter-clockwise from the world ``+x`` axis; equal bearings are ordered by
    distance. Slots ``deg..K-1`` are empty.
@@ -113,14 +121,20 @@ class TreeArrays:
 
 
 def neighbor_slots(
-    arrays: TreeArrays, positions: np.ndarray, K: int
+    arrays: TreeArrays, positions: np.ndarray, K: int, visibility: str = "internal_first"
 ) -> tuple[np.ndarray, np.ndarray]:
     """Slots by the module's rule: ``(slots, back)``, both ``(N, K)`` int64.
 
     ``slots[i, k]`` is the robot in ``i``'s slot ``k`` (sentinel ``N`` if empty); ``back[i, k]``
     is the slot in which that robot sees ``i`` (``K`` if ``i`` is hidden from it or the slot is
     empty), which :func:`two_hop_slots` uses to drop ``i`` from its neighbours' lists.
+    ``visibility`` (``"internal_first"`` or ``"nearest"``) picks the visible neighbours of
+    robots with more than ``K``.
     """
+    if visibility not in ("internal_first", "nearest"):
+        raise ValueError(
+            f"visibility = {visibility!r} is invalid: must be 'internal_first' or 'nearest'"
+        )
     N = len(positions)
     src, dst, deg = arrays.src, arrays.dst, arrays.degrees
     slots = np.full((N, K), N, np.int64)
@@ -134,8 +148,13 @@ def neighbor_slots(
     ang[ang < 0] += _TWO_PI
     rank = np.full(E2, K, np.int64)
     if arrays.max_degree > K:
-        # Visible = the K nearest of each robot's neighbours, ties by bearing.
-        order = _group_sort(src, dist, ang)
+        # Visible = the first K of each robot's neighbours by (leaf?, distance), ties by
+        # bearing. Distances are < span, so adding span to leaves' ranks all of them last.
+        rank_key = dist
+        if visibility == "internal_first":
+            span = float(dist.max()) * 2.0 + 1.0
+            rank_key = dist + span * (np.take(deg, dst) == 1)
+        order = _group_sort(src, rank_key, ang)
         start = np.cumsum(deg) - deg
         vis = order[np.arange(E2) - start[src[order]] < K]
         nvis = np.minimum(deg, K)

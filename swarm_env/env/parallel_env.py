@@ -136,11 +136,17 @@ class SwarmEnv(ParallelEnv):
 
     ## Version History
 
+    * v1: with more than ``K`` neighbours the non-leaf ones are visible first
+      (``slot_visibility="internal_first"``; ``"nearest"`` restores v0's slots); the robots an
+      operation re-attaches are drawn to their new partner ``k`` instead of the initiator, and
+      ``j``, ``k`` to each other; repulsion radius 0.4 m (was 0.5, ``0.4 R_transfer`` in
+      general). Together these let a star of 120 robots form at the 15-robot distances. The
+      ``StarScaled`` preset also scales ``op_timeout`` with the distances.
     * v0: initial version.
     """
 
     metadata = {
-        "name": "swarm_topology_v0",
+        "name": "swarm_topology_v1",
         "is_parallelizable": True,
         "render_modes": ["human", "rgb_array"],
         "render_fps": 2,  # one frame per env step at the default 5 ticks of 0.1 s
@@ -527,6 +533,7 @@ class SwarmEnv(ParallelEnv):
             self._scheduler.locked,
             self._task,
             self.config.R_range,
+            visibility=self.config.slot_visibility,
         )
 
     def _obs_dict(self) -> dict[str, dict[str, np.ndarray]]:
@@ -631,15 +638,17 @@ def observe_swarm(
     task: np.ndarray,
     R_range: float,
     backend: str = "auto",
+    visibility: str = "internal_first",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(slots, masks, observations)`` of every robot: a pure function of the local state.
 
     ``slots`` ``(N, K)`` (:func:`~swarm_env.env.observations.neighbor_slots`), ``masks``
     ``(N, A)`` int8 (:meth:`ActionCodec.masks`), ``observations`` ``(N, D)`` float32
-    (:meth:`ObservationLayout.build`); ``backend`` as there.
+    (:meth:`ObservationLayout.build`); ``backend`` as there; ``visibility`` the config's
+    ``slot_visibility``.
     """
     n = len(positions)
-    slots, back = neighbor_slots(arrays, positions, codec.K)
+    slots, back = neighbor_slots(arrays, positions, codec.K, visibility)
     n_locked = np.bincount(arrays.src[locked[arrays.dst]], minlength=n)
     masks = codec.masks(slots, arrays.degrees, locked, n_locked, backend=backend)
     obs = layout.build(

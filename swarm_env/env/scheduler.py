@@ -16,8 +16,13 @@ Contract
   sets; pending operations lock disjoint robot sets, and since every robot whose link set an
   operation changes is locked, a pending operation stays valid while others commit -- the commit
   re-checks it (``apply`` calls ``check``) and a failure is reported as a scheduler bug.
-* ``attract_pairs()``: ``(M, 2)`` int64 rows ``(robot, initiator)`` for every involved robot of
-  every pending operation other than its initiator; the world draws each robot toward its anchor.
+* ``attract_pairs()``: ``(M, 2)`` int64 rows ``(robot, anchor)``; the world draws each robot
+  toward its anchor. Every pending operation with initiator ``j`` and new partner ``k`` (the
+  robot every added edge ends at: ``k`` of L, LT, SL and SLT) contributes, in this order, one
+  row ``(p, k)`` per re-attached robot ``p`` (L and SL: ``N_j`` minus ``k`` and the kept
+  branch; LT and SLT: ``l``), then ``(k, j)`` and ``(j, k)``. (The v0 env drew everyone
+  to ``j``; drawing each robot to the robot it will link to is what lets a large group join a
+  hub that is already crowded with leaves -- measured, ``docs/baselines.md``.)
 
 The acceptance loop is plain Python over the requests (it is inherently sequential: a request's
 fate depends on the ones before it) but touches only O(involved) entries per request; everything
@@ -184,6 +189,7 @@ class Scheduler:
         heads: list[int] = []
         added_rows: list[Edge] = []
         counts: list[int] = []
+        rowcounts: list[int] = []
         make = ActionCodec.make_operation
         tick = self.tick_count
         pending = self.pending
@@ -196,8 +202,17 @@ class Scheduler:
             for r in inv:
                 busy[r] = True
             newly.extend(inv)
-            attract.extend(inv[1:])
-            heads.extend([j] * (len(inv) - 1))
+            # Anchors: every re-attached robot is drawn to k, the robot it will link to (in a
+            # crowd around a hub only k's neighbourhood has room for it); j and k to each other.
+            if code == LT or code == SLT:
+                k, movers = inv[2], inv[1:2]
+            else:
+                k, movers = inv[1], inv[2:]
+            attract.extend(movers)
+            attract.extend((k, j))
+            heads.extend([k] * len(movers))
+            heads.extend((j, k))
+            rowcounts.append(len(movers) + 2)
             added_rows.extend(added)
             counts.append(len(added))
             pending.append(PendingOperation(make(code, j, x, y), inv, removed, added, tick))
@@ -207,8 +222,7 @@ class Scheduler:
             first_new = len(self._start)
             n_new = len(counts)
             owners = np.arange(first_new, first_new + n_new)
-            # Every involved robot but the initiator is drawn to the initiator.
-            sizes = [len(p.involved) - 1 for p in pending[-n_new:]]
+            sizes = rowcounts
             rows = np.array([attract, heads], np.int64).T.reshape(-1, 2)
             self._attract = np.concatenate((self._attract, rows))
             self._attract_owner = np.concatenate((self._attract_owner, np.repeat(owners, sizes)))
@@ -221,7 +235,7 @@ class Scheduler:
 
     # ------------------------------------------------------------------ per tick
     def attract_pairs(self) -> np.ndarray:
-        """``(M, 2)`` int64 ``(robot, initiator)`` rows of the pending operations."""
+        """``(M, 2)`` int64 ``(robot, anchor)`` rows of the pending operations (module contract)."""
         return self._attract
 
     def after_tick(

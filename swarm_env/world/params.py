@@ -56,15 +56,16 @@ class WorldParams:
         Collision distance (m): robot centres closer than this count as a collision. The default
         0.25 m is ``0.25 * R_transfer`` (a Khepera IV is 0.14 m across).
     r_repulsion : float
-        Radius (m) of the short-range repulsion between any two robots (default ``2 *
-        r_collision``).
+        Radius (m) of the short-range repulsion between any two robots (default 0.4 m, ``1.6 *
+        r_collision``; the v0 env used 0.5 m: too wide to fit 119 leaves within ``R_range`` of
+        one hub at the 15-robot distances).
     commit_margin : float
         Margin (m) used by the environment: an operation's new links must be within
         ``R_range - commit_margin`` before it commits (default ``0.05 * R_range``).
     pair_skin : float
         Skin (m) of the Verlet candidate-pair list for repulsion: pairs within ``r_repulsion +
         pair_skin`` are listed and the list is rebuilt before any robot can have moved
-        ``pair_skin / 2`` since (default ``r_repulsion``).
+        ``pair_skin / 2`` since (default 0.5 m).
     k_spring : float
         Gain (1/s) of the spring on each tree edge's length: each endpoint moves at
         ``k_spring * (distance - target)`` along the edge.
@@ -101,7 +102,7 @@ class WorldParams:
     v_max: float = 0.5  # m/s, speed limit
     dt: float = 0.1  # s, tick length (ARGoS: 10 ticks/s)
     r_collision: float = 0.25  # m, collision distance (0.25 * R_transfer)
-    r_repulsion: float = 0.5  # m, repulsion radius (2 * r_collision)
+    r_repulsion: float = 0.4  # m, repulsion radius (1.6 * r_collision; 0.5 in the v0 env)
     commit_margin: float = 0.125  # m, commit when new links <= R_range - margin (0.05 * R_range)
     pair_skin: float = 0.5  # m, Verlet skin of the repulsion candidate list
     k_spring: float = 1.0  # 1/s, edge-length spring gain
@@ -182,13 +183,14 @@ class WorldParams:
     ) -> WorldParams:
         """Parameters for other ranges, with the derived lengths scaled as in the defaults.
 
-        ``r_collision = 0.25 * R_transfer``, ``r_repulsion = pair_skin = 0.5 * R_transfer`` and
+        ``r_collision = 0.25 * R_transfer``, ``r_repulsion = 0.4 * R_transfer``, ``pair_skin = 0.5 *
+        R_transfer`` and
         ``commit_margin = 0.05 * R_range`` unless given in ``overrides``; every other field keeps
         its default unless overridden.
         """
         derived: dict[str, Any] = {
             "r_collision": 0.25 * R_transfer,
-            "r_repulsion": 0.5 * R_transfer,
+            "r_repulsion": 0.4 * R_transfer,
             "pair_skin": 0.5 * R_transfer,
             "commit_margin": 0.05 * R_range,
         }

@@ -1,8 +1,8 @@
 # ruff: noqa: E501
 """
-# Swarm topology (v0)
+# Swarm topology (v1)
 
-| Import               | `from swarm_env import topology_v0`  or  `pettingzoo.make("parallel", "SwarmTopo/Topology-v0")` |
+| Import               | `from swarm_env import topology_v1`  or  `pettingzoo.make("parallel", "SwarmTopo/Topology-v1")` |
 |----------------------|-------------------------------------------------------------------------------------------------|
 | Actions              | Discrete (masked)                                                                               |
 | Parallel API         | Yes (native)                                                                                    |
@@ -39,6 +39,11 @@ published results stay reproducible.
 
 ### Version History
 
+* v1: non-leaf neighbours are visible first when a robot has more than `K`
+  (`slot_visibility`); re-attached robots are drawn to their new partner `k`; repulsion radius
+  0.4 m; `StarScaled` scales `op_timeout` too. Observations, dynamics and rewards of v0 episodes
+  differ, so v0 results (and models trained on v0) are not comparable; v0 is the code at the
+  git tag of its release.
 * v0: initial version.
 """
 
