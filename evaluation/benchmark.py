@@ -7,6 +7,7 @@ Usage
     python -m evaluation.benchmark --policies star line planner random noop \\
         --sizes 15 30 60 --seeds 5 --out results/
     python -m evaluation.benchmark --quick          # the README's < 2 minute run
+    python -m evaluation.benchmark --policies star line --initial-tree broom --stop-at topology
 
 Writes into ``--out``: ``results.csv`` (one row per episode: :meth:`EpisodeRecord.row`),
 ``summary.md`` (mean ± std per policy × size, :mod:`evaluation.summary`) and the PNG plots
@@ -19,6 +20,11 @@ Contract
   the CPU count; ``1`` runs in this process). Seeds are ``seed_base .. seed_base + seeds - 1``;
   the same seed gives every policy the same initial positions and tree. Only the lowest seed's
   episodes keep their trajectories (for the pictures).
+* ``--initial-tree`` (default ``random``: the env's seeded random tree) may name a shape of
+  :data:`swarm_env.topology.shapes.SHAPES`; every episode then starts from that shape on
+  ``0..N-1`` (passed as the env's ``initial_tree``), placed in the plane from the seed. The
+  shape is the ``initial_tree`` column of ``results.csv`` and is named in the preamble of
+  ``summary.md`` (one shape per run, so the table itself is unchanged).
 * Worker processes get one BLAS / OpenMP / numba thread each (unless the caller set the
   variables), so ``workers`` processes use ``workers`` cores.
 * An episode that raises is reported on stderr with its traceback, gets a row with ``error``
@@ -50,13 +56,16 @@ from evaluation.runner import (
     run_episode,
 )
 from evaluation.summary import write_csv, write_summary
+from swarm_env.topology.shapes import SHAPES, make_shape
 
-__all__ = ["QUICK", "BenchmarkResult", "main", "run_benchmark"]
+__all__ = ["INITIAL_TREES", "QUICK", "BenchmarkResult", "main", "run_benchmark"]
 
 DEFAULT_POLICIES = ("star", "line", "planner", "random", "noop")
 DEFAULT_SIZES = (15, 30, 60)
 #: What ``--quick`` sets (each only where the option was not given explicitly).
 QUICK: dict[str, Any] = {"sizes": [8, 15], "seeds": 3}
+#: What ``--initial-tree`` accepts: the env's random tree or a named structured shape.
+INITIAL_TREES: tuple[str, ...] = ("random", *SHAPES)
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
@@ -144,14 +153,15 @@ def run_benchmark(
     plots: bool = True,
     progress: bool = True,
     stop_at: str = "arrangement",
+    initial_tree: str = "random",
 ) -> BenchmarkResult:
     """Run the benchmark and write ``results.csv``, ``summary.md`` and ``plots/*.png``.
 
     Raises
     ------
     ValueError, KeyError
-        On an unknown policy, distance preset or planner target, or a non-positive size,
-        seed count, step cap or worker count (before anything runs).
+        On an unknown policy, distance preset, planner target or initial tree, or a
+        non-positive size, seed count, step cap or worker count (before anything runs).
     """
     for p in policies:
         resolve_policy(p)  # fail fast on an unknown name
@@ -171,12 +181,22 @@ def run_benchmark(
         raise ValueError(f"max_steps must be >= 1, got {max_steps}")
     if stop_at not in STOP_AT:
         raise ValueError(f"stop_at = {stop_at!r} is invalid: must be one of {STOP_AT}")
+    if initial_tree not in INITIAL_TREES:
+        raise ValueError(
+            f"initial_tree = {initial_tree!r} is invalid: must be one of {INITIAL_TREES}"
+        )
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     criteria = ArrangementCriteria() if criteria is None else criteria
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+
+    def tree_options(n: int) -> tuple[tuple[str, Any], ...]:
+        # "random" passes nothing, so the env draws its own tree exactly as before the option.
+        if initial_tree == "random":
+            return ()
+        return (("initial_tree", make_shape(initial_tree, n)),)
 
     specs = [
         EpisodeSpec(
@@ -189,6 +209,7 @@ def run_benchmark(
             criteria=criteria,
             record_trajectory=s == 0,
             stop_at=stop_at,
+            env_options=tree_options(int(n)),
         )
         for p in policies
         for n in sizes
@@ -222,7 +243,7 @@ def run_benchmark(
         rec, err = done[i]
         if rec is not None:
             records.append(rec)
-            rows.append({**rec.row(), "error": ""})
+            rows.append({**rec.row(), "initial_tree": initial_tree, "error": ""})
         else:
             errors.append((spec, err))
             rows.append(
@@ -231,6 +252,7 @@ def run_benchmark(
                     "n": spec.n,
                     "seed": spec.seed,
                     "distances": spec.distances,
+                    "initial_tree": initial_tree,
                     "error": err.strip().splitlines()[-1] if err else "error",
                 }
             )
@@ -239,7 +261,8 @@ def run_benchmark(
     summary_path = out / "summary.md"
     preamble = (
         f"policies {' '.join(policies)}; sizes {' '.join(map(str, sizes))}; {seeds} seed(s) "
-        f"from {seed_base}; distances {distances}; planner target {planner_target}; max steps "
+        f"from {seed_base}; initial tree {initial_tree}; distances {distances}; "
+        f"planner target {planner_target}; max steps "
         f"{max_steps if max_steps is not None else 'default (400 + 20 N)'}; "
         f"{len(specs)} episodes in {wall:.1f} s wall on {workers} worker(s)."
     )
@@ -289,6 +312,13 @@ def _parser() -> argparse.ArgumentParser:
         "or only at the cap",
     )
     ap.add_argument(
+        "--initial-tree",
+        choices=INITIAL_TREES,
+        default="random",
+        help="start every episode from the env's seeded random tree (default) or from a named "
+        "structured shape on 0..N-1 (swarm_env.topology.shapes), placed from the seed",
+    )
+    ap.add_argument(
         "--quick",
         action="store_true",
         help=f"small run for a first look: {QUICK} where not given explicitly",
@@ -321,6 +351,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             plots=not args.no_plots,
             progress=not args.no_progress,
             stop_at=args.stop_at,
+            initial_tree=args.initial_tree,
         )
     except (ValueError, KeyError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -478,6 +478,36 @@ def test_benchmark_smoke(tmp_path, capsys):
     assert "| policy |" in printed
 
 
+def test_benchmark_initial_tree_broom(tmp_path, capsys):
+    from swarm_env.topology import broom, excess_degree, internal_nodes
+
+    out = tmp_path / "broom"
+    argv = ["--policies", "star", "line", "--sizes", "8", "--seeds", "1", "--workers", "1"]
+    argv += ["--initial-tree", "broom", "--stop-at", "topology", "--no-plots", "--no-progress"]
+    assert benchmark_main([*argv, "--out", str(out)]) == 0
+    with open(out / "results.csv", newline="") as f:
+        rows = {r["policy"]: r for r in csv.DictReader(f)}
+    assert set(rows) == {"star", "line"}
+    # The episodes started from the broom, not from the env's random tree: the bounds are its.
+    tree = broom(8)
+    assert float(rows["star"]["lower_bound"]) == internal_nodes(tree) - 1
+    assert float(rows["line"]["lower_bound"]) == excess_degree(tree)
+    for r in rows.values():
+        assert r["initial_tree"] == "broom" and r["error"] == ""
+        assert r["success"] == "1.0" and r["link_losses"] == "0"
+    assert "initial tree broom" in (out / "summary.md").read_text()
+    assert not (out / "plots").exists()
+    capsys.readouterr()
+    # An unknown shape is refused by the parser (exit status 2), before anything runs.
+    with pytest.raises(SystemExit) as exc:
+        benchmark_main([*argv[:-6], "--initial-tree", "spiral", "--out", str(tmp_path / "x")])
+    assert exc.value.code == 2 and "spiral" in capsys.readouterr().err
+    from evaluation.benchmark import run_benchmark
+
+    with pytest.raises(ValueError, match="initial_tree = 'spiral'"):
+        run_benchmark(["star"], [8], 1, tmp_path / "y", initial_tree="spiral")
+
+
 def test_planner_reaches_a_random_labelled_target():
     rec = runner_mod.run_episode(
         runner_mod.EpisodeSpec("planner", 7, 3, planner_target="random", max_steps=300)

@@ -7,22 +7,7 @@ from __future__ import annotations
 import pytest
 
 from evaluation import runner
-from swarm_env.topology import Tree, excess_degree, internal_nodes
-
-
-def caterpillar(n: int) -> Tree:
-    spine = n // 2
-    legs = [(i % spine, spine + i) for i in range(n - spine)]
-    return Tree(n, [(i, i + 1) for i in range(spine - 1)] + legs)
-
-
-def broom(n: int) -> Tree:
-    h = n // 2
-    return Tree(n, [(i, i + 1) for i in range(h - 1)] + [(h - 1, j) for j in range(h, n)])
-
-
-def binary(n: int) -> Tree:
-    return Tree(n, [((i - 1) // 2, i) for i in range(1, n)])
+from swarm_env.topology import binary, broom, caterpillar, excess_degree, internal_nodes
 
 
 @pytest.mark.parametrize("shape", [caterpillar, broom, binary])

@@ -22,6 +22,7 @@ from swarm_env.topology.operations import (
     SuperLeafTransfer,
 )
 from swarm_env.topology.prufer import plan, prufer_sequence, tree_from_prufer
+from swarm_env.topology.shapes import SHAPES, binary, broom, caterpillar, make_shape, spider
 from swarm_env.topology.spectral import (
     HAVE_NUMBA,
     algebraic_connectivity,
@@ -49,4 +50,10 @@ __all__ = [
     "plan",
     "prufer_sequence",
     "tree_from_prufer",
+    "SHAPES",
+    "binary",
+    "broom",
+    "caterpillar",
+    "make_shape",
+    "spider",
 ]
