@@ -27,6 +27,7 @@ rule depends on magic indices.
 
 from __future__ import annotations
 
+import zlib
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -38,7 +39,7 @@ from swarm_env.env.actions import ActionCodec
 from swarm_env.env.objectives import TASK_DIM
 from swarm_env.env.observations import ObservationLayout
 
-__all__ = ["DecentralisedPolicy", "LocalView", "Policy", "Observation"]
+__all__ = ["DecentralisedPolicy", "LocalView", "Observation", "Policy", "robot_seed_sequence"]
 
 #: One robot's observation dict, as the env returns it.
 Observation = Mapping[str, np.ndarray]
@@ -201,3 +202,12 @@ class DecentralisedPolicy(ABC):
     def view(self, observation: Observation) -> LocalView:
         """Decode one observation with this policy's layout."""
         return LocalView.decode(observation, self.layout)
+
+
+def robot_seed_sequence(root: np.random.SeedSequence, agent: str) -> np.random.SeedSequence:
+    """Robot ``agent``'s seed sequence: child ``i`` of ``root`` for ``robot_i`` (other names are
+    keyed by their CRC-32), so a robot's random stream does not depend on the other robots."""
+    prefix, _, index = agent.rpartition("_")
+    key = int(index) if prefix == "robot" and index.isdigit() else zlib.crc32(agent.encode())
+    # spawn_key makes child `key` of `root` directly, without spawning the ones before it.
+    return np.random.SeedSequence(root.entropy, spawn_key=(key,))

@@ -11,12 +11,11 @@
 
 from __future__ import annotations
 
-import zlib
 from typing import Any
 
 import numpy as np
 
-from baselines.base import DecentralisedPolicy, Observation
+from baselines.base import DecentralisedPolicy, Observation, robot_seed_sequence
 
 __all__ = ["NoOpPolicy", "RandomPolicy"]
 
@@ -43,7 +42,7 @@ class RandomPolicy(DecentralisedPolicy):
         self._root = np.random.SeedSequence(seed)
 
     def new_memory(self, agent: str) -> dict[str, Any]:
-        return {"rng": np.random.default_rng(_child_seed(self._root, agent))}
+        return {"rng": np.random.default_rng(robot_seed_sequence(self._root, agent))}
 
     def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
         mask = np.asarray(observation["action_mask"])
@@ -62,11 +61,3 @@ class NoOpPolicy(DecentralisedPolicy):
 
     def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
         return 0
-
-
-def _child_seed(root: np.random.SeedSequence, agent: str) -> np.random.SeedSequence:
-    """Robot ``agent``'s seed sequence, a child of ``root`` keyed by the robot's index."""
-    prefix, _, index = agent.rpartition("_")
-    key = int(index) if prefix == "robot" and index.isdigit() else zlib.crc32(agent.encode())
-    # spawn_key makes child `key` of `root` directly, without spawning the ones before it.
-    return np.random.SeedSequence(root.entropy, spawn_key=(key,))

@@ -23,6 +23,12 @@ An idle internal robot ``j`` (``deg(j) >= 2``, not locked) requests, if the mask
    neighbours, sees only leaves and its degree has not changed for ``probe_after`` steps, a
    *relocation* ``L(j, t)`` onto its nearest leaf ``t`` (below).
 
+Two waiting rules keep parallel leafizations from fighting over a chain (they only delay
+requests, so the counts below are unchanged): a robot does not request a leafization that
+would move a robot with a locked neighbour besides itself (``calm``: that neighbour may be
+drawn the other way), and after its own operation aborts it waits a random ``1..backoff``
+steps from its own seeded generator before asking again.
+
 Leaves never act. Many robots request in the same step; the env accepts those whose involved
 robots are disjoint, so leafizations run in parallel.
 
@@ -72,7 +78,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.base import DecentralisedPolicy, LocalView, Observation
+from baselines.base import DecentralisedPolicy, LocalView, Observation, robot_seed_sequence
 
 __all__ = ["StarPolicy", "beats"]
 
@@ -108,6 +114,16 @@ class StarPolicy(DecentralisedPolicy):
     slot_visibility : {"internal_first", "nearest"}
         The env's ``slot_visibility`` (a fact about the observation, like ``K``):
         :meth:`for_env` reads it from the env's config.
+    backoff : int
+        After its own operation aborts, a robot waits a random ``1..backoff`` steps (from its
+        own generator, seeded by :meth:`reset`) before requesting again; ``0`` retries at once.
+        Parallel leafizations along a chain pull its robots apart in opposite directions until
+        the links are taut and every one of them times out; retrying in lock-step repeats that
+        forever, random back-off breaks the tie (measured on brooms and spiders,
+        ``docs/structured_trees.md``). Default 10.
+    calm : bool
+        If true (default), a robot does not request a leafization that would move a robot with
+        a locked neighbour besides itself (:meth:`tugged`): it waits for the other operation.
 
     Examples
     --------
@@ -129,11 +145,18 @@ class StarPolicy(DecentralisedPolicy):
         *args: Any,
         probe_after: int = 10,
         slot_visibility: str = "internal_first",
+        backoff: int = 10,
+        calm: bool = True,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)
         if isinstance(probe_after, bool) or not isinstance(probe_after, int) or probe_after < 1:
             raise ValueError(f"probe_after must be an integer >= 1, got {probe_after!r}")
+        if isinstance(backoff, bool) or not isinstance(backoff, int) or backoff < 0:
+            raise ValueError(f"backoff must be an integer >= 0, got {backoff!r}")
+        self.backoff = backoff
+        self.calm = bool(calm)
+        self._root = np.random.SeedSequence()
         if slot_visibility not in ("internal_first", "nearest"):
             raise ValueError(
                 f"slot_visibility must be 'internal_first' or 'nearest', got {slot_visibility!r}"
@@ -153,15 +176,39 @@ class StarPolicy(DecentralisedPolicy):
             f"slot_visibility={self.slot_visibility!r})"
         )
 
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self._root = np.random.SeedSequence(seed)
+
+    def new_memory(self, agent: str) -> dict[str, Any]:
+        return {"rng": np.random.default_rng(robot_seed_sequence(self._root, agent))}
+
     def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
         v = self.view(observation)
         same_degree = memory.get("deg") == v.degree
         memory["deg"] = v.degree
+        # Back-off: locked right after a request means it was (almost surely) accepted; freed
+        # with the degree unchanged means it aborted (a commit makes the initiator a leaf).
+        if v.locked:
+            memory["mine"] = memory.get("mine", False) or memory.get("asked", False)
+        else:
+            if memory.get("mine", False) and same_degree and self.backoff:
+                memory["wait"] = int(memory["rng"].integers(1, self.backoff + 1))
+            memory["mine"] = False
+        memory["asked"] = False
+        if memory.get("wait", 0) > 0:
+            memory["wait"] -= 1
+            return 0
         slot = self.choose(v)
         if slot is not None:
             memory["quiet"] = 0
+            if self.calm and self.tugged(v, slot):
+                return 0
             action = self.codec.encode("L", slot)
-            return action if v.mask[action] else 0
+            if v.mask[action]:
+                memory["asked"] = True
+                return action
+            return 0
         # Rule 3: an idle hub with hidden neighbours that sees only leaves, unchanged for
         # `probe_after` steps, may have a hidden hub beside it; relocate to shuffle visibility.
         stuck = (
@@ -179,6 +226,7 @@ class StarPolicy(DecentralisedPolicy):
                 action = self.codec.encode("L", probe)
                 if v.mask[action]:
                     memory["quiet"] = 0
+                    memory["asked"] = True
                     return action
         return 0
 
@@ -204,6 +252,17 @@ class StarPolicy(DecentralisedPolicy):
             if mine >= float(listed.max()) * (1.0 - _HIDDEN_SLACK):
                 suspects.append(int(s))
         return self._best(v, suspects) if suspects else None
+
+    @staticmethod
+    def tugged(v: LocalView, slot: int) -> bool:
+        """Whether ``L(j, slot)`` would move a robot that has a locked neighbour besides ``j``.
+
+        That neighbour belongs to another pending operation, which may draw it away while this
+        one draws the moved robot to ``k``: the link between them goes taut and both time out.
+        """
+        moved = v.present.copy()
+        moved[slot] = False
+        return bool(np.any(v.hop2_locked[moved] & v.hop2_present[moved]))
 
     @staticmethod
     def probe_slot(v: LocalView) -> int | None:

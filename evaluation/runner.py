@@ -74,7 +74,7 @@ __all__ = [
     "PolicyEntry",
     "default_max_steps",
     "distances_for",
-    "timing_for",
+    "preset_options",
     "env_options_for",
     "random_target_tree",
     "register_prefix",
@@ -240,13 +240,15 @@ def distances_for(n: int, preset: str) -> dict[str, float]:
     raise ValueError(f"distances = {preset!r} is invalid: must be one of {DISTANCES}")
 
 
-def timing_for(n: int, preset: str) -> dict[str, float]:
-    """Env timing of a distance preset: ``{}`` for ``"default"``; for ``"paper"`` the
-    ``op_timeout`` of :func:`swarm_env.registry.paper_preset` (scaled with the distances)."""
+def preset_options(n: int, preset: str) -> dict[str, Any]:
+    """Env options of a distance preset besides the distances: ``{}`` for ``"default"``; for
+    ``"paper"`` the scaled ``op_timeout`` and the fixed robot size (``world_options``) of
+    :func:`swarm_env.registry.paper_preset`."""
     if preset == "paper":
         from swarm_env.registry import paper_preset
 
-        return {"op_timeout": paper_preset(n)["op_timeout"]}
+        p = paper_preset(n)
+        return {"op_timeout": p["op_timeout"], "world_options": p["world_options"]}
     distances_for(n, preset)  # validates the name
     return {}
 
@@ -506,7 +508,7 @@ def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
     # Later entries win: a spec's own env_options override the preset's distances and timing.
     env_kwargs = {
         **distances_for(spec.n, spec.distances),
-        **timing_for(spec.n, spec.distances),
+        **preset_options(spec.n, spec.distances),
         **env_options_for(kind),
         **dict(spec.env_options),
     }

@@ -32,9 +32,9 @@ id                                preset (on top of the :class:`SwarmConfig` def
 
 ``StarScaled-v1`` is the paper's star setting for larger swarms: every distance grows with
 ``N / 15`` (from ``N = 15`` up) so that the hub's ``N - 1`` leaves fit around it at
-``R_mission`` as in the paper, and ``op_timeout`` grows alike (:func:`paper_preset`). Explicit
-``R_range`` / ``R_mission`` / ``R_transfer`` / ``op_timeout`` kwargs still override the scaled
-values.
+``R_mission`` as in the paper, ``op_timeout`` grows alike and the robots keep their size
+(:func:`paper_preset`). Explicit ``R_range`` / ``R_mission`` / ``R_transfer`` / ``op_timeout``
+/ ``world_options`` kwargs still override the preset's values.
 
 Why not ``gymnasium.register``
 ------------------------------
@@ -97,6 +97,8 @@ _ENTRY_POINTS: Mapping[str, tuple[str, str]] = MappingProxyType(
 _BASE_N = 15
 _BASE_DISTANCES = {"R_range": 2.5, "R_transfer": 1.0, "R_mission": 1.5}
 _BASE_OP_TIMEOUT = 10.0  # s, the SwarmConfig default
+# The robots' own lengths at 15 robots (WorldParams defaults): kept when the ranges scale.
+_BODY_LENGTHS = {"r_collision": 0.25, "r_repulsion": 0.4, "pair_skin": 0.5}
 
 
 def paper_distances(n: int) -> dict[str, float]:
@@ -139,21 +141,32 @@ def paper_distances(n: int) -> dict[str, float]:
     return {k: v * scale for k, v in _BASE_DISTANCES.items()}
 
 
-def paper_preset(n: int) -> dict[str, float]:
-    """:func:`paper_distances` plus ``op_timeout`` scaled alike (``10 s * max(n, 15) / 15``).
+def paper_preset(n: int) -> dict[str, Any]:
+    """The keyword arguments of the paper's scaled setting for ``n`` robots.
 
-    The robots of an operation travel distances that grow with the ranges at a fixed speed
-    ``v_max``, so a fixed timeout would abort every operation of a large scaled swarm (at
-    ``n = 120`` operations need tens of seconds). This is what ``SwarmTopo/StarScaled-v1`` and
-    the benchmark's ``--distances paper`` use.
+    :func:`paper_distances`, plus:
+
+    * ``op_timeout`` scaled alike (``10 s * max(n, 15) / 15``): the robots of an operation
+      travel distances that grow with the ranges at a fixed speed ``v_max``, so a fixed timeout
+      would abort every operation of a large scaled swarm;
+    * ``world_options`` keeping the robots' own size at its 15-robot value (``r_collision =
+      0.25``, ``r_repulsion = 0.4``, ``pair_skin = 0.5`` m). Robots do not grow with the swarm
+      (the paper's are Khepera IVs throughout); left to
+      :meth:`~swarm_env.world.params.WorldParams.from_ranges` these would scale with
+      ``R_transfer``, and the larger ranges would give a hub's leaves no more room than at 15
+      robots.
+
+    This is what ``SwarmTopo/StarScaled-v1`` and the benchmark's ``--distances paper`` use.
 
     Examples
     --------
-    >>> paper_preset(60)
-    {'R_range': 10.0, 'R_transfer': 4.0, 'R_mission': 6.0, 'op_timeout': 40.0}
+    >>> p = paper_preset(60)
+    >>> p["R_range"], p["op_timeout"], dict(p["world_options"])["r_repulsion"]
+    (10.0, 40.0, 0.4)
     """
-    out = paper_distances(n)
+    out: dict[str, Any] = dict(paper_distances(n))
     out["op_timeout"] = _BASE_OP_TIMEOUT * out["R_range"] / _BASE_DISTANCES["R_range"]
+    out["world_options"] = dict(_BODY_LENGTHS)
     return out
 
 

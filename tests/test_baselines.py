@@ -303,6 +303,49 @@ def test_star_policy_reaches_a_star_from_random_trees(n, seed):
     assert useful == bound  # every non-relocation commit removed one internal robot
 
 
+@pytest.mark.parametrize(("n", "seed"), [(60, 3), (120, 4)])
+def test_star_policy_at_large_n_uses_exactly_the_bound(n, seed):
+    # With the internal-first slots (env v1) rules 1-2 alone suffice: no relocation, however
+    # crowded the hubs get.
+    env = make_env(n, max_steps=2000)
+    env.reset(seed=seed)
+    bound = internal_nodes(env.tree) - 1
+    terminated, history = run(env, StarPolicy.for_env(env), seed=seed)
+    assert terminated and is_star(env.tree)
+    assert _star_counts(history) == (bound, 0)
+
+
+def test_star_policy_waits_rather_than_tugging_a_chain():
+    # Path 0-1-...-6; L(5, 6) pending locks 4, 5, 6. Robot 2 leafizing onto 1 would move 3,
+    # whose other neighbour 4 is locked: tugged. Onto 3 it would move 1 (neighbour 0 free).
+    # A straight path with 2 m links: the moved robot 4 is 4 m from 6, several steps away.
+    pos = np.array([(2.0 * i, 0.0) for i in range(7)])
+    env = make_env(7, initial_tree="path", positions=pos)
+    obs, _ = env.reset(seed=0)
+    slot_of = {int(r): k for k, r in enumerate(env.slots[5]) if r < 7}
+    act = {a: 0 for a in env.agents}
+    act["robot_5"] = env.codec.encode("L", slot_of[6])
+    obs, *_ = env.step(act)
+    assert env.locked[[4, 5, 6]].all() and env.pending
+    policy = StarPolicy.for_env(env)
+    v = policy.view(obs["robot_2"])
+    slot_of = {int(r): k for k, r in enumerate(env.slots[2]) if r < 7}
+    assert policy.tugged(v, slot_of[1]) and not policy.tugged(v, slot_of[3])
+
+
+def test_star_policy_backoff_is_validated_and_seeded():
+    env = make_env(30, max_steps=600)
+    with pytest.raises(ValueError, match="backoff"):
+        StarPolicy.for_env(env, backoff=-1)
+    with pytest.raises(ValueError, match="backoff"):
+        StarPolicy.for_env(env, backoff=True)
+    runs = []
+    for _ in range(2):
+        env.reset(seed=5)
+        runs.append(run(env, StarPolicy.for_env(env), seed=5)[1])
+    assert runs[0] == runs[1]
+
+
 # ---------------------------------------------------------------------------- line
 def _line_counts(history):
     """(transfers onto a leaf, other transfers), checking every commit is LT/SLT from deg >= 3."""

@@ -550,3 +550,23 @@ def test_stop_at_topology_ends_when_the_env_terminates():
     assert capped.measures["topology_step"] == full.measures["topology_step"]
     with pytest.raises(ValueError, match="stop_at"):
         runner_mod.run_episode(runner_mod.EpisodeSpec(policy="star", n=8, seed=3, stop_at="never"))
+
+
+def test_paper_preset_reaches_the_episode_env(monkeypatch) -> None:
+    built = []
+    real = runner_mod.parallel_env
+
+    def spy(**kw):
+        env = real(**kw)
+        built.append(env.config)
+        return env
+
+    monkeypatch.setattr(runner_mod, "parallel_env", spy)
+    spec = runner_mod.EpisodeSpec(policy="noop", n=30, seed=1, max_steps=2, distances="paper")
+    runner_mod.run_episode(spec)
+    (cfg,) = built
+    assert (cfg.R_range, cfg.R_transfer, cfg.R_mission, cfg.op_timeout) == (5.0, 2.0, 3.0, 20.0)
+    assert cfg.world_params().r_repulsion == 0.4  # the robots keep their size
+    assert runner_mod.preset_options(30, "default") == {}
+    with pytest.raises(ValueError, match="distances"):
+        runner_mod.preset_options(30, "huge")

@@ -18,7 +18,7 @@ from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper, OrderEnforcingWr
 import swarm_env
 from swarm_env import registry, topology_v1
 from swarm_env.env.parallel_env import SwarmEnv
-from swarm_env.registry import ENV_IDS, PRESETS, paper_distances
+from swarm_env.registry import ENV_IDS, PRESETS, paper_distances, paper_preset
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -98,6 +98,23 @@ def test_star_scaled_scales_with_n_and_explicit_distances_win() -> None:
     assert (cfg.R_range, cfg.R_transfer, cfg.R_mission) == (12.0, 4.0, 6.0)
     aec = pettingzoo.make("aec", "SwarmTopo/StarScaled-v1", n_robots=30)
     assert aec.unwrapped.config.R_range == 5.0
+
+
+@pytest.mark.parametrize("n", [2, 15, 30, 120])
+def test_star_scaled_scales_op_timeout_but_not_the_robots(n: int) -> None:
+    s = max(n, 15) / 15
+    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=n).config
+    assert cfg.op_timeout == pytest.approx(10.0 * s)
+    w = cfg.world_params()
+    assert (w.r_collision, w.r_repulsion, w.pair_skin) == (0.25, 0.4, 0.5)
+    # The commit margin is a fraction of the range, so it scales.
+    assert w.commit_margin == pytest.approx(0.05 * 2.5 * s)
+    # At 15 robots the preset is the plain default configuration.
+    if n <= 15:
+        default = pettingzoo.make("parallel", "SwarmTopo/Star-v1", n_robots=n).config
+        assert cfg.world_params() == default.world_params()
+        assert cfg.op_timeout == default.op_timeout
+    assert paper_preset(n)["R_range"] == paper_distances(n)["R_range"]
 
 
 def test_registration_is_idempotent() -> None:
