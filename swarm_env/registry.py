@@ -72,9 +72,7 @@ PRESETS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
     {
         "SwarmTopo/Topology-v1": MappingProxyType({}),
         "SwarmTopo/Star-v1": MappingProxyType({"objective": "lambda2", "target": "max"}),
-        "SwarmTopo/Line-v1": MappingProxyType(
-            {"objective": "lambda2", "target": "min"}
-        ),
+        "SwarmTopo/Line-v1": MappingProxyType({"objective": "lambda2", "target": "min"}),
         "SwarmTopo/Coverage-v1": MappingProxyType({"objective": "coverage", "target": "max"}),
         "SwarmTopo/StarScaled-v1": MappingProxyType({"objective": "lambda2", "target": "max"}),
     }

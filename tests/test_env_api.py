@@ -471,9 +471,7 @@ def test_slot_visibility_reaches_the_env_and_is_validated() -> None:
 
     tree, pos = _two_hubs(8)
     for rule, sees in (("internal_first", True), ("nearest", False)):
-        env = parallel_env(
-            n_robots=tree.n, initial_tree=tree, positions=pos, slot_visibility=rule
-        )
+        env = parallel_env(n_robots=tree.n, initial_tree=tree, positions=pos, slot_visibility=rule)
         env.reset(seed=0)
         assert (1 in env.slots[0]) is sees
     with pytest.raises(ValueError, match="slot_visibility"):

@@ -41,9 +41,7 @@ def test_movers_are_drawn_to_their_new_partner_and_j_k_to_each_other(data) -> No
     k = op.k
     movers = sorted({a if b == k else b for a, b in op.added_edges(tree)})
     rows = sched.attract_pairs()
-    assert sorted(map(tuple, rows.tolist())) == sorted(
-        [(p, k) for p in movers] + [(k, j), (j, k)]
-    )
+    assert sorted(map(tuple, rows.tolist())) == sorted([(p, k) for p in movers] + [(k, j), (j, k)])
     # Every involved robot is drawn somewhere, and nobody else.
     assert set(rows[:, 0].tolist()) == set(op.involved(tree))
 
