@@ -41,7 +41,7 @@ import os
 import sys
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -138,6 +138,42 @@ def _run_all(
             on_done(*fut.result())
 
 
+#: SwarmConfig fields the harness itself sets per episode (not settable with ``env_options``).
+HARNESS_FIELDS = ("n_robots", "max_steps", "objective", "target", "initial_tree")
+
+
+def _check_env_options(options: Mapping[str, Any] | None) -> tuple[tuple[str, Any], ...]:
+    """``options`` as sorted ``(name, value)`` pairs, validated by building a SwarmConfig."""
+    if not options:
+        return ()
+    from dataclasses import fields
+
+    from swarm_env.env.config import SwarmConfig
+
+    names = {f.name for f in fields(SwarmConfig)}
+    for key in options:
+        if key in HARNESS_FIELDS:
+            raise ValueError(f"env option {key!r} is set by the benchmark itself")
+        if key not in names:
+            raise ValueError(f"env option {key!r} is not a SwarmConfig field")
+    SwarmConfig(**dict(options))  # raises naming the field on a bad value
+    return tuple(sorted(options.items()))
+
+
+def _parse_env_option(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` with a TOML value (``r_sense=1.5``, ``slot_visibility="nearest"``)."""
+    import tomllib
+
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value.strip()  # a bare word: take it as a string
+    return key.strip(), parsed
+
+
 def run_benchmark(
     policies: Sequence[str] = DEFAULT_POLICIES,
     sizes: Sequence[int] = DEFAULT_SIZES,
@@ -154,15 +190,25 @@ def run_benchmark(
     progress: bool = True,
     stop_at: str = "arrangement",
     initial_tree: str = "random",
+    env_options: Mapping[str, Any] | None = None,
 ) -> BenchmarkResult:
     """Run the benchmark and write ``results.csv``, ``summary.md`` and ``plots/*.png``.
+
+    ``env_options`` are extra :class:`~swarm_env.env.config.SwarmConfig` fields for every
+    episode's env (e.g. ``{"r_sense": 1.5}``); they override the distance preset, but not
+    ``n_robots``, ``max_steps``, ``objective``, ``target`` or ``initial_tree``, which the
+    harness sets.
 
     Raises
     ------
     ValueError, KeyError
-        On an unknown policy, distance preset, planner target or initial tree, or a
-        non-positive size, seed count, step cap or worker count (before anything runs).
+        On an unknown policy, distance preset, planner target or initial tree, a
+        non-positive size, seed count, step cap or worker count, or an env option that is not
+        a settable field or has an invalid value (before anything runs).
     """
+    extra = _check_env_options(env_options)
+    # Only runs that set env options get the column, so default CSVs keep their columns.
+    opt_col = {"env_options": repr(dict(extra))} if extra else {}
     for p in policies:
         resolve_policy(p)  # fail fast on an unknown name
     if distances not in DISTANCES:
@@ -209,7 +255,7 @@ def run_benchmark(
             criteria=criteria,
             record_trajectory=s == 0,
             stop_at=stop_at,
-            env_options=tree_options(int(n)),
+            env_options=extra + tree_options(int(n)),
         )
         for p in policies
         for n in sizes
@@ -243,7 +289,7 @@ def run_benchmark(
         rec, err = done[i]
         if rec is not None:
             records.append(rec)
-            rows.append({**rec.row(), "initial_tree": initial_tree, "error": ""})
+            rows.append({**rec.row(), "initial_tree": initial_tree, **opt_col, "error": ""})
         else:
             errors.append((spec, err))
             rows.append(
@@ -253,6 +299,7 @@ def run_benchmark(
                     "seed": spec.seed,
                     "distances": spec.distances,
                     "initial_tree": initial_tree,
+                    **opt_col,
                     "error": err.strip().splitlines()[-1] if err else "error",
                 }
             )
@@ -262,7 +309,8 @@ def run_benchmark(
     preamble = (
         f"policies {' '.join(policies)}; sizes {' '.join(map(str, sizes))}; {seeds} seed(s) "
         f"from {seed_base}; initial tree {initial_tree}; distances {distances}; "
-        f"planner target {planner_target}; max steps "
+        + (f"env options {dict(extra)}; " if extra else "")
+        + f"planner target {planner_target}; max steps "
         f"{max_steps if max_steps is not None else 'default (400 + 20 N)'}; "
         f"{len(specs)} episodes in {wall:.1f} s wall on {workers} worker(s)."
     )
@@ -319,6 +367,16 @@ def _parser() -> argparse.ArgumentParser:
         "structured shape on 0..N-1 (swarm_env.topology.shapes), placed from the seed",
     )
     ap.add_argument(
+        "--env",
+        dest="env_options",
+        action="append",
+        type=_parse_env_option,
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra SwarmConfig field for every episode, TOML value (repeatable), e.g. "
+        "--env r_sense=1.5",
+    )
+    ap.add_argument(
         "--quick",
         action="store_true",
         help=f"small run for a first look: {QUICK} where not given explicitly",
@@ -352,6 +410,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress=not args.no_progress,
             stop_at=args.stop_at,
             initial_tree=args.initial_tree,
+            env_options=dict(args.env_options),
         )
     except (ValueError, KeyError) as e:
         print(f"error: {e}", file=sys.stderr)

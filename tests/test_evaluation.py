@@ -570,3 +570,35 @@ def test_paper_preset_reaches_the_episode_env(monkeypatch) -> None:
     assert runner_mod.preset_options(30, "default") == {}
     with pytest.raises(ValueError, match="distances"):
         runner_mod.preset_options(30, "huge")
+
+
+def test_benchmark_env_options_reach_every_episode(tmp_path) -> None:
+    out = tmp_path / "b"
+    rc = benchmark_main(
+        ["--policies", "noop", "--sizes", "6", "--seeds", "1", "--max-steps", "3",
+         "--no-plots", "--no-progress", "--workers", "1", "--out", str(out),
+         "--env", "r_sense=1.25", "--env", 'slot_visibility="nearest"']
+    )  # fmt: skip
+    assert rc == 0
+    (row,) = list(csv.DictReader(open(out / "results.csv")))
+    assert row["env_options"] == repr({"r_sense": 1.25, "slot_visibility": "nearest"})
+    # Coverage is measured with the env's r_sense: one robot covers at most pi r^2.
+    assert float(row["final_coverage"]) <= 6 * math.pi * 1.25**2 + 1e-9
+    assert float(row["final_coverage"]) > 6 * math.pi * 0.75**2  # more than the default r
+
+
+@pytest.mark.parametrize(
+    ("opt", "match"),
+    [("n_robots=5", "set by the benchmark"), ("warp=1", "not a SwarmConfig field"),
+     ("r_sense=-1", "r_sense"), ("oops", "KEY=VALUE")],
+)  # fmt: skip
+def test_benchmark_rejects_bad_env_options(tmp_path, opt, match, capsys) -> None:
+    args = ["--policies", "noop", "--sizes", "6", "--seeds", "1", "--out", str(tmp_path),
+            "--env", opt]  # fmt: skip
+    if match == "KEY=VALUE":
+        with pytest.raises(SystemExit):
+            benchmark_main(args)
+        assert match in capsys.readouterr().err
+    else:
+        assert benchmark_main(args) == 2
+        assert match in capsys.readouterr().err
