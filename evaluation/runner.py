@@ -136,10 +136,15 @@ class PolicyEntry:
         picks the env's objective).
     make : callable
         ``PolicyContext -> Policy``, called after ``env.reset``.
+    requires : mapping
+        Env config values the policy needs (a learned policy: the observation options it was
+        trained with); an episode whose env differs raises ``ValueError`` naming them, rather
+        than feeding the policy observations it never saw.
     """
 
     target_kind: Callable[[Mapping[str, Any]], str | None]
     make: Callable[[PolicyContext], Policy]
+    requires: Mapping[str, Any] = field(default_factory=dict)
 
 
 def _baseline(module: str, cls_name: str) -> Callable[[PolicyContext], Policy]:
@@ -188,10 +193,12 @@ POLICIES: dict[str, PolicyEntry] = {
 def _ppo_entry(path: str) -> PolicyEntry:
     """``ppo:PATH``: a learned policy; its target is read from the model's training env."""
     # Imported here so that evaluation without learned policies never loads torch.
-    from training.policy import load_cached, target_kind
+    from training.policy import load_cached, observation_options, target_kind
 
     kind = target_kind(path)
-    return PolicyEntry(lambda o, k=kind: k, lambda ctx: load_cached(path))
+    return PolicyEntry(
+        lambda o, k=kind: k, lambda ctx: load_cached(path), requires=observation_options(path)
+    )
 
 
 #: Handlers of ``prefix:arg`` names: ``prefix -> (arg -> PolicyEntry)``.
@@ -513,6 +520,19 @@ def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
         **dict(spec.env_options),
     }
     env = parallel_env(n_robots=spec.n, max_steps=cap, **env_kwargs)
+    wrong = {
+        k: (v, getattr(env.config, k))
+        for k, v in entry.requires.items()
+        if getattr(env.config, k) != v
+    }
+    if wrong:
+        env.close()
+        detail = ", ".join(f"{k} = {v!r} (episode: {e!r})" for k, (v, e) in wrong.items())
+        hint = " ".join(f"--env {k}={v!r}" for k, (v, _) in wrong.items())
+        raise ValueError(
+            f"policy {spec.policy!r} was trained with {detail}; run the episode with the same "
+            f"options (benchmark: {hint})"
+        )
     try:
         return run_policy(
             env,

@@ -22,20 +22,29 @@ def _episode(name: str, **kw):
 def test_shipped_topology_policies_reach_their_target(name: str, kind: str) -> None:
     entry, _ = runner.resolve_policy(f"ppo:{MODELS / name}")
     assert entry.target_kind({}) == kind
+    assert dict(entry.requires) == {}  # trained with the default observation options
     for seed in (10_000, 10_001):
         rec = _episode(name, seed=seed, max_steps=300, stop_at="topology")
         assert rec.measures["success"] == 1.0, (name, seed)
         assert rec.measures["link_losses"] == 0
 
 
-def test_shipped_coverage_policy_nears_the_disjoint_disk_bound() -> None:
-    # Upper bound: N disjoint sensing disks (r_sense = R_mission / 2 = 0.75 m by default).
-    # The idle controller alone approaches it too (tree edges held at R_mission = 2 r_sense),
-    # so this checks that the policy keeps the swarm spread, not that it beats no-op.
+def test_shipped_coverage_policy_spreads_the_swarm_with_its_sensing_radius() -> None:
+    # Trained with r_sense = 1.5 m (= R_mission, so neighbours' disks overlap and the shape of
+    # the tree matters); run where it was trained, it more than doubles the initial coverage
+    # (28.9 -> 64.3 m2 on this seed when shipped) without losing a link. This guards the model
+    # against env changes, not its quality against the rules (docs/results.md).
     entry, _ = runner.resolve_policy(f"ppo:{MODELS / 'coverage.zip'}")
     assert entry.target_kind({}) is None
-    rec = _episode("coverage.zip", seed=10_000, max_steps=100, stop_at="cap")
-    bound = 15 * math.pi * 0.75**2
-    assert rec.measures["final_coverage"] >= 0.95 * bound
-    assert rec.measures["final_coverage"] > 1.2 * rec.measures["initial_coverage"]
-    assert rec.measures["link_losses"] == 0
+    assert dict(entry.requires) == {"r_sense": 1.5}
+    rec = _episode("coverage.zip", seed=10_000, max_steps=100, stop_at="cap",
+                   env_options=(("r_sense", 1.5),))  # fmt: skip
+    m = rec.measures
+    assert m["final_coverage"] > 2.0 * m["initial_coverage"]
+    assert m["final_coverage"] <= 15 * math.pi * 1.5**2  # the disjoint-disk bound
+    assert m["link_losses"] == 0
+
+
+def test_a_learned_policy_refuses_an_env_it_was_not_trained_for() -> None:
+    with pytest.raises(ValueError, match=r"r_sense = 1\.5 \(episode: 0\.75\).*--env r_sense=1\.5"):
+        _episode("coverage.zip", seed=0, max_steps=2, stop_at="cap")

@@ -39,8 +39,11 @@ __all__ = [
     "TASK_ATTRIBUTE",
     "from_spec",
     "load_cached",
+    "OBSERVATION_OPTIONS",
+    "observation_options",
     "target_kind",
     "target_kind_of_env",
+    "training_env",
 ]
 
 #: Model attribute (saved in the zip's ``data``) holding ``{"format": 1, "env": {...}}``.
@@ -161,8 +164,27 @@ def target_kind_of_env(env_kwargs: Mapping[str, Any]) -> str | None:
     )
 
 
+#: Training-env options that shape what a robot observes (``r_sense`` is a task feature): an
+#: evaluation env must match those a model recorded (:func:`observation_options`).
+OBSERVATION_OPTIONS = ("max_neighbors", "r_sense", "slot_visibility")
+
+
+def observation_options(path: str | Path) -> dict[str, Any]:
+    """The :data:`OBSERVATION_OPTIONS` a saved model's training config set explicitly.
+
+    Options the config left at their default are not recorded, so they are not returned."""
+    env = training_env(path)
+    return {k: env[k] for k in OBSERVATION_OPTIONS if k in env}
+
+
 def target_kind(path: str | Path) -> str | None:
     """:func:`target_kind_of_env` of a saved model's training env, read from the zip alone."""
+    return target_kind_of_env(training_env(path))
+
+
+def training_env(path: str | Path) -> dict[str, Any]:
+    """The env options a model saved by ``training.train`` was trained with (from the zip
+    alone, without torch)."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"no PPO model at {str(p)!r}")
@@ -176,7 +198,7 @@ def target_kind(path: str | Path) -> str | None:
         raise ValueError(
             f"{str(p)!r} does not record its training env (not saved by training.train)"
         )
-    return target_kind_of_env(task["env"])
+    return dict(task["env"])
 
 
 @functools.lru_cache(maxsize=16)
