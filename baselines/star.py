@@ -167,7 +167,13 @@ class StarPolicy(DecentralisedPolicy):
     @classmethod
     def for_env(cls, env: Any, **kwargs: Any) -> StarPolicy:
         """Build the policy from the env's space facts: ``K``, layout and visibility rule."""
-        kwargs.setdefault("slot_visibility", env.config.slot_visibility)
+        config = getattr(getattr(env, "unwrapped", env), "config", None)
+        if config is None:
+            raise TypeError(
+                f"StarPolicy.for_env needs the swarm env (with .config), got {type(env).__name__};"
+                " pass slot_visibility= explicitly to the constructor instead"
+            )
+        kwargs.setdefault("slot_visibility", config.slot_visibility)
         return super().for_env(env, **kwargs)
 
     def __repr__(self) -> str:
