@@ -41,9 +41,9 @@ published results stay reproducible.
 
 * v1: non-leaf neighbours are visible first when a robot has more than `K`
   (`slot_visibility`); re-attached robots are drawn to their new partner `k`; repulsion radius
-  0.4 m; `StarScaled` scales `op_timeout` too. Observations, dynamics and rewards of v0 episodes
-  differ, so v0 results (and models trained on v0) are not comparable; v0 is the code at the
-  git tag of its release.
+  0.4 m; `StarScaled` scales `op_timeout` and keeps the robots' size. Observations, dynamics
+  and rewards of v0 episodes differ, so v0 results (and models trained on v0) are not
+  comparable; v0 is the code at git tag `env-v0` (commit `eb71e65`).
 * v0: initial version.
 """
 
