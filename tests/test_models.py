@@ -18,7 +18,9 @@ def _episode(name: str, **kw):
     return runner.run_episode(runner.EpisodeSpec(policy=f"ppo:{MODELS / name}", n=15, **kw))
 
 
-@pytest.mark.parametrize(("name", "kind"), [("star.zip", "star"), ("line.zip", "path")])
+@pytest.mark.parametrize(
+    ("name", "kind"), [("star.zip", "star"), ("star_n30.zip", "star"), ("line.zip", "path")]
+)
 def test_shipped_topology_policies_reach_their_target(name: str, kind: str) -> None:
     entry, _ = runner.resolve_policy(f"ppo:{MODELS / name}")
     assert entry.target_kind({}) == kind
