@@ -189,7 +189,6 @@ class Scheduler:
         heads: list[int] = []
         added_rows: list[Edge] = []
         counts: list[int] = []
-        rowcounts: list[int] = []
         make = ActionCodec.make_operation
         tick = self.tick_count
         pending = self.pending
@@ -212,7 +211,6 @@ class Scheduler:
             attract.extend((k, j))
             heads.extend([k] * len(movers))
             heads.extend((j, k))
-            rowcounts.append(len(movers) + 2)
             added_rows.extend(added)
             counts.append(len(added))
             pending.append(PendingOperation(make(code, j, x, y), inv, removed, added, tick))
@@ -222,7 +220,8 @@ class Scheduler:
             first_new = len(self._start)
             n_new = len(counts)
             owners = np.arange(first_new, first_new + n_new)
-            sizes = rowcounts
+            # One row per involved robot: the movers, then k and j.
+            sizes = [len(p.involved) for p in pending[-n_new:]]
             rows = np.array([attract, heads], np.int64).T.reshape(-1, 2)
             self._attract = np.concatenate((self._attract, rows))
             self._attract_owner = np.concatenate((self._attract_owner, np.repeat(owners, sizes)))
