@@ -166,6 +166,7 @@ class DecentralisedPolicy(ABC):
         self.layout = layout
         self._memory: dict[str, dict[str, Any]] = {}
         self._seed: int | None = None
+        self._root = np.random.SeedSequence()
 
     @classmethod
     def for_env(cls, env: Any, **kwargs: Any) -> DecentralisedPolicy:
@@ -179,6 +180,12 @@ class DecentralisedPolicy(ABC):
         """Empty every robot's memory; ``seed`` seeds policies that draw random numbers."""
         self._memory = {}
         self._seed = seed
+        self._root = np.random.SeedSequence(seed)
+
+    def robot_rng(self, agent: str) -> np.random.Generator:
+        """A generator for robot ``agent`` from the :meth:`reset` seed
+        (:func:`robot_seed_sequence`): reproducible, and independent of the other robots."""
+        return np.random.default_rng(robot_seed_sequence(self._root, agent))
 
     def memory(self, agent: str) -> dict[str, Any]:
         """The memory of robot ``agent`` (created empty on first use)."""

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.base import DecentralisedPolicy, Observation, robot_seed_sequence
+from baselines.base import DecentralisedPolicy, Observation
 
 __all__ = ["NoOpPolicy", "RandomPolicy"]
 
@@ -33,16 +33,8 @@ class RandomPolicy(DecentralisedPolicy):
 
     name = "random"
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self._root = np.random.SeedSequence()
-
-    def reset(self, seed: int | None = None) -> None:
-        super().reset(seed)
-        self._root = np.random.SeedSequence(seed)
-
     def new_memory(self, agent: str) -> dict[str, Any]:
-        return {"rng": np.random.default_rng(robot_seed_sequence(self._root, agent))}
+        return {"rng": self.robot_rng(agent)}
 
     def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
         mask = np.asarray(observation["action_mask"])

@@ -78,7 +78,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.base import DecentralisedPolicy, LocalView, Observation, robot_seed_sequence
+from baselines.base import DecentralisedPolicy, LocalView, Observation
 
 __all__ = ["StarPolicy", "beats"]
 
@@ -156,7 +156,6 @@ class StarPolicy(DecentralisedPolicy):
             raise ValueError(f"backoff must be an integer >= 0, got {backoff!r}")
         self.backoff = backoff
         self.calm = bool(calm)
-        self._root = np.random.SeedSequence()
         if slot_visibility not in ("internal_first", "nearest"):
             raise ValueError(
                 f"slot_visibility must be 'internal_first' or 'nearest', got {slot_visibility!r}"
@@ -182,12 +181,8 @@ class StarPolicy(DecentralisedPolicy):
             f"slot_visibility={self.slot_visibility!r})"
         )
 
-    def reset(self, seed: int | None = None) -> None:
-        super().reset(seed)
-        self._root = np.random.SeedSequence(seed)
-
     def new_memory(self, agent: str) -> dict[str, Any]:
-        return {"rng": np.random.default_rng(robot_seed_sequence(self._root, agent))}
+        return {"rng": self.robot_rng(agent)}
 
     def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
         v = self.view(observation)
