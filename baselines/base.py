@@ -65,7 +65,7 @@ class Policy(Protocol):
 class LocalView:
     """One robot's observation, decoded by field name.
 
-    Degrees are integers (the observation stores ``degree / K``); positions are relative to the
+    Degrees are integers (decoded with ``layout.decode_degree``); positions are relative to the
     robot, in the world frame, in units of ``R_range``. Slot ``s`` is empty where
     ``present[s]`` is ``False`` (its other entries are then zero).
 
@@ -112,12 +112,10 @@ class LocalView:
             raise ValueError(
                 f"observation vector has shape {vec.shape}, the layout expects ({layout.size},)"
             )
-        K = layout.K
         get = layout.get
 
         def deg(name: str) -> np.ndarray:
-            # Degrees are stored as degree / K in float32: rounding recovers them exactly.
-            return np.rint(get(vec, name) * K).astype(np.int64)
+            return layout.decode_degree(get(vec, name))
 
         return cls(
             degree=int(deg("self_degree")),

@@ -480,8 +480,9 @@ def test_slot_visibility_reaches_the_env_and_is_validated() -> None:
         neighbor_slots(TreeArrays.from_tree(tree), pos, 8, "farthest")
 
 
+@pytest.mark.parametrize("encoding", ["linear", "saturating"])
 @pytest.mark.parametrize("K", [2, 3, 8])
-def test_compiled_and_numpy_observations_are_identical(K: int) -> None:
+def test_compiled_and_numpy_observations_are_identical(K: int, encoding: str) -> None:
     # "auto" is the compiled kernel where numba is importable (the "fast" extra, installed by
     # scripts/setup.sh); without numba both sides are the numpy path.
     from strategies import decode_prufer
@@ -490,7 +491,7 @@ def test_compiled_and_numpy_observations_are_identical(K: int) -> None:
     from swarm_env.env.observations import ObservationLayout, neighbor_slots
 
     rng = np.random.default_rng(K)
-    codec, layout = ActionCodec(K), ObservationLayout(K, 3)
+    codec, layout = ActionCodec(K), ObservationLayout(K, 3, encoding)
     task = np.array([0.2, -1.5, 3.0], np.float32)
     for _ in range(10):
         n = int(rng.integers(2, 60))
@@ -510,6 +511,52 @@ def test_compiled_and_numpy_observations_are_identical(K: int) -> None:
         ]
         for u, v in zip(*views, strict=True):
             np.testing.assert_array_equal(u, v)
+
+
+@pytest.mark.parametrize("K", [2, 3, 8, 16])
+@pytest.mark.parametrize("encoding", ["linear", "saturating"])
+def test_degree_encoding_is_increasing_and_decodes_exactly(K: int, encoding: str) -> None:
+    from swarm_env.env.observations import ObservationLayout
+
+    layout = ObservationLayout(K, 3, encoding)
+    d = np.arange(4000)
+    f = layout.encode_degree(d)
+    assert f.dtype == np.float32
+    assert np.all(np.diff(f.astype(np.float64)) > 0)
+    np.testing.assert_array_equal(layout.decode_degree(f), d)
+    if encoding == "saturating":
+        assert f[-1] < 1.0
+        if K % 2 == 0:
+            assert f[K // 2] == np.float32(0.5)  # d = K/2 encodes to one half
+        with pytest.raises(ValueError, match="< 1"):
+            layout.decode_degree(np.array([1.0], np.float32))
+    else:
+        np.testing.assert_array_equal(f, (d / K).astype(np.float32))
+
+
+def test_saturating_degrees_reach_the_observation_and_its_bounds() -> None:
+    tree, pos = _two_hubs(8)  # two adjacent hubs, each with more than K neighbours
+    obs_by = {}
+    for encoding in ("linear", "saturating"):
+        env = parallel_env(
+            n_robots=tree.n, initial_tree=tree, positions=pos, degree_encoding=encoding
+        )
+        obs, _ = env.reset(seed=0)
+        space = env.observation_space("robot_0")["observation"]
+        assert all(space.contains(o["observation"]) for o in obs.values())
+        obs_by[encoding] = (env.layout, obs["robot_0"]["observation"])
+    deg = tree.degree(0)
+    assert deg > 8
+    for encoding, (layout, vec) in obs_by.items():
+        assert layout.degree_encoding == encoding
+        assert layout.decode_degree(layout.get(vec, "self_degree")) == deg
+        assert layout.decode_degree(layout.get(vec, "self_hidden")) == deg - 8
+    lin, sat = (float(obs_by[e][1][0]) for e in ("linear", "saturating"))
+    assert lin == pytest.approx(deg / 8) and sat == pytest.approx(deg / (deg + 4)) and sat < 1
+    high = SwarmEnv(n_robots=200, degree_encoding="saturating").observation_space("robot_0")
+    assert float(high["observation"].high[0]) == pytest.approx(199 / 203)
+    with pytest.raises(ValueError, match="degree_encoding"):
+        parallel_env(degree_encoding="log")
 
 
 def test_observations_do_not_depend_on_robot_ids() -> None:

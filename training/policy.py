@@ -166,7 +166,7 @@ def target_kind_of_env(env_kwargs: Mapping[str, Any]) -> str | None:
 
 #: Training-env options that shape what a robot observes (``r_sense`` is a task feature): an
 #: evaluation env must match those a model recorded (:func:`observation_options`).
-OBSERVATION_OPTIONS = ("max_neighbors", "r_sense", "slot_visibility")
+OBSERVATION_OPTIONS = ("max_neighbors", "r_sense", "slot_visibility", "degree_encoding")
 
 
 def observation_options(path: str | Path) -> dict[str, Any]:

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm_env.env.observations import DEGREE_ENCODINGS
 from swarm_env.topology.errors import InvalidTreeError
 from swarm_env.topology.spectral import path_lambda2
 from swarm_env.topology.tree import Tree
@@ -108,6 +109,11 @@ class SwarmConfig:
         can each hide their common link behind ``K`` nearer leaves, so that no robot observes
         it; with ``"internal_first"`` a robot with at most ``K`` non-leaf neighbours sees all of
         them.
+    degree_encoding : {"linear", "saturating"}
+        How the observation stores degrees and hidden counts ``d``: ``"linear"`` (default)
+        ``d / K``; ``"saturating"`` ``d / (d + K/2)``, bounded below 1, so that hubs of a large
+        swarm look like those of a small one (for zero-shot transfer across ``N``;
+        :mod:`swarm_env.env.observations`).
     op_timeout : float
         A pending operation that has not committed after this long aborts, ``>= dt`` (10 s).
     max_steps : int
@@ -179,6 +185,7 @@ class SwarmConfig:
     ticks_per_step: int = 5
     max_neighbors: int = 8
     slot_visibility: str = "internal_first"
+    degree_encoding: str = "linear"
     op_timeout: float = 10.0  # s
     max_steps: int = 500
     objective: str = "lambda2"
@@ -210,6 +217,11 @@ class SwarmConfig:
             self,
             "slot_visibility",
             _choice("slot_visibility", self.slot_visibility, SLOT_VISIBILITY),
+        )
+        put(
+            self,
+            "degree_encoding",
+            _choice("degree_encoding", self.degree_encoding, DEGREE_ENCODINGS),
         )
         put(self, "op_timeout", _real("op_timeout", self.op_timeout, positive=True))
         if self.op_timeout < self.dt:

@@ -26,27 +26,40 @@ order is total and id-free. Internally the slot array is ``(N, K)`` int64 with t
 in empty slots.
 
 **Observation** (``float32``): the fields of :class:`ObservationLayout`, each a contiguous slice
-of the vector, in this order (``K = max_neighbors``, ``D = K`` normalises degrees, positions are
-relative to the observing robot in units of ``R_range``; absent slots are all zero):
+of the vector, in this order (``K = max_neighbors``; ``enc`` is the degree encoding below;
+positions are relative to the observing robot in units of ``R_range``; absent slots are all
+zero):
 
 ================  ==================  ==============================================  ==========
 field             shape               meaning                                         range
 ================  ==================  ==============================================  ==========
-``self_degree``   ``()``              own tree degree / K                             [0, (N-1)/K]
+``self_degree``   ``()``              enc(own tree degree)                            [0, enc(N-1)]
 ``self_locked``   ``()``              1 if locked in a pending operation              {0, 1}
 ``self_leaf``     ``()``              1 if degree 1                                   {0, 1}
-``self_hidden``   ``()``              neighbours beyond the K slots / K               [0, (N-1)/K]
+``self_hidden``   ``()``              enc(neighbours beyond the K slots)              [0, enc(N-1)]
 ``nbr_present``   ``(K,)``            1 if the slot holds a neighbour                 {0, 1}
-``nbr_degree``    ``(K,)``            neighbour's degree / K                          [0, (N-1)/K]
+``nbr_degree``    ``(K,)``            enc(neighbour's degree)                         [0, enc(N-1)]
 ``nbr_locked``    ``(K,)``            neighbour locked                                {0, 1}
 ``nbr_leaf``      ``(K,)``            neighbour is a leaf                             {0, 1}
 ``nbr_rel_pos``   ``(K, 2)``          (x, y) of neighbour - own, / R_range            [-1, 1]
 ``hop2_present``  ``(K, K-1)``        2-hop slot holds a robot                        {0, 1}
-``hop2_degree``   ``(K, K-1)``        2-hop robot's degree / K                        [0, (N-1)/K]
+``hop2_degree``   ``(K, K-1)``        enc(2-hop robot's degree)                       [0, enc(N-1)]
 ``hop2_locked``   ``(K, K-1)``        2-hop robot locked                              {0, 1}
 ``hop2_rel_pos``  ``(K, K-1, 2)``     (x, y) of 2-hop robot - own, / R_range          [-2, 2]
 ``task``          ``(T,)``            the objective's task features                   per task
 ================  ==================  ==============================================  ==========
+
+**Degree encoding** ``enc(d)`` (the config's ``degree_encoding``; counts of hidden neighbours
+use it too):
+
+* ``"linear"`` (default): ``d / K``. Unbounded in ``N``: a policy trained on small swarms sees
+  hubs far outside its training range on large ones.
+* ``"saturating"``: ``d / (d + K/2)``, in ``[0, 1)``, ``1/3`` at ``d = K/4``, ``1/2`` at
+  ``d = K/2``; it compresses large degrees toward 1, so the degrees of a large swarm stay near
+  the range a small one shows, and it is still strictly increasing and exactly invertible in
+  float32 below degree 4000 (:meth:`ObservationLayout.decode_degree`).
+
+Both are computed in float64 and rounded once to float32.
 
 Multi-dimensional fields are stored C-order: ``nbr_rel_pos`` is ``x0, y0, x1, y1, ...`` and
 ``hop2_*`` iterate the neighbour slot first, then its 2-hop slot (and x, y last).
@@ -66,6 +79,7 @@ from swarm_env.env.actions import _use_numba
 from swarm_env.topology.tree import Tree
 
 __all__ = [
+    "DEGREE_ENCODINGS",
     "HAVE_NUMBA",
     "ObservationLayout",
     "TreeArrays",
@@ -74,6 +88,9 @@ __all__ = [
 ]
 
 _TWO_PI = 2.0 * np.pi
+
+#: The degree encodings, in the order of the integer code the compiled observation loop takes.
+DEGREE_ENCODINGS = ("linear", "saturating")
 
 
 @dataclass(frozen=True)
@@ -219,6 +236,9 @@ class ObservationLayout:
         ``K``.
     task_dim : int
         Length ``T`` of the objective's task features.
+    degree_encoding : {"linear", "saturating"}
+        How degrees and hidden counts are stored (module docstring): ``d / K`` (default) or
+        ``d / (d + K/2)``.
 
     Attributes
     ----------
@@ -238,29 +258,35 @@ class ObservationLayout:
 
     #: (name, shape builder, meaning) in vector order; shapes are functions of K and T.
     _SPEC = (
-        ("self_degree", lambda K, T: (), "own tree degree / K"),
+        ("self_degree", lambda K, T: (), "own tree degree, encoded"),
         ("self_locked", lambda K, T: (), "1 if locked in a pending operation"),
         ("self_leaf", lambda K, T: (), "1 if a leaf (degree 1)"),
-        ("self_hidden", lambda K, T: (), "neighbours beyond the K slots / K"),
+        ("self_hidden", lambda K, T: (), "neighbours beyond the K slots, encoded"),
         ("nbr_present", lambda K, T: (K,), "1 if the neighbour slot is occupied"),
-        ("nbr_degree", lambda K, T: (K,), "neighbour degree / K"),
+        ("nbr_degree", lambda K, T: (K,), "neighbour degree, encoded"),
         ("nbr_locked", lambda K, T: (K,), "1 if the neighbour is locked"),
         ("nbr_leaf", lambda K, T: (K,), "1 if the neighbour is a leaf"),
         ("nbr_rel_pos", lambda K, T: (K, 2), "neighbour position - own, / R_range"),
         ("hop2_present", lambda K, T: (K, K - 1), "1 if the 2-hop slot is occupied"),
-        ("hop2_degree", lambda K, T: (K, K - 1), "2-hop robot degree / K"),
+        ("hop2_degree", lambda K, T: (K, K - 1), "2-hop robot degree, encoded"),
         ("hop2_locked", lambda K, T: (K, K - 1), "1 if the 2-hop robot is locked"),
         ("hop2_rel_pos", lambda K, T: (K, K - 1, 2), "2-hop robot position - own, / R_range"),
         ("task", lambda K, T: (T,), "task features of the objective"),
     )
 
-    def __init__(self, max_neighbors: int, task_dim: int) -> None:
+    def __init__(self, max_neighbors: int, task_dim: int, degree_encoding: str = "linear") -> None:
         if max_neighbors < 2:
             raise ValueError(f"max_neighbors must be >= 2, got {max_neighbors}")
         if task_dim < 0:
             raise ValueError(f"task_dim must be >= 0, got {task_dim}")
+        if degree_encoding not in DEGREE_ENCODINGS:
+            raise ValueError(
+                f"degree_encoding must be one of {DEGREE_ENCODINGS}, got {degree_encoding!r}"
+            )
         self.K = int(max_neighbors)
         self.task_dim = int(task_dim)
+        self.degree_encoding = degree_encoding
+        self._enc_code = DEGREE_ENCODINGS.index(degree_encoding)
         self.fields: dict[str, tuple[slice, tuple[int, ...]]] = {}
         self.meanings: dict[str, str] = {}
         off = 0
@@ -274,7 +300,43 @@ class ObservationLayout:
         self._sl = {name: s for name, (s, _) in self.fields.items()}
 
     def __repr__(self) -> str:
-        return f"ObservationLayout(max_neighbors={self.K}, task_dim={self.task_dim})"
+        enc = "" if self.degree_encoding == "linear" else f", {self.degree_encoding!r}"
+        return f"ObservationLayout(max_neighbors={self.K}, task_dim={self.task_dim}{enc})"
+
+    def encode_degree(self, degrees: np.ndarray | int) -> np.ndarray:
+        """The float32 feature of degrees (or hidden counts) ``>= 0``, as :meth:`build` stores it.
+
+        Examples
+        --------
+        >>> ObservationLayout(8, 3, "saturating").encode_degree([0, 2, 4, 8])
+        array([0.        , 0.33333334, 0.5       , 0.6666667 ], dtype=float32)
+        """
+        d = np.asarray(degrees, dtype=np.float64)
+        return _encode(d, self.K, self._enc_code).astype(np.float32)
+
+    def decode_degree(self, features: np.ndarray) -> np.ndarray:
+        """Integer degrees from their float32 features (the inverse of :meth:`encode_degree`).
+
+        Exact for every degree below 4000 under both encodings, for any ``K >= 2`` (tested):
+        there the float32 features of consecutive degrees are distinct and each decodes to its
+        own degree. (Beyond, ``"saturating"`` features of neighbouring degrees can coincide.)
+
+        Features no degree encodes to decode to the nearest integer of the same formula
+        (negative ones to negative integers), except:
+
+        Raises
+        ------
+        ValueError
+            Under ``"saturating"``, if a feature is ``>= 1`` (no degree encodes to it, and the
+            inverse is undefined there).
+        """
+        x = np.asarray(features, dtype=np.float64)
+        K = self.K
+        if self._enc_code == 0:
+            return np.rint(x * K).astype(np.int64)
+        if np.any(x >= 1.0):
+            raise ValueError("saturating degree features must be < 1")
+        return np.rint(0.5 * K * x / (1.0 - x)).astype(np.int64)
 
     def slice(self, name: str) -> slice:
         """Slice of field ``name`` in the vector."""
@@ -303,8 +365,7 @@ class ObservationLayout:
         self, n_robots: int, task_low: np.ndarray, task_high: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(low, high)`` float32 vectors of the observation Box for a swarm of ``n_robots``."""
-        K = self.K
-        dmax = (n_robots - 1) / K
+        dmax = self.encode_degree(n_robots - 1)
         low = np.zeros(self.size, np.float32)
         high = np.ones(self.size, np.float32)
         for name in ("self_degree", "self_hidden", "nbr_degree", "hop2_degree"):
@@ -367,21 +428,23 @@ class ObservationLayout:
                 np.ascontiguousarray(task, dtype=np.float32),
                 1.0 / R_range,
                 offsets,
+                self._enc_code,
                 out,
             )
             return out
         hop2 = two_hop_slots(slots, back)
         M = K * (K - 1)
         out = np.empty((N, self.size), np.float32)
-        # One table row per robot, [present, degree / K, locked, leaf], gathered once per slot
+        # One table row per robot, [present, enc(degree), locked, leaf], gathered once per slot
         # kind; the sentinel row N is all zero, so empty slots read as absent.
+        code = self._enc_code
         tab = np.zeros((N + 1, 4), np.float32)
         tab[:N, 0] = 1.0
-        tab[:N, 1] = degrees * (1.0 / K)
+        tab[:N, 1] = _encode(degrees, K, code)
         tab[:N, 2] = locked
         tab[:N, 3] = degrees == 1
         out[:, sl["self_degree"].start : sl["self_leaf"].stop] = tab[:N, 1:4]
-        out[:, sl["self_hidden"]] = (np.maximum(degrees - K, 0) * (1.0 / K))[:, None]
+        out[:, sl["self_hidden"]] = _encode(np.maximum(degrees - K, 0), K, code)[:, None]
 
         # Relative positions in complex128 (x + iy), so that |rel| <= 1 (2 for 2-hop) survives
         # rounding and the x, y pairs come out interleaved by a float64 view. Empty slots
@@ -411,6 +474,14 @@ class ObservationLayout:
         return out
 
 
+def _encode(d: np.ndarray, K: int, code: int) -> np.ndarray:
+    """float64 degree features (``code`` indexes :data:`DEGREE_ENCODINGS`); the compiled loop
+    repeats these operations per element, so both builders store the same float32."""
+    if code == 0:
+        return d * (1.0 / K)
+    return d / (d + 0.5 * K)
+
+
 def _build_py(
     pos: np.ndarray,
     slots: np.ndarray,
@@ -421,24 +492,31 @@ def _build_py(
     task: np.ndarray,
     inv_r: float,
     offs: np.ndarray,
+    enc: int,
     out: np.ndarray,
 ) -> None:
     """:meth:`ObservationLayout.build` one robot at a time (numba subset).
 
-    ``offs`` are the starts of the fields after the four ``self_*`` ones, in layout order. The
-    arithmetic is the numpy path's, operation for operation, so the results are identical.
+    ``offs`` are the starts of the fields after the four ``self_*`` ones, in layout order;
+    ``enc`` the degree encoding's code. The arithmetic is the numpy path's, operation for
+    operation, so the results are identical.
     """
     N, K = slots.shape
     M1 = K - 1
     inv_k = 1.0 / K
+    half_k = 0.5 * K
+    # enc(d) for every degree, as _encode computes it (d / K or d / (d + K/2)).
+    ftab = np.empty(N + 1, np.float64)
+    for d in range(N + 1):
+        ftab[d] = d * inv_k if enc == 0 else d / (d + half_k)
     o_np, o_nd, o_nl, o_nf, o_nr, o_hp, o_hd, o_hl, o_hr, o_t = offs
     for i in range(N):
         out[i, :] = 0.0
         d = degrees[i]
-        out[i, 0] = d * inv_k
+        out[i, 0] = ftab[d]
         out[i, 1] = 1.0 if locked[i] else 0.0
         out[i, 2] = 1.0 if d == 1 else 0.0
-        out[i, 3] = (d - K) * inv_k if d > K else 0.0
+        out[i, 3] = ftab[d - K] if d > K else 0.0
         xi = pos[i, 0] * inv_r
         yi = pos[i, 1] * inv_r
         for k in range(K):
@@ -447,7 +525,7 @@ def _build_py(
                 continue
             dn = degrees[n]
             out[i, o_np + k] = 1.0
-            out[i, o_nd + k] = dn * inv_k
+            out[i, o_nd + k] = ftab[dn]
             out[i, o_nl + k] = 1.0 if locked[n] else 0.0
             out[i, o_nf + k] = 1.0 if dn == 1 else 0.0
             out[i, o_nr + 2 * k] = pos[n, 0] * inv_r - xi
@@ -459,7 +537,7 @@ def _build_py(
                     continue
                 c = k * M1 + q
                 out[i, o_hp + c] = 1.0
-                out[i, o_hd + c] = degrees[m] * inv_k
+                out[i, o_hd + c] = ftab[degrees[m]]
                 out[i, o_hl + c] = 1.0 if locked[m] else 0.0
                 out[i, o_hr + 2 * c] = pos[m, 0] * inv_r - xi
                 out[i, o_hr + 2 * c + 1] = pos[m, 1] * inv_r - yi

@@ -173,7 +173,7 @@ class SwarmEnv(ParallelEnv):
         self._row_base = np.arange(N) * (1 + K + 3 * K * (K - 1))  # flat index of mask rows
 
         self.codec = ActionCodec(K)
-        self.layout = ObservationLayout(K, TASK_DIM)
+        self.layout = ObservationLayout(K, TASK_DIM, config.degree_encoding)
         self.objective = make_objective(config)
         task = np.asarray(self.objective.task_features(), dtype=np.float32)
         if task.shape != (TASK_DIM,):
