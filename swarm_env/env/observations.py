@@ -138,7 +138,11 @@ class TreeArrays:
 
 
 def neighbor_slots(
-    arrays: TreeArrays, positions: np.ndarray, K: int, visibility: str = "internal_first"
+    arrays: TreeArrays,
+    positions: np.ndarray,
+    K: int,
+    visibility: str = "internal_first",
+    backend: str = "auto",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Slots by the module's rule: ``(slots, back)``, both ``(N, K)`` int64.
 
@@ -147,30 +151,54 @@ def neighbor_slots(
     empty), which :func:`two_hop_slots` uses to drop ``i`` from its neighbours' lists.
     ``visibility`` (``"internal_first"`` or ``"nearest"``) picks the visible neighbours of
     robots with more than ``K``.
+
+    ``backend`` (``"auto"``, ``"numba"`` or ``"numpy"``) as in :meth:`ObservationLayout.build`:
+    ``"auto"`` is the compiled kernel when numba is importable. Distances, bearings and the
+    visibility key are computed in numpy either way; the kernel only groups and sorts them,
+    so both backends give identical arrays for finite positions (tested).
     """
     if visibility not in ("internal_first", "nearest"):
         raise ValueError(
             f"visibility = {visibility!r} is invalid: must be 'internal_first' or 'nearest'"
         )
+    compiled = _use_numba(backend)  # validates the name even for an edgeless tree
     N = len(positions)
     src, dst, deg = arrays.src, arrays.dst, arrays.degrees
-    slots = np.full((N, K), N, np.int64)
-    back = np.full((N, K), K, np.int64)
     E2 = len(src)
     if E2 == 0:
-        return slots, back
+        return np.full((N, K), N, np.int64), np.full((N, K), K, np.int64)
     d = np.take(positions, dst, axis=0) - np.take(positions, src, axis=0)
     dist = np.hypot(d[:, 0], d[:, 1])
     ang = np.arctan2(d[:, 1], d[:, 0])
     ang[ang < 0] += _TWO_PI
-    rank = np.full(E2, K, np.int64)
-    if arrays.max_degree > K:
+    truncate = arrays.max_degree > K
+    if truncate:
         # Visible = the first K of each robot's neighbours by (leaf?, distance), ties by
         # bearing. Distances are < span, so adding span to leaves' ranks all of them last.
         rank_key = dist
         if visibility == "internal_first":
             span = float(dist.max()) * 2.0 + 1.0
             rank_key = dist + span * (np.take(deg, dst) == 1)
+    if compiled:
+        # float64 copies are exact, so they order and tie as the originals do.
+        f64 = np.float64
+        ang = np.ascontiguousarray(ang, f64)
+        dist = np.ascontiguousarray(dist, f64)
+        return _slots_nb(
+            np.ascontiguousarray(src, np.int64),
+            np.ascontiguousarray(dst, np.int64),
+            np.ascontiguousarray(rank_key, f64) if truncate else ang,
+            ang if truncate else dist,
+            ang,
+            dist,
+            truncate,
+            N,
+            K,
+        )
+    slots = np.full((N, K), N, np.int64)
+    back = np.full((N, K), K, np.int64)
+    rank = np.full(E2, K, np.int64)
+    if truncate:
         order = _group_sort(src, rank_key, ang)
         start = np.cumsum(deg) - deg
         vis = order[np.arange(E2) - start[src[order]] < K]
@@ -203,6 +231,87 @@ def _group_sort(group: np.ndarray, primary: np.ndarray, secondary: np.ndarray) -
     if np.any(ks[1:] == ks[:-1]):
         return np.lexsort((secondary, primary, group))
     return order
+
+
+def _slots_py(
+    src: np.ndarray,
+    dst: np.ndarray,
+    key1: np.ndarray,
+    key2: np.ndarray,
+    ang: np.ndarray,
+    dist: np.ndarray,
+    truncate: bool,
+    N: int,
+    K: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The grouping and sorting of :func:`neighbor_slots`, one edge at a time (numba subset).
+
+    Returns ``(slots, back)`` for ``N`` robots and ``K`` slots. Each robot keeps its first
+    ``K`` directed edges by ``(key1, key2, edge index)`` in a sorted list, by insertion: edges
+    arrive in index order and go after their ties, so the list is what the numpy path's
+    stable lexsort gives, with at most ``K`` shifts per edge even at a hub of degree ``N - 1``.
+    With ``truncate`` (``max_degree > K``; keys: visibility key, bearing) the kept lists are
+    then stably re-sorted by ``(ang, dist)``, as the numpy path re-sorts its visible edges from
+    their first order (full ties stay in that order); without it every robot has at most ``K``
+    edges and the keys already are ``(ang, dist)``. Inputs are assumed valid (no bounds
+    checks): :func:`neighbor_slots` has indexed ``positions`` with ``src`` and ``dst``.
+    """
+    E2 = len(src)
+    count = np.zeros(N, np.int64)
+    kept = np.empty((N, K), np.int64)  # robot i's kept edges, sorted, in kept[i, :count[i]]
+    for e in range(E2):
+        i = src[e]
+        m = count[i]
+        a = key1[e]
+        b = key2[e]
+        p = m  # e goes after every kept edge whose key is <= its own
+        while p > 0:
+            f = kept[i, p - 1]
+            if key1[f] < a or (key1[f] == a and key2[f] <= b):
+                break
+            p -= 1
+        if p == K:
+            continue  # the list is full and e sorts after all of it: hidden
+        if m < K:
+            count[i] = m + 1
+        else:
+            m = K - 1  # full: the last kept edge drops out
+        for j in range(m, p, -1):
+            kept[i, j] = kept[i, j - 1]
+        kept[i, p] = e
+    if truncate:
+        for i in range(N):
+            for j in range(1, count[i]):
+                f = kept[i, j]
+                a = ang[f]
+                b = dist[f]
+                p = j
+                while p > 0:
+                    g = kept[i, p - 1]
+                    if ang[g] < a or (ang[g] == a and dist[g] <= b):
+                        break
+                    kept[i, p] = g
+                    p -= 1
+                kept[i, p] = f
+    rank = np.full(E2, K, np.int64)
+    for i in range(N):
+        for r in range(count[i]):
+            rank[kept[i, r]] = r
+    slots = np.full((N, K), N, np.int64)
+    back = np.full((N, K), K, np.int64)
+    half = E2 // 2  # directed edge e's reverse is (e + half) % E2 (TreeArrays.from_edges)
+    for i in range(N):
+        for r in range(count[i]):
+            e = kept[i, r]
+            slots[i, r] = dst[e]
+            rev = e + half
+            if rev >= E2:
+                rev -= E2
+            back[i, r] = rank[rev]  # K: i is hidden from that neighbour
+    return slots, back
+
+
+_slots_nb = _njit(cache=True)(_slots_py) if HAVE_NUMBA else _slots_py
 
 
 @lru_cache(maxsize=16)
