@@ -14,7 +14,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 from swarm_env.env.actions import sample_masked
 from swarm_env.env.objectives import TASK_DIM
 from swarm_env.env.observations import TreeArrays
-from swarm_env.env.parallel_env import SwarmEnv, observe_swarm, parallel_env
+from swarm_env.env.parallel_env import StepArrays, SwarmEnv, observe_swarm, parallel_env
 from swarm_env.topology.operations import LeafTransfer, SuperLeafTransfer
 from swarm_env.topology.tree import Tree
 
@@ -577,3 +577,112 @@ def test_observations_do_not_depend_on_robot_ids() -> None:
     _, m2, o2 = observe_swarm(*args, TreeArrays.from_tree(tree2), pos2, lk2, *rest)
     np.testing.assert_array_equal(o2[perm], o1)
     np.testing.assert_array_equal(m2[perm], m1)
+
+
+# ---------------------------------------------------------------------------- array fast path
+
+
+def _assert_infos_equal(got: dict, want: dict) -> None:
+    """Same keys in the same order, equal values of the same types (NaN equal to NaN)."""
+    assert list(got) == list(want)
+    for key, value in want.items():
+        assert type(got[key]) is type(value), key
+        np.testing.assert_array_equal(got[key], value, err_msg=key)
+
+
+@pytest.mark.parametrize("illegal_action", ["noop", "raise"])
+def test_step_arrays_is_step_with_arrays(illegal_action: str) -> None:
+    """Same seeds and actions: ``step_arrays`` returns ``step``'s results, as arrays."""
+    n = 8
+    kw = {"n_robots": n, "max_steps": 25, "illegal_action": illegal_action}
+    ref, fast = parallel_env(**kw), parallel_env(**kw)
+    agents = ref.possible_agents
+    rng = np.random.default_rng(4)
+    seen = dict.fromkeys(("accepted", "committed", "illegal", "refused", "ended"), 0)
+    for episode in range(3):
+        obs, _ = ref.reset(seed=episode)
+        fast.reset(seed=episode)
+        masks = np.stack([obs[a]["action_mask"] for a in agents])
+        while ref.agents:
+            act = sample_masked(rng, masks)
+            act[rng.random(n) < 0.5] = 0
+            if rng.random() < 0.3:  # one masked-out request
+                i = int(rng.integers(n))
+                act[i] = int(rng.choice(np.flatnonzero(masks[i] == 0)))
+            given = act.copy()
+            try:
+                o, r, te, tr, inf = ref.step(dict(zip(agents, act.tolist(), strict=True)))
+            except ValueError as e:
+                assert illegal_action == "raise"
+                with pytest.raises(ValueError) as raised:
+                    fast.step_arrays(act)
+                assert str(raised.value) == str(e)
+                seen["refused"] += 1
+                continue  # nothing was stepped; both envs go on from the same state
+            res = fast.step_arrays(act)
+            np.testing.assert_array_equal(act, given)  # the caller's array is not written into
+            assert isinstance(res, StepArrays)
+            assert res.observations.dtype == np.float32 and res.action_masks.dtype == np.int8
+            np.testing.assert_array_equal(
+                res.observations, np.stack([o[a]["observation"] for a in agents])
+            )
+            np.testing.assert_array_equal(
+                res.action_masks, np.stack([o[a]["action_mask"] for a in agents])
+            )
+            assert type(res.reward) is float and r == dict.fromkeys(agents, res.reward)
+            assert type(res.terminated) is bool and te == dict.fromkeys(agents, res.terminated)
+            assert type(res.truncated) is bool and tr == dict.fromkeys(agents, res.truncated)
+            assert fast.agents == ref.agents
+            assert list(inf) == agents
+            for a, row in zip(agents, fast.robot_infos(res.info, res.accepted), strict=True):
+                _assert_infos_equal(row, inf[a])
+            np.testing.assert_array_equal(fast.state(), ref.state())
+            seen["accepted"] += int(res.accepted.sum())
+            seen["committed"] += res.info["ops_committed"]
+            seen["illegal"] += res.info["ops_illegal"]
+            seen["ended"] += res.terminated or res.truncated
+            masks = res.action_masks.copy()
+            # A copy: zeroing it (no-op included) must not make the next step's actions illegal.
+            res.action_masks[:] = 0
+    assert seen["ended"] == 3 and seen["accepted"] > 0 and seen["committed"] > 0
+    if illegal_action == "noop":
+        assert seen["illegal"] > 0 and seen["refused"] == 0
+    else:
+        assert seen["refused"] > 0 and seen["illegal"] == 0
+
+
+def test_step_arrays_rejects_bad_actions_naming_the_fault() -> None:
+    env = parallel_env(n_robots=6, max_steps=2)
+    zeros = np.zeros(6, np.int64)
+    with pytest.raises(RuntimeError, match=r"step_arrays\(\) called before reset\(\)"):
+        env.step_arrays(zeros)
+    env.reset(seed=0)
+    A = env.codec.n_actions
+    cases = [
+        (np.zeros(5, np.int64), ValueError, r"shape \(6,\) \(one per robot.*got \(5,\)"),
+        (np.zeros((6, 1), np.int64), ValueError, r"got \(6, 1\)"),
+        (np.int64(0), ValueError, r"got \(\)"),
+        (np.zeros(6), TypeError, "integer array, got dtype float64"),
+        (np.zeros(6, bool), TypeError, "integer array, got dtype bool"),
+        (np.array([0, 0, -1, 0, 0, 0]), ValueError, rf"robot_2: action -1 .* 0\.\.{A - 1}"),
+        (np.array([0, A, 0, 0, 0, 0], np.uint8), ValueError, rf"robot_1: action {A} is out"),
+    ]
+    for bad, error, match in cases:
+        with pytest.raises(error, match=match):
+            env.step_arrays(bad)
+    # The range message is the dict step's.
+    with pytest.raises(ValueError) as raised:
+        env.step({"robot_2": -1})
+    assert "robot_2: action -1 is out of range" in str(raised.value)
+    # Refused input steps nothing.
+    ref = parallel_env(n_robots=6, max_steps=2)
+    ref.reset(seed=0)
+    res = env.step_arrays(zeros.astype(np.int32))
+    o, *_ = ref.step(dict.fromkeys(ref.agents, 0))
+    assert res.info["step"] == 1
+    np.testing.assert_array_equal(
+        res.observations, np.stack([o[a]["observation"] for a in ref.possible_agents])
+    )
+    assert env.step_arrays(zeros).truncated
+    with pytest.raises(RuntimeError, match=r"step_arrays\(\) called after the episode ended"):
+        env.step_arrays(zeros)

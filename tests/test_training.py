@@ -236,6 +236,85 @@ def test_attr_and_method_access_by_row():
         venv.reset()
 
 
+def assert_infos_equal(got: dict, want: dict) -> None:
+    """Same keys in the same order, equal values of the same types (NaN equal to NaN)."""
+    assert list(got) == list(want)
+    for key, value in want.items():
+        assert type(got[key]) is type(value), key
+        if key == "episode":
+            assert got[key]["t"] >= 0.0  # wall time: not reproducible
+            assert {**got[key], "t": None} == {**value, "t": None}
+        else:
+            np.testing.assert_array_equal(got[key], value, err_msg=key)
+
+
+@pytest.mark.parametrize(
+    "env_kwargs",
+    [ENV, {**ENV, "initial_tree": "star"}, {**ENV, "info_metrics": "full", "target": "min"}],
+)
+def test_rollout_matches_the_dict_api(env_kwargs):
+    """The rows, rewards, dones and infos of the array fast path, against copies stepped
+    through the env's dict ``step`` here, with the VecEnv's documented bookkeeping."""
+    k, seed = 3, 13
+    venv = SwarmVecEnv(k, env_kwargs, seed=seed)
+    refs = [parallel_env(**env_kwargs) for _ in range(k)]
+    agents = refs[0].possible_agents
+    ref_obs, ref_reset_infos = [], []
+    for c, ref in enumerate(refs):
+        o, inf = ref.reset(seed=seed + c)
+        ref_obs.append(o)
+        ref_reset_infos.extend(inf[a] for a in agents)
+    obs = venv.reset()
+    ep_return, ep_length = np.zeros(k), np.zeros(k, np.int64)
+    rng = np.random.default_rng(5)
+    seen = {"ends": 0, "successes": 0, "illegal": 0, "accepted": 0}
+    for _ in range(3 * ENV["max_steps"] + 2):
+        np.testing.assert_array_equal(
+            obs, np.concatenate([stack(o, "observation") for o in ref_obs])
+        )
+        masks = venv.action_masks()
+        np.testing.assert_array_equal(
+            masks, np.concatenate([stack(o, "action_mask") for o in ref_obs]) == 1
+        )
+        assert len(venv.reset_infos) == k * N
+        for got, want in zip(venv.reset_infos, ref_reset_infos, strict=True):
+            assert_infos_equal(got, want)
+        actions = random_legal(masks, rng)
+        # Some masked-out requests, which the env refuses (illegal_action="noop").
+        wild = rng.random(k * N) < 0.1
+        actions[wild] = rng.integers(0, venv.action_space.n, int(wild.sum()))
+        obs, rewards, dones, infos = venv.step(actions)
+        assert len(infos) == k * N
+        for c, ref in enumerate(refs):
+            rows = slice(c * N, (c + 1) * N)
+            o, r, te, tr, inf = ref.step(dict(zip(agents, actions[rows].tolist(), strict=True)))
+            np.testing.assert_array_equal(rewards[rows], np.float32([r[a] for a in agents]))
+            ep_return[c] += r[agents[0]]
+            ep_length[c] += 1
+            want = [dict(inf[a]) for a in agents]
+            ended = not ref.agents
+            assert dones[rows].tolist() == [ended] * N
+            if ended:
+                for i, w in enumerate(want):
+                    w["terminal_observation"] = o[agents[i]]["observation"]
+                    w["TimeLimit.truncated"] = tr[agents[0]] and not te[agents[0]]
+                want[0]["episode"] = {"r": float(ep_return[c]), "l": int(ep_length[c]), "t": 0.0}
+                want[0]["is_success"] = te[agents[0]]
+                ep_return[c], ep_length[c] = 0.0, 0
+                seen["ends"] += 1
+                seen["successes"] += te[agents[0]]
+                o, rinf = ref.reset()
+                ref_reset_infos[rows] = [rinf[a] for a in agents]
+            ref_obs[c] = o
+            for got, w in zip(infos[rows], want, strict=True):
+                assert_infos_equal(got, w)
+            seen["illegal"] += inf[agents[0]]["ops_illegal"]
+            seen["accepted"] += sum(inf[a]["accepted"] for a in agents)
+    assert seen["ends"] >= k and seen["illegal"] > 0 and seen["accepted"] > 0
+    assert seen["successes"] > 0 or "initial_tree" not in env_kwargs
+    venv.close()
+
+
 @pytest.mark.parametrize(
     ("kwargs", "error", "match"),
     [

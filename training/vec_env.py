@@ -11,10 +11,10 @@ Contract
   ``np.stack(env_method("action_masks"))`` (``sb3_contrib.common.maskable.utils``); both are
   answered here, by the VecEnv itself, not by the copies.
 * Rewards: every row gets its robot's reward, i.e. the team reward of its copy.
-* All N robots act every step (the env keeps its N agents until the episode ends, and all end
-  together; anything else raises ``RuntimeError``). When a copy's episode ends (termination or
-  truncation) it is reset at once, and for each of its N rows ``dones`` is true,
-  ``infos[r]["terminal_observation"]`` is that robot's last observation,
+* All N robots act every step: each copy is stepped by ``SwarmEnv.step_arrays`` (the same step
+  as its dict ``step``, without the per-agent dicts), whose N robots end together. When a
+  copy's episode ends (termination or truncation) it is reset at once, and for each of its N
+  rows ``dones`` is true, ``infos[r]["terminal_observation"]`` is that robot's last observation,
   ``infos[r]["TimeLimit.truncated"]`` is ``truncated and not terminated`` (SB3 then bootstraps
   from the terminal value: a time limit is not a terminal state), and the returned observation
   and mask are the reset copy's first ones. The reset's infos go to ``reset_infos``.
@@ -135,49 +135,29 @@ class _Copies:
         dones = np.zeros(rows, bool)
         infos: list[dict[str, Any]] = []
         reset_infos: dict[int, list[dict[str, Any]]] = {}
-        acts = actions.tolist()
         for c, env in enumerate(self.envs):
             sl = slice(c * n, (c + 1) * n)
-            obs, rew, term, trunc, info = env.step(dict(zip(agents, acts[sl], strict=True)))
-            try:
-                rewards[sl] = [rew[a] for a in agents]
-                row_infos = [info[a] for a in agents]
-                terminated = {bool(term[a]) for a in agents}
-                truncated = {bool(trunc[a]) for a in agents}
-            except KeyError as e:
-                raise RuntimeError(
-                    f"env copy {c} stepped without robot {e}; SwarmVecEnv needs all N robots "
-                    "present every step until the episode ends"
-                ) from None
-            if len(terminated) != 1 or len(truncated) != 1:
-                raise RuntimeError(
-                    f"env copy {c}: robots disagree on termination/truncation; SwarmVecEnv "
-                    "needs all robots to end together"
-                )
-            done_t, done_tr = terminated.pop(), truncated.pop()
-            ended = not env.agents
-            if ended != (done_t or done_tr):
-                raise RuntimeError(
-                    f"env copy {c}: agents list is {env.agents!r} although terminated = "
-                    f"{done_t}, truncated = {done_tr}"
-                )
-            self.ep_return[c] += float(rew[agents[0]])
+            # The array fast path: the same step as env.step, without per-agent dicts.
+            res = env.step_arrays(actions[sl])
+            o[sl] = res.observations
+            m[sl] = res.action_masks  # int8 0/1 -> bool
+            rewards[sl] = res.reward
+            # One dict per row, as env.step's infos: the per-robot keys below cannot leak.
+            row_infos = env.robot_infos(res.info, res.accepted)
+            self.ep_return[c] += res.reward
             self.ep_length[c] += 1
-            self._gather(c, obs, o, m)
-            if ended:
+            if res.terminated or res.truncated:
                 dones[sl] = True
-                time_limit = done_tr and not done_t
-                # Own dicts per row: the per-robot keys below must not leak between robots.
-                row_infos = [dict(inf) for inf in row_infos]
+                time_limit = res.truncated and not res.terminated
                 for r, inf in enumerate(row_infos):
-                    inf["terminal_observation"] = o[c * n + r].copy()
+                    inf["terminal_observation"] = res.observations[r].copy()
                     inf["TimeLimit.truncated"] = time_limit
                 row_infos[0]["episode"] = {
                     "r": float(self.ep_return[c]),
                     "l": int(self.ep_length[c]),
                     "t": round(time.perf_counter() - self.t0, 6),
                 }
-                row_infos[0]["is_success"] = done_t
+                row_infos[0]["is_success"] = res.terminated
                 self.ep_return[c] = 0.0
                 self.ep_length[c] = 0
                 # No seed: the copy continues its own seeded generator.

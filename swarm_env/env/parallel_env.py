@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import warnings
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -28,10 +28,34 @@ from swarm_env.world.placement import (
 )
 from swarm_env.world.world import World
 
-__all__ = ["SwarmEnv", "observe_swarm", "parallel_env"]
+__all__ = ["StepArrays", "SwarmEnv", "observe_swarm", "parallel_env"]
 
 _RESET_OPTIONS = ("initial_tree", "positions")
 _COUNTERS = ("started", "committed", "aborted", "rejected", "illegal")
+
+
+class StepArrays(NamedTuple):
+    """What :meth:`SwarmEnv.step_arrays` returns; row ``i`` is robot ``robot_i``.
+
+    ``step`` returns the same data as dicts: ``observations[i]`` and ``action_masks[i]`` are
+    ``obs["robot_i"]``'s entries, ``reward`` / ``terminated`` / ``truncated`` every robot's
+    value, and ``infos["robot_i"] == dict(info, accepted=bool(accepted[i]))``
+    (:meth:`SwarmEnv.robot_infos` builds that list).
+    """
+
+    observations: np.ndarray
+    """``(N, D)`` float32, the env's own array (the dict's entries are views of it); the next
+    step or reset replaces it, never writes into it."""
+    action_masks: np.ndarray
+    """``(N, A)`` int8, a copy: writing into it cannot change legality."""
+    reward: float
+    """The team reward of the step."""
+    terminated: bool
+    truncated: bool
+    info: dict[str, Any]
+    """The infos shared by all robots (every key of ``infos[agent]`` but ``accepted``)."""
+    accepted: np.ndarray
+    """``(N,)`` bool, a copy: robot ``i``'s request was accepted this step."""
 
 
 class SwarmEnv(ParallelEnv):
@@ -123,6 +147,10 @@ class SwarmEnv(ParallelEnv):
     committed, aborted, rejected, illegal (this step / cumulative), ``n_pending``,
     ``degree_histogram`` (``h[d]`` robots of degree ``d``, length ``N``, read-only), ``time``
     (s), ``step``, and ``accepted`` (this robot's request was accepted this step).
+
+    ``step_arrays(actions)`` is the same step for an ``(N,)`` action array in robot order,
+    returning arrays and one shared info dict (:class:`StepArrays`) instead of per-agent dicts:
+    the fast path for vectorised trainers.
 
     ## Example
 
@@ -281,13 +309,93 @@ class SwarmEnv(ParallelEnv):
         dict[str, dict[str, Any]],
     ]:
         """Advance one step (``ticks_per_step`` ticks); see the class docstring."""
+        self._check_running("step")
+        reward, terminated, truncated = self._advance(self._parse_actions(actions))
+        agents = self.possible_agents
+        return (
+            self._obs_dict(),
+            dict.fromkeys(agents, reward),
+            dict.fromkeys(agents, terminated),
+            dict.fromkeys(agents, truncated),
+            self._infos(),
+        )
+
+    def step_arrays(self, actions: np.ndarray) -> StepArrays:
+        """:meth:`step` with arrays in robot order instead of per-agent dicts.
+
+        The same step as ``step({f"robot_{i}": actions[i] for i in range(N)})``: the same
+        validation, illegal-action handling, random draws, counters and rendering; only the
+        containers differ. For vectorised trainers, which want arrays anyway.
+
+        Parameters
+        ----------
+        actions : (N,) integer array
+            ``actions[i]`` is robot ``robot_i``'s action (``0`` = no-op).
+
+        Returns
+        -------
+        StepArrays
+            ``(observations, action_masks, reward, terminated, truncated, info, accepted)``;
+            see :class:`StepArrays` for how they map to :meth:`step`'s dicts.
+
+        Raises
+        ------
+        ValueError
+            ``actions`` is not of shape ``(N,)``, a value is outside ``0 .. A - 1``, or (with
+            ``illegal_action="raise"``) an action is masked out.
+        TypeError
+            ``actions`` is not of an integer dtype (bools and floats included).
+        RuntimeError
+            Called before :meth:`reset` or after the episode ended.
+        """
+        self._check_running("step_arrays")
+        a = np.asarray(actions)
+        if a.shape != (self.n,):
+            raise ValueError(
+                f"actions must have shape ({self.n},) (one per robot, in robot order), "
+                f"got {a.shape}"
+            )
+        if a.dtype.kind not in "iu":
+            raise TypeError(f"actions must be an integer array, got dtype {a.dtype}")
+        self._check_range(a, self.possible_agents)
+        # astype copies: the step overwrites illegal actions and must not write into the input.
+        reward, terminated, truncated = self._advance(a.astype(np.int64))
+        return StepArrays(
+            self._obs,
+            self._mask.copy(),
+            reward,
+            terminated,
+            truncated,
+            self._shared_info(),
+            self._accepted.copy(),
+        )
+
+    @staticmethod
+    def robot_infos(info: Mapping[str, Any], accepted: np.ndarray) -> list[dict[str, Any]]:
+        """One info dict per robot from the shared ``info`` and the ``accepted`` flags.
+
+        ``infos[agent]`` of :meth:`step` and :meth:`reset` is built by this, in robot order;
+        each robot gets its own dict (the values shared, as ``degree_histogram``, are not
+        copied).
+        """
+        return [dict(info, accepted=acc) for acc in accepted.tolist()]
+
+    def _check_running(self, name: str) -> None:
         if self._world is None:
-            raise RuntimeError("step() called before reset()")
+            raise RuntimeError(f"{name}() called before reset()")
         if not self.agents:
-            raise RuntimeError("step() called after the episode ended; call reset() first")
+            raise RuntimeError(f"{name}() called after the episode ended; call reset() first")
+
+    def _advance(self, act: np.ndarray) -> tuple[float, bool, bool]:
+        """The step itself, for valid ``(N,)`` int64 actions ``act`` (overwritten).
+
+        Updates the state (observations, masks, accepted flags, counters; ``agents`` emptied at
+        the episode's end) and renders in ``"human"`` mode; returns ``(reward, terminated,
+        truncated)``. :meth:`step` and :meth:`step_arrays` differ only in how they read
+        ``act`` and package the result.
+        """
         cfg = self.config
         codec = self.codec
-        act = self._parse_actions(actions)
 
         # Illegal (masked-out) requests: refused before scheduling.
         legal = np.take(self._mask, self._row_base + act) != 0
@@ -361,18 +469,12 @@ class SwarmEnv(ParallelEnv):
         self._potential = phi
         terminated = bool(self.objective.done(state)) and not sched.pending
         truncated = not terminated and self._steps >= cfg.max_steps
-
-        agents = self.agents
-        obs = self._obs_dict()
-        infos = self._infos()
-        rewards = dict.fromkeys(agents, float(reward))
-        terminations = dict.fromkeys(agents, terminated)
-        truncations = dict.fromkeys(agents, truncated)
         if terminated or truncated:
             self.agents = []
+        # Rendering reads the state only, so it may come before the caller packages the result.
         if self.render_mode == "human":
             self.render()
-        return obs, rewards, terminations, truncations, infos
+        return float(reward), terminated, truncated
 
     def state(self) -> np.ndarray:
         """Global state for centralised critics (float32; layout in ``docs/spaces.md``).
@@ -554,6 +656,11 @@ class SwarmEnv(ParallelEnv):
         )
 
     def _infos(self) -> dict[str, dict[str, Any]]:
+        infos = self.robot_infos(self._shared_info(), self._accepted)
+        return dict(zip(self.possible_agents, infos, strict=True))
+
+    def _shared_info(self) -> dict[str, Any]:
+        """The infos every robot shares (all keys but ``accepted``), fresh each call."""
         cfg = self.config
         pos = self._positions
         full = cfg.info_metrics == "full"
@@ -574,10 +681,7 @@ class SwarmEnv(ParallelEnv):
         shared["degree_histogram"] = self._degree_hist
         shared["time"] = self._world.time
         shared["step"] = self._steps
-        return {
-            a: dict(shared, accepted=acc)
-            for a, acc in zip(self.possible_agents, self._accepted.tolist(), strict=True)
-        }
+        return shared
 
     def _parse_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
         """Actions as an ``(N,)`` int64 array (missing agents: no-op); raise on bad input."""
@@ -605,14 +709,18 @@ class SwarmEnv(ParallelEnv):
                 except (TypeError, ValueError) as e:
                     raise type(e)(f"{name}: {e}") from None
             vals = vals.astype(np.int64)
+        self._check_range(vals, names)
+        act[idx] = vals
+        return act
+
+    def _check_range(self, vals: np.ndarray, names: list[str]) -> None:
+        """Raise ``ValueError`` naming the first robot whose integer action is out of range."""
         bad = (vals < 0) | (vals >= self.codec.n_actions)
         if bad.any():
             i = int(np.argmax(bad))
             raise ValueError(
                 f"{names[i]}: action {int(vals[i])} is out of range 0..{self.codec.n_actions - 1}"
             )
-        act[idx] = vals
-        return act
 
     def _illegal_message(self, j: int, action: int) -> str:
         reason = self.codec.refusal_reason(
