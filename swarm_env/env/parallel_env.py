@@ -756,7 +756,7 @@ def observe_swarm(
     ``slot_visibility``.
     """
     n = len(positions)
-    slots, back = neighbor_slots(arrays, positions, codec.K, visibility)
+    slots, back = neighbor_slots(arrays, positions, codec.K, visibility, backend=backend)
     n_locked = np.bincount(arrays.src[locked[arrays.dst]], minlength=n)
     masks = codec.masks(slots, arrays.degrees, locked, n_locked, backend=backend)
     obs = layout.build(
