@@ -113,21 +113,18 @@ class LocalView:
                 f"observation vector has shape {vec.shape}, the layout expects ({layout.size},)"
             )
         get = layout.get
-
-        def deg(name: str) -> np.ndarray:
-            return layout.decode_degree(get(vec, name))
-
+        degree, hidden, nbr_degree, hop2_degree = layout.degrees(vec)
         return cls(
-            degree=int(deg("self_degree")),
+            degree=degree,
             locked=bool(get(vec, "self_locked") > 0.5),
-            hidden=int(deg("self_hidden")),
+            hidden=hidden,
             present=get(vec, "nbr_present") > 0.5,
             rel=get(vec, "nbr_rel_pos").astype(np.float64),
-            nbr_degree=deg("nbr_degree"),
+            nbr_degree=nbr_degree,
             nbr_locked=get(vec, "nbr_locked") > 0.5,
             hop2_present=get(vec, "hop2_present") > 0.5,
             hop2_rel=get(vec, "hop2_rel_pos").astype(np.float64),
-            hop2_degree=deg("hop2_degree"),
+            hop2_degree=hop2_degree,
             hop2_locked=get(vec, "hop2_locked") > 0.5,
             mask=mask,
         )

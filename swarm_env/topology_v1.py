@@ -39,8 +39,9 @@ published results stay reproducible.
 
 ### Version History
 
-* v1, later addition (default unchanged): `degree_encoding="saturating"` stores degrees as
-  `d / (d + K/2)` instead of `d / K`; with the default `"linear"` every v1 episode is as before.
+* v1, later addition (default unchanged): `degree_encoding` = `"saturating"` (degrees as
+  `d / (d + K/2)`) or `"relative"` (own degree so, others' as `d / (d + own)`) instead of
+  `d / K`; with the default `"linear"` every v1 episode is as before.
 * v1: non-leaf neighbours are visible first when a robot has more than `K`
   (`slot_visibility`); re-attached robots are drawn to their new partner `k`; repulsion radius
   0.4 m; `StarScaled` scales `op_timeout` and keeps the robots' size. Observations, dynamics

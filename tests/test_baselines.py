@@ -316,17 +316,18 @@ def test_star_policy_at_large_n_uses_exactly_the_bound(n, seed):
 
 
 @pytest.mark.parametrize(("cls", "target"), [(StarPolicy, "max"), (LinePolicy, "min")])
-def test_rules_act_alike_under_both_degree_encodings(cls, target):
+def test_rules_act_alike_under_every_degree_encoding(cls, target):
     # The rules decode degrees through the env's layout, so the encoding must not change a
     # single action: the same commits, step for step, on a swarm with hubs above K.
     runs = []
-    for encoding in ("linear", "saturating"):
+    for encoding in ("linear", "saturating", "relative"):
         env = make_env(30, target=target, degree_encoding=encoding)
         terminated, history = run(env, cls.for_env(env), seed=3)
         runs.append((terminated, [commits for _, commits in history], env.positions.copy()))
-    assert runs[0][0] and runs[1][0]
-    assert runs[0][1] == runs[1][1] and any(runs[0][1])
-    np.testing.assert_array_equal(runs[0][2], runs[1][2])
+    assert all(r[0] for r in runs) and any(runs[0][1])
+    for other in runs[1:]:
+        assert other[1] == runs[0][1]
+        np.testing.assert_array_equal(other[2], runs[0][2])
 
 
 def test_star_policy_waits_rather_than_tugging_a_chain():

@@ -480,7 +480,7 @@ def test_slot_visibility_reaches_the_env_and_is_validated() -> None:
         neighbor_slots(TreeArrays.from_tree(tree), pos, 8, "farthest")
 
 
-@pytest.mark.parametrize("encoding", ["linear", "saturating"])
+@pytest.mark.parametrize("encoding", ["linear", "saturating", "relative"])
 @pytest.mark.parametrize("K", [2, 3, 8])
 def test_compiled_and_numpy_observations_are_identical(K: int, encoding: str) -> None:
     # "auto" is the compiled kernel where numba is importable (the "fast" extra, installed by
@@ -532,6 +532,36 @@ def test_degree_encoding_is_increasing_and_decodes_exactly(K: int, encoding: str
             layout.decode_degree(np.array([1.0], np.float32))
     else:
         np.testing.assert_array_equal(f, (d / K).astype(np.float32))
+
+
+def test_relative_degrees_decode_exactly() -> None:
+    from swarm_env.env.observations import ObservationLayout
+
+    layout = ObservationLayout(8, 3, "relative")
+    own, other = np.meshgrid(np.arange(1, 2000), np.arange(1, 2000), indexing="ij")
+    x = (other / (other + own)).astype(np.float32).astype(np.float64)  # as build() stores it
+    np.testing.assert_array_equal(np.rint(own * x / (1.0 - x)), other)
+    # Through a whole observation: the observer's degree first, then the others' against it.
+    tree, pos = _two_hubs(8)
+    env = parallel_env(n_robots=tree.n, initial_tree=tree, positions=pos,
+                       degree_encoding="relative")  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    from swarm_env.env.observations import neighbor_slots, two_hop_slots
+
+    slots, back = neighbor_slots(TreeArrays.from_tree(tree), env.positions, 8)
+    deg_ext = np.append(tree.degrees(), 0)  # the sentinel N has degree 0
+    hop2_deg = deg_ext[two_hop_slots(slots, back)]
+    for i in range(tree.n):
+        vec = obs[f"robot_{i}"]["observation"]
+        d, hidden, nbr, hop2 = env.layout.degrees(vec)
+        assert (d, hidden) == (tree.degree(i), max(tree.degree(i) - 8, 0))
+        for k, n in enumerate(env.slots[i]):
+            expect = tree.degree(int(n)) if n < tree.n else 0
+            assert nbr[k] == expect
+            assert env.layout.get(vec, "nbr_degree")[k] == np.float32(expect / (expect + d))
+        np.testing.assert_array_equal(hop2, hop2_deg[i])
+    with pytest.raises(ValueError, match="< 1"):
+        layout.degrees(np.full(layout.size, 1.0, np.float32))
 
 
 def test_saturating_degrees_reach_the_observation_and_its_bounds() -> None:

@@ -109,11 +109,12 @@ class SwarmConfig:
         can each hide their common link behind ``K`` nearer leaves, so that no robot observes
         it; with ``"internal_first"`` a robot with at most ``K`` non-leaf neighbours sees all of
         them.
-    degree_encoding : {"linear", "saturating"}
+    degree_encoding : {"linear", "saturating", "relative"}
         How the observation stores degrees and hidden counts ``d``: ``"linear"`` (default)
         ``d / K``; ``"saturating"`` ``d / (d + K/2)``, bounded below 1, so that hubs of a large
-        swarm look like those of a small one (for zero-shot transfer across ``N``;
-        :mod:`swarm_env.env.observations`).
+        swarm look like those of a small one (for zero-shot transfer across ``N``);
+        ``"relative"`` the robot's own as ``"saturating"`` and every other robot's as
+        ``d / (d + own degree)``, scale-free (:mod:`swarm_env.env.observations`).
     op_timeout : float
         A pending operation that has not committed after this long aborts, ``>= dt`` (10 s).
     max_steps : int

@@ -58,6 +58,12 @@ use it too):
   ``d = K/2``; it compresses large degrees toward 1, so the degrees of a large swarm stay near
   the range a small one shows, and it is still strictly increasing and exactly invertible in
   float32 below degree 4000 (:meth:`ObservationLayout.decode_degree`).
+* ``"relative"``: the observer's own degree ``s`` and hidden count as ``"saturating"``; every
+  neighbour's and 2-hop robot's degree ``d`` as ``d / (d + s)``, the share it would have of the
+  pair's links: in ``(0, 1)``, ``1/2`` when equal, larger for the bigger robot. Scale-free:
+  a robot of degree 6 next to a hub of 49 reads about what a robot of degree 2 next to a hub
+  of 14 reads in a 15-robot swarm (0.89 and 0.88). :meth:`ObservationLayout.degrees` inverts
+  it (the observer's degree first).
 
 Both are computed in float64 and rounded once to float32.
 
@@ -90,7 +96,7 @@ __all__ = [
 _TWO_PI = 2.0 * np.pi
 
 #: The degree encodings, in the order of the integer code the compiled observation loop takes.
-DEGREE_ENCODINGS = ("linear", "saturating")
+DEGREE_ENCODINGS = ("linear", "saturating", "relative")
 
 
 @dataclass(frozen=True)
@@ -345,9 +351,10 @@ class ObservationLayout:
         ``K``.
     task_dim : int
         Length ``T`` of the objective's task features.
-    degree_encoding : {"linear", "saturating"}
-        How degrees and hidden counts are stored (module docstring): ``d / K`` (default) or
-        ``d / (d + K/2)``.
+    degree_encoding : {"linear", "saturating", "relative"}
+        How degrees and hidden counts are stored (module docstring): ``d / K`` (default),
+        ``d / (d + K/2)``, or the latter for the observer and ``d / (d + own degree)`` for
+        the others.
 
     Attributes
     ----------
@@ -413,7 +420,9 @@ class ObservationLayout:
         return f"ObservationLayout(max_neighbors={self.K}, task_dim={self.task_dim}{enc})"
 
     def encode_degree(self, degrees: np.ndarray | int) -> np.ndarray:
-        """The float32 feature of degrees (or hidden counts) ``>= 0``, as :meth:`build` stores it.
+        """The float32 feature of degrees (or hidden counts) ``>= 0``, as :meth:`build` stores
+        the observer's own (``self_degree``, ``self_hidden``); for ``"linear"`` and
+        ``"saturating"`` also every other robot's.
 
         Examples
         --------
@@ -421,7 +430,7 @@ class ObservationLayout:
         array([0.        , 0.33333334, 0.5       , 0.6666667 ], dtype=float32)
         """
         d = np.asarray(degrees, dtype=np.float64)
-        return _encode(d, self.K, self._enc_code).astype(np.float32)
+        return _encode(d, self.K, min(self._enc_code, 1)).astype(np.float32)
 
     def decode_degree(self, features: np.ndarray) -> np.ndarray:
         """Integer degrees from their float32 features (the inverse of :meth:`encode_degree`).
@@ -446,6 +455,29 @@ class ObservationLayout:
         if np.any(x >= 1.0):
             raise ValueError("saturating degree features must be < 1")
         return np.rint(0.5 * K * x / (1.0 - x)).astype(np.int64)
+
+    def degrees(self, obs: np.ndarray) -> tuple[int, int, np.ndarray, np.ndarray]:
+        """``(self_degree, self_hidden, nbr_degree (K,), hop2_degree (K, K-1))`` as integers,
+        decoded from one observation vector under this layout's encoding (absent slots: 0).
+
+        Under ``"relative"`` a neighbour's ``x = d / (d + s)`` decodes as ``s x / (1 - x)``;
+        exact for degrees below 2000 (tested). Raises ``ValueError`` as :meth:`decode_degree`.
+        """
+        get = self.get
+        own = int(self.decode_degree(get(obs, "self_degree")))
+        hidden = int(self.decode_degree(get(obs, "self_hidden")))
+        if self._enc_code != 2:
+            nbr = self.decode_degree(get(obs, "nbr_degree"))
+            hop2 = self.decode_degree(get(obs, "hop2_degree"))
+            return own, hidden, nbr, hop2
+
+        def rel(name: str) -> np.ndarray:
+            x = get(obs, name).astype(np.float64)
+            if np.any(x >= 1.0):
+                raise ValueError("relative degree features must be < 1")
+            return np.rint(own * x / (1.0 - x)).astype(np.int64)
+
+        return own, hidden, rel("nbr_degree"), rel("hop2_degree")
 
     def slice(self, name: str) -> slice:
         """Slice of field ``name`` in the vector."""
@@ -479,6 +511,9 @@ class ObservationLayout:
         high = np.ones(self.size, np.float32)
         for name in ("self_degree", "self_hidden", "nbr_degree", "hop2_degree"):
             high[self._sl[name]] = dmax
+        if self._enc_code == 2:  # a neighbour of degree N - 1 beside an observer of degree 1
+            for name in ("nbr_degree", "hop2_degree"):
+                high[self._sl[name]] = np.float32((n_robots - 1) / n_robots)
         low[self._sl["nbr_rel_pos"]] = -1.0
         low[self._sl["hop2_rel_pos"]] = -2.0
         high[self._sl["hop2_rel_pos"]] = 2.0
@@ -549,11 +584,11 @@ class ObservationLayout:
         code = self._enc_code
         tab = np.zeros((N + 1, 4), np.float32)
         tab[:N, 0] = 1.0
-        tab[:N, 1] = _encode(degrees, K, code)
+        tab[:N, 1] = _encode(degrees, K, min(code, 1))
         tab[:N, 2] = locked
         tab[:N, 3] = degrees == 1
         out[:, sl["self_degree"].start : sl["self_leaf"].stop] = tab[:N, 1:4]
-        out[:, sl["self_hidden"]] = _encode(np.maximum(degrees - K, 0), K, code)[:, None]
+        out[:, sl["self_hidden"]] = _encode(np.maximum(degrees - K, 0), K, min(code, 1))[:, None]
 
         # Relative positions in complex128 (x + iy), so that |rel| <= 1 (2 for 2-hop) survives
         # rounding and the x, y pairs come out interleaved by a float64 view. Empty slots
@@ -579,6 +614,16 @@ class ObservationLayout:
         rel2 -= z[:, None]
         out[:, sl["hop2_rel_pos"]] = rel2.view(np.float64)
 
+        if code == 2:
+            # d / (d + s) per observer; the sentinel's degree 0 gives an exact 0 for empty slots
+            # (s >= 1 whenever a slot is occupied; a robot without neighbours has none).
+            dext = np.zeros(N + 1, np.float64)
+            dext[:N] = degrees
+            s = np.maximum(dext[:N], 1.0)[:, None]
+            dn = np.take(dext, slots)
+            out[:, sl["nbr_degree"]] = dn / (dn + s)
+            dh = np.take(dext, h2)
+            out[:, sl["hop2_degree"]] = dh / (dh + s)
         out[:, sl["task"]] = task
         return out
 
@@ -618,6 +663,7 @@ def _build_py(
     ftab = np.empty(N + 1, np.float64)
     for d in range(N + 1):
         ftab[d] = d * inv_k if enc == 0 else d / (d + half_k)
+    relative = enc == 2
     o_np, o_nd, o_nl, o_nf, o_nr, o_hp, o_hd, o_hl, o_hr, o_t = offs
     for i in range(N):
         out[i, :] = 0.0
@@ -634,7 +680,7 @@ def _build_py(
                 continue
             dn = degrees[n]
             out[i, o_np + k] = 1.0
-            out[i, o_nd + k] = ftab[dn]
+            out[i, o_nd + k] = dn / (dn + max(d, 1.0)) if relative else ftab[dn]
             out[i, o_nl + k] = 1.0 if locked[n] else 0.0
             out[i, o_nf + k] = 1.0 if dn == 1 else 0.0
             out[i, o_nr + 2 * k] = pos[n, 0] * inv_r - xi
@@ -646,7 +692,8 @@ def _build_py(
                     continue
                 c = k * M1 + q
                 out[i, o_hp + c] = 1.0
-                out[i, o_hd + c] = ftab[degrees[m]]
+                dm = degrees[m]
+                out[i, o_hd + c] = dm / (dm + max(d, 1.0)) if relative else ftab[dm]
                 out[i, o_hl + c] = 1.0 if locked[m] else 0.0
                 out[i, o_hr + 2 * c] = pos[m, 0] * inv_r - xi
                 out[i, o_hr + 2 * c + 1] = pos[m, 1] * inv_r - yi
