@@ -1325,3 +1325,25 @@ def test_trajectory_does_not_depend_on_edge_order_or_orientation(backend: str) -
         a.tick(att)
         b.tick(att)
     assert same_bits(a.positions, b.positions) and a.last_slowed == b.last_slowed
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 60), st.integers(0, 10**6))
+def test_spanning_tree_csr_is_scipys(n: int, seed: int) -> None:
+    # random_spanning_tree indexes the disk graph's CSR lists; they must be scipy's tocsr()
+    # arrays entry for entry, or the same seed would grow another tree.
+    from scipy.sparse import coo_matrix
+
+    from swarm_env.world.placement import _csr_lists
+
+    rng = np.random.default_rng(seed)
+    pairs = rng.integers(0, n, (int(rng.integers(0, 4 * n)), 2))
+    pairs = np.unique(np.sort(pairs[pairs[:, 0] != pairs[:, 1]], axis=1), axis=0)
+    rng.shuffle(pairs)
+    a = np.concatenate((pairs[:, 0], pairs[:, 1]))
+    b = np.concatenate((pairs[:, 1], pairs[:, 0]))
+    ref = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n)).tocsr()
+    indptr, indices, deg = _csr_lists(a, b, n)
+    assert indptr == ref.indptr.tolist()
+    assert indices == ref.indices.tolist()
+    assert deg == np.diff(ref.indptr).tolist()

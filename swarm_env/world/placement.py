@@ -178,6 +178,30 @@ def random_connected_positions(
     return pos
 
 
+def _csr_lists(a: NDArray[np.intp], b: NDArray[np.intp], n: int) -> tuple[list, list, list]:
+    """``(indptr, indices, degrees)`` lists of the graph with arcs ``a[k] -> b[k]`` (no
+    duplicates), neighbours in increasing order: exactly the arrays of scipy's
+    ``coo_matrix(...).tocsr()`` (tested), which the walk of :func:`random_spanning_tree` indexes,
+    built without its per-call overhead (this runs at every env reset)."""
+    counts = np.bincount(a, minlength=n)
+    indptr = [0, *np.cumsum(counts).tolist()]
+    return indptr, b[np.lexsort((b, a))].tolist(), counts.tolist()
+
+
+def _reached_from_0(indptr: list[int], indices: list[int], n: int) -> list[bool]:
+    """Which robots a search from robot 0 reaches in the CSR graph ``(indptr, indices)``."""
+    seen = [False] * n
+    seen[0] = True
+    stack = [0]
+    while stack:
+        u = stack.pop()
+        for w in indices[indptr[u] : indptr[u + 1]]:
+            if not seen[w]:
+                seen[w] = True
+                stack.append(w)
+    return seen
+
+
 def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Generator) -> Tree:
     """Uniformly random spanning tree of the disk graph of ``positions`` (Wilson's algorithm).
 
@@ -226,17 +250,16 @@ def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Gen
     pairs = pairs[pair_lengths(z, np.ascontiguousarray(pairs.T).reshape(-1)) <= radius]
     a = np.concatenate((pairs[:, 0], pairs[:, 1]))
     b = np.concatenate((pairs[:, 1], pairs[:, 0]))
-    adj = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n)).tocsr()
-    ncomp, labels = connected_components(adj, directed=False)
-    if ncomp > 1:
-        lost = int(np.flatnonzero(labels != labels[0])[0])
+    indptr, indices, deg = _csr_lists(a, b, n)
+    reached = _reached_from_0(indptr, indices, n)
+    if not all(reached):
+        adj = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n)).tocsr()
+        ncomp, _ = connected_components(adj, directed=False)
+        lost = reached.index(False)
         raise ValueError(
             f"disk graph of radius {radius} is disconnected ({ncomp} components; robot {lost} "
             "is not connected to robot 0): no spanning tree exists"
         )
-    indptr = adj.indptr.tolist()
-    indices = adj.indices.tolist()
-    deg = np.diff(adj.indptr).tolist()
     root = int(rng.integers(n))
     in_tree = [False] * n
     in_tree[root] = True
