@@ -167,8 +167,12 @@ def random_connected_positions(
             parent = rng.integers(0, i, size=b)
             r = (R * (1 - 1e-9)) * np.sqrt(rng.random(b))  # margin: any distance formula agrees
             phi = rng.random(b) * (2 * np.pi)
-            cand = pos[parent] + np.stack((r * np.cos(phi), r * np.sin(phi)), axis=1)
-            dp = cand - pos[parent]
+            base = pos[parent]
+            off = np.empty((b, 2))
+            np.multiply(r, np.cos(phi), out=off[:, 0])
+            np.multiply(r, np.sin(phi), out=off[:, 1])
+            cand = base + off
+            dp = cand - base
             cand = cand[np.hypot(dp[:, 0], dp[:, 1]) <= R]  # exact check, not the sampled radius
             k = grid.first_free(cand)
             if k >= 0:
