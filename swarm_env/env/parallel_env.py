@@ -21,6 +21,7 @@ from swarm_env.env.scheduler import Scheduler
 from swarm_env.topology.operations import Operation
 from swarm_env.topology.spectral import algebraic_connectivity, algebraic_connectivity_of
 from swarm_env.topology.tree import Tree
+from swarm_env.world.params import WorldParams
 from swarm_env.world.placement import (
     random_connected_positions,
     random_spanning_tree,
@@ -278,7 +279,7 @@ class SwarmEnv(ParallelEnv):
             over = {k: options[k] for k in _RESET_OPTIONS if k in options}
             if over:
                 cfg = dataclasses.replace(cfg, **over)
-        tree, positions = self._initial_state(cfg, rng)
+        tree, positions = self._initial_state(cfg, rng, self.world_params)
 
         self._edges = np.array(tree.edge_array(), dtype=np.int64)
         self._edge_rows = {(int(u), int(v)): i for i, (u, v) in enumerate(self._edges)}
@@ -593,8 +594,11 @@ class SwarmEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ internals
     @staticmethod
-    def _initial_state(cfg: SwarmConfig, rng: np.random.Generator) -> tuple[Tree, np.ndarray]:
-        params = cfg.world_params()
+    def _initial_state(
+        cfg: SwarmConfig, rng: np.random.Generator, params: WorldParams
+    ) -> tuple[Tree, np.ndarray]:
+        """The episode's tree and positions; ``params`` is ``cfg.world_params()`` (kept by the
+        env: deriving it again at every reset costs more than drawing a small swarm)."""
         n, spec, pos = cfg.n_robots, cfg.initial_tree, cfg.positions
         tree: Tree | None
         if isinstance(spec, Tree):
