@@ -1347,3 +1347,18 @@ def test_spanning_tree_csr_is_scipys(n: int, seed: int) -> None:
     assert indptr == ref.indptr.tolist()
     assert indices == ref.indices.tolist()
     assert deg == np.diff(ref.indptr).tolist()
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(2, 30), st.integers(0, 10**6), st.booleans())
+def test_distinct_positions_check_agrees_with_numpy_unique(n: int, seed: int, grid: bool) -> None:
+    from swarm_env.world.world import _require_distinct
+
+    rng = np.random.default_rng(seed)
+    pos = rng.integers(-3, 4, (n, 2)).astype(float) if grid else rng.normal(size=(n, 2))
+    clash = np.unique(pos, axis=0).shape[0] < n
+    if clash:
+        with pytest.raises(ValueError, match="same point"):
+            _require_distinct(pos)
+    else:
+        _require_distinct(pos)

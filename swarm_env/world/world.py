@@ -55,8 +55,11 @@ __all__ = ["World"]
 
 def _require_distinct(pos: NDArray[np.float64]) -> None:
     """Raise ``ValueError`` if two robots share a position (bearings would be undefined)."""
-    if pos.shape[0] > 1 and np.unique(pos, axis=0).shape[0] < pos.shape[0]:
-        raise ValueError("positions: two robots are at exactly the same point")
+    if pos.shape[0] > 1:
+        # Sort the rows and compare neighbours (np.unique(axis=0) does the same, slower).
+        srt = pos[np.lexsort((pos[:, 1], pos[:, 0]))]
+        if (srt[1:] == srt[:-1]).all(axis=1).any():
+            raise ValueError("positions: two robots are at exactly the same point")
 
 
 class World:
