@@ -19,16 +19,33 @@ def _episode(name: str, **kw):
 
 
 @pytest.mark.parametrize(
-    ("name", "kind"), [("star.zip", "star"), ("star_n30.zip", "star"), ("line.zip", "path")]
+    ("name", "kind", "requires"),
+    [
+        ("star.zip", "star", {"degree_encoding": "relative"}),
+        ("star_saturating.zip", "star", {"degree_encoding": "saturating"}),
+        ("star_n30.zip", "star", {}),
+        ("line.zip", "path", {}),
+    ],
 )
-def test_shipped_topology_policies_reach_their_target(name: str, kind: str) -> None:
+def test_shipped_topology_policies_reach_their_target(name: str, kind: str, requires) -> None:
     entry, _ = runner.resolve_policy(f"ppo:{MODELS / name}")
     assert entry.target_kind({}) == kind
-    assert dict(entry.requires) == {}  # trained with the default observation options
+    assert dict(entry.requires) == requires  # the observation options its training config set
     for seed in (10_000, 10_001):
-        rec = _episode(name, seed=seed, max_steps=300, stop_at="topology")
+        rec = _episode(name, seed=seed, max_steps=300, stop_at="topology",
+                       env_options=tuple(requires.items()))  # fmt: skip
         assert rec.measures["success"] == 1.0, (name, seed)
         assert rec.measures["link_losses"] == 0
+
+
+def test_the_star_policy_runs_zero_shot_on_a_larger_swarm() -> None:
+    # The point of the relative degree encoding: the N = 15 policy also forms the star at N = 60
+    # (50/50 held-out trees when shipped, docs/results.md); one tree guards it against env changes.
+    rec = runner.run_episode(runner.EpisodeSpec(
+        policy=f"ppo:{MODELS / 'star.zip'}", n=60, seed=10_000, max_steps=400,
+        stop_at="topology", env_options=(("degree_encoding", "relative"),)))  # fmt: skip
+    assert rec.measures["success"] == 1.0
+    assert rec.measures["link_losses"] == 0
 
 
 def test_shipped_coverage_policy_spreads_the_swarm_with_its_sensing_radius() -> None:
