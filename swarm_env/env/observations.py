@@ -65,7 +65,7 @@ use it too):
   of 14 reads in a 15-robot swarm (0.89 and 0.88). :meth:`ObservationLayout.degrees` inverts
   it (the observer's degree first).
 
-Both are computed in float64 and rounded once to float32.
+All are computed in float64 and rounded once to float32.
 
 Multi-dimensional fields are stored C-order: ``nbr_rel_pos`` is ``x0, y0, x1, y1, ...`` and
 ``hop2_*`` iterate the neighbour slot first, then its 2-hop slot (and x, y last).
@@ -403,6 +403,8 @@ class ObservationLayout:
         self.task_dim = int(task_dim)
         self.degree_encoding = degree_encoding
         self._enc_code = DEGREE_ENCODINGS.index(degree_encoding)
+        # The code of the observer's own fields: "relative" stores them as "saturating".
+        self._self_code = min(self._enc_code, 1)
         self.fields: dict[str, tuple[slice, tuple[int, ...]]] = {}
         self.meanings: dict[str, str] = {}
         off = 0
@@ -430,12 +432,14 @@ class ObservationLayout:
         array([0.        , 0.33333334, 0.5       , 0.6666667 ], dtype=float32)
         """
         d = np.asarray(degrees, dtype=np.float64)
-        return _encode(d, self.K, min(self._enc_code, 1)).astype(np.float32)
+        return _encode(d, self.K, self._self_code).astype(np.float32)
 
     def decode_degree(self, features: np.ndarray) -> np.ndarray:
         """Integer degrees from their float32 features (the inverse of :meth:`encode_degree`).
 
-        Exact for every degree below 4000 under both encodings, for any ``K >= 2`` (tested):
+        For ``"relative"`` this is the inverse for the observer's own fields (``self_degree``,
+        ``self_hidden``); :meth:`degrees` decodes the others. Exact for every degree below 4000
+        under ``"linear"`` and ``"saturating"``, for any ``K >= 2`` (tested):
         there the float32 features of consecutive degrees are distinct and each decodes to its
         own degree. (Beyond, ``"saturating"`` features of neighbouring degrees can coincide.)
 
@@ -584,11 +588,11 @@ class ObservationLayout:
         code = self._enc_code
         tab = np.zeros((N + 1, 4), np.float32)
         tab[:N, 0] = 1.0
-        tab[:N, 1] = _encode(degrees, K, min(code, 1))
+        tab[:N, 1] = _encode(degrees, K, self._self_code)
         tab[:N, 2] = locked
         tab[:N, 3] = degrees == 1
         out[:, sl["self_degree"].start : sl["self_leaf"].stop] = tab[:N, 1:4]
-        out[:, sl["self_hidden"]] = _encode(np.maximum(degrees - K, 0), K, min(code, 1))[:, None]
+        out[:, sl["self_hidden"]] = _encode(np.maximum(degrees - K, 0), K, self._self_code)[:, None]
 
         # Relative positions in complex128 (x + iy), so that |rel| <= 1 (2 for 2-hop) survives
         # rounding and the x, y pairs come out interleaved by a float64 view. Empty slots
