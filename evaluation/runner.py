@@ -48,6 +48,7 @@ step, in commit order): replaying them on the tree before the step gives each op
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time as _time
 from collections.abc import Callable, Mapping
@@ -258,6 +259,15 @@ def preset_options(n: int, preset: str) -> dict[str, Any]:
         return {"op_timeout": p["op_timeout"], "world_options": p["world_options"]}
     distances_for(n, preset)  # validates the name
     return {}
+
+
+def _toml_value(v: Any) -> str:
+    """``v`` as the TOML value ``--env KEY=VALUE`` parses back to it (strings double-quoted)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string of printable text is a TOML basic string
+    return repr(v)
 
 
 def env_options_for(target_kind: str | None) -> dict[str, Any]:
@@ -528,7 +538,7 @@ def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
     if wrong:
         env.close()
         detail = ", ".join(f"{k} = {v!r} (episode: {e!r})" for k, (v, e) in wrong.items())
-        hint = " ".join(f"--env {k}={v!r}" for k, (v, _) in wrong.items())
+        hint = " ".join(f"--env '{k}={_toml_value(v)}'" for k, (v, _) in wrong.items())
         raise ValueError(
             f"policy {spec.policy!r} was trained with {detail}; run the episode with the same "
             f"options (benchmark: {hint})"

@@ -65,5 +65,22 @@ def test_shipped_coverage_policy_spreads_the_swarm_with_its_sensing_radius() -> 
 
 
 def test_a_learned_policy_refuses_an_env_it_was_not_trained_for() -> None:
-    with pytest.raises(ValueError, match=r"r_sense = 1\.5 \(episode: 0\.75\).*--env r_sense=1\.5"):
+    expected = r"r_sense = 1\.5 \(episode: 0\.75\).*--env 'r_sense=1\.5'"
+    with pytest.raises(ValueError, match=expected):
         _episode("coverage.zip", seed=0, max_steps=2, stop_at="cap")
+
+
+def test_the_refusal_names_flags_a_shell_passes_through(tmp_path) -> None:
+    # The hint is pasted into a shell: a string option must keep its TOML quotes inside the
+    # shell's, and parse back to the model's value.
+    import shlex
+
+    from evaluation.benchmark import _parse_env_option
+
+    with pytest.raises(ValueError) as err:
+        runner.run_episode(runner.EpisodeSpec(policy=f"ppo:{MODELS / 'star.zip'}", n=15, seed=0,
+                                              max_steps=2, stop_at="topology"))  # fmt: skip
+    hint = str(err.value).split("(benchmark: ")[1].rstrip(")")
+    words = shlex.split(hint)
+    assert words == ["--env", 'degree_encoding="relative"']
+    assert _parse_env_option(words[1]) == ("degree_encoding", "relative")
