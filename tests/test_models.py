@@ -48,15 +48,17 @@ def test_the_star_policy_runs_zero_shot_on_a_larger_swarm() -> None:
     assert rec.measures["link_losses"] == 0
 
 
-def test_shipped_coverage_policy_spreads_the_swarm_with_its_sensing_radius() -> None:
+@pytest.mark.parametrize("name", ["coverage.zip", "coverage_scaled.zip", "coverage_cost.zip"])
+def test_shipped_coverage_policy_spreads_the_swarm_with_its_sensing_radius(name: str) -> None:
     # Trained with r_sense = 1.5 m (= R_mission, so neighbours' disks overlap and the shape of
-    # the tree matters); run where it was trained, it more than doubles the initial coverage
-    # (28.9 -> 64.3 m2 on this seed when shipped) without losing a link. This guards the model
-    # against env changes, not its quality against the rules (docs/results.md).
-    entry, _ = runner.resolve_policy(f"ppo:{MODELS / 'coverage.zip'}")
+    # the tree matters); run where it was trained, each more than doubles the initial coverage
+    # (coverage.zip: 28.9 -> 64.3 m2 on this seed when shipped) without losing a link. This
+    # guards the models against env changes, not their quality against the rules
+    # (docs/results.md).
+    entry, _ = runner.resolve_policy(f"ppo:{MODELS / name}")
     assert entry.target_kind({}) is None
     assert dict(entry.requires) == {"r_sense": 1.5}
-    rec = _episode("coverage.zip", seed=10_000, max_steps=100, stop_at="cap",
+    rec = _episode(name, seed=10_000, max_steps=100, stop_at="cap",
                    env_options=(("r_sense", 1.5),))  # fmt: skip
     m = rec.measures
     assert m["final_coverage"] > 2.0 * m["initial_coverage"]
