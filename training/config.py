@@ -6,8 +6,9 @@ Contract
   (what a run folder's resolved ``config.json`` is). Its top level holds ``seed`` and
   ``timesteps`` and the tables ``[env]`` (fields of
   :class:`~swarm_env.env.config.SwarmConfig`), ``[vec_env]`` (:class:`VecConfig`), ``[ppo]``
-  (:class:`PPOConfig`) and ``[run]`` (:class:`RunConfig`). Every key is optional; a missing
-  key takes the documented default.
+  (:class:`PPOConfig`), ``[run]`` (:class:`RunConfig`) and ``[imitation]``
+  (:class:`ImitationConfig`, an optional behaviour-cloning warm start). Every key is
+  optional; a missing key takes the documented default.
 * Overrides ``"section.key=value"`` (``--set`` on the command line) are applied to the raw
   mapping before validation. The value is parsed as a TOML value (``3e-4``, ``true``,
   ``[64, 64]``, ``"max"``); text that is not valid TOML is taken as a bare string
@@ -35,6 +36,7 @@ from swarm_env.env.config import SwarmConfig
 
 __all__ = [
     "ConfigError",
+    "ImitationConfig",
     "PPOConfig",
     "RunConfig",
     "TrainConfig",
@@ -303,8 +305,65 @@ class RunConfig:
         _choice(p + "device", self.device, _DEVICES)
 
 
-_SECTIONS: dict[str, type] = {"vec_env": VecConfig, "ppo": PPOConfig, "run": RunConfig}
-_TOP = ("seed", "timesteps", "env", "vec_env", "ppo", "run")
+@dataclass(frozen=True)
+class ImitationConfig:
+    """Optional warm start: behaviour cloning from a teacher before PPO (:mod:`training.imitation`).
+
+    Runs only when ``teacher`` is set and the run does not ``--resume``. The demonstrations'
+    frames are not PPO frames: they do not count toward ``timesteps``.
+
+    Parameters
+    ----------
+    teacher : str or None
+        ``"module:Class"`` of a policy with ``for_env(env)``, ``reset(seed)`` and ``act(obs)``,
+        e.g. ``"baselines.line:LinePolicy"``; ``None`` (default): no warm start.
+    frames : int
+        Demonstration frames to record (whole episodes, at least this many), >= 1 (150000).
+    epochs : int
+        Passes over the demonstrations, >= 1 (10).
+    batch_size : int
+        Mini-batch size, >= 1 (2048).
+    learning_rate : float
+        Adam step size of the cloning, > 0 (1e-3).
+    seed_base : int
+        Demonstration episode ``e`` is seeded ``seed_base + e``, >= 0 (1000000: apart from the
+        training copies' seeds and the benchmark's held-out 10000+).
+    """
+
+    teacher: str | None = None
+    frames: int = 150_000
+    epochs: int = 10
+    batch_size: int = 2048
+    learning_rate: float = 1e-3
+    seed_base: int = 1_000_000
+
+    def __post_init__(self) -> None:
+        p = "imitation."
+        if self.teacher is not None and (
+            not isinstance(self.teacher, str) or self.teacher.count(":") != 1
+        ):
+            raise ConfigError(
+                f"{p}teacher must be 'module:Class' (e.g. 'baselines.line:LinePolicy'), "
+                f"got {self.teacher!r}"
+            )
+        _int(p + "frames", self.frames, 1)
+        _int(p + "epochs", self.epochs, 1)
+        _int(p + "batch_size", self.batch_size, 1)
+        object.__setattr__(
+            self,
+            "learning_rate",
+            _real(p + "learning_rate", self.learning_rate, lo=0, lo_open=True),
+        )
+        _int(p + "seed_base", self.seed_base, 0)
+
+
+_SECTIONS: dict[str, type] = {
+    "vec_env": VecConfig,
+    "ppo": PPOConfig,
+    "run": RunConfig,
+    "imitation": ImitationConfig,
+}
+_TOP = ("seed", "timesteps", "env", "vec_env", "ppo", "run", "imitation")
 _ENV_FIELDS = tuple(f.name for f in dataclasses.fields(SwarmConfig))
 
 
@@ -320,7 +379,7 @@ class TrainConfig:
         Total training frames (SB3 timesteps: one robot's step is one frame), >= 1.
     env : mapping
         :class:`SwarmConfig` fields for every copy (validated by building one).
-    vec_env, ppo, run : VecConfig, PPOConfig, RunConfig
+    vec_env, ppo, run, imitation : VecConfig, PPOConfig, RunConfig, ImitationConfig
     """
 
     seed: int = 0
@@ -329,6 +388,7 @@ class TrainConfig:
     vec_env: VecConfig = field(default_factory=VecConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    imitation: ImitationConfig = field(default_factory=ImitationConfig)
 
     def __post_init__(self) -> None:
         _int("seed", self.seed, 0)

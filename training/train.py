@@ -22,7 +22,12 @@ Contract
   ``tb/`` (SB3's CSV and TensorBoard logs, also printed to stdout), ``episodes.csv`` (one row
   per finished episode of any copy: frames so far, copy, return, length, success, final tree
   λ2 and coverage), ``learning_curve.png`` and ``summary.json`` (frames, wall time, frames/s,
-  the share of wall time spent in the env, whether it was interrupted).
+  the share of wall time spent in the env, whether it was interrupted). With an
+  ``[imitation]`` teacher (and no ``--resume``), the policy is first behaviour-cloned
+  (:mod:`training.imitation`): ``bc_model.zip`` is the cloned model before any PPO update and
+  ``imitation.json`` (also under ``"imitation"`` in ``summary.json``) records the
+  demonstrations, the agreement with the teacher and the time taken, which the PPO wall time
+  and frames/s do not include.
 * Episode statistics count each copy's episode once (not once per robot; see
   :mod:`training.vec_env`): ``rollout/ep_rew_mean`` is the mean team return per episode.
   ``time/env_share`` is the wall-time fraction spent stepping/resetting the env copies.
@@ -313,6 +318,50 @@ def _copy_episodes(src: Path, dst: Path, upto: int) -> None:
                 writer.writerow(row)
 
 
+def _warm_start(model: Any, teacher: type, cfg: TrainConfig, run_dir: Path) -> dict[str, Any]:
+    """Behaviour-clone ``teacher`` into ``model`` (``cfg.imitation``); save ``bc_model.zip``."""
+    from training.imitation import collect_demonstrations, pretrain
+
+    im = cfg.imitation
+    demos = collect_demonstrations(
+        teacher, cfg.env, im.frames, gamma=cfg.ppo.gamma, seed_base=im.seed_base
+    )
+    rep = pretrain(
+        model,
+        demos,
+        epochs=im.epochs,
+        batch_size=im.batch_size,
+        learning_rate=im.learning_rate,
+        vf_coef=cfg.ppo.vf_coef,
+        seed=cfg.seed,
+    )
+    model.swarmtopo_task = {"format": 1, "env": cfg.to_dict()["env"]}
+    model.save(run_dir / "bc_model.zip")
+    out = {
+        "teacher": im.teacher,
+        "frames": demos.frames,
+        "episodes": demos.episodes,
+        "teacher_mean_return": round(float(demos.episode_returns.mean()), 6),
+        "demonstrations_s": round(demos.wall_s, 3),
+        "pretrain_s": round(rep.wall_s, 3),
+        "agreement_before": round(rep.agreement_before, 6),
+        "agreement_after": round(rep.agreement_after, 6),
+        "operations_agreement_before": round(rep.operations_agreement_before, 6),
+        "operations_agreement_after": round(rep.operations_agreement_after, 6),
+        "policy_loss": [round(x, 6) for x in rep.policy_loss],
+        "value_loss": [round(x, 6) for x in rep.value_loss],
+    }
+    _write_json(run_dir / "imitation.json", out)
+    print(
+        f"warm start from {im.teacher}: {demos.frames} frames ({demos.episodes} episodes) in "
+        f"{demos.wall_s:.0f} s, cloned in {rep.wall_s:.0f} s; agreement "
+        f"{rep.agreement_before:.1%} -> {rep.agreement_after:.1%} (on the teacher's operations "
+        f"{rep.operations_agreement_before:.1%} -> {rep.operations_agreement_after:.1%})",
+        file=sys.stderr,
+    )
+    return out
+
+
 def train(
     cfg: TrainConfig,
     *,
@@ -335,6 +384,15 @@ def train(
     from stable_baselines3.common.logger import Logger, make_output_format
 
     from training.vec_env import SwarmVecEnv
+
+    teacher = None
+    if cfg.imitation.teacher is not None and resume is None:
+        from training.imitation import load_teacher
+
+        try:
+            teacher = load_teacher(cfg.imitation.teacher)
+        except ValueError as e:
+            raise ConfigError(f"imitation.{e}") from None
 
     torch.set_num_threads(cfg.run.torch_threads)
     # torch.distributions re-validates the logits of every Categorical the masked policy
@@ -370,6 +428,7 @@ def train(
         start_method=cfg.vec_env.start_method,
     )
     interrupted = False
+    imitation: dict[str, Any] | None = None
     wall = cpu = 0.0
     frames = 0
     env_cpu_share = float("nan")
@@ -402,6 +461,8 @@ def train(
                 verbose=0,
                 **ppo.algo_kwargs(),
             )
+            if teacher is not None:
+                imitation = _warm_start(model, teacher, cfg, run_dir)
         # Saved with every checkpoint (SB3 stores JSON-able attributes in the zip's "data"):
         # what the model was trained on, for training.policy.target_kind.
         model.swarmtopo_task = {"format": 1, "env": cfg.to_dict()["env"]}
@@ -495,6 +556,7 @@ def train(
             "frames_per_cpu_s": round(result.frames / cpu, 1) if cpu > 0 else None,
             "env_cpu_share": round(env_cpu_share, 4),
             "interrupted": result.interrupted,
+            "imitation": imitation,
             "finished_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         },
     )
