@@ -48,7 +48,9 @@ def test_the_star_policy_runs_zero_shot_on_a_larger_swarm() -> None:
     assert rec.measures["link_losses"] == 0
 
 
-@pytest.mark.parametrize("name", ["coverage.zip", "coverage_scaled.zip", "coverage_cost.zip"])
+@pytest.mark.parametrize(
+    "name", ["coverage.zip", "coverage_scaled.zip", "coverage_cost.zip", "coverage_bc.zip"]
+)
 def test_shipped_coverage_policy_spreads_the_swarm_with_its_sensing_radius(name: str) -> None:
     # Trained with r_sense = 1.5 m (= R_mission, so neighbours' disks overlap and the shape of
     # the tree matters); run where it was trained, each more than doubles the initial coverage
