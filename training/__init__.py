@@ -6,6 +6,8 @@
 * :mod:`training.config` -- TOML/JSON configs with ``section.key=value`` overrides, validated
   (:func:`~training.config.load_config`, :class:`~training.config.TrainConfig`).
 * :mod:`training.train` -- ``python -m training.train --config training/configs/star.toml``.
+* :mod:`training.imitation` -- behaviour cloning of a teacher policy (e.g. a rule baseline,
+  named ``"module:Class"``), the optional ``[imitation]`` warm start of a run.
 * :class:`training.policy.PPOPolicy` -- a trained model as a decentralised, deterministic
   policy (``ppo:PATH``) for the evaluation harness.
 
