@@ -145,13 +145,20 @@ def test_imitation_config_errors_name_the_fault(overrides, match):
         load_config(data={}, overrides=overrides)
 
 
-def test_coverage_bc_config_round_trips():
+@pytest.mark.parametrize(
+    ("name", "teacher", "objective"),
+    [
+        ("coverage_bc", "baselines.line:LinePolicy", "coverage"),
+        ("star_bc", "baselines.star:StarPolicy", "lambda2"),
+    ],
+)
+def test_warm_start_configs_round_trip(name, teacher, objective):
     from tests.test_training import CONFIGS
 
-    cfg = load_config(CONFIGS / "coverage_bc.toml")
-    assert cfg.imitation.teacher == "baselines.line:LinePolicy"
-    assert load_teacher(cfg.imitation.teacher) is LinePolicy
-    assert cfg.swarm_config.objective == "coverage" and cfg.env["n_robots"] == 15
+    cfg = load_config(CONFIGS / f"{name}.toml")
+    assert cfg.imitation.teacher == teacher and cfg.run.name == name
+    assert load_teacher(cfg.imitation.teacher).__name__ == teacher.split(":")[1]
+    assert cfg.swarm_config.objective == objective and cfg.env["n_robots"] == 15
     assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
     assert load_config(data={}).imitation.teacher is None  # off by default
 
