@@ -14,7 +14,9 @@ Contract
   ``"ppo"`` to a function of the rest of the string (``"ppo:PATH"`` -> handler(``"PATH"``)).
   ``ppo:PATH`` loads a MaskablePPO model saved by ``python -m training.train``
   (:class:`training.policy.PPOPolicy`; torch is imported only then); its target is the one it
-  was trained for (star / path / none for coverage). Other prefixes can be added with
+  was trained for (star / path / none for coverage). ``ppo-sampled:PATH`` is the same model
+  with each action drawn from its distribution, seeded per episode (a diagnostic: the
+  benchmark's learned-policy protocol is ``ppo:``, deterministic). Other prefixes can be added with
   :func:`register_prefix`. :func:`resolve_policy` raises ``KeyError`` naming the known names.
 
 When does an episode stop, and how does the env's termination fit in
@@ -202,8 +204,20 @@ def _ppo_entry(path: str) -> PolicyEntry:
     )
 
 
+def _ppo_sampled_entry(path: str) -> PolicyEntry:
+    """``ppo-sampled:PATH``: the same model, actions drawn from its distribution, seeded per
+    episode (a diagnostic; :class:`training.policy.SampledPPOPolicy`)."""
+    from training.policy import SampledPPOPolicy, load_cached
+
+    entry = _ppo_entry(path)
+    return dataclasses.replace(entry, make=lambda ctx: SampledPPOPolicy(load_cached(path)))
+
+
 #: Handlers of ``prefix:arg`` names: ``prefix -> (arg -> PolicyEntry)``.
-PREFIX_HANDLERS: dict[str, Callable[[str], PolicyEntry]] = {"ppo": _ppo_entry}
+PREFIX_HANDLERS: dict[str, Callable[[str], PolicyEntry]] = {
+    "ppo": _ppo_entry,
+    "ppo-sampled": _ppo_sampled_entry,
+}
 
 
 def register_prefix(prefix: str, handler: Callable[[str], PolicyEntry]) -> None:

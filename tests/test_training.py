@@ -508,6 +508,41 @@ def test_saved_policy_round_trips_to_identical_actions(trained):
         PPOPolicy.load(trained.run_dir / "nope.zip")
 
 
+def test_sampled_policy_draws_legal_actions_reproducibly(trained):
+    from evaluation import runner
+    from training.policy import SampledPPOPolicy
+
+    base = PPOPolicy.load(trained.model_path)
+    sampled = SampledPPOPolicy(base)
+    assert sampled.name == f"ppo-sampled:{trained.model_path}"
+    env = parallel_env(n_robots=N, max_steps=30)
+    obs, _ = env.reset(seed=4)
+    m = stack(obs, "action_mask").astype(bool)
+    draws = []
+    for seed in range(30):
+        sampled.reset(seed)
+        first = sampled.act(obs)
+        sampled.reset(seed)
+        assert sampled.act(obs) == first  # reproducible from the seed
+        assert all(m[i, first[f"robot_{i}"]] for i in range(N))  # legal
+        draws.append(tuple(first.values()))
+    # The barely trained model is far from deterministic: draws vary, unlike its argmax.
+    assert len(set(draws)) > 1
+    g = torch.get_rng_state()
+    sampled.act(obs)
+    assert torch.equal(torch.get_rng_state(), g)  # the global torch RNG is not used
+    # Through the benchmark's names: same target and requirements as ppo:, seeded episodes.
+    e_det, _ = runner.resolve_policy(f"ppo:{trained.model_path}")
+    e_smp, _ = runner.resolve_policy(f"ppo-sampled:{trained.model_path}")
+    assert e_smp.requires == e_det.requires and e_smp.target_kind({}) == e_det.target_kind({})
+    spec = runner.EpisodeSpec(
+        policy=f"ppo-sampled:{trained.model_path}", n=N, seed=7, max_steps=10, stop_at="cap"
+    )
+    r1, r2 = runner.run_episode(spec), runner.run_episode(spec)
+    timeless = [{k: v for k, v in r.measures.items() if k != "wall_time"} for r in (r1, r2)]
+    np.testing.assert_equal(*timeless)  # (NaN where a measure never applied)
+
+
 def test_model_records_its_task(trained):
     policy = PPOPolicy.load(trained.model_path)
     assert policy.env_kwargs == tiny_data(Path())["env"]

@@ -35,7 +35,9 @@ import numpy as np
 
 __all__ = [
     "PPOPolicy",
+    "SAMPLED_PREFIX",
     "SPEC_PREFIX",
+    "SampledPPOPolicy",
     "TASK_ATTRIBUTE",
     "from_spec",
     "load_cached",
@@ -50,6 +52,7 @@ __all__ = [
 TASK_ATTRIBUTE = "swarmtopo_task"
 
 SPEC_PREFIX = "ppo:"
+SAMPLED_PREFIX = "ppo-sampled:"
 
 
 class PPOPolicy:
@@ -117,6 +120,15 @@ class PPOPolicy:
         """The most probable legal action of every robot, from its own observation and mask."""
         if not observations:
             return {}
+        agents, obs, masks = self.batch(observations)
+        actions, _ = self.model.predict(obs, action_masks=masks, deterministic=True)
+        return dict(zip(agents, np.asarray(actions).reshape(-1).tolist(), strict=True))
+
+    def batch(
+        self, observations: Mapping[str, Mapping[str, np.ndarray]]
+    ) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """``(agents, observations (R, D) float32, masks (R, A) bool)``, checked against the
+        model's sizes (``ValueError`` naming the mismatch)."""
         agents = list(observations)
         try:
             obs = np.stack([observations[a]["observation"] for a in agents]).astype(
@@ -137,11 +149,58 @@ class PPOPolicy:
                 f"action mask size {masks.shape[1]} does not match the model's {self.n_actions} "
                 "actions (a different max_neighbors?)"
             )
-        actions, _ = self.model.predict(obs, action_masks=masks, deterministic=True)
-        return dict(zip(agents, np.asarray(actions).reshape(-1).tolist(), strict=True))
+        return agents, obs, masks
 
     def __repr__(self) -> str:
         return f"PPOPolicy(name={self.name!r}, obs_dim={self.obs_dim}, n_actions={self.n_actions})"
+
+
+class SampledPPOPolicy:
+    """A diagnostic, not the benchmark's protocol: the model's action for each robot is *drawn*
+    from its masked distribution instead of taken as the most probable one.
+
+    The draws come from a ``torch.Generator`` seeded by :meth:`reset` (``None``: from OS
+    entropy), so an episode is reproducible from its seed and the global torch RNG is left
+    alone. It shows whether a deterministic policy's failures are symmetric waits that chance
+    breaks (``docs/results.md``). Spec ``"ppo-sampled:PATH"``.
+    """
+
+    centralised: bool = False
+
+    def __init__(self, base: PPOPolicy) -> None:
+        import torch
+
+        self.base = base
+        self.name = base.name.replace(SPEC_PREFIX, SAMPLED_PREFIX, 1)
+        self._gen = torch.Generator()
+        self.seed: int | None = None
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode: seed the generator."""
+        self.seed = seed
+        if seed is None:
+            self._gen.seed()
+        else:
+            self._gen.manual_seed(int(seed))
+
+    def act(self, observations: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, int]:
+        """One draw per robot from its masked action distribution."""
+        import torch
+
+        if not observations:
+            return {}
+        agents, obs, masks = self.base.batch(observations)
+        policy = self.base.model.policy
+        with torch.no_grad():
+            dist = policy.get_distribution(
+                torch.as_tensor(obs, device=policy.device), action_masks=masks
+            )
+            probs = dist.distribution.probs.cpu()
+            actions = torch.multinomial(probs, 1, generator=self._gen).reshape(-1)
+        return dict(zip(agents, actions.tolist(), strict=True))
+
+    def __repr__(self) -> str:
+        return f"SampledPPOPolicy(name={self.name!r})"
 
 
 def target_kind_of_env(env_kwargs: Mapping[str, Any]) -> str | None:
