@@ -335,7 +335,6 @@ def _warm_start(model: Any, teacher: type, cfg: TrainConfig, run_dir: Path) -> d
         vf_coef=cfg.ppo.vf_coef,
         seed=cfg.seed,
     )
-    model.swarmtopo_task = {"format": 1, "env": cfg.to_dict()["env"]}
     model.save(run_dir / "bc_model.zip")
     out = {
         "teacher": im.teacher,
@@ -461,11 +460,11 @@ def train(
                 verbose=0,
                 **ppo.algo_kwargs(),
             )
-            if teacher is not None:
-                imitation = _warm_start(model, teacher, cfg, run_dir)
         # Saved with every checkpoint (SB3 stores JSON-able attributes in the zip's "data"):
         # what the model was trained on, for training.policy.target_kind.
         model.swarmtopo_task = {"format": 1, "env": cfg.to_dict()["env"]}
+        if teacher is not None:  # set only for a new run
+            imitation = _warm_start(model, teacher, cfg, run_dir)
         # TensorBoard events go to tb/, the CSV (progress.csv) into the run folder.
         logger = Logger(
             str(run_dir),
