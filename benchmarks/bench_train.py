@@ -37,9 +37,13 @@ def _trained_frames(model: Path) -> int:
         return int(json.loads(z.read("data"))["num_timesteps"])
 
 
-def run_once(start: str, frames: int, config: Path, model: Path, out: Path) -> dict:
+def run_once(
+    start: str, frames: int, config: Path, model: Path, out: Path, sets: list[str]
+) -> dict:
     cmd = [sys.executable, "-m", "training.train", "--out", str(out)]
     cmd += ["--set", "run.progress_bar=false"]
+    for item in sets:
+        cmd += ["--set", item]
     if start == "scratch":
         cmd += ["--config", str(config), "--timesteps", str(frames)]
     else:
@@ -59,17 +63,22 @@ def main(argv: list[str] | None = None) -> int:
                    default=["scratch", "trained"])  # fmt: skip
     p.add_argument("--config", type=Path, default=ROOT / "training/configs/star.toml")
     p.add_argument("--model", type=Path, default=ROOT / "models/star.zip")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override passed to training.train (repeatable), e.g. "
+                        "'env.physics=\"fused\"'")  # fmt: skip
     args = p.parse_args(argv)
     if args.runs < 1 or args.frames < 1:
         p.error("--runs and --frames must be >= 1")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"# {args.frames} frames per run, one thread; load average {load:.2f} at start")
+    if args.sets:
+        print(f"# overrides: {' '.join(args.sets)}")
     print(f"{'start':8s} {'run':>3s} {'frames/s':>9s} {'env share':>9s}")
     for start in args.start:
         fps, share = [], []
         for i in range(args.runs):
             with tempfile.TemporaryDirectory() as tmp:
-                s = run_once(start, args.frames, args.config, args.model, Path(tmp))
+                s = run_once(start, args.frames, args.config, args.model, Path(tmp), args.sets)
             fps.append(s["frames_per_s"])
             share.append(s["env_share"])
             print(f"{start:8s} {i + 1:3d} {fps[-1]:9,.0f} {share[-1]:9.1%}")

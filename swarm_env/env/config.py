@@ -26,18 +26,21 @@ from typing import Any
 
 import numpy as np
 
+from swarm_env._accel import HAVE_NUMBA
 from swarm_env.env.observations import DEGREE_ENCODINGS
 from swarm_env.topology.errors import InvalidTreeError
 from swarm_env.topology.spectral import path_lambda2
 from swarm_env.topology.tree import Tree
 from swarm_env.world.params import WorldParams
 
-__all__ = ["OBJECTIVES", "SLOT_VISIBILITY", "SwarmConfig", "star_lambda2"]
+__all__ = ["OBJECTIVES", "PHYSICS", "SLOT_VISIBILITY", "SwarmConfig", "star_lambda2"]
 
 OBJECTIVES: tuple[str, ...] = ("lambda2", "coverage")
 #: Rules choosing the ``K`` visible neighbours of a robot with more than ``K`` (see
 #: :mod:`swarm_env.env.observations`); the first is the default (``topology_v1``).
 SLOT_VISIBILITY: tuple[str, ...] = ("internal_first", "nearest")
+#: How the world is computed (see ``SwarmConfig.physics``).
+PHYSICS: tuple[str, ...] = ("reference", "fused")
 _TREE_NAMES = ("random", "path", "star")
 _RENDER_MODES = (None, "human", "rgb_array")
 
@@ -156,6 +159,13 @@ class SwarmConfig:
         ``"basic"`` (default) keeps the step cheap: ``lambda2_graph`` and ``hull_area`` are NaN,
         ``coverage`` is NaN unless it is the objective. ``"full"`` computes them every step
         (disk-graph λ2 is O(N^3), coverage O(P log P)); use it for evaluation.
+    physics : {"reference", "fused"}
+        How the world is computed. ``"reference"`` (default): the world's reference backend,
+        bit-identical between numpy and numba and the one every published figure uses.
+        ``"fused"`` (needs numba): whole ticks in one compiled call, about 10x cheaper per tick at
+        N = 15 (:mod:`swarm_env.world._fused`), for training; the same dynamics and guarantees,
+        but rounding differs in the last bits, so episodes drift apart from the reference's
+        over long horizons, as they would on another CPU.
     world_options : mapping or None
         Overrides for the other :class:`~swarm_env.world.params.WorldParams` fields
         (``r_collision``, ``commit_margin``, gains, ...); unset ones are scaled from the ranges
@@ -203,6 +213,7 @@ class SwarmConfig:
     abort_cost: float = 0.05
     potential_scale: float = 1.0
     info_metrics: str = "basic"
+    physics: str = "reference"
     world_options: Mapping[str, float] | None = field(default=None)
 
     # ------------------------------------------------------------------ validation
@@ -278,6 +289,12 @@ class SwarmConfig:
             put(self, name, _real(name, getattr(self, name), nonneg=True))
         put(self, "potential_scale", _real("potential_scale", self.potential_scale, positive=True))
         put(self, "info_metrics", _choice("info_metrics", self.info_metrics, ("basic", "full")))
+        put(self, "physics", _choice("physics", self.physics, PHYSICS))
+        if self.physics == "fused" and not HAVE_NUMBA:
+            raise ValueError(
+                "physics = 'fused' is invalid here: it needs numba, which is not importable "
+                "(pip install 'swarmtopo[fast]', or use physics = 'reference')"
+            )
 
     def _check_target(self) -> None:
         t = self.target

@@ -237,6 +237,25 @@ class Scheduler:
         """``(M, 2)`` int64 ``(robot, anchor)`` rows of the pending operations (module contract)."""
         return self._attract
 
+    def watch(self) -> tuple[np.ndarray, np.ndarray, int, float]:
+        """``(added, owner, n_pending, commit_length**2)``: the commit test's inputs, for a world
+        that advances several ticks at once and stops where an operation becomes ready
+        (:meth:`swarm_env.world.world.World.advance`)."""
+        return self._added, self._added_owner, len(self.pending), self.commit_length**2
+
+    def ticks_to_timeout(self) -> int | None:
+        """Ticks until the earliest pending operation aborts (its tick included), or ``None``."""
+        if not self.pending:
+            return None
+        return int(self._start.min()) + self.timeout_ticks - self.tick_count
+
+    def skip_ticks(self, k: int) -> None:
+        """Count ``k`` ticks in which no operation became ready or due (``k`` after_tick calls
+        that would have changed nothing else); the caller guarantees it."""
+        if k < 0:
+            raise ValueError(f"k must be >= 0, got {k}")
+        self.tick_count += k
+
     def after_tick(
         self, tree: Tree, positions: np.ndarray
     ) -> tuple[Tree, list[PendingOperation], list[PendingOperation]]:

@@ -443,6 +443,34 @@ class TreeController:
         self._g_builds = pairs.builds
         self._gather_stale = False
 
+    def fused_tables(self) -> tuple:
+        """The tables :func:`swarm_env.world._fused.run_ticks` reads, derived if stale.
+
+        ``(hcat, h, hc, key_off, gbounds, prevnext, shift2, kw, twin, kt, floor, use_floor, ha,
+        au_off, acat, consts)`` -- what :meth:`command` uses, in the kernel's argument order.
+        """
+        if self._attraction_stale:
+            self._attraction_tables()
+        floor = self._floor
+        return (
+            self.hcat,
+            self.h,
+            self.hc,
+            self.key_off,
+            self._gbounds,
+            self.prevnext,
+            self.shift2,
+            self.kw,
+            self.twin,
+            self._kt,
+            self._kt if floor is None else floor,
+            floor is not None,
+            self._ha,
+            self._au_off,
+            self._acat,
+            self._consts,
+        )
+
     # ------------------------------------------------------------------ per-tick command
     def command(
         self, z: NDArray[np.complex128], pairs: CandidatePairs, out: NDArray[np.complex128]

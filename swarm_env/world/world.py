@@ -17,7 +17,8 @@ Contract
 * :attr:`World.positions` is a read-only view that ``tick`` updates in place; copy it to keep a
   snapshot. :meth:`World.set_positions` teleports (validated).
 * Determinism: for the same inputs (initial state, then the same sequence of ``tick`` and
-  ``set_edges`` calls) the trajectory is the same bit for bit, whichever ``backend`` runs it and
+  ``set_edges`` calls) the trajectory is the same bit for bit, whichever reference ``backend``
+  (``"auto"``, ``"numba"``, ``"numpy"``) runs it and
   in whatever order or orientation the edges are given; ``tests/test_world.py`` checks both
   backends against a plain reference implementation kept there.
 * Cost per tick: O(N + E + P) vectorised work (P the Verlet candidate pairs) plus a pair-list
@@ -37,6 +38,7 @@ import copy
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from swarm_env.world import _fused
 from swarm_env.world.controller import CandidatePairs, TreeController, duplicate_pair
 from swarm_env.world.params import WorldParams
 from swarm_env.world.safety import (
@@ -51,6 +53,9 @@ from swarm_env.world.safety import (
 )
 
 __all__ = ["World"]
+
+_NO_WATCH = np.zeros((0, 2), dtype=np.int64)
+_NO_OWNER = np.zeros(0, dtype=np.int64)
 
 
 def _require_distinct(pos: NDArray[np.float64]) -> None:
@@ -74,10 +79,14 @@ class World:
     edges : array_like, shape (E, 2)
         Tree edges as robot index pairs (any simple graph is accepted; the environment passes
         spanning trees). Every edge must be ``<= R_range`` long.
-    backend : {"auto", "numba", "numpy"}, optional
+    backend : {"auto", "numba", "numpy", "fused"}, optional
         Who runs the controller's real-valued stretches: compiled kernels
         (:mod:`swarm_env.world._kernels`; ``"auto"`` when numba is importable) or numpy. The
-        two give bit-identical trajectories (tested); only the cost differs.
+        two give bit-identical trajectories (tested); only the cost differs. ``"fused"`` (needs
+        numba) runs whole ticks in one compiled call (:mod:`swarm_env.world._fused`): several
+        times cheaper for small swarms, the same dynamics and guarantees, but its rounding
+        differs from the reference's in the last bits, so trajectories drift apart over long
+        horizons (as on another CPU).
 
     Attributes
     ----------
@@ -135,8 +144,15 @@ class World:
         self._new = np.empty(n, dtype=np.complex128)
         self._vel = np.zeros(n, dtype=np.complex128)
         self._bind_views()
-        self._ctrl = TreeController(params, n, backend)
+        if backend == "fused" and not _fused.HAVE_NUMBA:
+            raise ValueError("backend='fused' needs numba, which is not importable")
+        self.backend = backend
+        self._fused = backend == "fused"
+        # The fused backend falls back to the compiled reference for the ticks it hands back.
+        self._ctrl = TreeController(params, n, "numba" if self._fused else backend)
         self._pairs = CandidatePairs(params, compiled=self._ctrl._use_numba)
+        self._travel = np.zeros(1)
+        self._speed = np.zeros(1)
         self._attract: NDArray[np.intp] | None = None
         self._joined: NDArray[np.intp] | None = None  # edges and candidate pairs, for the filter
         self._joined_at = -1  # pairs.builds when _joined was made
@@ -303,13 +319,25 @@ class World:
         ConnectivityViolation
             If a tree edge exceeds ``R_range`` after the step (a bug).
         """
+        if self._fused:
+            self.advance(1, attract_pairs)
+        else:
+            self._tick_reference(attract_pairs)
+
+    def _tick_reference(self, attract_pairs: ArrayLike | None = None) -> None:
+        """One tick by the reference path (numpy or its compiled twin)."""
         self._set_attraction(attract_pairs)
         pairs = self._pairs
         pairs.update(self._pos)
+        v = self._ctrl.command(self._z, pairs, self._vel)
+        self._finish_tick(v, self._ctrl.pair_dist)
+
+    def _finish_tick(self, v: NDArray[np.complex128], old_pair_dist: NDArray | None) -> None:
+        """The tick after the command ``v``: safety filter, integrate, count, check."""
+        pairs = self._pairs
         if self._joined is None or self._joined_at != pairs.builds:
             self._joined = join_pairs(self._ecat, pairs.pcat)
             self._joined_at = pairs.builds
-        v = self._ctrl.command(self._z, pairs, self._vel)
         self.last_slowed = filter_inplace(
             self._z,
             v,
@@ -317,8 +345,8 @@ class World:
             self._R,
             self.params.dt,
             self._new,
-            pcat=self._pairs.pcat,
-            old_pair_dist=self._ctrl.pair_dist,
+            pcat=pairs.pcat,
+            old_pair_dist=old_pair_dist,
             r_min=self.params.r_collision,
             max_halvings=MAX_HALVINGS,
             joined=self._joined,
@@ -326,9 +354,89 @@ class World:
         )
         self._z[...] = self._new
         # The filter only shrinks moves, so the commanded top speed bounds everyone's travel.
-        self._pairs.travel += self._ctrl.max_speed * self.params.dt
+        pairs.travel += self._ctrl.max_speed * self.params.dt
         self.ticks += 1
         self.check()
+
+    def advance(
+        self,
+        max_ticks: int,
+        attract_pairs: ArrayLike | None = None,
+        watch: NDArray[np.int64] | None = None,
+        owner: NDArray[np.int64] | None = None,
+        n_groups: int = 0,
+        limit2: float = 0.0,
+    ) -> int:
+        """Up to ``max_ticks`` ticks with fixed ``attract_pairs``; stop after a tick in which a
+        watched group of edges is short. Returns the number of ticks run.
+
+        ``watch`` is an ``(W, 2)`` int64 array of robot pairs, ``owner[w]`` the group (``0 ..
+        n_groups - 1``) of pair ``w``; a group is ready when every pair of it has ``dx * dx + dy
+        * dy <= limit2`` (the environment's commit test). With ``n_groups = 0`` all
+        ``max_ticks`` run. The reference backends run :meth:`tick` ``max_ticks`` times (testing
+        the groups after each); ``"fused"`` runs them in one compiled call where it can (see
+        :mod:`swarm_env.world._fused`), handing single ticks back to the reference when the
+        safety filter engages or the bearing sort ties.
+
+        Raises
+        ------
+        ValueError
+            ``max_ticks < 0``, malformed ``attract_pairs``, or watch arrays of the wrong shape.
+        ConnectivityViolation
+            If a tree edge exceeds ``R_range`` (a bug).
+        """
+        max_ticks = int(max_ticks)
+        if max_ticks < 0:
+            raise ValueError(f"max_ticks must be >= 0, got {max_ticks}")
+        if n_groups:
+            watch = np.asarray(watch, dtype=np.int64)
+            owner = np.asarray(owner, dtype=np.int64)
+            if watch.ndim != 2 or watch.shape[1] != 2 or owner.shape != (watch.shape[0],):
+                raise ValueError(
+                    f"watch must be (W, 2) and owner (W,); got {watch.shape} and {owner.shape}"
+                )
+        else:
+            watch, owner = _NO_WATCH, _NO_OWNER
+        if not self._fused:
+            for t in range(max_ticks):
+                self._tick_reference(attract_pairs)
+                if _fused.watch_ready(self._pos, watch, owner, n_groups, limit2):
+                    return t + 1
+            return max_ticks
+        self._set_attraction(attract_pairs)
+        p = self.params
+        ctrl, pairs = self._ctrl, self._pairs
+        r_edge = self._R * (1 - _fused.SAFETY_MARGIN)
+        r_pair = p.r_collision * (1 + _fused.SAFETY_MARGIN)
+        ran = 0
+        while ran < max_ticks:
+            pairs.update(self._pos)
+            self._travel[0] = pairs.travel
+            status, k = _fused.run_ticks(
+                self._z, self._vel, self._travel, max_ticks - ran, *ctrl.fused_tables()[:15],
+                pairs.pcat, self._ecat, ctrl._consts, p.v_max, p.dt, r_edge, r_pair,
+                pairs.half_skin, watch, owner, n_groups, limit2, self._speed,
+            )  # fmt: skip
+            pairs.travel = float(self._travel[0])
+            if k:
+                self.ticks += k
+                ran += k
+                ctrl.max_speed = float(self._speed[0])
+                self.last_slowed = 0
+            if status == _fused.DONE or status == _fused.READY:
+                break
+            if status == _fused.REBUILD:
+                continue
+            if status == _fused.TIE:
+                self._tick_reference()  # attraction already installed
+            else:  # FILTER: the kernel's command, through the reference filter
+                ctrl.max_speed = float(self._speed[0])
+                self._finish_tick(self._vel, None)
+            ran += 1
+            if _fused.watch_ready(self._pos, watch, owner, n_groups, limit2):
+                break
+        self.check()
+        return ran
 
     def check(self) -> None:
         """Raise :class:`ConnectivityViolation` if any tree edge is longer than ``R_range`` now."""
