@@ -12,7 +12,8 @@ and what to change. Results are ``(N, 2)`` float64 arrays (m) or :class:`Tree` v
   ``r_repulsion = 2 * r_collision``, so no robot starts inside another's repulsion) from all
   others; rejection sampling with a bounded number of candidates per robot.
 * :func:`random_spanning_tree` -- a uniformly random spanning tree of the disk graph of a radius
-  (Wilson's algorithm: loop-erased random walks).
+  (Wilson's algorithm: loop-erased random walks; compiled with numba when it is installed, the
+  same draws and the same tree either way).
 * :func:`realise_tree` -- positions realising a given tree: every tree edge ``<= R_mission``, no
   two robots closer than ``min_separation`` (default ``r_collision``).
 
@@ -36,6 +37,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial.distance import pdist
 
+from swarm_env._accel import HAVE_NUMBA
+from swarm_env._accel import njit as _njit
 from swarm_env.topology.tree import Tree
 from swarm_env.world.controller import close_pairs
 from swarm_env.world.params import WorldParams
@@ -44,6 +47,7 @@ from swarm_env.world.safety import _as_points, pair_lengths
 __all__ = ["random_connected_positions", "random_spanning_tree", "realise_tree"]
 
 _BATCH = 8  # candidates drawn and tested together (vectorised rejection sampling)
+_HYPOT_BAND = 1e-7  # relative band around R**2 where _disk_mask decides (see its caller)
 
 
 def _check_common(n: object, rng: object, params: object) -> int:
@@ -75,8 +79,9 @@ def _separation(value: float | None, default: float, params: WorldParams) -> flo
 class _Grid:
     """Placed points hashed into square cells of side ``s`` (the separation).
 
-    Any point closer than ``s`` to ``(x, y)`` lies in the 3 x 3 cells around it, so a separation
-    test looks at a handful of points instead of all of them.
+    Any point closer than ``s`` to ``(x, y)`` lies in the 3 x 3 cells around it. Each point is
+    filed under all 9 cells around its own, so a separation test reads one cell: the points of
+    the 3 x 3 block around the candidate's cell, a handful instead of all of them.
     """
 
     def __init__(self, s: float) -> None:
@@ -85,21 +90,27 @@ class _Grid:
         self.cells: dict[tuple[int, int], list[tuple[float, float]]] = {}
 
     def add(self, x: float, y: float) -> None:
-        key = (math.floor(x / self.s), math.floor(y / self.s))
-        self.cells.setdefault(key, []).append((x, y))
+        cx, cy = math.floor(x / self.s), math.floor(y / self.s)
+        cells = self.cells
+        pt = (x, y)
+        for i in (cx - 1, cx, cx + 1):
+            for j in (cy - 1, cy, cy + 1):
+                cell = cells.get((i, j))
+                if cell is None:
+                    cells[i, j] = [pt]
+                else:
+                    cell.append(pt)
 
     def free(self, x: float, y: float) -> bool:
         """Whether ``(x, y)`` is at squared distance ``>= s**2`` from every point added."""
-        cx, cy = math.floor(x / self.s), math.floor(y / self.s)
-        s2 = self.s2
-        cells = self.cells
-        for i in (cx - 1, cx, cx + 1):
-            for j in (cy - 1, cy, cy + 1):
-                for px, py in cells.get((i, j), ()):
-                    dx = x - px
-                    dy = y - py
-                    if dx * dx + dy * dy < s2:
-                        return False
+        cell = self.cells.get((math.floor(x / self.s), math.floor(y / self.s)))
+        if cell is not None:
+            s2 = self.s2
+            for px, py in cell:
+                dx = x - px
+                dy = y - py
+                if dx * dx + dy * dy < s2:
+                    return False
         return True
 
     def first_free(self, cand: NDArray[np.float64]) -> int:
@@ -150,9 +161,17 @@ def random_connected_positions(
     if isinstance(max_tries, bool) or not isinstance(max_tries, int) or max_tries < 1:
         raise ValueError(f"max_tries must be an integer >= 1, got {max_tries!r}")
     R = params.R_mission
-    pos = np.zeros((n, 2))
+    r_max = R * (1 - 1e-9)  # margin: any distance formula agrees with the exact check below
+    two_pi = 2 * np.pi
+    # Squared offsets outside this band decide ``hypot(dx, dy) <= R`` on their own (their error is
+    # a few ulps); inside it the batch's exact numpy test is recomputed (see _disk_mask).
+    q_in, q_out = R * R * (1 - _HYPOT_BAND), R * R * (1 + _HYPOT_BAND)
+    xs = [0.0] * n
+    ys = [0.0] * n
     grid = _Grid(s)
     grid.add(0.0, 0.0)
+    integers, random = rng.integers, rng.random
+    sqrt, cos, sin = math.sqrt, np.cos, np.sin
     for i in range(1, n):
         tries = 0
         while True:
@@ -164,22 +183,69 @@ def random_connected_positions(
                 )
             b = min(_BATCH, max_tries - tries)
             tries += b
-            parent = rng.integers(0, i, size=b)
-            r = (R * (1 - 1e-9)) * np.sqrt(rng.random(b))  # margin: any distance formula agrees
-            phi = rng.random(b) * (2 * np.pi)
-            base = pos[parent]
-            off = np.empty((b, 2))
-            np.multiply(r, np.cos(phi), out=off[:, 0])
-            np.multiply(r, np.sin(phi), out=off[:, 1])
-            cand = base + off
-            dp = cand - base
-            cand = cand[np.hypot(dp[:, 0], dp[:, 1]) <= R]  # exact check, not the sampled radius
-            k = grid.first_free(cand)
-            if k >= 0:
-                pos[i] = cand[k]
-                grid.add(*cand[k].tolist())
-                break
+            # The same draws as ``integers``, ``random(b)`` (radii), ``random(b)`` (angles): one
+            # ``random(2 b)`` call returns the two ``random(b)`` blocks back to back. Scalar
+            # float arithmetic gives the IEEE results of the elementwise array operations; only
+            # the trigonometry stays in numpy (its SIMD cos/sin may differ from libm's).
+            parent = integers(0, i, size=b).tolist()
+            u = random(2 * b)
+            phi = u[b:] * two_pi
+            ur = u.tolist()  # radii from the first b
+            c = cos(phi).tolist()
+            sn = sin(phi).tolist()
+            mask = None
+            for k in range(b):
+                p = parent[k]
+                bx = xs[p]
+                by = ys[p]
+                r = r_max * sqrt(ur[k])
+                x = bx + r * c[k]
+                y = by + r * sn[k]
+                dx = x - bx
+                dy = y - by
+                q = dx * dx + dy * dy
+                if q > q_in:
+                    if q > q_out:
+                        continue
+                    if mask is None:
+                        mask = _disk_mask(parent, ur, c, sn, xs, ys, r_max, R)
+                    if not mask[k]:
+                        continue
+                if grid.free(x, y):
+                    xs[i] = x
+                    ys[i] = y
+                    grid.add(x, y)
+                    break
+            else:
+                continue
+            break
+    pos = np.empty((n, 2))
+    pos[:, 0] = xs
+    pos[:, 1] = ys
     return pos
+
+
+def _disk_mask(
+    parent: list[int],
+    ur: list[float],  # its first len(parent) entries are the radii's uniforms
+    c: list[float],
+    sn: list[float],
+    xs: list[float],
+    ys: list[float],
+    r_max: float,
+    R: float,
+) -> list[bool]:
+    """The batch's exact in-disk test as the array code computed it: ``np.hypot`` of the
+    offsets' columns ``<= R`` (for the rare candidate whose squared offset is too close to
+    ``R**2`` to decide alone; with the radius margin it should never be needed)."""
+    b = len(parent)
+    base = np.array([(xs[p], ys[p]) for p in parent])
+    r = r_max * np.sqrt(np.array(ur[:b]))
+    off = np.empty((b, 2))
+    np.multiply(r, np.array(c), out=off[:, 0])
+    np.multiply(r, np.array(sn), out=off[:, 1])
+    dp = (base + off) - base
+    return (np.hypot(dp[:, 0], dp[:, 1]) <= R).tolist()
 
 
 def _csr_lists(a: NDArray[np.intp], b: NDArray[np.intp], n: int) -> tuple[list, list, list]:
@@ -252,29 +318,57 @@ def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Gen
     pairs = close_pairs(pos, float(radius) * (1 + 1e-12))
     z = pos.view(np.complex128)[:, 0]
     pairs = pairs[pair_lengths(z, np.ascontiguousarray(pairs.T).reshape(-1)) <= radius]
+    # HAVE_NUMBA is read at call time, so tests can run this module as if numba were absent.
+    if HAVE_NUMBA:
+        return _wilson_compiled(pairs, n, radius, rng)
+    return _wilson_python(pairs, n, radius, rng)
+
+
+def _raise_disconnected(pairs: NDArray[np.intp], n: int, radius: float, lost: int) -> None:
+    a = np.concatenate((pairs[:, 0], pairs[:, 1]))
+    b = np.concatenate((pairs[:, 1], pairs[:, 0]))
+    adj = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n)).tocsr()
+    ncomp, _ = connected_components(adj, directed=False)
+    raise ValueError(
+        f"disk graph of radius {radius} is disconnected ({ncomp} components; robot {lost} "
+        "is not connected to robot 0): no spanning tree exists"
+    )
+
+
+# The walk's uniforms come in blocks of _WALK_BLOCK draws, each drawn when the walk first needs
+# a number past the previous block (so a call consumes whole blocks, in the order it needs them).
+_WALK_BLOCK = 4096
+_WALK_CHUNK = 256  # the pure-Python walk converts a block to floats this many at a time
+
+
+def _wilson_python(
+    pairs: NDArray[np.intp], n: int, radius: float, rng: np.random.Generator
+) -> Tree:
+    """Wilson's walk on Python lists (the path without numba; same draws, same tree)."""
     a = np.concatenate((pairs[:, 0], pairs[:, 1]))
     b = np.concatenate((pairs[:, 1], pairs[:, 0]))
     indptr, indices, deg = _csr_lists(a, b, n)
     reached = _reached_from_0(indptr, indices, n)
     if not all(reached):
-        adj = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n)).tocsr()
-        ncomp, _ = connected_components(adj, directed=False)
-        lost = reached.index(False)
-        raise ValueError(
-            f"disk graph of radius {radius} is disconnected ({ncomp} components; robot {lost} "
-            "is not connected to robot 0): no spanning tree exists"
-        )
+        _raise_disconnected(pairs, n, radius, reached.index(False))
     root = int(rng.integers(n))
     in_tree = [False] * n
     in_tree[root] = True
     nxt = [-1] * n
+    block = None
+    off = _WALK_BLOCK
     buf: list[float] = []
     pos_in_buf = 0
     for start in range(n):
         u = start
         while not in_tree[u]:
             if pos_in_buf == len(buf):
-                buf = rng.random(4096).tolist()
+                if off == _WALK_BLOCK:
+                    block = rng.random(_WALK_BLOCK)
+                    off = 0
+                # A walk often needs far fewer numbers than a block: convert a chunk at a time.
+                buf = block[off : off + _WALK_CHUNK].tolist()
+                off += _WALK_CHUNK
                 pos_in_buf = 0
             r = buf[pos_in_buf]
             pos_in_buf += 1
@@ -285,7 +379,166 @@ def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Gen
         while not in_tree[u]:
             in_tree[u] = True
             u = nxt[u]
-    return Tree(n, [(i, nxt[i]) for i in range(n) if i != root])
+    nbrs: list[list[int]] = [[] for _ in range(n)]
+    for i in range(n):
+        if i != root:
+            j = nxt[i]
+            nbrs[i].append(j)
+            nbrs[j].append(i)
+    # A spanning tree by construction: Tree's validation would only repeat what Wilson proves.
+    return Tree._trusted(n, tuple(tuple(sorted(x)) for x in nbrs))
+
+
+def _wilson_compiled(
+    pairs: NDArray[np.intp], n: int, radius: float, rng: np.random.Generator
+) -> Tree:
+    """Wilson's walk in compiled kernels; the same draws and the same tree as the Python path."""
+    indptr, indices, reached = _graph_nb(pairs, n)
+    if not reached.all():
+        _raise_disconnected(pairs, n, radius, int(np.argmin(reached)))
+    root = int(rng.integers(n))
+    in_tree = np.zeros(n, dtype=np.bool_)
+    in_tree[root] = True
+    nxt = np.full(n, -1, dtype=np.int64)
+    buf = np.empty(0)  # the kernel asks for the first block when it first needs a number
+    start = u = k = 0
+    while True:
+        start, u, k = _walk_nb(indptr, indices, in_tree, nxt, buf, start, u, k)
+        if start == n:
+            break
+        buf = rng.random(_WALK_BLOCK)
+        k = 0
+    ptr, ind = _tree_adjacency_nb(nxt, root)
+    p = ptr.tolist()
+    v = ind.tolist()
+    return Tree._trusted(n, tuple(tuple(v[p[i] : p[i + 1]]) for i in range(n)))
+
+
+def _sort_rows(indptr: NDArray[np.int64], indices: NDArray[np.int64]) -> None:
+    """Sort each CSR row of ``indices`` in place (insertion sort: rows are short, often sorted)."""
+    for i in range(indptr.shape[0] - 1):
+        lo = indptr[i]
+        for p in range(lo + 1, indptr[i + 1]):
+            v = indices[p]
+            q = p - 1
+            while q >= lo and indices[q] > v:
+                indices[q + 1] = indices[q]
+                q -= 1
+            indices[q + 1] = v
+
+
+def _graph(
+    pairs: NDArray[np.intp], n: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
+    """CSR ``(indptr, indices)`` of the undirected graph with edges ``pairs`` (no duplicates),
+    neighbours in increasing order (the arrays of :func:`_csr_lists`), and which robots a
+    search from robot 0 reaches. Integer work only: compiled, it is exact."""
+    m = pairs.shape[0]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    for k in range(m):
+        indptr[pairs[k, 0] + 1] += 1
+        indptr[pairs[k, 1] + 1] += 1
+    for i in range(n):
+        indptr[i + 1] += indptr[i]
+    fill = indptr[:n].copy()
+    indices = np.empty(2 * m, dtype=np.int64)
+    for k in range(m):
+        a = pairs[k, 0]
+        b = pairs[k, 1]
+        indices[fill[a]] = b
+        fill[a] += 1
+        indices[fill[b]] = a
+        fill[b] += 1
+    _sort_rows_nb(indptr, indices)
+    seen = np.zeros(n, dtype=np.bool_)
+    seen[0] = True
+    stack = np.empty(n, dtype=np.int64)
+    stack[0] = 0
+    top = 1
+    while top > 0:
+        top -= 1
+        u = stack[top]
+        for p in range(indptr[u], indptr[u + 1]):
+            w = indices[p]
+            if not seen[w]:
+                seen[w] = True
+                stack[top] = w
+                top += 1
+    return indptr, indices, seen
+
+
+def _walk(
+    indptr: NDArray[np.int64],
+    indices: NDArray[np.int64],
+    in_tree: NDArray[np.bool_],
+    nxt: NDArray[np.int64],
+    buf: NDArray[np.float64],
+    start: int,
+    u: int,
+    k: int,
+) -> tuple[int, int, int]:
+    """Wilson's walks from ``start`` on (the current one at ``u``), reading ``buf[k:]``.
+
+    Returns ``(n, 0, k)`` when every robot is in the tree, or ``(start, u, k)`` with
+    ``k == buf.size`` when the next step needs a number: the caller draws a new block and calls
+    again. The neighbour index ``int(r * deg)`` is the Python walk's float product, truncated:
+    ``r <= 1 - 2**-53`` keeps it below ``deg``.
+    """
+    n = in_tree.shape[0]
+    nb = buf.shape[0]
+    while start < n:
+        while not in_tree[u]:
+            if k == nb:
+                return start, u, k
+            lo = indptr[u]
+            w = indices[lo + int(buf[k] * (indptr[u + 1] - lo))]
+            k += 1
+            nxt[u] = w
+            u = w
+        u = start
+        while not in_tree[u]:
+            in_tree[u] = True
+            u = nxt[u]
+        start += 1
+        u = start
+    return n, 0, k
+
+
+def _tree_adjacency(
+    nxt: NDArray[np.int64], root: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """CSR adjacency, rows sorted, of the tree with edges ``(i, nxt[i])`` for ``i != root``."""
+    n = nxt.shape[0]
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        if i != root:
+            ptr[i + 1] += 1
+            ptr[nxt[i] + 1] += 1
+    for i in range(n):
+        ptr[i + 1] += ptr[i]
+    fill = ptr[:n].copy()
+    ind = np.empty(2 * (n - 1), dtype=np.int64)
+    for i in range(n):
+        if i != root:
+            j = nxt[i]
+            ind[fill[i]] = j
+            fill[i] += 1
+            ind[fill[j]] = i
+            fill[j] += 1
+    _sort_rows_nb(ptr, ind)
+    return ptr, ind
+
+
+if HAVE_NUMBA:
+    _sort_rows_nb = _njit(cache=True)(_sort_rows)
+    _graph_nb = _njit(cache=True)(_graph)
+    _walk_nb = _njit(cache=True)(_walk)
+    _tree_adjacency_nb = _njit(cache=True)(_tree_adjacency)
+else:  # pragma: no cover - exercised only where numba is absent
+    _sort_rows_nb = _sort_rows
+    _graph_nb = _graph
+    _walk_nb = _walk
+    _tree_adjacency_nb = _tree_adjacency
 
 
 def realise_tree(
