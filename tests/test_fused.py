@@ -241,3 +241,56 @@ def test_env_steps_agree_with_the_reference_physics(seed: int) -> None:
     assert counts_f == counts_r
     assert sum(c["committed"] for c in counts_r) > 5  # operations really happened
     assert max(np.abs(a - b).max() for a, b in zip(pos_f, pos_r, strict=True)) <= 1e-9
+
+
+@pytest.fixture
+def advance_log(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
+    """Count the ticks ``World.advance`` runs and check every tree edge after each call (the
+    ticks inside one call are covered by the kernel's margined test, asserted above)."""
+    log = {"ticks": 0, "switches": 0, "calls": 0}
+    advance, set_edges = World.advance, World.set_edges
+
+    def lengths(w: World) -> np.ndarray:
+        e = w.edges
+        return np.linalg.norm(w.positions[e[:, 0]] - w.positions[e[:, 1]], axis=1)
+
+    def checked_advance(self, *args, **kwargs):
+        k = advance(self, *args, **kwargs)
+        assert lengths(self).max() <= self.params.R_range, "a tree edge exceeds R_range"
+        log["ticks"] += k
+        log["calls"] += 1
+        return k
+
+    def checked_set_edges(self, edges):
+        set_edges(self, edges)
+        assert lengths(self).max() <= self.params.R_range, "a new link is out of range"
+        log["switches"] += 1
+
+    monkeypatch.setattr(World, "advance", checked_advance)
+    monkeypatch.setattr(World, "set_edges", checked_set_edges)
+    return log
+
+
+@pytest.mark.parametrize(
+    ("n", "steps", "options"),
+    [
+        (7, 400, {"target": "min", "max_steps": 120}),
+        (15, 600, {"op_timeout": 0.4, "target": "min"}),  # many aborts: timeouts end advances
+        (15, 300, {"objective": "coverage", "max_steps": 150}),
+        (60, 300, {"target": "min"}),
+    ],
+)
+def test_env_invariants_under_random_play_with_fused_physics(n, steps, options, advance_log):
+    """The invariant checks of ``tests/test_env_invariants.py`` (spanning tree, links = tree
+    edges, locks = pending operations, commits explain the tree, counters, rewards, spaces), on
+    the fused physics, where a step runs its ticks through ``World.advance``."""
+    from test_env_invariants import play
+
+    env = parallel_env(n_robots=n, physics="fused", **options)
+    totals = play(env, steps, seed=n, log=advance_log)
+    assert advance_log["ticks"] == steps * env.config.ticks_per_step
+    assert totals["committed"] > 0 and advance_log["switches"] > 0
+    # Several ticks per call on average: the fusion really happened.
+    assert advance_log["calls"] < advance_log["ticks"]
+    if options.get("op_timeout", 10) < 1:
+        assert totals["aborted"] > 0
