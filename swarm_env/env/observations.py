@@ -416,6 +416,11 @@ class ObservationLayout:
             off += size
         self.size = off
         self._sl = {name: s for name, (s, _) in self.fields.items()}
+        # The compiled build's field offsets (the observer's own fields are written first).
+        self._nb_offsets = np.array(
+            [self._sl[name].start for name in self.fields if not name.startswith("self_")],
+            np.int64,
+        )
 
     def __repr__(self) -> str:
         enc = "" if self.degree_encoding == "linear" else f", {self.degree_encoding!r}"
@@ -562,10 +567,7 @@ class ObservationLayout:
         sl = self._sl
         if _use_numba(backend):
             out = np.empty((N, self.size), np.float32)
-            offsets = np.array(
-                [sl[name].start for name in self.fields if not name.startswith("self_")],
-                np.int64,
-            )
+            offsets = self._nb_offsets
             _build_nb(
                 np.ascontiguousarray(positions, dtype=np.float64),
                 np.ascontiguousarray(slots, dtype=np.int64),
