@@ -19,8 +19,10 @@ tree swapped for another within range at the current positions, the edge array m
 place), and of the tick after it, which re-derives the attraction tables for a new attraction
 set; median over ``--runs`` runs of 200 changes, wall and CPU.
 
-Both backends give bit-identical trajectories (tested in ``tests/test_world.py``); a backend the
-installed world does not know (an older version) is reported as ``-``.
+The numpy and numba backends give bit-identical trajectories (tested in ``tests/test_world.py``).
+``fused`` (``tests/test_fused.py``: the same dynamics, not bit-identical) is timed as the env uses
+it, ``World.advance`` over each attraction period (its filter share is not counted, ``-``).
+A backend the installed world does not know (an older version) is reported as ``-``.
 """
 
 from __future__ import annotations
@@ -90,17 +92,26 @@ def bench_ticks(sizes: list[int], backends: list[str], ticks: int, runs: int) ->
             for _ in range(runs):
                 t0 = time.perf_counter()
                 c0 = time.process_time()
-                for _ in range(ticks):
+                if backend == "fused":
+                    # Whole attraction periods per call, as the env advances a step's ticks.
+                    done = 0
+                    while done < ticks:
+                        k = min(HOLD - t_global % HOLD, ticks - done)
+                        w.advance(k, sets[(t_global // HOLD) % len(sets)])
+                        done += k
+                        t_global += k
+                for _ in range(ticks if backend != "fused" else 0):
                     w.tick(sets[(t_global // HOLD) % len(sets)])
                     t_global += 1
                     slowed += w.last_slowed > 0
                 cpu.append((time.process_time() - c0) / ticks)
                 wall.append((time.perf_counter() - t0) / ticks)
             total = runs * ticks
+            filt = "-" if backend == "fused" else f"{100 * slowed / total:.1f}%"
             print(
                 f"{n:>6} {backend:>8} {statistics.median(wall) * 1e6:>9.1f} "
                 f"{statistics.median(cpu) * 1e6:>9.1f} {min(wall) * 1e6:>9.1f} "
-                f"{100 * slowed / total:>7.1f}% {100 * (w._pairs.builds - builds) / total:>7.1f}%",
+                f"{filt:>8} {100 * (w._pairs.builds - builds) / total:>7.1f}%",
                 flush=True,
             )
 
@@ -209,7 +220,10 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[15, 60, 250, 1000])
     ap.add_argument("--ticks", type=int, default=2000)
     ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--backends", nargs="+", default=["numpy", "numba"], choices=["numpy", "numba"])
+    ap.add_argument(
+        "--backends", nargs="+", default=["numpy", "numba", "fused"],
+        choices=["numpy", "numba", "fused"],
+    )  # fmt: skip
     ap.add_argument("--pairs", action="store_true", help="pair-search crossover instead")
     args = ap.parse_args()
     if args.pairs:

@@ -162,10 +162,12 @@ class SwarmConfig:
     physics : {"reference", "fused"}
         How the world is computed. ``"reference"`` (default): the world's reference backend,
         bit-identical between numpy and numba and the one every published figure uses.
-        ``"fused"`` (needs numba): whole ticks in one compiled call, about 10x cheaper per tick at
-        N = 15 (:mod:`swarm_env.world._fused`), for training; the same dynamics and guarantees,
-        but rounding differs in the last bits, so episodes drift apart from the reference's
-        over long horizons, as they would on another CPU.
+        ``"fused"`` (needs numba): whole ticks in one compiled call (:mod:`swarm_env.world._fused`),
+        for training small swarms: a tick costs 2 µs instead of 17 at N = 15 and 7 instead of 24
+        at N = 60, but no less at N = 250 and more at N = 1000 (its scalar ``atan2`` and
+        modulus lose to numpy's vectorised ones; ``benchmarks/bench_world.py``). The same
+        dynamics and guarantees, but rounding differs in the last bits, so long episodes drift
+        apart from the reference's, as they would on another CPU.
     world_options : mapping or None
         Overrides for the other :class:`~swarm_env.world.params.WorldParams` fields
         (``r_collision``, ``commit_margin``, gains, ...); unset ones are scaled from the ranges

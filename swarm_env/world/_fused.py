@@ -6,7 +6,10 @@ Contract
 :meth:`swarm_env.world.controller.TreeController.command` followed by the tentative integration
 of :func:`swarm_env.world.safety.advance`, entirely in numba, with no Python between ticks. It
 exists for speed (training): the reference backends spend most of a small swarm's tick in the
-overhead of a few dozen numpy calls.
+overhead of a few dozen numpy calls. Measured (``benchmarks/bench_world.py``, one thread): 2.0 µs
+per tick at N = 15 against 16.7 for the compiled reference, 6.9 against 24.2 at N = 60, 52
+against 59 at N = 250, and 278 against 204 at N = 1000, where its scalar ``atan2`` and modulus
+cost more than numpy's vectorised ones and the safety filter engages on 14 % of ticks.
 
 **Not bit-identical.** The complex modulus, ``atan2`` and complex products here are numba's (libm
 and plain multiply-adds), which differ in the last bit from numpy's CPU-specific versions (see

@@ -84,7 +84,8 @@ class World:
         (:mod:`swarm_env.world._kernels`; ``"auto"`` when numba is importable) or numpy. The
         two give bit-identical trajectories (tested); only the cost differs. ``"fused"`` (needs
         numba) runs whole ticks in one compiled call (:mod:`swarm_env.world._fused`): several
-        times cheaper for small swarms, the same dynamics and guarantees, but its rounding
+        times cheaper for small swarms (8x at N = 15, 3.5x at 60; no gain from about 250 and a
+        loss at 1000), the same dynamics and guarantees, but its rounding
         differs from the reference's in the last bits, so trajectories drift apart over long
         horizons (as on another CPU).
 
