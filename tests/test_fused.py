@@ -294,3 +294,17 @@ def test_env_invariants_under_random_play_with_fused_physics(n, steps, options, 
     assert advance_log["calls"] < advance_log["ticks"]
     if options.get("op_timeout", 10) < 1:
         assert totals["aborted"] > 0
+
+
+def test_a_copied_fused_world_continues_exactly_as_the_original() -> None:
+    import copy
+    import pickle
+
+    _, fus, att = _pair(15, 3)
+    fus.advance(30, att)
+    twins = [copy.deepcopy(fus), pickle.loads(pickle.dumps(fus))]
+    fus.advance(60, att)
+    for w in twins:
+        assert w.backend == "fused"
+        w.advance(60, att)
+        assert np.array_equal(w.positions, fus.positions) and w.ticks == fus.ticks
