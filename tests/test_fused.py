@@ -132,14 +132,20 @@ def test_a_stretched_edge_goes_through_the_reference_safety_filter() -> None:
     assert np.abs(fus.positions - ref.positions).max() <= 1e-13
 
 
-def test_a_bearing_tie_runs_the_reference_tick_bit_for_bit() -> None:
+@pytest.mark.parametrize("attract", [None, [[3, 2]], [[1, 0], [3, 2]]])
+def test_a_bearing_tie_runs_the_reference_tick_bit_for_bit(attract) -> None:
+    """The tie's hand-back keeps the attraction (a tether 1 -> 0 and a pull 3 -> 2 here)."""
     # Robots 1 and 2 lie on the same ray from robot 0: equal bearings, so equal sort keys.
     pos = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.5]])
     edges = np.array([[0, 1], [0, 2], [0, 3]])
+    att = None if attract is None else np.array(attract)
     ref, fus = World(P, pos, edges), World(P, pos, edges, backend="fused")
-    ref.tick()
-    fus.tick()
+    ref.tick(att)
+    fus.tick(att)
     assert np.array_equal(fus.positions, ref.positions)  # the reference itself ran this tick
+    ref.tick(att)  # the attraction is still installed for the next tick
+    fus.tick(att)
+    assert np.abs(fus.positions - ref.positions).max() <= 1e-13
 
 
 def test_advance_stops_after_the_tick_a_watched_group_becomes_ready() -> None:

@@ -414,8 +414,8 @@ class World:
             pairs.update(self._pos)
             self._travel[0] = pairs.travel
             status, k = _fused.run_ticks(
-                self._z, self._vel, self._travel, max_ticks - ran, *ctrl.fused_tables()[:15],
-                pairs.pcat, self._ecat, ctrl._consts, p.v_max, p.dt, r_edge, r_pair,
+                self._z, self._vel, self._travel, max_ticks - ran, *ctrl.fused_tables(),
+                pairs.pcat, self._ecat, p.v_max, p.dt, r_edge, r_pair,
                 pairs.half_skin, watch, owner, n_groups, limit2, self._speed,
             )  # fmt: skip
             pairs.travel = float(self._travel[0])
@@ -429,7 +429,7 @@ class World:
             if status == _fused.REBUILD:
                 continue
             if status == _fused.TIE:
-                self._tick_reference()  # attraction already installed
+                self._tick_reference(attract_pairs)
             else:  # FILTER: the kernel's command, through the reference filter
                 ctrl.max_speed = float(self._speed[0])
                 self._finish_tick(self._vel, None)
