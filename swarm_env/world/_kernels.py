@@ -40,6 +40,7 @@ __all__ = [
     "edge_tables",
     "incidence",
     "mark_violations",
+    "pairs_valid",
     "remeasure",
     "scatter_pairs",
     "tree_terms",
@@ -509,6 +510,17 @@ def _dense_pairs(points: NDArray[np.float64], r2: float) -> NDArray[np.intp]:
     return out
 
 
+def _pairs_valid(pairs: NDArray[np.intp], n: int) -> bool:
+    """Whether every row of the ``(E, 2)`` index array is two different robots in ``0..n-1``
+    (:func:`swarm_env.world.safety.as_index_pairs`' test, without building its message)."""
+    for e in range(pairs.shape[0]):
+        a = pairs[e, 0]
+        b = pairs[e, 1]
+        if a < 0 or a >= n or b < 0 or b >= n or a == b:
+            return False
+    return True
+
+
 if HAVE_NUMBA:
     tree_terms = _njit(cache=True)(_tree_terms)
     clip_scale = _njit(cache=True)(_clip_scale)
@@ -521,6 +533,7 @@ if HAVE_NUMBA:
     advance_offsets = _njit(cache=True)(_advance_offsets)
     within_bounds = _njit(cache=True)(_within_bounds)
     dense_pairs = _njit(cache=True)(_dense_pairs)
+    pairs_valid = _njit(cache=True)(_pairs_valid)
 else:  # pragma: no cover - the world does not call them without numba
     tree_terms = _tree_terms
     clip_scale = _clip_scale
@@ -533,3 +546,4 @@ else:  # pragma: no cover - the world does not call them without numba
     advance_offsets = _advance_offsets
     within_bounds = _within_bounds
     dense_pairs = _dense_pairs
+    pairs_valid = _pairs_valid

@@ -311,6 +311,17 @@ def _as_points(name: str, a: ArrayLike) -> NDArray[np.float64]:
 def as_index_pairs(name: str, a: ArrayLike, n: int) -> NDArray[np.intp]:
     """Validate an ``(E, 2)`` array of robot indices in ``0..n-1`` without self-pairs."""
     arr = np.asarray(a)
+    # The world's own per-step arrays (int64, C order) pass through one compiled scan; anything
+    # else, and every failure (for its message), takes the general path below.
+    if (
+        _kernels.HAVE_NUMBA
+        and arr.dtype == np.intp
+        and arr.ndim == 2
+        and arr.shape[1] == 2
+        and arr.flags.c_contiguous
+        and _kernels.pairs_valid(arr, n)
+    ):
+        return arr
     if arr.size == 0:
         return np.zeros((0, 2), dtype=np.intp)
     if arr.ndim != 2 or arr.shape[1] != 2:

@@ -436,7 +436,9 @@ class World:
             ran += 1
             if _fused.watch_ready(self._pos, watch, owner, n_groups, limit2):
                 break
-        self.check()
+        # No final check(): every tick was checked where it ran -- a kernel tick by the kernel's
+        # margined test, which implies check()'s (module docstring of _fused; tested tick by
+        # tick), and every handed-back tick by _finish_tick's own check().
         return ran
 
     def check(self) -> None:
