@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 import warnings
 from collections import deque
@@ -14,7 +15,13 @@ from pettingzoo.utils.conversions import parallel_to_aec
 from swarm_env.env.actions import sample_masked
 from swarm_env.env.objectives import TASK_DIM
 from swarm_env.env.observations import TreeArrays
-from swarm_env.env.parallel_env import StepArrays, SwarmEnv, observe_swarm, parallel_env
+from swarm_env.env.parallel_env import (
+    ResetArrays,
+    StepArrays,
+    SwarmEnv,
+    observe_swarm,
+    parallel_env,
+)
 from swarm_env.topology.operations import LeafTransfer, SuperLeafTransfer
 from swarm_env.topology.tree import Tree
 
@@ -679,6 +686,84 @@ def test_step_arrays_is_step_with_arrays(illegal_action: str) -> None:
         assert seen["illegal"] > 0 and seen["refused"] == 0
     else:
         assert seen["refused"] > 0 and seen["illegal"] == 0
+
+
+def test_reset_arrays_is_reset_with_arrays() -> None:
+    """Same seeds and options: ``reset_arrays`` is ``reset`` (state, draws, infos), as arrays."""
+    kw = {"n_robots": 9, "max_steps": 3}
+    ref, fast = parallel_env(**kw), parallel_env(**kw)
+    agents = ref.possible_agents
+    calls = [
+        {"seed": 5},
+        {},  # continues the seeded stream
+        {"options": {"initial_tree": "path"}},
+        {"seed": 7, "options": {"initial_tree": Tree.star(9)}},
+        {},
+    ]
+    for kwargs in calls:
+        obs, infos = ref.reset(**kwargs)
+        res = fast.reset_arrays(**kwargs)
+        assert isinstance(res, ResetArrays)
+        assert res.observations.dtype == np.float32 and res.action_masks.dtype == np.int8
+        np.testing.assert_array_equal(
+            res.observations, np.stack([obs[a]["observation"] for a in agents])
+        )
+        np.testing.assert_array_equal(
+            res.action_masks, np.stack([obs[a]["action_mask"] for a in agents])
+        )
+        none = np.zeros(len(agents), bool)
+        for a, row in zip(agents, fast.robot_infos(res.info, none), strict=True):
+            _assert_infos_equal(row, infos[a])
+        assert fast.tree == ref.tree and fast.agents == ref.agents
+        np.testing.assert_array_equal(fast.positions, ref.positions)
+        # The masks are a copy: zeroing them must not make a no-op illegal.
+        res.action_masks[:] = 0
+        r1 = ref.step_arrays(np.zeros(len(agents), np.int64))
+        r2 = fast.step_arrays(np.zeros(len(agents), np.int64))
+        np.testing.assert_array_equal(r1.observations, r2.observations)
+        assert r1.info["ops_illegal"] == r2.info["ops_illegal"] == 0
+    with pytest.warns(UserWarning, match=r"reset options \['colour'\] are not recognised") as w:
+        fast.reset_arrays(options={"colour": 1})
+    assert w[0].filename == __file__  # the warning points at the caller
+
+
+def test_compiled_request_gathers_match_their_python_twins() -> None:
+    # The module itself (the package's attribute of that name is the factory function).
+    pe = importlib.import_module("swarm_env.env.parallel_env")
+    if not pe.HAVE_NUMBA:
+        pytest.skip("numba is not importable: the Python twins are the only path")
+    rng = np.random.default_rng(3)
+    env = parallel_env(n_robots=12)
+    codec = env.codec
+    n_bad = n_req = 0
+    for episode in range(20):
+        env.reset(seed=episode)
+        masks = env._mask
+        act = sample_masked(rng, masks.astype(bool))
+        wild = rng.random(12) < 0.3  # any action, legal or not
+        act[wild] = rng.integers(0, codec.n_actions, int(wild.sum()))
+        legal = [np.empty(12, bool), np.empty(12, bool)]
+        twins = (pe._screen, pe._screen_py)
+        bad = [f(masks, act, out) for f, out in zip(twins, legal, strict=True)]
+        assert bad[0] == bad[1] == int(np.sum(masks[np.arange(12), act] == 0))
+        n_bad += bad[0]
+        np.testing.assert_array_equal(legal[0], masks[np.arange(12), act] != 0)
+        np.testing.assert_array_equal(legal[0], legal[1])
+        act[~legal[0]] = 0
+        req = rng.permutation(np.flatnonzero(act))
+        args = (req, act, env._slots, codec.kind, codec.first, codec.second)
+        got, want = pe._request_args(*args), pe._request_args_py(*args)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g, w)
+        # Against the codec's own decoding: the kind and the robots in the addressed slots.
+        for t, r in enumerate(req.tolist()):
+            a = int(act[r])
+            assert got[0][t] == codec.kind[a]
+            assert got[1][t] == env._slots[r, codec.first[a]]
+            if codec.second[a] >= 0:
+                assert got[2][t] == env._slots[r, codec.second[a]]
+        n_req += len(req)
+    assert n_bad > 0 and n_req > 0
 
 
 def test_step_arrays_rejects_bad_actions_naming_the_fault() -> None:

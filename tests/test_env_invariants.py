@@ -184,6 +184,28 @@ def test_compiled_and_numpy_commit_checks_agree() -> None:
         np.testing.assert_array_equal(out[0][1], out[1][1])
 
 
+def test_compiled_and_numpy_pending_row_drops_agree() -> None:
+    from swarm_env.env.scheduler import _drop_nb, _drop_numpy
+
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        p = int(rng.integers(1, 12))
+        r = int(rng.integers(0, 40))
+        owner = np.sort(rng.integers(0, p, r)).astype(np.int64)
+        rows = rng.integers(0, 50, (r, 2)).astype(np.int64)
+        keep = rng.random(p) < 0.5
+        a, b = _drop_numpy(keep, rows, owner), _drop_nb(keep, rows, owner)
+        for x, y in zip(a, b, strict=True):
+            assert x.dtype == y.dtype == np.int64
+            np.testing.assert_array_equal(x, y)
+        # The kept rows, in order, each renumbered to its operation's rank among the kept.
+        kept_ops = np.flatnonzero(keep)
+        expect = [(tuple(rows[i]), int(np.searchsorted(kept_ops, owner[i])))
+                  for i in range(r) if keep[owner[i]]]  # fmt: skip
+        assert [(tuple(x), int(o)) for x, o in zip(a[0], a[1], strict=True)] == expect
+        assert a[0].shape == (len(expect), 2)
+
+
 def test_numpy_scheduler_backend_gives_the_same_episode() -> None:
     runs = []
     for backend in ("numpy", "auto"):

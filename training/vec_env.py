@@ -86,22 +86,10 @@ class _Copies:
         self.t0 = t0
         self.ep_return = np.zeros(n_copies)
         self.ep_length = np.zeros(n_copies, np.int64)
+        self._none_accepted = np.zeros(self.n, bool)  # a reset's accepted flags
 
     # The arrays are allocated afresh each call: SB3 keeps references to returned batches
     # (``_last_obs``) while the next step runs, so reusing a buffer would rewrite its history.
-    def _gather(
-        self, c: int, obs: Mapping[str, Mapping[str, np.ndarray]], o: np.ndarray, m: np.ndarray
-    ) -> None:
-        sl = slice(c * self.n, (c + 1) * self.n)
-        try:
-            np.stack([obs[a]["observation"] for a in self.agents], out=o[sl])
-            np.stack([obs[a]["action_mask"] for a in self.agents], out=m[sl], casting="unsafe")
-        except KeyError as e:
-            raise RuntimeError(
-                f"env copy returned observations for {sorted(obs)}; SwarmVecEnv needs every "
-                f"robot of {self.agents[0]} .. {self.agents[-1]} every step (missing {e})"
-            ) from None
-
     def reset(
         self, seeds: Sequence[int | None], options: Sequence[Mapping[str, Any] | None]
     ) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
@@ -110,9 +98,11 @@ class _Copies:
         m = np.empty((rows, self.n_actions), bool)
         infos: list[dict[str, Any]] = []
         for c, env in enumerate(self.envs):
-            obs, info = env.reset(seed=seeds[c], options=dict(options[c]) if options[c] else None)
-            self._gather(c, obs, o, m)
-            infos.extend(info[a] for a in self.agents)
+            res = env.reset_arrays(seed=seeds[c], options=dict(options[c]) if options[c] else None)
+            sl = slice(c * self.n, (c + 1) * self.n)
+            o[sl] = res.observations
+            m[sl] = res.action_masks
+            infos.extend(env.robot_infos(res.info, self._none_accepted))
         self.ep_return[:] = 0.0
         self.ep_length[:] = 0
         return o, m, infos
@@ -127,7 +117,7 @@ class _Copies:
         list[dict[str, Any]],
         dict[int, list[dict[str, Any]]],
     ]:
-        n, agents = self.n, self.agents
+        n = self.n
         rows = len(self.envs) * n
         o = np.empty((rows, self.obs_dim), np.float32)
         m = np.empty((rows, self.n_actions), bool)
@@ -161,9 +151,10 @@ class _Copies:
                 self.ep_return[c] = 0.0
                 self.ep_length[c] = 0
                 # No seed: the copy continues its own seeded generator.
-                obs, rinfo = env.reset()
-                self._gather(c, obs, o, m)
-                reset_infos[c] = [rinfo[a] for a in agents]
+                rres = env.reset_arrays()
+                o[sl] = rres.observations
+                m[sl] = rres.action_masks
+                reset_infos[c] = env.robot_infos(rres.info, self._none_accepted)
             infos.extend(row_infos)
         return o, m, rewards, dones, infos, reset_infos
 

@@ -12,6 +12,8 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
+from swarm_env._accel import HAVE_NUMBA
+from swarm_env._accel import njit as _njit
 from swarm_env.env.actions import ActionCodec
 from swarm_env.env.config import SwarmConfig
 from swarm_env.env.coverage import convex_hull_area, coverage_area
@@ -29,7 +31,7 @@ from swarm_env.world.placement import (
 )
 from swarm_env.world.world import World
 
-__all__ = ["StepArrays", "SwarmEnv", "observe_swarm", "parallel_env"]
+__all__ = ["ResetArrays", "StepArrays", "SwarmEnv", "observe_swarm", "parallel_env"]
 
 _RESET_OPTIONS = ("initial_tree", "positions")
 _COUNTERS = ("started", "committed", "aborted", "rejected", "illegal")
@@ -57,6 +59,18 @@ class StepArrays(NamedTuple):
     """The infos shared by all robots (every key of ``infos[agent]`` but ``accepted``)."""
     accepted: np.ndarray
     """``(N,)`` bool, a copy: robot ``i``'s request was accepted this step."""
+
+
+class ResetArrays(NamedTuple):
+    """What :meth:`SwarmEnv.reset_arrays` returns; row ``i`` is robot ``robot_i``."""
+
+    observations: np.ndarray
+    """``(N, D)`` float32, the env's own array, as :attr:`StepArrays.observations`."""
+    action_masks: np.ndarray
+    """``(N, A)`` int8, a copy."""
+    info: dict[str, Any]
+    """The infos shared by all robots (every key of ``infos[agent]`` but ``accepted``, which
+    is false for every robot after a reset)."""
 
 
 class SwarmEnv(ParallelEnv):
@@ -199,7 +213,6 @@ class SwarmEnv(ParallelEnv):
         self.possible_agents = [f"robot_{i}" for i in range(N)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self._row_base = np.arange(N) * (1 + K + 3 * K * (K - 1))  # flat index of mask rows
 
         self.codec = ActionCodec(K)
         self.layout = ObservationLayout(K, TASK_DIM, config.degree_encoding)
@@ -264,6 +277,24 @@ class SwarmEnv(ParallelEnv):
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, Any]]]:
         """Start an episode; ``options`` may set ``initial_tree`` and ``positions`` for it."""
+        self._reset(seed, options)
+        return self._obs_dict(), self._infos()
+
+    def reset_arrays(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> ResetArrays:
+        """:meth:`reset` with arrays in robot order instead of per-agent dicts.
+
+        The same reset (the same draws, state and rendering); ``observations[i]`` and
+        ``action_masks[i]`` are ``obs["robot_i"]``'s entries and ``infos["robot_i"] ==
+        dict(info, accepted=False)`` (:meth:`robot_infos` with no robot accepted). See
+        :class:`ResetArrays`.
+        """
+        self._reset(seed, options)
+        return ResetArrays(self._obs, self._mask.copy(), self._shared_info())
+
+    def _reset(self, seed: int | None, options: dict[str, Any] | None) -> None:
+        """The reset itself; :meth:`reset` and :meth:`reset_arrays` package its result."""
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seed)
         rng = self.np_random
@@ -274,7 +305,7 @@ class SwarmEnv(ParallelEnv):
                 warnings.warn(
                     f"reset options {unknown} are not recognised and were ignored "
                     f"(recognised: {list(_RESET_OPTIONS)})",
-                    stacklevel=2,
+                    stacklevel=3,  # the caller of reset / reset_arrays
                 )
             over = {k: options[k] for k in _RESET_OPTIONS if k in options}
             if over:
@@ -282,7 +313,7 @@ class SwarmEnv(ParallelEnv):
         tree, positions = self._initial_state(cfg, rng, self.world_params)
 
         self._edges = np.array(tree.edge_array(), dtype=np.int64)
-        self._edge_rows = {(int(u), int(v)): i for i, (u, v) in enumerate(self._edges)}
+        self._edge_rows = {(u, v): i for i, (u, v) in enumerate(self._edges.tolist())}
         self._world = World(
             self.world_params,
             positions,
@@ -300,10 +331,8 @@ class SwarmEnv(ParallelEnv):
         self._observe()
         self._potential = self.objective.potential(self._task_state())
         self.agents = self.possible_agents[:]
-        infos = self._infos()
         if self.render_mode == "human":
             self.render()
-        return self._obs_dict(), infos
 
     def step(
         self, actions: Mapping[str, Any]
@@ -404,8 +433,8 @@ class SwarmEnv(ParallelEnv):
         codec = self.codec
 
         # Illegal (masked-out) requests: refused before scheduling.
-        legal = np.take(self._mask, self._row_base + act) != 0
-        n_illegal = int(self.n - np.count_nonzero(legal))
+        legal = np.empty(self.n, np.bool_)
+        n_illegal = _screen(self._mask, act, legal)
         if n_illegal:
             if cfg.illegal_action == "raise":
                 j = int(np.argmin(legal))
@@ -415,17 +444,10 @@ class SwarmEnv(ParallelEnv):
         # Requests in a seeded random order; the scheduler accepts those whose robots are free.
         req = np.flatnonzero(act)
         req = req[self.np_random.permutation(len(req))]
-        a = act[req]
-        # Flat gathers of the addressed slots (L has no second slot: its -1 reads a neighbouring
-        # entry, which submit ignores).
-        at = req * self.K
         accepted = self._scheduler.submit(
-            self._tree,
-            req,
-            np.take(codec.kind, a),
-            np.take(self._slots, at + np.take(codec.first, a)),
-            np.take(self._slots, at + np.take(codec.second, a)),
-        )
+            self._tree, req, *_request_args(req, act, self._slots, codec.kind, codec.first,
+                                            codec.second)
+        )  # fmt: skip
         n_started = int(np.count_nonzero(accepted))
         self._accepted = np.zeros(self.n, bool)
         self._accepted[req[accepted]] = True
@@ -785,6 +807,47 @@ def observe_swarm(
         positions, slots, back, arrays.degrees, locked, task, R_range, backend=backend
     )
     return slots, masks, obs
+
+
+def _screen_py(mask: np.ndarray, act: np.ndarray, legal: np.ndarray) -> int:
+    """Fill ``legal[i] = mask[i, act[i]] != 0``; return how many are not (numba subset)."""
+    bad = 0
+    for i in range(act.size):
+        ok = mask[i, act[i]] != 0
+        legal[i] = ok
+        if not ok:
+            bad += 1
+    return bad
+
+
+def _request_args_py(
+    req: np.ndarray,
+    act: np.ndarray,
+    slots: np.ndarray,
+    kind: np.ndarray,
+    first: np.ndarray,
+    second: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(codes, x, y)`` of the requests ``req`` for :meth:`Scheduler.submit`: each action's
+    kind and the robots in its first and second slot. L has no second slot (``-1``): its ``y``
+    is the sentinel ``N``, which submit ignores."""
+    m = req.size
+    n = slots.shape[0]
+    codes = np.empty(m, np.int64)
+    x = np.empty(m, np.int64)
+    y = np.empty(m, np.int64)
+    for t in range(m):
+        r = req[t]
+        a = act[r]
+        codes[t] = kind[a]
+        x[t] = slots[r, first[a]]
+        s2 = second[a]
+        y[t] = slots[r, s2] if s2 >= 0 else n
+    return codes, x, y
+
+
+_screen = _njit(cache=True)(_screen_py) if HAVE_NUMBA else _screen_py
+_request_args = _njit(cache=True)(_request_args_py) if HAVE_NUMBA else _request_args_py
 
 
 def _disk_graph_lambda2(positions: np.ndarray, radius: float) -> float:

@@ -150,7 +150,9 @@ class Scheduler:
 
     @backend.setter
     def backend(self, value: str) -> None:
-        self._check = _check_nb if _use_numba(value) else _check_numpy
+        compiled = _use_numba(value)
+        self._check = _check_nb if compiled else _check_numpy
+        self._drop = _drop_nb if compiled else _drop_numpy
         self._backend = value
 
     def reset(self) -> None:
@@ -290,15 +292,49 @@ class Scheduler:
         self.locked[released] = False
         keep = ~done
         self.pending = [p for p, k in zip(pend, keep.tolist(), strict=True) if k]
-        new_index = np.cumsum(keep) - 1
-        att = keep[self._attract_owner]
-        self._attract = self._attract[att]
-        self._attract_owner = new_index[self._attract_owner[att]]
-        add = keep[self._added_owner]
-        self._added = self._added[add]
-        self._added_owner = new_index[self._added_owner[add]]
+        self._attract, self._attract_owner = self._drop(keep, self._attract, self._attract_owner)
+        self._added, self._added_owner = self._drop(keep, self._added, self._added_owner)
         self._start = self._start[keep]
         return tree, committed, aborted
+
+
+def _drop_numpy(
+    keep: np.ndarray, rows: np.ndarray, owner: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``rows`` (``(R, 2)``) whose operation ``owner[r]`` is kept, with the owners
+    renumbered over the kept operations (``keep`` is one bool per operation)."""
+    sel = keep[owner]
+    return rows[sel], (np.cumsum(keep) - 1)[owner[sel]]
+
+
+def _drop_py(
+    keep: np.ndarray, rows: np.ndarray, owner: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_drop_numpy` as a loop (numba subset): the same arrays."""
+    new_index = np.empty(keep.size, np.int64)
+    c = 0
+    for p in range(keep.size):
+        new_index[p] = c
+        if keep[p]:
+            c += 1
+    m = 0
+    for r in range(owner.size):
+        if keep[owner[r]]:
+            m += 1
+    out = np.empty((m, 2), np.int64)
+    out_owner = np.empty(m, np.int64)
+    m = 0
+    for r in range(owner.size):
+        q = owner[r]
+        if keep[q]:
+            out[m, 0] = rows[r, 0]
+            out[m, 1] = rows[r, 1]
+            out_owner[m] = new_index[q]
+            m += 1
+    return out, out_owner
+
+
+_drop_nb = _njit(cache=True)(_drop_py) if HAVE_NUMBA else _drop_py
 
 
 def _commit_all(tree: Tree, ops: list[PendingOperation]) -> Tree:
