@@ -8,6 +8,7 @@ truncation flags and seeding are observed from outside rather than assumed.
 from __future__ import annotations
 
 import csv
+import gc
 import json
 from pathlib import Path
 
@@ -597,3 +598,23 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_0(tmp_path, monkeypatch):
     assert ck.name == "model_300_steps_interrupted.zip"  # 30 vec steps x 10 rows
     assert (d / "model.zip").is_file() and (d / "learning_curve.png").is_file()
     assert json.loads((d / "summary.json").read_text())["interrupted"] is True
+
+
+def test_training_freezes_the_heap_while_it_learns_and_thaws_it_after(tmp_path):
+    """The objects alive before learning are frozen (full collections skip them) during
+    ``learn`` only: a later run in the same process starts from an unfrozen heap."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Probe(BaseCallback):
+        frozen: list[int] = []
+
+        def _on_step(self) -> bool:
+            self.frozen.append(gc.get_freeze_count())
+            return True
+
+    gc.unfreeze()
+    data = tiny_data(tmp_path)
+    data["timesteps"] = 200
+    train_mod.train(load_config(data=data), callbacks=[Probe()])
+    assert Probe.frozen and min(Probe.frozen) > 10_000  # torch and SB3 alone are far more
+    assert gc.get_freeze_count() == 0

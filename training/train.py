@@ -51,6 +51,7 @@ import argparse
 import csv
 import dataclasses
 import datetime as _dt
+import gc
 import json
 import os
 import platform
@@ -477,6 +478,11 @@ def train(
         model.set_logger(logger)
         start_steps = model.num_timesteps
         remaining = cfg.timesteps - start_steps
+        # torch, SB3 and the model leave ~230k tracked objects that live for the whole run;
+        # frozen (before the clock starts), they are not traversed by every full collection,
+        # which otherwise costs 0.2-0.3 s in whichever env or gradient step it falls.
+        gc.collect()
+        gc.freeze()
         t_start, cpu_start = time.perf_counter(), time.process_time()
         episode_log = EpisodeLog(run_dir / "episodes.csv", t_start)
         cbs: list[Any] = [episode_log]
@@ -528,6 +534,7 @@ def train(
         model.save(run_dir / "model.zip")
         logger.close()
     finally:
+        gc.unfreeze()  # a later run in this process must not inherit this one's objects
         if episode_log is not None:
             episode_log.close()
         venv.close()
