@@ -408,8 +408,11 @@ def test_compiled_dense_pairs_are_close_pairs_in_the_same_order(n: int, seed: in
     dx = pos[iu, 0] - pos[ju, 0]
     dy = pos[iu, 1] - pos[ju, 1]
     assert same_bits(dx * dx + dy * dy, pdist(pos, "sqeuclidean"))
-    want = np.ascontiguousarray(close_pairs(pos, r).T).reshape(-1)
-    assert np.array_equal(_kernels.dense_pairs(pos, r * r), want)
+    # scipy's pairs in pdist's (row-major) order: what the compiled scan and close_pairs give.
+    k = np.flatnonzero(pdist(pos, "sqeuclidean") <= r * r)
+    assert np.array_equal(_kernels.dense_pairs(pos, r * r), np.concatenate((iu[k], ju[k])))
+    got = close_pairs(pos, r)
+    assert got.dtype == np.intp and np.array_equal(got, np.stack((iu[k], ju[k]), axis=1))
 
 
 # ---------------------------------------------------------------------------- world dynamics

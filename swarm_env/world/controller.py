@@ -196,6 +196,12 @@ def close_pairs(points: NDArray[np.float64], r: float) -> NDArray[np.intp]:
     if n < 2:
         return np.zeros((0, 2), dtype=np.intp)
     if n <= DENSE_PAIRS_MAX_N:
+        if _kernels.HAVE_NUMBA:
+            # pdist's pairs in pdist's order (tested bit for bit), without scipy's per-call
+            # overhead, which dominated at the sizes the env resets to.
+            cat = _kernels.dense_pairs(np.ascontiguousarray(points, dtype=np.float64), r * r)
+            m = cat.size // 2
+            return np.stack((cat[:m], cat[m:]), axis=1)
         k = np.flatnonzero(pdist(points, "sqeuclidean") <= r * r)
         iu, ju = _triu(n)
         return np.stack((iu[k], ju[k]), axis=1)
