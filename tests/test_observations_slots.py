@@ -151,3 +151,34 @@ def test_unknown_backend_raises(n: int) -> None:
     pos = np.zeros((n, 2))
     with pytest.raises(ValueError, match="backend"):
         neighbor_slots(TreeArrays.from_tree(tree), pos, 3, backend="bogus")
+
+
+def _tree_arrays_numpy(n: int, edges: np.ndarray) -> TreeArrays:
+    """``TreeArrays.from_edges`` as numpy computes it (with numba absent)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(obs_mod, "HAVE_NUMBA", False)
+        return TreeArrays.from_edges(n, edges)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 60), st.integers(0, 2**32 - 1))
+def test_tree_arrays_compiled_and_numpy_agree(n: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    seq = rng.integers(0, n, max(0, n - 2)).tolist() if n > 2 else []
+    edges = Tree(n, decode_prufer(seq, n)).edge_array() if n > 1 else np.zeros((0, 2), np.int64)
+    edges = np.array(edges, np.int64)[rng.permutation(len(edges))]  # any edge order
+    got, want = TreeArrays.from_edges(n, edges.copy()), _tree_arrays_numpy(n, edges.copy())
+    assert got.n == want.n and got.max_degree == want.max_degree
+    assert type(got.max_degree) is int
+    for name in ("edges", "src", "dst", "degrees"):
+        g, w = getattr(got, name), getattr(want, name)
+        assert g.dtype == w.dtype == np.int64 and np.array_equal(g, w), name
+
+
+def test_tree_arrays_of_bad_edges_fail_as_numpy_does() -> None:
+    with pytest.raises(ValueError):  # bincount of a negative label
+        TreeArrays.from_edges(3, np.array([[0, 1], [1, -2]], np.int64))
+    # An index >= n: numpy's bincount lengthens the degrees; the compiled pass defers to it.
+    bad = np.array([[0, 1], [1, 5]], np.int64)
+    got, want = TreeArrays.from_edges(3, bad.copy()), _tree_arrays_numpy(3, bad.copy())
+    assert np.array_equal(got.degrees, want.degrees) and got.degrees.size == 6

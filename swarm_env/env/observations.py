@@ -129,6 +129,11 @@ class TreeArrays:
     def from_edges(cls, n: int, edges: np.ndarray) -> TreeArrays:
         """From the ``(n - 1, 2)`` edge array of a tree on ``n`` nodes (kept, not copied)."""
         e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        if HAVE_NUMBA and n and e.flags.c_contiguous:
+            src, dst, deg, top = _directed_nb(e, n)
+            if top >= 0:
+                return cls(n, e, src, dst, deg, top)
+            # An index outside 0..n-1: the numpy path below fails (or not) as it always did.
         src = np.concatenate((e[:, 0], e[:, 1]))
         dst = np.concatenate((e[:, 1], e[:, 0]))
         deg = np.bincount(src, minlength=n)
@@ -173,10 +178,18 @@ def neighbor_slots(
     E2 = len(src)
     if E2 == 0:
         return np.full((N, K), N, np.int64), np.full((N, K), K, np.int64)
-    d = np.take(positions, dst, axis=0) - np.take(positions, src, axis=0)
-    dist = np.hypot(d[:, 0], d[:, 1])
-    ang = np.arctan2(d[:, 1], d[:, 0])
-    ang[ang < 0] += _TWO_PI
+    if compiled:
+        # The same IEEE differences and 2 pi shifts as the numpy lines below, in two passes;
+        # hypot and arctan2 stay numpy's, on the same (strided) columns.
+        d = _offsets_nb(np.ascontiguousarray(positions, np.float64), src, dst)
+        dist = np.hypot(d[:, 0], d[:, 1])
+        ang = np.arctan2(d[:, 1], d[:, 0])
+        _wrap_angles_nb(ang)
+    else:
+        d = np.take(positions, dst, axis=0) - np.take(positions, src, axis=0)
+        dist = np.hypot(d[:, 0], d[:, 1])
+        ang = np.arctan2(d[:, 1], d[:, 0])
+        ang[ang < 0] += _TWO_PI
     truncate = arrays.max_degree > K
     if truncate:
         # Visible = the first K of each robot's neighbours by (leaf?, distance), ties by
@@ -221,6 +234,54 @@ def neighbor_slots(
     slots[s, r] = dst[order]
     back[s, r] = rank[(order + E2 // 2) % E2]  # the reverse edge's rank (K: hidden)
     return slots, back
+
+
+def _offsets_py(positions: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """``positions[dst] - positions[src]``, ``(E, 2)`` (numba subset)."""
+    d = np.empty((src.size, 2))
+    for e in range(src.size):
+        d[e, 0] = positions[dst[e], 0] - positions[src[e], 0]
+        d[e, 1] = positions[dst[e], 1] - positions[src[e], 1]
+    return d
+
+
+def _wrap_angles_py(ang: np.ndarray) -> None:
+    """``ang[ang < 0] += 2 pi`` in place (numba subset)."""
+    for e in range(ang.size):
+        if ang[e] < 0:
+            ang[e] += _TWO_PI
+
+
+_offsets_nb = _njit(cache=True)(_offsets_py) if HAVE_NUMBA else _offsets_py
+_wrap_angles_nb = _njit(cache=True)(_wrap_angles_py) if HAVE_NUMBA else _wrap_angles_py
+
+
+def _directed_py(e: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """``(src, dst, degrees, max_degree)`` of :meth:`TreeArrays.from_edges` in one pass (numba
+    subset, ``n >= 1``); ``max_degree = -1`` if an index is outside ``0..n-1``."""
+    m = e.shape[0]
+    src = np.empty(2 * m, np.int64)
+    dst = np.empty(2 * m, np.int64)
+    deg = np.zeros(n, np.int64)
+    for i in range(m):
+        u = e[i, 0]
+        v = e[i, 1]
+        if u < 0 or u >= n or v < 0 or v >= n:
+            return src, dst, deg, -1
+        src[i] = u
+        dst[i] = v
+        src[m + i] = v
+        dst[m + i] = u
+        deg[u] += 1
+        deg[v] += 1
+    top = 0
+    for i in range(n):
+        if deg[i] > top:
+            top = deg[i]
+    return src, dst, deg, top
+
+
+_directed_nb = _njit(cache=True)(_directed_py) if HAVE_NUMBA else _directed_py
 
 
 def _group_sort(group: np.ndarray, primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:

@@ -187,13 +187,16 @@ class Scheduler:
         adj = tree.adjacency
         busy = self.locked.tolist()
         newly: list[int] = []
-        attract: list[int] = []
-        heads: list[int] = []
-        added_rows: list[Edge] = []
-        counts: list[int] = []
+        # Rows appended to the flat arrays: (robot, anchor) with its operation, added edges
+        # with theirs; operation o of this step is pending operation first + o.
+        att_rows: list[tuple[int, int]] = []
+        att_owner: list[int] = []
+        add_rows: list[Edge] = []
+        add_owner: list[int] = []
         make = ActionCodec.make_operation
         tick = self.tick_count
         pending = self.pending
+        owner = len(pending)
         for i, (j, code, x, y) in enumerate(
             zip(robots.tolist(), codes.tolist(), first.tolist(), second.tolist(), strict=True)
         ):
@@ -205,33 +208,29 @@ class Scheduler:
             newly.extend(inv)
             # Anchors: every re-attached robot is drawn to k, the robot it will link to (in a
             # crowd around a hub only k's neighbourhood has room for it); j and k to each other.
+            # One row per involved robot: the movers, then k and j.
             if code == LT or code == SLT:
                 k, movers = inv[2], inv[1:2]
             else:
                 k, movers = inv[1], inv[2:]
-            attract.extend(movers)
-            attract.extend((k, j))
-            heads.extend([k] * len(movers))
-            heads.extend((j, k))
-            added_rows.extend(added)
-            counts.append(len(added))
+            att_rows.extend([(m, k) for m in movers])
+            att_rows.append((k, j))
+            att_rows.append((j, k))
+            att_owner.extend([owner] * len(inv))
+            add_rows.extend(added)
+            add_owner.extend([owner] * len(added))
             pending.append(PendingOperation(make(code, j, x, y), inv, removed, added, tick))
+            owner += 1
             accepted[i] = True
         if newly:
             self.locked[newly] = True
-            first_new = len(self._start)
-            n_new = len(counts)
-            owners = np.arange(first_new, first_new + n_new)
-            # One row per involved robot: the movers, then k and j.
-            sizes = [len(p.involved) for p in pending[-n_new:]]
-            rows = np.array([attract, heads], np.int64).T.reshape(-1, 2)
-            self._attract = np.concatenate((self._attract, rows))
-            self._attract_owner = np.concatenate((self._attract_owner, np.repeat(owners, sizes)))
-            self._added = np.concatenate(
-                (self._added, np.array(added_rows, np.int64).reshape(-1, 2))
-            )
-            self._added_owner = np.concatenate((self._added_owner, np.repeat(owners, counts)))
-            self._start = np.concatenate((self._start, np.full(n_new, tick, np.int64)))
+            i64 = np.int64
+            self._attract = np.concatenate((self._attract, np.array(att_rows, i64)))
+            self._attract_owner = np.concatenate((self._attract_owner, np.array(att_owner, i64)))
+            self._added = np.concatenate((self._added, np.array(add_rows, i64).reshape(-1, 2)))
+            self._added_owner = np.concatenate((self._added_owner, np.array(add_owner, i64)))
+            n_new = owner - len(self._start)
+            self._start = np.concatenate((self._start, np.full(n_new, tick, i64)))
         return accepted
 
     # ------------------------------------------------------------------ per tick
@@ -282,16 +281,17 @@ class Scheduler:
         )
         if not any_done:
             return tree, [], []
-        done = ready | ((self.tick_count - self._start) >= self.timeout_ticks)
-        committed = [pend[i] for i in np.flatnonzero(ready).tolist()]
-        aborted = [pend[i] for i in np.flatnonzero(done & ~ready).tolist()]
+        keep = ~ready & ((self.tick_count - self._start) < self.timeout_ticks)
+        flags = zip(pend, ready.tolist(), keep.tolist(), strict=True)
+        committed, aborted, kept = [], [], []
+        for p, is_ready, is_kept in flags:
+            (kept if is_kept else committed if is_ready else aborted).append(p)
         if committed:
             tree = _commit_all(tree, committed)
         released = [r for p in committed for r in p.involved]
         released += [r for p in aborted for r in p.involved]
         self.locked[released] = False
-        keep = ~done
-        self.pending = [p for p, k in zip(pend, keep.tolist(), strict=True) if k]
+        self.pending = kept
         self._attract, self._attract_owner = self._drop(keep, self._attract, self._attract_owner)
         self._added, self._added_owner = self._drop(keep, self._added, self._added_owner)
         self._start = self._start[keep]
