@@ -627,6 +627,14 @@ def _assert_infos_equal(got: dict, want: dict) -> None:
         np.testing.assert_array_equal(got[key], value, err_msg=key)
 
 
+def _assert_rows_are_dicts(res, obs: dict, agents: list[str]) -> None:
+    """The array result's observation and mask rows are the dict result's, in robot order."""
+    assert res.observations.dtype == np.float32 and res.action_masks.dtype == np.int8
+    for field, key in (("observations", "observation"), ("action_masks", "action_mask")):
+        want = np.stack([obs[a][key] for a in agents])
+        np.testing.assert_array_equal(getattr(res, field), want, err_msg=field)
+
+
 @pytest.mark.parametrize("illegal_action", ["noop", "raise"])
 def test_step_arrays_is_step_with_arrays(illegal_action: str) -> None:
     """Same seeds and actions: ``step_arrays`` returns ``step``'s results, as arrays."""
@@ -659,13 +667,7 @@ def test_step_arrays_is_step_with_arrays(illegal_action: str) -> None:
             res = fast.step_arrays(act)
             np.testing.assert_array_equal(act, given)  # the caller's array is not written into
             assert isinstance(res, StepArrays)
-            assert res.observations.dtype == np.float32 and res.action_masks.dtype == np.int8
-            np.testing.assert_array_equal(
-                res.observations, np.stack([o[a]["observation"] for a in agents])
-            )
-            np.testing.assert_array_equal(
-                res.action_masks, np.stack([o[a]["action_mask"] for a in agents])
-            )
+            _assert_rows_are_dicts(res, o, agents)
             assert type(res.reward) is float and r == dict.fromkeys(agents, res.reward)
             assert type(res.terminated) is bool and te == dict.fromkeys(agents, res.terminated)
             assert type(res.truncated) is bool and tr == dict.fromkeys(agents, res.truncated)
@@ -704,13 +706,7 @@ def test_reset_arrays_is_reset_with_arrays() -> None:
         obs, infos = ref.reset(**kwargs)
         res = fast.reset_arrays(**kwargs)
         assert isinstance(res, ResetArrays)
-        assert res.observations.dtype == np.float32 and res.action_masks.dtype == np.int8
-        np.testing.assert_array_equal(
-            res.observations, np.stack([obs[a]["observation"] for a in agents])
-        )
-        np.testing.assert_array_equal(
-            res.action_masks, np.stack([obs[a]["action_mask"] for a in agents])
-        )
+        _assert_rows_are_dicts(res, obs, agents)
         none = np.zeros(len(agents), bool)
         for a, row in zip(agents, fast.robot_infos(res.info, none), strict=True):
             _assert_infos_equal(row, infos[a])
