@@ -444,10 +444,8 @@ class SwarmEnv(ParallelEnv):
         # Requests in a seeded random order; the scheduler accepts those whose robots are free.
         req = np.flatnonzero(act)
         req = req[self.np_random.permutation(len(req))]
-        accepted = self._scheduler.submit(
-            self._tree, req, *_request_args(req, act, self._slots, codec.kind, codec.first,
-                                            codec.second)
-        )  # fmt: skip
+        codes, x, y = _request_args(req, act, self._slots, codec.kind, codec.first, codec.second)
+        accepted = self._scheduler.submit(self._tree, req, codes, x, y)
         n_started = int(np.count_nonzero(accepted))
         self._accepted = np.zeros(self.n, bool)
         self._accepted[req[accepted]] = True

@@ -187,8 +187,8 @@ class Scheduler:
         adj = tree.adjacency
         busy = self.locked.tolist()
         newly: list[int] = []
-        # Rows appended to the flat arrays: (robot, anchor) with its operation, added edges
-        # with theirs; operation o of this step is pending operation first + o.
+        # Rows appended to the flat arrays: (robot, anchor) rows and added edges, each with its
+        # operation's index in ``pending`` (``owner``).
         att_rows: list[tuple[int, int]] = []
         att_owner: list[int] = []
         add_rows: list[Edge] = []
