@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -23,6 +24,7 @@ from swarm_env.env.objectives import (
     TaskState,
     make_objective,
 )
+from swarm_env.env.parallel_env import parallel_env
 from swarm_env.topology.spectral import algebraic_connectivity, path_lambda2
 from swarm_env.topology.tree import Tree
 
@@ -207,6 +209,29 @@ def test_coverage_potential_grows_as_disks_separate() -> None:
     ]
     assert all(a < b for a, b in zip(vals[:9], vals[1:9], strict=False))
     assert vals[-1] == vals[-2] == pytest.approx(1.0)  # beyond 2 r nothing changes
+
+
+def test_coverage_objective_uses_the_env_computed_area_when_given() -> None:
+    obj = CoverageObjective(1.0, n=3, length_scale=2.5)
+    pos = np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 0.0]])
+    s = state(Tree.path(3), pos=pos)
+    assert s.coverage is None and obj.coverage(s) == coverage_area(pos, 1.0)
+    given = dataclasses.replace(s, coverage=7.25)  # what the env passes: its own computation
+    assert obj.coverage(given) == 7.25 and obj.potential(given) == 7.25 / (3 * math.pi)
+
+
+def test_env_coverage_reward_and_info_are_the_area_of_the_step() -> None:
+    env = parallel_env(n_robots=8, objective="coverage", r_sense=1.5, max_steps=5)
+    _, infos = env.reset(seed=3)
+    area0 = coverage_area(env.positions, 1.5)
+    assert infos["robot_0"]["coverage"] == area0
+    for _ in range(3):
+        _, rew, _, _, infos = env.step({})
+        area = coverage_area(env.positions, 1.5)
+        assert infos["robot_0"]["coverage"] == area
+        norm = 8 * math.pi * 1.5 * 1.5  # the objective's N pi r^2, in its order
+        assert rew["robot_0"] == env.config.potential_scale * (area / norm - area0 / norm)
+        area0 = area
 
 
 def test_coverage_rejects_bad_arguments() -> None:

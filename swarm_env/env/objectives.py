@@ -115,6 +115,10 @@ class TaskState:
         Operations still pending (accepted, neither committed nor aborted).
     n : int
         Number of robots.
+    coverage : float or None
+        :func:`coverage_area` of ``positions`` at the objective's ``r_sense`` if the env has
+        already computed it (a coverage objective then uses it instead of computing it again);
+        ``None`` otherwise.
     """
 
     tree: Tree
@@ -122,6 +126,7 @@ class TaskState:
     lambda2: float
     n_pending: int
     n: int
+    coverage: float | None = None
 
 
 class Objective(ABC):
@@ -314,6 +319,8 @@ class CoverageObjective(Objective):
 
     def coverage(self, state: TaskState) -> float:
         """Covered area (square metres): :func:`coverage_area` of the positions."""
+        if state.coverage is not None:
+            return state.coverage
         return coverage_area(state.positions, self.r_sense)
 
     def potential(self, state: TaskState) -> float:

@@ -669,6 +669,7 @@ class SwarmEnv(ParallelEnv):
     def _observe(self) -> None:
         """Recompute the positions snapshot, slots, masks and observations after a change."""
         self._positions = np.array(self._world.positions)
+        self._covered: float | None = None  # coverage_area of these positions, once computed
         self._slots, self._mask, self._obs = observe_swarm(
             self.codec,
             self.layout,
@@ -695,7 +696,15 @@ class SwarmEnv(ParallelEnv):
             lambda2=self._lambda2,
             n_pending=len(self._scheduler.pending),
             n=self.n,
+            coverage=self._coverage() if self.config.objective == "coverage" else None,
         )
+
+    def _coverage(self) -> float:
+        """:func:`coverage_area` of the current positions at ``r_sense`` (the objective's
+        too), computed once per observation: the reward and the infos both read it."""
+        if self._covered is None:
+            self._covered = coverage_area(self._positions, self.config.r_sense)
+        return self._covered
 
     def _infos(self) -> dict[str, dict[str, Any]]:
         infos = self.robot_infos(self._shared_info(), self._accepted)
@@ -710,9 +719,7 @@ class SwarmEnv(ParallelEnv):
         shared: dict[str, Any] = {
             "lambda2_tree": self._lambda2,
             "lambda2_graph": _disk_graph_lambda2(pos, cfg.R_range) if full else nan,
-            "coverage": (
-                coverage_area(pos, cfg.r_sense) if full or cfg.objective == "coverage" else nan
-            ),
+            "coverage": self._coverage() if full or cfg.objective == "coverage" else nan,
             "hull_area": convex_hull_area(pos) if full else nan,
             "potential": self._potential,
         }
