@@ -33,12 +33,19 @@ This module is the versioned face of the environment, after PettingZoo's own env
 * `env(**kwargs)` -- `raw_env` wrapped as PettingZoo wraps its envs:
   `OrderEnforcingWrapper(AssertOutOfBoundsWrapper(raw_env(...)))`.
 
-Keyword arguments are the fields of :class:`~swarm_env.env.config.SwarmConfig`. The version
+Keyword arguments are the fields of :class:`~swarm_env.env.config.SwarmConfig`, and
+`max_cycles`, PettingZoo's name for `max_steps` (so `pettingzoo.test.max_cycles_test(topology_v1)`
+runs). The version
 is bumped (`topology_v1`, ids `*-v1`) whenever dynamics, spaces or rewards change, so that
 published results stay reproducible.
 
 ### Version History
 
+* v1, later addition (episodes unchanged): `max_cycles` aliases `max_steps`; `render(mode)`
+  accepts the configured mode; metrics not computed (`info_metrics="basic"`) are left out of
+  the infos instead of NaN; bool and sequence actions, non-mapping reset options and bool or
+  negative seeds raise; a failed reset ends the old episode; unknown reset option names are
+  ignored without a warning.
 * v1, later addition (default unchanged): `degree_encoding` = `"saturating"` (degrees as
   `d / (d + K/2)`) or `"relative"` (own degree so, others' as `d / (d + own)`) instead of
   `d / K`; with the default `"linear"` every v1 episode is as before.

@@ -1,4 +1,5 @@
-"""PettingZoo conformance, spaces, seeding and determinism, locality, episode end, infos, state."""
+"""Spaces, seeding, determinism, locality, episode end, infos, state (stock PettingZoo tests:
+test_pettingzoo_stock.py)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,6 @@ from collections import deque
 
 import numpy as np
 import pytest
-from pettingzoo.test import api_test, parallel_api_test
-from pettingzoo.utils.conversions import parallel_to_aec
 
 from swarm_env.env.actions import sample_masked
 from swarm_env.env.objectives import TASK_DIM
@@ -26,25 +25,8 @@ from swarm_env.topology.operations import LeafTransfer, SuperLeafTransfer
 from swarm_env.topology.tree import Tree
 
 # ---------------------------------------------------------------------------- conformance
-
-
-# PettingZoo's tests pass reset(options={"options": 1}); the env warns that it ignores it.
-IGNORED_OPTION = "ignore:reset options \\['options'\\] are not recognised:UserWarning"
-
-
-@pytest.mark.filterwarnings(IGNORED_OPTION)
-@pytest.mark.parametrize("kw", [{"n_robots": 6}, {"n_robots": 15, "target": "min"}])
-def test_pettingzoo_parallel_api(kw) -> None:
-    parallel_api_test(parallel_env(**kw), num_cycles=200)
-
-
-@pytest.mark.filterwarnings(IGNORED_OPTION)
-@pytest.mark.filterwarnings("ignore:Observation space for each agent probably:UserWarning")
-@pytest.mark.filterwarnings("ignore:Observation is not a NumPy array:UserWarning")
-def test_pettingzoo_aec_api() -> None:
-    # (The two other warnings concern the Dict observation with an action mask, which is
-    # PettingZoo's own convention for masked envs.)
-    api_test(parallel_to_aec(parallel_env(n_robots=5, max_steps=60)), num_cycles=60)
+# PettingZoo's stock tests (parallel_api_test, api_test, seed, max_cycles, render, state) are
+# in tests/test_pettingzoo_stock.py.
 
 
 def test_metadata_agents_and_spaces() -> None:
@@ -210,8 +192,11 @@ def test_reset_options_override_tree_and_positions() -> None:
     assert all(d[u, v] <= env.config.R_mission for u, v in broom.edges())
     with pytest.raises(ValueError, match=r"positions is invalid: shape must be"):
         env.reset(options={"positions": pos[:3]})
-    with pytest.warns(UserWarning, match=r"reset options \['colour'\] are not recognised"):
-        env.reset(options={"colour": "red"})
+    # Unknown names are ignored without a warning (PettingZoo's tests pass some).
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env.reset(seed=0, options={"colour": "red", "initial_tree": "path"})
+    assert env.tree == Tree.path(5)
     # The config itself is unchanged by per-episode options.
     assert env.config.initial_tree == "random" and env.config.positions is None
 
@@ -227,9 +212,6 @@ def test_infos_basic_and_full() -> None:
         i = infos["robot_3"]
         for key in (
             "lambda2_tree",
-            "lambda2_graph",
-            "coverage",
-            "hull_area",
             "potential",
             "ops_started",
             "ops_committed",
@@ -250,14 +232,17 @@ def test_infos_basic_and_full() -> None:
         assert not hist.flags.writeable
         full = ("lambda2_graph", "coverage", "hull_area")
         if mode == "basic":
-            assert all(math.isnan(i[k]) for k in full)
+            # Not computed, so absent: never NaN (NaN != NaN breaks equality checks on infos).
+            assert not any(k in i for k in full)
         else:
             assert all(math.isfinite(i[k]) and i[k] > 0 for k in full)
             # The disk graph contains the tree, so its λ2 is at least the tree's.
             assert i["lambda2_graph"] >= i["lambda2_tree"] - 1e-9
     cov = parallel_env(n_robots=8, objective="coverage")
     cov.reset(seed=2)
-    assert math.isfinite(cov.step({})[4]["robot_0"]["coverage"])
+    info = cov.step({})[4]["robot_0"]
+    assert math.isfinite(info["coverage"]) and info["coverage"] > 0
+    assert "lambda2_graph" not in info and "hull_area" not in info
 
 
 def test_state_vector() -> None:
@@ -718,9 +703,12 @@ def test_reset_arrays_is_reset_with_arrays() -> None:
         r2 = fast.step_arrays(np.zeros(len(agents), np.int64))
         np.testing.assert_array_equal(r1.observations, r2.observations)
         assert r1.info["ops_illegal"] == r2.info["ops_illegal"] == 0
-    with pytest.warns(UserWarning, match=r"reset options \['colour'\] are not recognised") as w:
-        fast.reset_arrays(options={"colour": 1})
-    assert w[0].filename == __file__  # the warning points at the caller
+    # Unknown option names are ignored silently, as by reset.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = fast.reset_arrays(seed=1, options={"colour": 1})
+    obs, _ = ref.reset(seed=1)
+    _assert_rows_are_dicts(res, obs, agents)
 
 
 def test_compiled_request_gathers_match_their_python_twins() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import operator
 import warnings
 from collections.abc import Mapping
 from typing import Any, NamedTuple
@@ -34,6 +35,7 @@ from swarm_env.world.world import World
 __all__ = ["ResetArrays", "StepArrays", "SwarmEnv", "observe_swarm", "parallel_env"]
 
 _RESET_OPTIONS = ("initial_tree", "positions")
+_INT_TYPES = (int, np.integer)  # the types an action dict's values take the fast path with
 _COUNTERS = ("started", "committed", "aborted", "rejected", "illegal")
 
 
@@ -132,14 +134,22 @@ class SwarmEnv(ParallelEnv):
     Random (default): robots placed one by one within ``R_mission`` of an earlier robot with no
     collisions, and a uniformly random spanning tree of the ``R_range`` disk graph. An explicit
     ``initial_tree`` is realised by a seeded placement; explicit ``positions`` are used as given.
-    ``reset(options={"initial_tree": ..., "positions": ...})`` overrides both for one episode.
-    Everything random is drawn from ``env.np_random``, seeded by ``reset(seed=...)``.
+    ``reset(options={"initial_tree": ..., "positions": ...})`` overrides both for one episode;
+    ``options`` must be a mapping or ``None`` (else ``TypeError``), and other names in it are
+    ignored silently (PettingZoo's tests pass ``{"options": 1}``). Everything random is drawn
+    from ``env.np_random``, seeded by ``reset(seed=...)``: a non-negative integer or ``None``
+    (a bool or another type: ``TypeError``; a negative one: ``ValueError``).
+
+    ``reset`` checks its arguments first; refused ones raise and change nothing. A reset that
+    fails past that (an ``initial_tree`` that cannot be placed) still ends the old episode:
+    ``agents`` is empty and ``step``, ``state``, ``render`` raise ``RuntimeError`` saying the
+    last reset failed, until a reset succeeds.
 
     ## Episode End
 
     1. Termination: the objective's target is met (``objective.done``) and no operation is
        pending. All robots terminate together.
-    2. Truncation: ``max_steps`` steps have passed without termination.
+    2. Truncation: ``max_steps`` (alias ``max_cycles``) steps have passed without termination.
 
     After either, ``env.agents`` is empty; call ``reset``.
 
@@ -150,16 +160,21 @@ class SwarmEnv(ParallelEnv):
     ``R_mission = 1.5``, ``R_transfer = 1.0`` m, ``dt = 0.1`` s, 5 ticks per step, ``K = 8``,
     ``op_timeout = 10`` s, 500 steps, objective ``"lambda2"`` with target ``"max"``). An unknown
     option raises ``TypeError``; a bad value ``ValueError`` naming the field and the rule.
+    ``max_cycles``, PettingZoo's name for the episode limit, is accepted as an alias of
+    ``max_steps`` (both with different values: ``ValueError`` naming both).
 
     Illegal (masked-out) actions: ``illegal_action="noop"`` ignores them, counts them in
     ``infos`` and charges ``illegal_cost``; ``"raise"`` raises ``ValueError`` naming robot,
-    action and reason. Unknown agent names, non-integer or out-of-range actions always raise.
-    Agents missing from the action dict do nothing.
+    action and reason. Unknown agent names, non-integer (bools, floats, sequences and arrays
+    of more than one value included: ``TypeError`` naming the robot) or out-of-range actions
+    always raise. Numpy integers and 0-d integer arrays count as integers. Agents missing from
+    the action dict do nothing.
 
     ``infos[agent]``: ``lambda2_tree``, ``lambda2_graph``, ``coverage``, ``hull_area`` (the
-    latter three NaN with ``info_metrics="basic"``, except ``coverage`` under the coverage
-    objective), ``potential``, ``ops_<c>`` and ``ops_<c>_total`` for ``c`` in started,
-    committed, aborted, rejected, illegal (this step / cumulative), ``n_pending``,
+    latter three present only with ``info_metrics="full"``, and ``coverage`` also under the
+    coverage objective; a metric not computed is absent, never NaN), ``potential``, ``ops_<c>``
+    and ``ops_<c>_total`` for ``c`` in started, committed, aborted, rejected, illegal (this
+    step / cumulative), ``n_pending``,
     ``degree_histogram`` (``h[d]`` robots of degree ``d``, length ``N``, read-only), ``time``
     (s), ``step``, and ``accepted`` (this robot's request was accepted this step).
 
@@ -202,6 +217,7 @@ class SwarmEnv(ParallelEnv):
             if not isinstance(config, SwarmConfig):
                 raise TypeError(f"config must be a SwarmConfig, got {type(config).__name__}")
             if options:
+                options = _resolve_aliases(options)
                 _check_option_names(options)
                 config = dataclasses.replace(config, **options)
         self.config = config
@@ -244,6 +260,7 @@ class SwarmEnv(ParallelEnv):
         self._np_random: np.random.Generator | None = None
         self._np_random_seed: int | None = None
         self._world: World | None = None
+        self._reset_error: str | None = None  # why the last reset failed; None if it did not
         self._viewer: Any = None
 
     # ------------------------------------------------------------------ PettingZoo API
@@ -274,14 +291,20 @@ class SwarmEnv(ParallelEnv):
         self._np_random = value
 
     def reset(
-        self, seed: int | None = None, options: dict[str, Any] | None = None
+        self, seed: int | None = None, options: Mapping[str, Any] | None = None
     ) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, Any]]]:
-        """Start an episode; ``options`` may set ``initial_tree`` and ``positions`` for it."""
+        """Start an episode; ``options`` may set ``initial_tree`` and ``positions`` for it.
+
+        ``seed``: a non-negative integer or ``None``; ``options``: a mapping or ``None`` (other
+        names in it are ignored). Bad arguments raise (``TypeError`` / ``ValueError`` naming
+        them) and change nothing; a reset that fails later ends the old episode (see the class
+        docstring, Starting State).
+        """
         self._reset(seed, options)
         return self._obs_dict(), self._infos()
 
     def reset_arrays(
-        self, seed: int | None = None, options: dict[str, Any] | None = None
+        self, seed: int | None = None, options: Mapping[str, Any] | None = None
     ) -> ResetArrays:
         """:meth:`reset` with arrays in robot order instead of per-agent dicts.
 
@@ -293,23 +316,50 @@ class SwarmEnv(ParallelEnv):
         self._reset(seed, options)
         return ResetArrays(self._obs, self._mask.copy(), self._shared_info())
 
-    def _reset(self, seed: int | None, options: dict[str, Any] | None) -> None:
-        """The reset itself; :meth:`reset` and :meth:`reset_arrays` package its result."""
+    def _reset(self, seed: int | None, options: Mapping[str, Any] | None) -> None:
+        """The reset itself; :meth:`reset` and :meth:`reset_arrays` package its result.
+
+        The arguments are checked first: refused ones raise and change nothing. Past that the
+        old episode is over; if the new one cannot be built (a placement that fails), the env
+        is left without an episode and refuses ``step`` until a reset succeeds.
+        """
+        seed = _check_seed(seed)
+        cfg = self._episode_config(options)
+        self.agents = []
+        self._world = None
+        self._reset_error = "the reset was interrupted"
+        try:
+            self._build_episode(seed, cfg)
+        except Exception as e:
+            self._world = None
+            self._reset_error = f"{type(e).__name__}: {e}"
+            raise
+        self._reset_error = None
+        self.agents = self.possible_agents[:]
+        if self.render_mode == "human":
+            self.render()
+
+    def _episode_config(self, options: Mapping[str, Any] | None) -> SwarmConfig:
+        """The config of the next episode: ``self.config`` with the recognised reset options.
+
+        Other option names are ignored without a word: PettingZoo's own tests pass
+        ``options={"options": 1}``, and a warning on every such reset is noise.
+        """
+        if options is None:
+            return self.config
+        if not isinstance(options, Mapping):
+            raise TypeError(
+                f"options must be a mapping of reset option names ({', '.join(_RESET_OPTIONS)}) "
+                f"to values, or None; got {type(options).__name__} {options!r:.60}"
+            )
+        over = {k: options[k] for k in _RESET_OPTIONS if k in options}
+        return dataclasses.replace(self.config, **over) if over else self.config
+
+    def _build_episode(self, seed: int | None, cfg: SwarmConfig) -> None:
+        """Seed, draw the initial state and set every per-episode field."""
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seed)
         rng = self.np_random
-        cfg = self.config
-        if options:
-            unknown = sorted(set(options) - set(_RESET_OPTIONS))
-            if unknown:
-                warnings.warn(
-                    f"reset options {unknown} are not recognised and were ignored "
-                    f"(recognised: {list(_RESET_OPTIONS)})",
-                    stacklevel=3,  # the caller of reset / reset_arrays
-                )
-            over = {k: options[k] for k in _RESET_OPTIONS if k in options}
-            if over:
-                cfg = dataclasses.replace(cfg, **over)
         tree, positions = self._initial_state(cfg, rng, self.world_params)
 
         self._edges = np.array(tree.edge_array(), dtype=np.int64)
@@ -330,9 +380,6 @@ class SwarmEnv(ParallelEnv):
         self._set_tree(tree)
         self._observe()
         self._potential = self.objective.potential(self._task_state())
-        self.agents = self.possible_agents[:]
-        if self.render_mode == "human":
-            self.render()
 
     def step(
         self, actions: Mapping[str, Any]
@@ -416,8 +463,7 @@ class SwarmEnv(ParallelEnv):
         return [dict(info, accepted=acc) for acc in accepted.tolist()]
 
     def _check_running(self, name: str) -> None:
-        if self._world is None:
-            raise RuntimeError(f"{name}() called before reset()")
+        self._check_world(name)
         if not self.agents:
             raise RuntimeError(f"{name}() called after the episode ended; call reset() first")
 
@@ -521,8 +567,7 @@ class SwarmEnv(ParallelEnv):
         ``[(positions - centroid) / R_range (2N, x y interleaved), degree / K (N), locked (N),
         sorted tree edge list / (N - 1) (2(N - 1)), λ2 of the tree, step / max_steps, task (T)]``.
         """
-        if self._world is None:
-            raise RuntimeError("state() called before reset()")
+        self._check_world("state")
         pos = self._positions
         parts = [
             ((pos - pos.mean(axis=0)) / self.config.R_range).ravel(),
@@ -546,16 +591,26 @@ class SwarmEnv(ParallelEnv):
             dtype=np.float32,
         )
 
-    def render(self) -> np.ndarray | None:
-        """``"rgb_array"``: an ``uint8`` ``H x W x 3`` frame; ``"human"``: draw in a window."""
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        """``"rgb_array"``: an ``uint8`` ``H x W x 3`` frame; ``"human"``: draw in a window.
+
+        The mode is the env's ``render_mode``, fixed at construction. ``mode`` is accepted
+        for wrappers that still pass one (``env.render(mode)``, as gym did): it must be
+        ``None`` or equal to ``render_mode``, else ``ValueError`` naming both.
+        """
+        if mode is not None and mode != self.render_mode:
+            raise ValueError(
+                f"render(mode={mode!r}) differs from the env's render_mode={self.render_mode!r}; "
+                "the mode is fixed at construction: build the env with "
+                f"render_mode={mode!r}"
+            )
         if self.render_mode is None:
             warnings.warn(
                 "render() called without a render_mode; pass render_mode='rgb_array' or 'human'",
                 stacklevel=2,
             )
             return None
-        if self._world is None:
-            raise RuntimeError("render() called before reset()")
+        self._check_world("render")
         from swarm_env.env.render import HumanViewer, render_frame
 
         if self.render_mode == "rgb_array":
@@ -627,8 +682,22 @@ class SwarmEnv(ParallelEnv):
         return self._world
 
     def _require_reset(self) -> None:
-        if self._world is None:
-            raise RuntimeError("the environment has not been reset yet")
+        self._check_world(None)
+
+    def _check_world(self, name: str | None) -> None:
+        """Raise ``RuntimeError`` if there is no episode state (no reset yet, or the last one
+        failed); ``name`` is the method refused (``None``: a property was read)."""
+        if self._world is not None:
+            return
+        if self._reset_error is not None:
+            what = f"{name}() called" if name else "the episode state was read"
+            raise RuntimeError(
+                f"{what} after a failed reset() ({self._reset_error}); the previous episode "
+                "was ended, call reset() again"
+            )
+        if name:
+            raise RuntimeError(f"{name}() called before reset()")
+        raise RuntimeError("the environment has not been reset yet")
 
     # ------------------------------------------------------------------ internals
     @staticmethod
@@ -714,15 +783,16 @@ class SwarmEnv(ParallelEnv):
         """The infos every robot shares (all keys but ``accepted``), fresh each call."""
         cfg = self.config
         pos = self._positions
-        full = cfg.info_metrics == "full"
-        nan = float("nan")
-        shared: dict[str, Any] = {
-            "lambda2_tree": self._lambda2,
-            "lambda2_graph": _disk_graph_lambda2(pos, cfg.R_range) if full else nan,
-            "coverage": self._coverage() if full or cfg.objective == "coverage" else nan,
-            "hull_area": convex_hull_area(pos) if full else nan,
-            "potential": self._potential,
-        }
+        shared: dict[str, Any] = {"lambda2_tree": self._lambda2}
+        # Metrics not computed are left out, not NaN: NaN != NaN breaks every equality check
+        # on infos (PettingZoo's seed tests among them).
+        if cfg.info_metrics == "full":
+            shared["lambda2_graph"] = _disk_graph_lambda2(pos, cfg.R_range)
+            shared["coverage"] = self._coverage()
+            shared["hull_area"] = convex_hull_area(pos)
+        elif cfg.objective == "coverage":
+            shared["coverage"] = self._coverage()
+        shared["potential"] = self._potential
         for k in _COUNTERS:
             shared[f"ops_{k}"] = self._counts[k]
             shared[f"ops_{k}_total"] = self._totals[k]
@@ -749,15 +819,22 @@ class SwarmEnv(ParallelEnv):
             except (KeyError, TypeError):
                 bad = next(a for a in names if not isinstance(a, str) or a not in index)
                 raise ValueError(self._unknown(bad)) from None
-        vals = np.asarray(list(actions.values()))
-        if vals.shape != (len(names),) or vals.dtype.kind not in "iu":
-            # Slow path only to name the offending robot.
-            for name, v in actions.items():
+        values = list(actions.values())
+        # Every value an integer and none a bool (which numpy would read as 0 / 1): one array
+        # call. Anything else (bools, sequences, 0-d arrays, floats, ...) is read one by one,
+        # which names the offending robot.
+        vals = None
+        if all(t is not bool and issubclass(t, _INT_TYPES) for t in set(map(type, values))):
+            vals = np.asarray(values)
+            if vals.dtype.kind not in "iu":  # e.g. ints beyond int64
+                vals = None
+        if vals is None:
+            vals = np.empty(len(names), np.int64)
+            for i, (name, v) in enumerate(zip(names, values, strict=True)):
                 try:
-                    self.codec.check_index(v)
+                    vals[i] = self.codec.check_index(v)
                 except (TypeError, ValueError) as e:
                     raise type(e)(f"{name}: {e}") from None
-            vals = vals.astype(np.int64)
         self._check_range(vals, names)
         act[idx] = vals
         return act
@@ -877,6 +954,24 @@ def _disk_graph_lambda2(positions: np.ndarray, radius: float) -> float:
     return float(algebraic_connectivity_of(w))
 
 
+def _check_seed(seed: Any) -> int | None:
+    """``seed`` as a non-negative ``int`` (numpy integers too), or ``None``; raise otherwise."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool | np.bool_):
+        raise TypeError(f"seed must be a non-negative integer or None, got the bool {seed!r}")
+    try:
+        value = operator.index(seed)
+    except TypeError:
+        raise TypeError(
+            f"seed must be a non-negative integer or None, got {seed!r} of type "
+            f"{type(seed).__name__}"
+        ) from None
+    if value < 0:
+        raise ValueError(f"seed must be a non-negative integer or None, got {value}")
+    return value
+
+
 def _check_option_names(options: Mapping[str, Any]) -> None:
     names = {f.name for f in dataclasses.fields(SwarmConfig)}
     unknown = sorted(set(options) - names)
@@ -886,7 +981,23 @@ def _check_option_names(options: Mapping[str, Any]) -> None:
         )
 
 
+def _resolve_aliases(options: Mapping[str, Any]) -> dict[str, Any]:
+    """``options`` with ``max_cycles`` (PettingZoo's name for the episode limit) read as
+    ``max_steps``; both with different values raise ``ValueError`` naming both."""
+    out = dict(options)
+    if "max_cycles" in out:
+        cycles = out.pop("max_cycles")
+        if "max_steps" in out and out["max_steps"] != cycles:
+            raise ValueError(
+                f"max_cycles = {cycles!r} and max_steps = {out['max_steps']!r} disagree: "
+                "max_cycles is another name for max_steps; give one of them"
+            )
+        out["max_steps"] = cycles
+    return out
+
+
 def _config_from(options: Mapping[str, Any]) -> SwarmConfig:
+    options = _resolve_aliases(options)
     _check_option_names(options)
     return SwarmConfig(**options)
 
@@ -896,6 +1007,7 @@ def parallel_env(config: SwarmConfig | None = None, **options: Any) -> SwarmEnv:
 
     ``parallel_env(n_robots=30, target="min")`` builds ``SwarmConfig(n_robots=30,
     target="min")``; ``parallel_env(config=cfg, max_steps=100)`` overrides fields of ``cfg``.
-    An unknown keyword raises ``TypeError`` naming it.
+    ``max_cycles`` (PettingZoo's name) is an alias of ``max_steps``; both with different values
+    raise ``ValueError``. An unknown keyword raises ``TypeError`` naming it.
     """
     return SwarmEnv(config, **options)
