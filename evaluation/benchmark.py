@@ -36,12 +36,14 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import contextlib
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,10 +54,11 @@ from evaluation.runner import (
     PLANNER_TARGETS,
     STOP_AT,
     EpisodeSpec,
+    check_spec,
     resolve_policy,
     run_episode,
 )
-from evaluation.summary import write_csv, write_summary
+from evaluation.summary import RowJournal, write_csv, write_summary
 from swarm_env.topology.shapes import SHAPES, make_shape
 
 __all__ = ["INITIAL_TREES", "QUICK", "BenchmarkResult", "main", "run_benchmark"]
@@ -81,6 +84,10 @@ class BenchmarkResult:
     table: str
     plot_paths: list[Path] = field(default_factory=list)
     wall_time: float = 0.0
+    #: Episodes planned (``len(rows)`` of them finished).
+    episodes: int = 0
+    #: Stopped by Ctrl-C / SIGTERM (``KeyboardInterrupt``): ``rows`` are the finished episodes.
+    interrupted: bool = False
 
 
 def _job(spec: EpisodeSpec) -> tuple[EpisodeSpec, EpisodeRecord | None, str]:
@@ -120,6 +127,11 @@ class _Progress:
             self._bar.close()
 
 
+def _ignore_sigint() -> None:
+    """Pool worker initializer: Ctrl-C reaches the parent only, which stops the pool."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _run_all(
     specs: Sequence[EpisodeSpec],
     workers: int,
@@ -132,10 +144,50 @@ def _run_all(
     for var in _THREAD_VARS:
         os.environ.setdefault(var, "1")  # inherited by the spawned workers
     ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
+    try:
         futures = [pool.submit(_job, s) for s in specs]
         for fut in cf.as_completed(futures):
             on_done(*fut.result())
+    except BaseException:
+        # Interrupted (or broken): drop the queued episodes and end the running ones now,
+        # rather than letting shutdown() wait for the whole sweep. The executor has no public
+        # way to end its workers before Python 3.14 (terminate_workers).
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.join(5)
+        raise
+    pool.shutdown()
+
+
+class _Stop(KeyboardInterrupt):
+    """Raised in the main thread by SIGTERM, so it takes the Ctrl-C path."""
+
+
+@contextlib.contextmanager
+def _stop_on_signals() -> Iterator[None]:
+    """While the block runs: SIGTERM raises :class:`_Stop` (a ``KeyboardInterrupt``), and
+    SIGINT raises ``KeyboardInterrupt`` even if the command was started with it ignored (a
+    background job of a shell script). The previous handlers are restored after."""
+
+    def stop(signum: int, frame: Any) -> None:
+        raise _Stop(signal.Signals(signum).name)
+
+    try:
+        old = {
+            signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+            signal.SIGTERM: signal.signal(signal.SIGTERM, stop),
+        }
+    except ValueError:  # not the main thread: signals are not ours to take
+        old = {}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 #: SwarmConfig fields the harness itself sets per episode (not settable with ``env_options``).
@@ -209,20 +261,29 @@ def run_benchmark(
     extra = _check_env_options(env_options)
     # Only runs that set env options get the column, so default CSVs keep their columns.
     opt_col = {"env_options": repr(dict(extra))} if extra else {}
+    if not policies or not sizes:
+        raise ValueError("need at least one policy and one size")
+    for what, values in (("policy", list(policies)), ("size", [int(n) for n in sizes])):
+        dup = sorted({v for v in values if values.count(v) > 1}, key=values.index)
+        if dup:
+            raise ValueError(
+                f"duplicate {what} {dup[0]!r} in {values}: each policy × size runs once per "
+                "seed (for more episodes, raise seeds)"
+            )
     for p in policies:
-        resolve_policy(p)  # fail fast on an unknown name
+        resolve_policy(p)  # fail fast on an unknown name or an unreadable model
     if distances not in DISTANCES:
         raise ValueError(f"distances = {distances!r} is invalid: must be one of {DISTANCES}")
     if planner_target not in PLANNER_TARGETS:
         raise ValueError(
             f"planner_target = {planner_target!r} is invalid: must be one of {PLANNER_TARGETS}"
         )
-    if not policies or not sizes:
-        raise ValueError("need at least one policy and one size")
     if any(int(n) < 2 for n in sizes):
         raise ValueError(f"sizes must be >= 2, got {list(sizes)}")
     if seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {seeds}")
+    if seed_base < 0:
+        raise ValueError(f"seed_base must be >= 0, got {seed_base}")
     if max_steps is not None and max_steps < 1:
         raise ValueError(f"max_steps must be >= 1, got {max_steps}")
     if stop_at not in STOP_AT:
@@ -235,8 +296,6 @@ def run_benchmark(
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     criteria = ArrangementCriteria() if criteria is None else criteria
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
 
     def tree_options(n: int) -> tuple[tuple[str, Any], ...]:
         # "random" passes nothing, so the env draws its own tree exactly as before the option.
@@ -261,6 +320,10 @@ def run_benchmark(
         for n in sizes
         for s in range(seeds)
     ]
+    for spec in specs[::seeds]:  # one per policy × size: what fails there fails for every seed
+        check_spec(spec)
+    out = Path(out)
+    journal = _open_journal(out)
     order = {(s.policy, s.n, s.seed): i for i, s in enumerate(specs)}
     # Largest swarms first: the pool's tail is then short episodes.
     run_order = sorted(specs, key=lambda s: -s.n)
@@ -269,60 +332,118 @@ def run_benchmark(
     done: dict[int, tuple[EpisodeRecord | None, str]] = {}
     bar = _Progress(len(specs), progress)
 
+    def row_of(spec: EpisodeSpec, rec: EpisodeRecord | None, err: str) -> dict[str, Any]:
+        if rec is not None:
+            return {**rec.row(), "initial_tree": initial_tree, **opt_col, "error": ""}
+        return {
+            "policy": spec.policy,
+            "n": spec.n,
+            "seed": spec.seed,
+            "distances": spec.distances,
+            "initial_tree": initial_tree,
+            **opt_col,
+            "error": err.strip().splitlines()[-1] if err else "error",
+        }
+
     def on_done(spec: EpisodeSpec, rec: EpisodeRecord | None, err: str) -> None:
         done[order[(spec.policy, spec.n, spec.seed)]] = (rec, err)
+        journal.append(row_of(spec, rec, err))
         if err:
             print(f"\nepisode {spec} failed:\n{err}", file=sys.stderr, flush=True)
         bar.update(f"{spec.policy} N={spec.n} seed={spec.seed}")
 
+    interrupted = False
     t0 = time.perf_counter()
     try:
         _run_all(run_order, workers, on_done)
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
         bar.close()
-    wall = time.perf_counter() - t0
-
-    records: list[EpisodeRecord] = []
-    rows: list[dict[str, Any]] = []
-    errors: list[tuple[EpisodeSpec, str]] = []
-    for i, spec in enumerate(specs):
-        rec, err = done[i]
-        if rec is not None:
-            records.append(rec)
-            rows.append({**rec.row(), "initial_tree": initial_tree, **opt_col, "error": ""})
-        else:
-            errors.append((spec, err))
-            rows.append(
-                {
-                    "policy": spec.policy,
-                    "n": spec.n,
-                    "seed": spec.seed,
-                    "distances": spec.distances,
-                    "initial_tree": initial_tree,
-                    **opt_col,
-                    "error": err.strip().splitlines()[-1] if err else "error",
-                }
+        wall = time.perf_counter() - t0
+        # Also when the sweep itself crashed: what finished is written before the error goes on.
+        journal.close()
+        records: list[EpisodeRecord] = []
+        rows: list[dict[str, Any]] = []
+        errors: list[tuple[EpisodeSpec, str]] = []
+        for i, spec in enumerate(specs):
+            if i not in done:
+                continue
+            rec, err = done[i]
+            rows.append(row_of(spec, rec, err))
+            if rec is not None:
+                records.append(rec)
+            else:
+                errors.append((spec, err))
+        csv_path = out / "results.csv"
+        write_csv(rows, csv_path)
+        summary_path = out / "summary.md"
+        preamble = (
+            f"policies {' '.join(policies)}; sizes {' '.join(map(str, sizes))}; {seeds} seed(s) "
+            f"from {seed_base}; initial tree {initial_tree}; distances {distances}; "
+            + (f"env options {dict(extra)}; " if extra else "")
+            + f"planner target {planner_target}; max steps "
+            f"{max_steps if max_steps is not None else 'default (400 + 20 N)'}; "
+            + (
+                f"{len(specs)} episodes in {wall:.1f} s wall on {workers} worker(s)."
+                if len(rows) == len(specs)
+                else f"INCOMPLETE: {len(rows)} of {len(specs)} episodes finished in {wall:.1f} s "
+                f"wall on {workers} worker(s)."
             )
-    csv_path = out / "results.csv"
-    write_csv(rows, csv_path)
-    summary_path = out / "summary.md"
-    preamble = (
-        f"policies {' '.join(policies)}; sizes {' '.join(map(str, sizes))}; {seeds} seed(s) "
-        f"from {seed_base}; initial tree {initial_tree}; distances {distances}; "
-        + (f"env options {dict(extra)}; " if extra else "")
-        + f"planner target {planner_target}; max steps "
-        f"{max_steps if max_steps is not None else 'default (400 + 20 N)'}; "
-        f"{len(specs)} episodes in {wall:.1f} s wall on {workers} worker(s)."
-    )
-    table = write_summary(rows, summary_path, preamble=preamble)
+        )
+        table = write_summary(rows, summary_path, preamble=preamble)
+        journal.path.unlink()
     plot_paths: list[Path] = []
-    if plots and records:
+    if plots and records and not interrupted:
         from evaluation.plots import make_plots
 
         plot_paths = make_plots(records, out / "plots")
     return BenchmarkResult(
-        records, rows, errors, csv_path, summary_path, table, plot_paths, wall_time=wall
+        records,
+        rows,
+        errors,
+        csv_path,
+        summary_path,
+        table,
+        plot_paths,
+        wall_time=wall,
+        episodes=len(specs),
+        interrupted=interrupted,
     )
+
+
+#: The file the rows go to as episodes finish (finish order), until results.csv is written.
+PARTIAL_CSV = "results.partial.csv"
+
+
+def _open_journal(out: Path) -> RowJournal:
+    """Create ``out`` and the journal in it, or raise ``ValueError`` naming the path."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output directory {str(out)!r} is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        return RowJournal(out / PARTIAL_CSV)
+    except OSError as e:
+        where = f" ({e.filename})" if e.filename not in (None, str(out)) else ""
+        raise ValueError(
+            f"output directory {str(out)!r} cannot be created or written: {e.strerror or e}{where}"
+        ) from None
+
+
+def _int_at_least(lo: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``lo`` (so a bad count is refused at parse time)."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"must be >= {lo}, got {v}")
+        return v
+
+    parse.__name__ = f"integer >= {lo}"
+    return parse
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -337,9 +458,13 @@ def _parser() -> argparse.ArgumentParser:
         default=list(DEFAULT_POLICIES),
         help="policy names (star line planner random noop, or ppo:PATH for a trained model)",
     )
-    ap.add_argument("--sizes", nargs="+", type=int, default=None, help="swarm sizes (15 30 60)")
-    ap.add_argument("--seeds", type=int, default=None, help="seeds per policy × size (5)")
-    ap.add_argument("--seed-base", type=int, default=0, help="first seed (0)")
+    ap.add_argument(
+        "--sizes", nargs="+", type=_int_at_least(2), default=None, help="swarm sizes (15 30 60)"
+    )
+    ap.add_argument(
+        "--seeds", type=_int_at_least(1), default=None, help="seeds per policy × size (5)"
+    )
+    ap.add_argument("--seed-base", type=_int_at_least(0), default=0, help="first seed (0)")
     ap.add_argument("--out", default="results", help="output directory (results)")
     ap.add_argument(
         "--distances",
@@ -349,9 +474,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--planner-target", choices=PLANNER_TARGETS, default="star")
     ap.add_argument(
-        "--max-steps", type=int, default=None, help="episode cap in env steps (400 + 20 N)"
+        "--max-steps",
+        type=_int_at_least(1),
+        default=None,
+        help="episode cap in env steps (400 + 20 N)",
     )
-    ap.add_argument("--workers", type=int, default=None, help="processes (CPU count)")
+    ap.add_argument("--workers", type=_int_at_least(1), default=None, help="processes (CPU count)")
     ap.add_argument(
         "--stop-at",
         choices=STOP_AT,
@@ -386,8 +514,13 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+#: Exit status of a sweep stopped by Ctrl-C or SIGTERM (the shell's 128 + SIGINT).
+EXIT_INTERRUPTED = 130
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """CLI entry point; returns the exit status (1 if an episode failed)."""
+    """CLI entry point; returns the exit status: 0, 1 if an episode failed, 2 on a bad
+    argument (before any episode runs), :data:`EXIT_INTERRUPTED` if stopped by a signal."""
     args = _parser().parse_args(argv)
     if args.quick:
         for key, value in QUICK.items():
@@ -396,27 +529,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     sizes = args.sizes if args.sizes is not None else list(DEFAULT_SIZES)
     seeds = args.seeds if args.seeds is not None else 5
     try:
-        res = run_benchmark(
-            args.policies,
-            sizes,
-            seeds,
-            args.out,
-            distances=args.distances,
-            planner_target=args.planner_target,
-            max_steps=args.max_steps,
-            workers=args.workers,
-            seed_base=args.seed_base,
-            plots=not args.no_plots,
-            progress=not args.no_progress,
-            stop_at=args.stop_at,
-            initial_tree=args.initial_tree,
-            env_options=dict(args.env_options),
-        )
+        with _stop_on_signals():
+            res = run_benchmark(
+                args.policies,
+                sizes,
+                seeds,
+                args.out,
+                distances=args.distances,
+                planner_target=args.planner_target,
+                max_steps=args.max_steps,
+                workers=args.workers,
+                seed_base=args.seed_base,
+                plots=not args.no_plots,
+                progress=not args.no_progress,
+                stop_at=args.stop_at,
+                initial_tree=args.initial_tree,
+                env_options=dict(args.env_options),
+            )
     except (ValueError, KeyError) as e:
-        print(f"error: {e}", file=sys.stderr)
+        # KeyError's str() is the repr of its message; print the message itself.
+        print(f"error: {e.args[0] if isinstance(e, KeyError) and e.args else e}", file=sys.stderr)
         return 2
     print(res.table)
-    print(f"\n{len(res.rows)} episodes in {res.wall_time:.1f} s")
+    print(f"\n{len(res.rows)} of {res.episodes} episodes in {res.wall_time:.1f} s")
     print(f"results: {res.csv_path}\nsummary: {res.summary_path}")
     if res.plot_paths:
         print("plots:")
@@ -424,8 +559,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"  {p}")
     if res.errors:
         print(f"{len(res.errors)} episode(s) failed (see stderr)", file=sys.stderr)
-        return 1
-    return 0
+    if res.interrupted:
+        print(
+            f"interrupted: {len(res.rows)} of {res.episodes} episodes finished; "
+            f"{res.csv_path} holds their rows (no plots)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    return 1 if res.errors else 0
 
 
 if __name__ == "__main__":

@@ -9,15 +9,21 @@ Contract
 * :func:`run_episode` ``(spec)`` builds the env and the policy named by an
   :class:`EpisodeSpec` (policy name, swarm size, seed, distance preset, ...) and calls
   :func:`run_policy`. Specs are plain frozen values, so they pickle for worker processes.
+  :func:`check_spec` ``(spec)`` raises what :func:`run_episode` would raise before its first
+  step (unknown policy, bad value, invalid env config, negative seed, a learned policy's
+  observation options not matched), without building an env: the benchmark checks every
+  policy × size up front with it.
 * Policies are looked up by name: :data:`POLICIES` maps a name to a :class:`PolicyEntry`
   (which target it pursues and how to build it); :data:`PREFIX_HANDLERS` maps a prefix such as
   ``"ppo"`` to a function of the rest of the string (``"ppo:PATH"`` -> handler(``"PATH"``)).
   ``ppo:PATH`` loads a MaskablePPO model saved by ``python -m training.train``
-  (:class:`training.policy.PPOPolicy`; torch is imported only then); its target is the one it
-  was trained for (star / path / none for coverage). ``ppo-sampled:PATH`` is the same model
-  with each action drawn from its distribution, seeded per episode (a diagnostic: the
-  benchmark's learned-policy protocol is ``ppo:``, deterministic). Other prefixes can be added with
-  :func:`register_prefix`. :func:`resolve_policy` raises ``KeyError`` naming the known names.
+  (:class:`training.policy.PPOPolicy`; torch is imported only then) when the name is resolved
+  (a missing or unreadable file, or an empty ``PATH``, raises ``ValueError`` naming it); its
+  target is the one it was trained for (star / path / none for coverage). ``ppo-sampled:PATH``
+  is the same model with each action drawn from its distribution, seeded per episode (a
+  diagnostic: the benchmark's learned-policy protocol is ``ppo:``, deterministic). Other
+  prefixes can be added with :func:`register_prefix`. :func:`resolve_policy` raises
+  ``KeyError`` naming the known names.
 
 When does an episode stop, and how does the env's termination fit in
 --------------------------------------------------------------------
@@ -72,6 +78,7 @@ __all__ = [
     "PREFIX_HANDLERS",
     "EpisodeSpec",
     "Policy",
+    "check_spec",
     "PolicyContext",
     "STOP_AT",
     "PolicyEntry",
@@ -194,14 +201,24 @@ POLICIES: dict[str, PolicyEntry] = {
 
 
 def _ppo_entry(path: str) -> PolicyEntry:
-    """``ppo:PATH``: a learned policy; its target is read from the model's training env."""
+    """``ppo:PATH``: a learned policy; its target is read from the model's training env.
+
+    The model is loaded here, so a missing, truncated or damaged file raises ``ValueError``
+    naming the path when the name is resolved (the benchmark: before any episode runs)."""
+    if not path:
+        raise ValueError("policy 'ppo:' names no model: give 'ppo:PATH' (a .zip of training.train)")
     # Imported here so that evaluation without learned policies never loads torch.
     from training.policy import load_cached, observation_options, target_kind
 
-    kind = target_kind(path)
-    return PolicyEntry(
-        lambda o, k=kind: k, lambda ctx: load_cached(path), requires=observation_options(path)
-    )
+    try:
+        kind = target_kind(path)
+        requires = observation_options(path)
+        load_cached(path)
+    except FileNotFoundError:
+        raise ValueError(f"policy 'ppo:{path}': no model file at {path!r}") from None
+    except ValueError as e:
+        raise ValueError(f"policy 'ppo:{path}': {e}") from None
+    return PolicyEntry(lambda o, k=kind: k, lambda ctx: load_cached(path), requires=requires)
 
 
 def _ppo_sampled_entry(path: str) -> PolicyEntry:
@@ -524,8 +541,8 @@ class EpisodeSpec:
     stop_at: str = "arrangement"
 
 
-def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
-    """Build the env and policy of ``spec`` and run :func:`run_policy`."""
+def _setup(spec: EpisodeSpec) -> tuple[PolicyEntry, str, dict[str, Any], Target | None, int, dict]:
+    """``(entry, arg, options, target, cap, env_kwargs)`` of an episode, without an env."""
     entry, arg = resolve_policy(spec.policy)
     options = {"planner_target": spec.planner_target}
     kind = entry.target_kind(options)
@@ -543,21 +560,41 @@ def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
         **env_options_for(kind),
         **dict(spec.env_options),
     }
-    env = parallel_env(n_robots=spec.n, max_steps=cap, **env_kwargs)
+    return entry, arg, options, target, cap, env_kwargs
+
+
+def _check_requires(spec: EpisodeSpec, entry: PolicyEntry, config: Any) -> None:
     wrong = {
-        k: (v, getattr(env.config, k))
-        for k, v in entry.requires.items()
-        if getattr(env.config, k) != v
+        k: (v, getattr(config, k)) for k, v in entry.requires.items() if getattr(config, k) != v
     }
     if wrong:
-        env.close()
         detail = ", ".join(f"{k} = {v!r} (episode: {e!r})" for k, (v, e) in wrong.items())
         hint = " ".join(f"--env '{k}={_toml_value(v)}'" for k, (v, _) in wrong.items())
         raise ValueError(
             f"policy {spec.policy!r} was trained with {detail}; run the episode with the same "
             f"options (benchmark: {hint})"
         )
+
+
+def check_spec(spec: EpisodeSpec) -> None:
+    """Raise what :func:`run_episode` ``(spec)`` would raise before its first step, without
+    building the env: ``KeyError`` for an unknown policy, ``ValueError`` for a bad value, an
+    env config that is invalid, a negative seed, or one that differs from what a learned
+    policy was trained with (see :class:`PolicyEntry`)."""
+    from swarm_env.env.config import SwarmConfig
+
+    if isinstance(spec.seed, bool) or not isinstance(spec.seed, int) or spec.seed < 0:
+        raise ValueError(f"seed = {spec.seed!r} is invalid: must be an integer >= 0")
+    entry, _, _, _, cap, env_kwargs = _setup(spec)
+    _check_requires(spec, entry, SwarmConfig(n_robots=spec.n, max_steps=cap, **env_kwargs))
+
+
+def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
+    """Build the env and policy of ``spec`` and run :func:`run_policy`."""
+    entry, arg, options, target, cap, env_kwargs = _setup(spec)
+    env = parallel_env(n_robots=spec.n, max_steps=cap, **env_kwargs)
     try:
+        _check_requires(spec, entry, env.config)
         return run_policy(
             env,
             lambda ctx: entry.make(dataclasses.replace(ctx, arg=arg)),

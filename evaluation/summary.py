@@ -13,12 +13,18 @@ Contract
   writes ``summary.md`` with the table and the definitions it rests on.
 * :func:`write_csv` / :func:`read_csv` write and read ``results.csv`` (header = union of the
   rows' keys in first-seen order; floats in ``repr`` precision; ``nan`` for undefined).
+  :func:`write_csv` replaces the file atomically (a temporary file, then ``os.replace``), so a
+  reader or a crash never sees half a file.
+* :class:`RowJournal` appends rows to a CSV file one by one as they come, each flushed to the
+  OS before :meth:`RowJournal.append` returns, so a process killed at any point leaves every
+  appended row on disk as valid CSV (the benchmark's ``results.partial.csv``).
 """
 
 from __future__ import annotations
 
 import csv
 import math
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +34,7 @@ import numpy as np
 
 __all__ = [
     "QUANTITIES",
+    "RowJournal",
     "Stat",
     "markdown_table",
     "read_csv",
@@ -196,8 +203,7 @@ def _cell(v: Any) -> str:
     return str(v)
 
 
-def write_csv(rows: Sequence[Mapping[str, Any]], path: str | Path) -> list[str]:
-    """Write ``rows`` as CSV; returns the header."""
+def _header(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     header: list[str] = []
     seen: set[str] = set()
     for r in rows:
@@ -205,12 +211,56 @@ def write_csv(rows: Sequence[Mapping[str, Any]], path: str | Path) -> list[str]:
             if k not in seen:
                 seen.add(k)
                 header.append(k)
-    with open(path, "w", newline="", encoding="utf-8") as f:
+    return header
+
+
+def write_csv(rows: Sequence[Mapping[str, Any]], path: str | Path) -> list[str]:
+    """Write ``rows`` as CSV, replacing ``path`` atomically; returns the header."""
+    path = Path(path)
+    header = _header(rows)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(header)
         for r in rows:
             w.writerow([_cell(r.get(k, "")) for k in header])
+    os.replace(tmp, path)
     return header
+
+
+class RowJournal:
+    """A CSV file that grows by one flushed row per :meth:`append` (see the module doc).
+
+    Opening truncates (creates) ``path``, so an unwritable path raises ``OSError`` before any
+    row exists. The header is the union of the appended rows' keys in first-seen order (as
+    :func:`write_csv`); a row that brings a new key rewrites the file with the wider header
+    (atomically), any other row is appended as one line.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.rows: list[Mapping[str, Any]] = []
+        self._header: list[str] = []
+        self._file: Any = open(self.path, "w", newline="", encoding="utf-8")
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        """Add ``row`` to the file and flush it."""
+        if self._file is None:
+            raise ValueError(f"the journal {str(self.path)!r} is closed")
+        self.rows.append(row)
+        if any(k not in self._header for k in row):
+            self._file.close()
+            self._header = write_csv(self.rows, self.path)
+            self._file = open(self.path, "a", newline="", encoding="utf-8")
+        else:
+            csv.writer(self._file).writerow([_cell(row.get(k, "")) for k in self._header])
+        self._file.flush()
+
+    def close(self) -> None:
+        """Close the file (it stays on disk)."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
 
 
 def read_csv(path: str | Path) -> list[dict[str, str]]:

@@ -376,7 +376,8 @@ def test_policy_lookup_and_prefixes():
     assert resolve_policy("star")[1] == ""
     with pytest.raises(KeyError, match="unknown policy"):
         resolve_policy("nope")
-    with pytest.raises(FileNotFoundError, match="no PPO model"):
+    # A missing model is a bad argument (ValueError naming the path), not an OS error.
+    with pytest.raises(ValueError, match="no model file at 'runs/no-such-model.zip'"):
         resolve_policy("ppo:runs/no-such-model.zip")
     entry = PolicyEntry(lambda o: "star", lambda ctx: Idle())
     register_prefix("dummy", lambda arg: entry)

@@ -43,6 +43,7 @@ __all__ = [
     "load_cached",
     "OBSERVATION_OPTIONS",
     "observation_options",
+    "read_model_zip",
     "target_kind",
     "target_kind_of_env",
     "training_env",
@@ -103,13 +104,20 @@ class PPOPolicy:
 
     @classmethod
     def load(cls, path: str | Path, device: str = "cpu") -> PPOPolicy:
-        """Load a MaskablePPO ``.zip`` (as saved by ``python -m training.train``)."""
+        """Load a MaskablePPO ``.zip`` (as saved by ``python -m training.train``).
+
+        Raises ``FileNotFoundError`` if there is no such file and ``ValueError`` naming the
+        path if it cannot be loaded (see :func:`read_model_zip`)."""
         from sb3_contrib import MaskablePPO
 
         p = Path(path)
-        if not p.is_file():
-            raise FileNotFoundError(f"no PPO model at {str(p)!r}")
-        model = MaskablePPO.load(p, device=device)
+        read_model_zip(p)  # FileNotFoundError / ValueError naming the fault, before torch
+        try:
+            model = MaskablePPO.load(p, device=device)
+        except Exception as e:  # whatever torch or SB3 raise on a damaged member
+            raise ValueError(
+                f"cannot load the PPO model {str(p)!r}: {type(e).__name__}: {_first_line(e)}"
+            ) from None
         return cls(model, name=f"{SPEC_PREFIX}{path}")
 
     def reset(self, seed: int | None = None) -> None:
@@ -241,18 +249,51 @@ def target_kind(path: str | Path) -> str | None:
     return target_kind_of_env(training_env(path))
 
 
-def training_env(path: str | Path) -> dict[str, Any]:
-    """The env options a model saved by ``training.train`` was trained with (from the zip
-    alone, without torch)."""
+def _first_line(e: BaseException, limit: int = 160) -> str:
+    """The first line of an exception's message, cut to ``limit`` characters (torch's run to
+    paragraphs)."""
+    text = str(e).strip().splitlines()[0] if str(e).strip() else ""
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+#: Members every SB3 model zip has (``data``: the JSON attributes; ``policy.pth``: the weights).
+_MODEL_MEMBERS = ("data", "policy.pth")
+
+
+def read_model_zip(path: str | Path) -> dict[str, Any]:
+    """The ``data`` record of an SB3 model zip, after checking the file without torch.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` is not a file.
+    ValueError
+        Naming the path and the fault, if it is not a zip (random bytes, truncated), a member
+        fails its CRC check (damaged), ``data`` or ``policy.pth`` is missing, or ``data`` is
+        not JSON. (A ``policy.pth`` that is intact as a zip member but not a torch file is
+        found only by loading it: :meth:`PPOPolicy.load`.)
+    """
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"no PPO model at {str(p)!r}")
     try:
         with zipfile.ZipFile(p) as z:
-            data = json.loads(z.read("data"))
-    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError) as e:
+            bad = z.testzip()
+            if bad is not None:
+                raise ValueError(f"{str(p)!r} is damaged: member {bad!r} fails its CRC check")
+            missing = [m for m in _MODEL_MEMBERS if m not in z.namelist()]
+            if missing:
+                raise ValueError(f"{str(p)!r} is not an SB3 model zip: it lacks {missing}")
+            return json.loads(z.read("data"))
+    except (zipfile.BadZipFile, EOFError, json.JSONDecodeError, UnicodeDecodeError) as e:
         raise ValueError(f"{str(p)!r} is not an SB3 model zip: {e}") from None
-    task = data.get(TASK_ATTRIBUTE)
+
+
+def training_env(path: str | Path) -> dict[str, Any]:
+    """The env options a model saved by ``training.train`` was trained with (from the zip
+    alone, without torch; the file is checked as :func:`read_model_zip` does)."""
+    p = Path(path)
+    task = read_model_zip(p).get(TASK_ATTRIBUTE)
     if not isinstance(task, Mapping) or "env" not in task:
         raise ValueError(
             f"{str(p)!r} does not record its training env (not saved by training.train)"

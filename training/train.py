@@ -48,6 +48,7 @@ Contract
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import dataclasses
 import datetime as _dt
@@ -55,10 +56,11 @@ import gc
 import json
 import os
 import platform
+import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -66,8 +68,17 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from training.config import ConfigError, TrainConfig, load_config, read_config_file
+from training.policy import _first_line
 
-__all__ = ["EpisodeLog", "TrainResult", "main", "make_run_dir", "plot_learning_curve", "train"]
+__all__ = [
+    "EpisodeLog",
+    "TrainResult",
+    "check_checkpoint",
+    "main",
+    "make_run_dir",
+    "plot_learning_curve",
+    "train",
+]
 
 _REPO = Path(__file__).resolve().parent.parent
 _EPISODE_FIELDS = (
@@ -302,6 +313,49 @@ def plot_learning_curve(run_dir: str | Path, path: str | Path | None = None) -> 
 
 
 # ---------------------------------------------------------------------- training
+class _Stop(KeyboardInterrupt):
+    """Raised in the main thread by SIGTERM, so that it takes the Ctrl-C path."""
+
+
+@contextlib.contextmanager
+def _stop_on_signals() -> Iterator[None]:
+    """While the block runs: SIGTERM raises :class:`_Stop` (a ``KeyboardInterrupt``), and
+    SIGINT raises ``KeyboardInterrupt`` even if the process was started with it ignored (a
+    background job of a shell script). The previous handlers are restored after, so a signal
+    during the final save does not cut the save short with an exception."""
+
+    def stop(signum: int, frame: Any) -> None:
+        raise _Stop(signal.Signals(signum).name)
+
+    try:
+        old = {
+            signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+            signal.SIGTERM: signal.signal(signal.SIGTERM, stop),
+        }
+    except ValueError:  # not the main thread: signals are not ours to take
+        old = {}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+def check_checkpoint(path: str | Path) -> None:
+    """Raise :class:`ConfigError` naming ``path`` and the fault unless it is an intact SB3
+    model zip (exists, is a zip, every member passes its CRC check, has ``data`` and
+    ``policy.pth``). Cheap (no torch); :func:`train` then loads it before it makes a run
+    folder, which finds a ``policy.pth`` that is not a torch file, or a mismatched network."""
+    from training.policy import read_model_zip
+
+    try:
+        read_model_zip(path)
+    except FileNotFoundError:
+        raise ConfigError(f"--resume checkpoint {str(path)!r} does not exist") from None
+    except ValueError as e:
+        raise ConfigError(f"--resume checkpoint: {e}") from None
+
+
 def _copy_episodes(src: Path, dst: Path, upto: int) -> None:
     """Copy ``src`` episode rows with ``timesteps <= upto`` into a new ``dst``."""
     if not src.exists():
@@ -406,20 +460,8 @@ def train(
         name = Path(config_source).stem if config_source else "run"
     if resume is not None:
         name = f"{name}-resume"
-    run_dir = make_run_dir(cfg.run.out, name)
-    _write_json(run_dir / "config.json", cfg.to_dict())
-    _write_json(
-        run_dir / "meta.json",
-        {
-            "git": _git_revision(),
-            "argv": list(argv) if argv is not None else None,
-            "config_source": config_source,
-            "resumed_from": str(resume) if resume is not None else None,
-            "started_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-            "host": {"cpus": os.cpu_count(), "platform": platform.platform()},
-            "versions": _versions(),
-        },
-    )
+        resume = Path(resume)
+        check_checkpoint(resume)  # before anything is built or written
 
     venv = SwarmVecEnv(
         cfg.vec_env.n_copies,
@@ -438,19 +480,20 @@ def train(
     try:
         ppo = cfg.ppo
         if resume is not None:
-            resume = Path(resume)
-            if not resume.is_file():
-                raise ConfigError(f"--resume checkpoint {str(resume)!r} does not exist")
-            model = MaskablePPO.load(
-                resume,
-                env=venv,
-                device=cfg.run.device,
-                policy_kwargs=ppo.policy_kwargs(),
-                **ppo.algo_kwargs(),
-            )
+            try:
+                model = MaskablePPO.load(
+                    resume,
+                    env=venv,
+                    device=cfg.run.device,
+                    policy_kwargs=ppo.policy_kwargs(),
+                    **ppo.algo_kwargs(),
+                )
+            except Exception as e:  # a damaged member, or a net or spaces that do not match
+                raise ConfigError(
+                    f"--resume checkpoint {str(resume)!r} cannot be loaded for this config: "
+                    f"{type(e).__name__}: {_first_line(e)}"
+                ) from None
             model.set_random_seed(cfg.seed + model.num_timesteps)
-            src_episodes = resume.parent.parent / "episodes.csv"
-            _copy_episodes(src_episodes, run_dir / "episodes.csv", model.num_timesteps)
         else:
             model = MaskablePPO(
                 "MlpPolicy",
@@ -461,6 +504,24 @@ def train(
                 verbose=0,
                 **ppo.algo_kwargs(),
             )
+        # Only now, with the model built, is there a run to record.
+        run_dir = make_run_dir(cfg.run.out, name)
+        _write_json(run_dir / "config.json", cfg.to_dict())
+        _write_json(
+            run_dir / "meta.json",
+            {
+                "git": _git_revision(),
+                "argv": list(argv) if argv is not None else None,
+                "config_source": config_source,
+                "resumed_from": str(resume) if resume is not None else None,
+                "started_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+                "host": {"cpus": os.cpu_count(), "platform": platform.platform()},
+                "versions": _versions(),
+            },
+        )
+        if resume is not None:
+            src_episodes = resume.parent.parent / "episodes.csv"
+            _copy_episodes(src_episodes, run_dir / "episodes.csv", model.num_timesteps)
         # Saved with every checkpoint (SB3 stores JSON-able attributes in the zip's "data"):
         # what the model was trained on, for training.policy.target_kind.
         model.swarmtopo_task = {"format": 1, "env": cfg.to_dict()["env"]}
@@ -501,19 +562,21 @@ def train(
         env0, env_cpu0 = venv.env_seconds, venv.env_cpu_seconds
         if remaining > 0:
             try:
-                model.learn(
-                    total_timesteps=remaining,
-                    callback=CallbackList(cbs),
-                    log_interval=cfg.run.log_interval,
-                    reset_num_timesteps=resume is None,
-                    progress_bar=False,
-                )
-            except KeyboardInterrupt:
+                with _stop_on_signals():
+                    model.learn(
+                        total_timesteps=remaining,
+                        callback=CallbackList(cbs),
+                        log_interval=cfg.run.log_interval,
+                        reset_num_timesteps=resume is None,
+                        progress_bar=False,
+                    )
+            except KeyboardInterrupt as e:
                 interrupted = True
                 if progress is not None and hasattr(progress, "pbar"):
                     progress.pbar.close()
+                by = e.args[0] if isinstance(e, _Stop) else "SIGINT"
                 print(
-                    f"\ninterrupted at {model.num_timesteps} frames; saving a checkpoint",
+                    f"\ninterrupted ({by}) at {model.num_timesteps} frames; saving a checkpoint",
                     file=sys.stderr,
                 )
         else:
@@ -603,6 +666,8 @@ def _resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str | None]:
     ):
         if value is not None:
             overrides.append(f"{key}={json.dumps(value)}")
+    if args.resume is not None:
+        check_checkpoint(args.resume)
     source = args.config
     if source is None:
         if args.resume is None:
