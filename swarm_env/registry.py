@@ -9,16 +9,22 @@ Contract
   when this module is imported and is idempotent: an id already registered with the same
   entry point and preset is left alone, so re-importing or reloading never warns.
 * Entry points are ``"module:function"`` strings, so registering imports nothing of the env.
-* Keyword arguments given to ``make`` override the preset's: ``pettingzoo.make("parallel",
-  "SwarmTopo/Star-v1", n_robots=30)`` is the star task with 30 robots. Any
-  :class:`~swarm_env.env.config.SwarmConfig` field may be passed.
+* Keyword arguments given to ``make`` set any other :class:`~swarm_env.env.config.SwarmConfig`
+  field: ``pettingzoo.make("parallel", "SwarmTopo/Star-v1", n_robots=30)`` is the star task
+  with 30 robots. A preset's defining options (the table below) cannot be overridden:
+  ``pettingzoo.make("parallel", "SwarmTopo/Star-v1", objective="coverage")`` raises
+  ``ValueError: SwarmTopo/Star-v1 fixes objective = 'lambda2'; got objective = 'coverage'
+  ...`` (:func:`preset_kwargs`); passing the preset's own value is fine, and
+  ``SwarmTopo/Topology-v1`` leaves everything free. Since ``pettingzoo.make`` merges its
+  kwargs over the registered ones before calling the entry point, each preset id has an entry
+  point of its own that knows its preset.
 * Unknown ids raise PettingZoo's own errors (``NameNotFound``, ``VersionNotFound``, ...,
   subclasses of ``pettingzoo.env_registry.exceptions.PettingZooRegistryError``).
 
 Ids
 ---
 ================================  ===============================================================
-id                                preset (on top of the :class:`SwarmConfig` defaults)
+id                                preset, fixed (on top of the :class:`SwarmConfig` defaults)
 ================================  ===============================================================
 ``SwarmTopo/Topology-v1``         none: every option at its default, all configurable
 ``SwarmTopo/Star-v1``             ``objective="lambda2", target="max"``
@@ -33,8 +39,11 @@ id                                preset (on top of the :class:`SwarmConfig` def
 ``StarScaled-v1`` is the paper's star setting for larger swarms: every distance grows with
 ``N / 15`` (from ``N = 15`` up) so that the hub's ``N - 1`` leaves fit around it at
 ``R_mission`` as in the paper, ``op_timeout`` grows alike and the robots keep their size
-(:func:`paper_preset`). Explicit ``R_range`` / ``R_mission`` / ``R_transfer`` / ``op_timeout``
-/ ``world_options`` kwargs still override the preset's values.
+(:func:`paper_preset`). Those are its defining options: ``R_range``, ``R_mission``,
+``R_transfer``, ``op_timeout`` and ``world_options``' ``r_collision`` / ``r_repulsion`` /
+``pair_skin`` cannot differ from :func:`paper_preset` ``(n_robots)``'s (other ``world_options``
+keys, such as gains, are merged in); for other distances use ``Star-v1`` with
+:func:`paper_preset`'s values changed.
 
 Why not ``gymnasium.register``
 ------------------------------
@@ -57,9 +66,16 @@ import pettingzoo
 __all__ = [
     "ENV_IDS",
     "PRESETS",
+    "coverage_env",
+    "coverage_parallel_env",
+    "line_env",
+    "line_parallel_env",
     "paper_distances",
     "paper_preset",
+    "preset_kwargs",
     "register_envs",
+    "star_env",
+    "star_parallel_env",
     "star_scaled_env",
     "star_scaled_parallel_env",
 ]
@@ -81,13 +97,21 @@ PRESETS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
 #: Every id this package registers.
 ENV_IDS: tuple[str, ...] = tuple(PRESETS)
 
+# Topology-v1 has no preset and goes straight to the versioned module; every other id goes
+# through its _PresetFactory, which alone can tell a preset's value from an override (pettingzoo
+# merges make's kwargs over the registered ones before calling the entry point).
 _ENTRY_POINTS: Mapping[str, tuple[str, str]] = MappingProxyType(
     {
-        **{i: (_PARALLEL_ENTRY, _AEC_ENTRY) for i in ENV_IDS},
-        "SwarmTopo/StarScaled-v1": (
-            "swarm_env.registry:star_scaled_parallel_env",
-            "swarm_env.registry:star_scaled_env",
-        ),
+        "SwarmTopo/Topology-v1": (_PARALLEL_ENTRY, _AEC_ENTRY),
+        **{
+            i: (f"swarm_env.registry:{name}_parallel_env", f"swarm_env.registry:{name}_env")
+            for i, name in (
+                ("SwarmTopo/Star-v1", "star"),
+                ("SwarmTopo/Line-v1", "line"),
+                ("SwarmTopo/Coverage-v1", "coverage"),
+                ("SwarmTopo/StarScaled-v1", "star_scaled"),
+            )
+        },
     }
 )
 
@@ -168,23 +192,91 @@ def paper_preset(n: int) -> dict[str, Any]:
     return out
 
 
-def _scaled_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
-    n = kwargs.get("n_robots", _BASE_N)
-    return {**paper_preset(n), **kwargs}
+def preset_kwargs(env_id: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The :class:`~swarm_env.env.config.SwarmConfig` keyword arguments of ``env_id`` given the
+    caller's ``kwargs``: the preset's options plus ``kwargs``.
+
+    A preset's defining options cannot be overridden: ``objective`` and ``target`` of every
+    preset, and for ``SwarmTopo/StarScaled-v1`` also :func:`paper_preset` ``(n_robots)``'s
+    distances, ``op_timeout`` and the body lengths it sets in ``world_options`` (other
+    ``world_options`` keys are merged into those). Passing a preset's own value is fine.
+
+    Raises
+    ------
+    ValueError
+        If ``kwargs`` gives a defining option a different value; the message names the id, the
+        option, the preset's value and the value given.
+    KeyError
+        If ``env_id`` is not one of :data:`ENV_IDS`.
+    """
+    fixed: dict[str, Any] = dict(PRESETS[env_id])
+    source = ""
+    if env_id == "SwarmTopo/StarScaled-v1":
+        n = kwargs.get("n_robots", _BASE_N)
+        try:
+            fixed.update(paper_preset(n))
+        except ValueError:
+            raise ValueError(
+                f"n_robots = {n!r} is invalid: n_robots must be an integer >= 2"
+            ) from None
+        source = f" (paper_preset(n_robots = {n}))"
+    out = {**fixed, **kwargs}
+    for key, value in fixed.items():
+        if key == "world_options":
+            continue
+        if key in kwargs and not _same(kwargs[key], value):
+            raise ValueError(
+                f"{env_id} fixes {key} = {value!r}{source}; got {key} = {kwargs[key]!r} "
+                "(SwarmTopo/Topology-v1 leaves every option free)"
+            )
+    if "world_options" in fixed:
+        given = kwargs.get("world_options") or {}
+        if not isinstance(given, Mapping):
+            raise TypeError(f"world_options must be a mapping of WorldParams fields, got {given!r}")
+        for key, value in fixed["world_options"].items():
+            if key in given and not _same(given[key], value):
+                raise ValueError(
+                    f"{env_id} fixes world_options[{key!r}] = {value!r}{source}; got "
+                    f"{given[key]!r} (SwarmTopo/Topology-v1 leaves every option free)"
+                )
+        out["world_options"] = {**fixed["world_options"], **given}
+    return out
 
 
-def star_scaled_parallel_env(**kwargs: Any) -> Any:
-    """``SwarmTopo/StarScaled-v1``: the star task with distances scaled by ``n_robots / 15``."""
-    from swarm_env.topology_v1 import parallel_env
+def _same(given: Any, preset: Any) -> bool:
+    try:
+        return bool(given == preset)
+    except (TypeError, ValueError):  # e.g. an array compared with a string
+        return False
 
-    return parallel_env(**_scaled_kwargs(kwargs))
+
+class _PresetFactory:
+    """The entry point of one id: :func:`preset_kwargs`, then ``swarm_env.topology_v1``'s
+    ``parallel_env`` or ``env`` (imported on first use, so registering imports no env)."""
+
+    def __init__(self, env_id: str, form: str) -> None:
+        self.env_id, self.form = env_id, form
+        kind = "parallel" if form == "parallel_env" else "AEC"
+        self.__doc__ = f"``{env_id}`` ({kind}): its preset, which keyword arguments cannot change."
+
+    def __call__(self, **kwargs: Any) -> Any:
+        from swarm_env import topology_v1
+
+        return getattr(topology_v1, self.form)(**preset_kwargs(self.env_id, kwargs))
+
+    def __repr__(self) -> str:
+        return f"<{self.env_id} {self.form} factory>"
 
 
-def star_scaled_env(**kwargs: Any) -> Any:
-    """AEC form of :func:`star_scaled_parallel_env`, wrapped like ``topology_v1.env``."""
-    from swarm_env.topology_v1 import env
-
-    return env(**_scaled_kwargs(kwargs))
+star_parallel_env = _PresetFactory("SwarmTopo/Star-v1", "parallel_env")
+star_env = _PresetFactory("SwarmTopo/Star-v1", "env")
+line_parallel_env = _PresetFactory("SwarmTopo/Line-v1", "parallel_env")
+line_env = _PresetFactory("SwarmTopo/Line-v1", "env")
+coverage_parallel_env = _PresetFactory("SwarmTopo/Coverage-v1", "parallel_env")
+coverage_env = _PresetFactory("SwarmTopo/Coverage-v1", "env")
+#: ``SwarmTopo/StarScaled-v1``: the star task with distances scaled by ``n_robots / 15``.
+star_scaled_parallel_env = _PresetFactory("SwarmTopo/StarScaled-v1", "parallel_env")
+star_scaled_env = _PresetFactory("SwarmTopo/StarScaled-v1", "env")
 
 
 def _register(env_type: str, env_id: str, entry_point: str, kwargs: Mapping[str, Any]) -> None:

@@ -47,7 +47,8 @@ BAD = [
     (
         {"R_transfer": 1.3},
         ValueError,
-        r"R_transfer = 1.3 is invalid: R_transfer must be < R_range / 2",
+        r"R_transfer = 1.3 is invalid: R_transfer must be < \(R_range - commit_margin\) / 2 = "
+        r"0.475 \* R_range = 1.1875",
     ),
     ({"R_mission": -1.0}, ValueError, r"R_mission = -1.0 is invalid: R_mission must be > 0"),
     ({"v_max": 0}, ValueError, r"v_max = 0.0 is invalid: v_max must be > 0"),

@@ -53,12 +53,13 @@ def test_presets() -> None:
     assert topo == swarm_env.SwarmConfig()
 
 
-def test_kwargs_override_presets() -> None:
-    env = pettingzoo.make("parallel", "SwarmTopo/Star-v1", n_robots=30)
+def test_kwargs_set_other_options_but_not_the_preset() -> None:
+    env = pettingzoo.make("parallel", "SwarmTopo/Star-v1", n_robots=30, max_steps=7)
     assert len(env.possible_agents) == 30 and env.config.target == "max"
-    env = pettingzoo.make("parallel", "SwarmTopo/Star-v1", target="min", max_steps=7)
-    assert (env.config.target, env.config.max_steps) == ("min", 7)
-    # The preset itself is unchanged by an override.
+    assert env.config.max_steps == 7
+    with pytest.raises(ValueError, match=r"^SwarmTopo/Star-v1 fixes target = 'max'; got target"):
+        pettingzoo.make("parallel", "SwarmTopo/Star-v1", target="min")
+    # A refused override leaves the registered preset as it was.
     assert pettingzoo.make("parallel", "SwarmTopo/Star-v1").config.target == "max"
 
 
@@ -88,14 +89,14 @@ def test_paper_distances_rejects_bad_n(bad: object) -> None:
         paper_distances(bad)  # type: ignore[arg-type]
 
 
-def test_star_scaled_scales_with_n_and_explicit_distances_win() -> None:
+def test_star_scaled_scales_with_n_and_fixes_its_distances() -> None:
     cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=30).config
     assert (cfg.R_range, cfg.R_transfer, cfg.R_mission) == (5.0, 2.0, 3.0)
     assert (cfg.objective, cfg.target) == ("lambda2", "max")
     cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1").config
     assert (cfg.R_range, cfg.R_transfer, cfg.R_mission) == (2.5, 1.0, 1.5)
-    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=60, R_range=12.0).config
-    assert (cfg.R_range, cfg.R_transfer, cfg.R_mission) == (12.0, 4.0, 6.0)
+    with pytest.raises(ValueError, match=r"StarScaled-v1 fixes R_range = 10\.0 .*got R_range = 12"):
+        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=60, R_range=12.0)
     aec = pettingzoo.make("aec", "SwarmTopo/StarScaled-v1", n_robots=30)
     assert aec.unwrapped.config.R_range == 5.0
 

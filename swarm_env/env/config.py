@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import operator
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from types import MappingProxyType
@@ -31,9 +32,16 @@ from swarm_env.env.observations import DEGREE_ENCODINGS
 from swarm_env.topology.errors import InvalidTreeError
 from swarm_env.topology.spectral import path_lambda2
 from swarm_env.topology.tree import Tree
-from swarm_env.world.params import WorldParams
+from swarm_env.world.params import COORDINATE_RESOLUTION, DERIVED_LENGTHS, WorldParams
 
-__all__ = ["OBJECTIVES", "PHYSICS", "SLOT_VISIBILITY", "SwarmConfig", "star_lambda2"]
+__all__ = [
+    "MAX_SUPPORTED_ROBOTS",
+    "OBJECTIVES",
+    "PHYSICS",
+    "SLOT_VISIBILITY",
+    "SwarmConfig",
+    "star_lambda2",
+]
 
 OBJECTIVES: tuple[str, ...] = ("lambda2", "coverage")
 #: Rules choosing the ``K`` visible neighbours of a robot with more than ``K`` (see
@@ -41,6 +49,9 @@ OBJECTIVES: tuple[str, ...] = ("lambda2", "coverage")
 SLOT_VISIBILITY: tuple[str, ...] = ("internal_first", "nearest")
 #: How the world is computed (see ``SwarmConfig.physics``).
 PHYSICS: tuple[str, ...] = ("reference", "fused")
+#: Largest ``n_robots`` the project supports: the rules, the benchmarks and the tests run up to
+#: it. Above it :class:`SwarmConfig` warns (``UserWarning``) before anything is built.
+MAX_SUPPORTED_ROBOTS = 1000
 _TREE_NAMES = ("random", "path", "star")
 _RENDER_MODES = (None, "human", "rgb_array")
 
@@ -88,18 +99,26 @@ class SwarmConfig:
     Parameters
     ----------
     n_robots : int
-        Number of robots ``N >= 2`` (default 15, the paper's smallest swarm).
+        Number of robots ``N >= 2`` (default 15, the paper's smallest swarm). Supported range:
+        ``2 <= N <= 1000`` (:data:`MAX_SUPPORTED_ROBOTS`), the sizes the rules, benchmarks and
+        tests run at. A larger ``N`` is accepted with a ``UserWarning`` naming ``n_robots`` and
+        that range, issued before anything is built: it is untested, and construction, reset and
+        step cost grows with ``N`` (``N = 100000`` takes about 30 s and 0.8 GB to construct).
     R_range : float
         Communication range: every tree edge is at most this long at every tick (2.5).
     R_mission : float
-        Distance at which idle tree neighbours are held, ``< R_range`` (1.5).
+        Distance at which idle tree neighbours are held, ``< R_range`` (1.5); without
+        ``positions`` also ``> r_repulsion`` (``"random"`` trees) or ``> r_collision`` (other
+        trees) so that the starting placement exists (see *Constraints*).
     R_transfer : float
-        Distance to which the robots of a pending operation close in on its initiator,
-        ``< R_range / 2`` so that the new links are in range (1.0).
+        Distance to which the robots of a pending operation close in on its initiator (1.0),
+        ``< (R_range - commit_margin) / 2`` (``0.475 * R_range`` with the derived margin) so
+        that the new links are in range with the commit margin to spare.
     v_max : float
-        Speed limit (0.5 m/s).
+        Speed limit (0.5 m/s); ``< k_repulsion`` (1 m/s unless set in ``world_options``).
     dt : float
-        Tick length (0.1 s, ARGoS's 10 ticks/s).
+        Tick length (0.1 s, ARGoS's 10 ticks/s); ``v_max * dt < (r_repulsion - r_collision) /
+        2`` (``0.075 * R_transfer`` with the derived lengths).
     ticks_per_step : int
         World ticks per environment step, ``>= 1`` (5, so one step is 0.5 s).
     max_neighbors : int
@@ -142,9 +161,12 @@ class SwarmConfig:
         ``Tree.star(N)``. A :class:`Tree` (or a networkx graph / edge list, converted) on
         ``0..N-1``. Without ``positions`` a seeded placement realising the tree is drawn.
     positions : (N, 2) array or None
-        Explicit starting positions: finite, no two robots closer than the collision distance,
-        every edge of the starting tree within ``R_range`` (for ``"random"``: a connected
-        ``R_range`` disk graph). ``None`` (default) draws them at reset.
+        Explicit starting positions: finite, every coordinate's magnitude below
+        ``world_params().max_coordinate`` (2**28 m, about 2.7e8 m, at the defaults: where float64
+        still resolves the dynamics' smallest length, see *Constraints*), no two robots closer
+        than the collision distance, every edge of the starting tree within ``R_range`` (for
+        ``"random"``: a connected ``R_range`` disk graph). ``None`` (default) draws them at
+        reset. ``reset(options={"positions": ...})`` is checked by the same rules.
     illegal_action : {"noop", "raise"}
         A masked-out action is ignored, counted and charged ``illegal_cost`` (``"noop"``,
         default), or raises ``ValueError`` (``"raise"``).
@@ -173,20 +195,51 @@ class SwarmConfig:
         (``r_collision``, ``commit_margin``, gains, ...); unset ones are scaled from the ranges
         by :meth:`WorldParams.from_ranges`.
 
+    Constraints
+    -----------
+    Besides each field's own range, the derived world lengths (``r_collision = 0.25 *
+    R_transfer``, ``r_repulsion = 0.4 * R_transfer``, ``commit_margin = 0.05 * R_range``, unless
+    set in ``world_options``; ``k_repulsion = 1`` m/s) turn the
+    :mod:`~swarm_env.world.params` rules into these, checked on construction, each reported for
+    the option set with the derived lengths spelt out:
+
+    * ``R_mission < R_range``;
+    * ``R_transfer < (R_range - commit_margin) / 2 = 0.475 * R_range`` (1.1875 at 2.5);
+    * ``v_max * dt < (r_repulsion - r_collision) / 2 = 0.075 * R_transfer`` (0.075 at 1; at
+      the default ``v_max * dt = 0.05`` this needs ``R_transfer > 2/3``);
+    * ``v_max < k_repulsion = 1`` m/s;
+    * ``op_timeout >= dt``; a float λ2 ``target`` in ``[2(1 - cos(π/N)), 1]``;
+    * without ``positions``: ``R_mission > r_repulsion = 0.4 * R_transfer`` for
+      ``initial_tree="random"`` (the random placement keeps robots ``r_repulsion`` apart
+      within ``R_mission`` of each other), ``R_mission > r_collision = 0.25 * R_transfer`` for
+      a given tree;
+    * with ``positions``: ``|x|, |y| < max_coordinate``, the largest power of two where
+      ``np.spacing`` is at most ``2**-20 * min(v_max * dt, commit_margin, r_collision)``
+      (:attr:`~swarm_env.world.params.WorldParams.max_coordinate`): a coarser grid rounds the
+      robots' moves away (at 1e15 m the spacing, 0.125 m, exceeds a whole tick's move).
+
+    ``StarScaled-v1`` keeps ``r_collision = 0.25`` and ``r_repulsion = 0.4`` m fixed, so there
+    ``v_max * dt < 0.075`` m whatever ``N``.
+
     Raises
     ------
     ValueError, TypeError
         On any invalid field; the message names the field and the rule.
+
+    Warns
+    -----
+    UserWarning
+        If ``n_robots > 1000`` (:data:`MAX_SUPPORTED_ROBOTS`), before anything is built.
 
     Examples
     --------
     >>> cfg = SwarmConfig(n_robots=30, target="min")
     >>> cfg.n_robots, cfg.r_sense, cfg.world_params().commit_margin
     (30, 0.75, 0.125)
-    >>> SwarmConfig(R_transfer=1.3)
+    >>> SwarmConfig(R_transfer=1.2)  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: R_transfer = 1.3 is invalid: R_transfer must be < R_range / 2 (1.25)
+    ValueError: R_transfer = 1.2 is invalid: R_transfer must be < (R_range - commit_margin) / 2 ...
     """
 
     n_robots: int = 15
@@ -222,6 +275,16 @@ class SwarmConfig:
     def __post_init__(self) -> None:
         put = object.__setattr__
         put(self, "n_robots", _int("n_robots", self.n_robots, 2))
+        if self.n_robots > MAX_SUPPORTED_ROBOTS:
+            warnings.warn(
+                f"n_robots = {self.n_robots} is outside the supported range 2.."
+                f"{MAX_SUPPORTED_ROBOTS}: the environment is built and run, but untested at this "
+                "size, and its per-robot spaces, dicts and observations make construction and "
+                "every reset and step slow and large (n_robots = 100000 takes about 30 s and "
+                "0.8 GB before the first reset)",
+                UserWarning,
+                stacklevel=3,  # the caller of SwarmConfig(...)
+            )
         for name in ("R_range", "R_mission", "R_transfer", "v_max", "dt"):
             put(self, name, _real(name, getattr(self, name), positive=True))
         put(self, "ticks_per_step", _int("ticks_per_step", self.ticks_per_step, 1))
@@ -280,6 +343,8 @@ class SwarmConfig:
         put(self, "initial_tree", self._check_tree(self.initial_tree))
         if self.positions is not None:
             put(self, "positions", self._check_positions(self.positions, params))
+        else:
+            self._check_placeable(params)
 
         put(
             self,
@@ -345,6 +410,30 @@ class SwarmConfig:
             raise ValueError(f"initial_tree is invalid: it has {t.n} nodes but n_robots = {n}")
         return t
 
+    def _length(self, name: str, params: WorldParams) -> str:
+        """``name = value`` of a world length, saying whether it was derived or set."""
+        value = getattr(params, name)
+        if name in (self.world_options or {}):
+            return f"{name} = {value:.6g} (world_options)"
+        factor, base = DERIVED_LENGTHS[name]
+        return f"{name} = {factor:g} * {base} = {value:.6g} (derived)"
+
+    def _check_placeable(self, params: WorldParams) -> None:
+        """The seeded placement drawn at reset must be possible: its separation < R_mission."""
+        if self.initial_tree == "random":
+            name, how = "r_repulsion", "the random placement puts every robot within R_mission"
+            how += " of an earlier one and at least r_repulsion from all others"
+        else:
+            name, how = "r_collision", "the placement realising the tree holds every tree edge"
+            how += " within R_mission and every pair of robots at least r_collision apart"
+        if not getattr(params, name) < self.R_mission:
+            tree = self.initial_tree if isinstance(self.initial_tree, str) else "a Tree"
+            raise ValueError(
+                f"R_mission = {self.R_mission!r} is invalid: with initial_tree = {tree!r} and no "
+                f"positions, R_mission must be > {self._length(name, params)}: {how} (raise "
+                f"R_mission, lower {name} in world_options, or pass positions)"
+            )
+
     def _check_positions(self, positions: Any, params: WorldParams) -> np.ndarray:
         n = self.n_robots
         try:
@@ -359,6 +448,18 @@ class SwarmConfig:
             )
         if not np.all(np.isfinite(pos)):
             raise ValueError("positions is invalid: every coordinate must be finite")
+        big = float(np.abs(pos).max())
+        if big >= params.max_coordinate:
+            i = int(np.argmax(np.abs(pos).max(axis=1)))
+            raise ValueError(
+                f"positions is invalid: robot {i} has a coordinate of magnitude {big:.4g} m, not "
+                f"below max_coordinate = {params.max_coordinate:.4g} m: there float64 spacing is "
+                f"{np.spacing(big):.3g} m, coarser than {COORDINATE_RESOLUTION:.3g} * "
+                f"resolution_length = {COORDINATE_RESOLUTION * params.resolution_length:.3g} m, "
+                f"where resolution_length = min(v_max * dt, commit_margin, r_collision) = "
+                f"{params.resolution_length:.4g} m is the smallest length the dynamics must "
+                "resolve (translate the positions toward the origin)"
+            )
         diff = pos[:, None, :] - pos[None, :, :]
         dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
         np.fill_diagonal(dist, np.inf)

@@ -21,19 +21,52 @@ Geometric rules (each checked in ``__post_init__``)
 * ``r_repulsion > r_collision + 2 * v_max * dt`` -- any pair that could come closer than
   ``r_collision`` within one tick is already inside the repulsion radius, so the world's collision
   guard (see :mod:`swarm_env.world.safety`) sees every pair that matters.
+* ``k_repulsion > v_max`` -- near ``r_collision`` repulsion outweighs the rest of the command.
+* ``attract_ratio < 1``.
 * ``r_repulsion < attract_ratio * R_transfer`` -- an attracted robot can reach its target distance
   from the anchor without being repelled by it.
-* ``k_repulsion > v_max`` -- near ``r_collision`` repulsion outweighs the rest of the command.
-* ``0 < attract_ratio < 1``.
+
+The same rules in terms of what :meth:`WorldParams.from_ranges` is given
+----------------------------------------------------------------------
+``from_ranges`` (and so :class:`~swarm_env.env.config.SwarmConfig`, whose ``world_options`` are
+its overrides) derives ``r_collision = 0.25 R_transfer``, ``r_repulsion = 0.4 R_transfer``,
+``pair_skin = 0.5 R_transfer`` and ``commit_margin = 0.05 R_range`` (:data:`DERIVED_LENGTHS`)
+and keeps ``k_repulsion = 1`` m/s and ``attract_ratio = 0.8``. With none of them overridden the
+rules above are exactly:
+
+* ``R_mission < R_range``;
+* ``R_transfer < (R_range - commit_margin) / 2 = 0.475 * R_range`` (the two commit rules
+  together; 1.1875 m at ``R_range = 2.5``, stricter than ``R_range / 2``);
+* ``v_max * dt < (r_repulsion - r_collision) / 2 = 0.075 * R_transfer`` (0.075 m at
+  ``R_transfer = 1``; at the default ``v_max * dt = 0.05`` m it needs ``R_transfer > 2/3`` m);
+* ``v_max < k_repulsion = 1`` m/s;
+* ``r_collision < R_transfer``, ``attract_ratio < 1`` and ``r_repulsion < attract_ratio *
+  R_transfer`` always hold (0.25 < 1, 0.8 < 1, 0.4 < 0.8).
+
+A broken rule is reported for the option that was set (the first of the rule's options that is
+off its default or derived value), with each derived length spelt out as its formula, e.g.
+``from_ranges(2.5, 1.5, 1.2)`` raises ``R_transfer = 1.2 is invalid: R_transfer must be <
+(R_range - commit_margin) / 2 = 0.475 * R_range = 1.1875 (...)``. An overridden length is the
+caller's and its rule is stated for it (``commit_margin = 0.6 is invalid: commit_margin must be <
+R_range - 2 * R_transfer ...``).
+
+Coordinates
+-----------
+:attr:`WorldParams.max_coordinate` bounds the magnitude of positions the dynamics can resolve
+in float64 (``2**28`` m, about 2.7e8 m, at the defaults): below it ``np.spacing`` of a
+coordinate is at most ``2**-20`` of :attr:`WorldParams.resolution_length` (the smallest of a
+full-speed tick, the commit margin and the collision distance).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from types import MappingProxyType
 from typing import Any
 
-__all__ = ["WorldParams"]
+__all__ = ["COORDINATE_RESOLUTION", "DERIVED_LENGTHS", "WorldParams"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,7 +140,7 @@ class WorldParams:
     pair_skin: float = 0.5  # m, Verlet skin of the repulsion candidate list
     k_spring: float = 1.0  # 1/s, edge-length spring gain
     k_bearing: float = 1.0  # 1/s, bearing-spreading gain
-    k_repulsion: float = 1.0  # m/s, repulsion speed at r_collision (2 * v_max)
+    k_repulsion: float = 1.0  # m/s, repulsion speed at r_collision (2 * default v_max; fixed)
     k_attract: float = 8.0  # 1/s, attraction gain
     attract_ratio: float = 0.8  # 1, attraction target as a fraction of R_transfer
 
@@ -120,62 +153,36 @@ class WorldParams:
                 raise ValueError(f"{f.name} must be finite and > 0, got {value!r}")
             # Store plain floats so arithmetic and equality do not depend on the input's type.
             object.__setattr__(self, f.name, float(value))
-        rules = [
-            (
-                "R_mission",
-                self.R_mission < self.R_range,
-                f"R_mission must be < R_range ({self.R_range})",
-            ),
-            (
-                "R_transfer",
-                self.R_transfer < self.R_range / 2,
-                f"R_transfer must be < R_range / 2 ({self.R_range / 2})",
-            ),
-            (
-                "commit_margin",
-                self.commit_margin < self.R_range - 2 * self.R_transfer,
-                f"commit_margin must be < R_range - 2 * R_transfer "
-                f"({self.R_range - 2 * self.R_transfer}) so that operations can commit",
-            ),
-            (
-                "r_collision",
-                self.r_collision < self.R_transfer,
-                f"r_collision must be < R_transfer ({self.R_transfer})",
-            ),
-            (
-                "r_repulsion",
-                self.r_repulsion > self.r_collision + 2 * self.v_max * self.dt,
-                f"r_repulsion must be > r_collision + 2 * v_max * dt "
-                f"({self.r_collision + 2 * self.v_max * self.dt}) so that the collision guard "
-                "sees every pair that can collide within one tick",
-            ),
-            (
-                "k_repulsion",
-                self.k_repulsion > self.v_max,
-                f"k_repulsion must be > v_max ({self.v_max}) so that repulsion can outweigh "
-                "the rest of the command before two robots collide",
-            ),
-            (
-                "attract_ratio",
-                self.attract_ratio < 1,
-                "attract_ratio must be < 1 (attracted robots end strictly within R_transfer)",
-            ),
-            (
-                "r_repulsion",
-                self.r_repulsion < self.attract_ratio * self.R_transfer,
-                f"r_repulsion must be < attract_ratio * R_transfer "
-                f"({self.attract_ratio * self.R_transfer}) so that the anchor does not repel "
-                "a robot drawn toward it",
-            ),
-        ]
-        for name, ok, rule in rules:
-            if not ok:
-                raise ValueError(f"{name} = {getattr(self, name)!r} is invalid: {rule}")
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        changed = frozenset(k for k, v in values.items() if v != _DEFAULTS[k])
+        _check_rules(values, frozenset(), changed)
 
     @property
     def attract_target(self) -> float:
         """Distance (m) from its anchor to which an attracted robot is drawn."""
         return self.attract_ratio * self.R_transfer
+
+    @property
+    def resolution_length(self) -> float:
+        """The smallest length (m) the dynamics must resolve: ``min(v_max * dt, commit_margin,
+        r_collision)`` -- one tick's move at full speed, the commit test's margin, the collision
+        distance (0.05 m at the defaults)."""
+        return min(self.v_max * self.dt, self.commit_margin, self.r_collision)
+
+    @property
+    def max_coordinate(self) -> float:
+        """Exclusive bound (m) on ``|x|`` and ``|y|`` of any position (``2**28`` at the defaults).
+
+        The largest power of two below which float64's spacing ``np.spacing(|x|)`` is at most
+        ``COORDINATE_RESOLUTION * resolution_length``: every coordinate of magnitude below it
+        resolves a full-speed tick, the commit margin and the collision distance to about a
+        millionth of themselves. Beyond it the controller's small moves round away (at ``1e15``
+        the spacing is 0.125 m, more than a whole tick's move, and no robot can move at all).
+        """
+        _, e = math.frexp(COORDINATE_RESOLUTION * self.resolution_length)
+        # frexp: s = m * 2**e with 0.5 <= m < 1; spacing(x) = 2**(floor(log2 x) - 52) <= s
+        # exactly when floor(log2 x) <= e - 1 + 52, i.e. x < 2**(e + 52).
+        return math.ldexp(1.0, e + 52)
 
     @classmethod
     def from_ranges(
@@ -184,15 +191,210 @@ class WorldParams:
         """Parameters for other ranges, with the derived lengths scaled as in the defaults.
 
         ``r_collision = 0.25 * R_transfer``, ``r_repulsion = 0.4 * R_transfer``, ``pair_skin = 0.5 *
-        R_transfer`` and
-        ``commit_margin = 0.05 * R_range`` unless given in ``overrides``; every other field keeps
-        its default unless overridden.
+        R_transfer`` and ``commit_margin = 0.05 * R_range`` (:data:`DERIVED_LENGTHS`) unless given
+        in ``overrides``; every other field keeps its default unless overridden.
+
+        Raises
+        ------
+        ValueError
+            As the constructor, but a rule broken through a derived length is reported in terms
+            of the arguments given (see the module docstring's table): e.g. ``from_ranges(2.5,
+            1.5, 1.2)`` names ``R_transfer`` and ``R_transfer < 0.475 * R_range``, not the
+            derived ``commit_margin``.
         """
-        derived: dict[str, Any] = {
-            "r_collision": 0.25 * R_transfer,
-            "r_repulsion": 0.4 * R_transfer,
-            "pair_skin": 0.5 * R_transfer,
-            "commit_margin": 0.05 * R_range,
-        }
-        derived.update(overrides)
-        return cls(R_range=R_range, R_mission=R_mission, R_transfer=R_transfer, **derived)
+        values: dict[str, Any] = dict(_DEFAULTS)
+        values.update(R_range=R_range, R_mission=R_mission, R_transfer=R_transfer, **overrides)
+        derived = frozenset(DERIVED_LENGTHS) - set(overrides)
+        for name in derived:
+            factor, base = DERIVED_LENGTHS[name]
+            values[name] = factor * values[base]
+        # Bad kinds and non-positive values are left to the constructor's own messages.
+        if all(_positive_real(v) for v in values.values()):
+            plain = {k: float(v) for k, v in values.items()}
+            _check_rules(plain, derived, _changed(plain, frozenset(DERIVED_LENGTHS)))
+        return cls(**values)
+
+
+#: How :meth:`WorldParams.from_ranges` derives the lengths it is not given: field -> (factor,
+#: base field); the defaults are these factors times the default ranges.
+DERIVED_LENGTHS: Mapping[str, tuple[float, str]] = MappingProxyType(
+    {
+        "r_collision": (0.25, "R_transfer"),
+        "r_repulsion": (0.4, "R_transfer"),
+        "pair_skin": (0.5, "R_transfer"),
+        "commit_margin": (0.05, "R_range"),
+    }
+)
+
+#: Safety factor of :attr:`WorldParams.max_coordinate`: float64's spacing at the coordinates may
+#: be at most this fraction (``2**-20``, about 1e-6) of :attr:`WorldParams.resolution_length`.
+COORDINATE_RESOLUTION = 2.0**-20
+
+_DEFAULTS: Mapping[str, float] = MappingProxyType(
+    {f.name: f.default for f in fields(WorldParams)}  # type: ignore[misc]
+)
+
+
+def _positive_real(v: Any) -> bool:
+    return (
+        not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) and v > 0
+    )
+
+
+def _changed(p: Mapping[str, float], scaled: frozenset[str]) -> frozenset[str]:
+    """Fields off their baseline: the derivation for ``scaled`` lengths, else the default."""
+    out = set()
+    for k, v in p.items():
+        if k in scaled:
+            factor, base = DERIVED_LENGTHS[k]
+            baseline = factor * p[base]
+        else:
+            baseline = _DEFAULTS[k]
+        if v != baseline:
+            out.add(k)
+    return frozenset(out)
+
+
+def _g(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def _check_rules(p: Mapping[str, float], derived: frozenset[str], changed: frozenset[str]) -> None:
+    """Raise ``ValueError`` for the first broken geometric rule, in the terms of what was set.
+
+    ``p`` holds every field's value, ``derived`` the lengths :meth:`WorldParams.from_ranges`
+    derived (not given), ``changed`` the fields off their baseline. A rule is stated for the
+    option most likely set by the caller (the first of its candidates that is in ``changed``),
+    with derived lengths spelt out as their formulas, so that no message names only a value the
+    caller never chose. The inequalities are the same whichever way a message is phrased.
+    """
+    msg = _broken_rule(p, derived, changed)
+    if msg is not None:
+        raise ValueError(msg)
+
+
+def _broken_rule(
+    p: Mapping[str, float], derived: frozenset[str], changed: frozenset[str]
+) -> str | None:
+    def d(name: str) -> str:
+        if name in derived:
+            factor, base = DERIVED_LENGTHS[name]
+            return f"{name} = {factor:g} * {base} = {_g(p[name])} (derived)"
+        return f"{name} = {_g(p[name])}"
+
+    R, Rm, Rt, v, dt = p["R_range"], p["R_mission"], p["R_transfer"], p["v_max"], p["dt"]
+    rc, rr, cm, kr, a = (
+        p["r_collision"],
+        p["r_repulsion"],
+        p["commit_margin"],
+        p["k_repulsion"],
+        p["attract_ratio"],
+    )
+    hint = (
+        "; derived lengths can be set explicitly (SwarmConfig: world_options)"
+        if derived
+        else ""
+    )
+    if not Rm < R:
+        return f"R_mission = {Rm!r} is invalid: R_mission must be < R_range ({R!r})"
+
+    commit_why = (
+        "robots drawn to R_transfer of an initiator can end 2 * R_transfer apart, and an "
+        "operation commits only once its new links are within R_range - commit_margin"
+    )
+    if "commit_margin" in derived:
+        if not (Rt < R / 2 and cm < R - 2 * Rt):
+            f = DERIVED_LENGTHS["commit_margin"][0]
+            if "R_range" in changed and "R_transfer" not in changed:
+                return (
+                    f"R_range = {R!r} is invalid: R_range must be > 2 * R_transfer / {1 - f:g} = "
+                    f"{_g(2 * Rt / (1 - f))} (R_transfer = {Rt!r}, {d('commit_margin')}): "
+                    f"{commit_why}{hint}"
+                )
+            return (
+                f"R_transfer = {Rt!r} is invalid: R_transfer must be < (R_range - commit_margin) "
+                f"/ 2 = {(1 - f) / 2:g} * R_range = {_g((R - cm) / 2)} (R_range = {R!r}, "
+                f"{d('commit_margin')}): {commit_why}{hint}"
+            )
+    else:
+        if not Rt < R / 2:
+            return (
+                f"R_transfer = {Rt!r} is invalid: R_transfer must be < R_range / 2 ({R / 2!r}): "
+                "two robots within R_transfer of an initiator must be within R_range of each other"
+            )
+        if not cm < R - 2 * Rt:
+            return (
+                f"commit_margin = {cm!r} is invalid: commit_margin must be < R_range - 2 * "
+                f"R_transfer ({_g(R - 2 * Rt)}; R_range = {R!r}, R_transfer = {Rt!r}) so that "
+                f"operations can commit: {commit_why}"
+            )
+
+    if not rc < Rt:
+        return f"r_collision = {rc!r} is invalid: r_collision must be < R_transfer ({Rt!r})"
+
+    if not rr > rc + 2 * v * dt:
+        why = (
+            "so that every pair that can come closer than r_collision within one tick (two "
+            "robots closing at 2 * v_max) is already inside the repulsion radius, where the "
+            "collision guard looks"
+        )
+        fr = (DERIVED_LENGTHS["r_repulsion"][0] - DERIVED_LENGTHS["r_collision"][0]) / 2
+        both = {"r_repulsion", "r_collision"} <= derived
+        if changed & {"v_max", "dt"} or not changed & {"r_repulsion", "r_collision", "R_transfer"}:
+            scaled = f"{fr:g} * R_transfer = " if both else ""
+            bound = f"(r_repulsion - r_collision) / 2 = {scaled}{_g((rr - rc) / 2)}"
+            return (
+                f"v_max * dt = {_g(v * dt)} (v_max = {v!r}, dt = {dt!r}) is invalid: v_max * dt "
+                f"must be < {bound} (R_transfer = {Rt!r}, {d('r_repulsion')}, {d('r_collision')}) "
+                f"{why}{hint}"
+            )
+        if "r_repulsion" in changed and "r_repulsion" not in derived:
+            return (
+                f"r_repulsion = {rr!r} is invalid: r_repulsion must be > r_collision + 2 * v_max "
+                f"* dt ({_g(rc + 2 * v * dt)}; {d('r_collision')}, v_max = {v!r}, dt = {dt!r}) "
+                f"{why}{hint}"
+            )
+        if "r_collision" in changed and "r_collision" not in derived:
+            return (
+                f"r_collision = {rc!r} is invalid: r_collision must be < r_repulsion - 2 * v_max "
+                f"* dt ({_g(rr - 2 * v * dt)}; {d('r_repulsion')}, v_max = {v!r}, dt = {dt!r}) "
+                f"{why}{hint}"
+            )
+        return (
+            f"R_transfer = {Rt!r} is invalid: R_transfer must be > v_max * dt / {fr:g} = "
+            f"{_g(v * dt / fr)} (v_max = {v!r}, dt = {dt!r}, {d('r_repulsion')}, "
+            f"{d('r_collision')}) {why}{hint}"
+        )
+
+    if not kr > v:
+        why = "so that repulsion can outweigh the rest of the command before two robots collide"
+        if "k_repulsion" in changed and "v_max" not in changed:
+            return f"k_repulsion = {kr!r} is invalid: k_repulsion must be > v_max ({v!r}) {why}"
+        return (
+            f"v_max = {v!r} is invalid: v_max must be < k_repulsion ({kr!r}"
+            f"{'' if 'k_repulsion' in changed else ', its default'}) {why}"
+        )
+
+    if not a < 1:
+        return (
+            f"attract_ratio = {a!r} is invalid: attract_ratio must be < 1 (attracted robots end "
+            "strictly within R_transfer)"
+        )
+
+    if not rr < a * Rt:
+        why = "so that the anchor does not repel a robot drawn toward it"
+        if "r_repulsion" in changed and "r_repulsion" not in derived:
+            return (
+                f"r_repulsion = {rr!r} is invalid: r_repulsion must be < attract_ratio * "
+                f"R_transfer ({_g(a * Rt)}; attract_ratio = {a!r}, R_transfer = {Rt!r}) {why}"
+            )
+        if "attract_ratio" in changed:
+            return (
+                f"attract_ratio = {a!r} is invalid: attract_ratio must be > r_repulsion / "
+                f"R_transfer ({_g(rr / Rt)}; {d('r_repulsion')}, R_transfer = {Rt!r}) {why}"
+            )
+        return (
+            f"R_transfer = {Rt!r} is invalid: R_transfer must be > r_repulsion / attract_ratio "
+            f"({_g(rr / a)}; {d('r_repulsion')}, attract_ratio = {a!r}) {why}{hint}"
+        )
+    return None

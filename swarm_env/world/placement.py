@@ -9,7 +9,7 @@ and what to change. Results are ``(N, 2)`` float64 arrays (m) or :class:`Tree` v
 
 * :func:`random_connected_positions` -- robot ``i`` lands uniformly in the disk of radius
   ``R_mission`` around a uniformly chosen earlier robot, at least ``min_separation`` (default
-  ``r_repulsion = 2 * r_collision``, so no robot starts inside another's repulsion) from all
+  ``r_repulsion``, so that no robot starts inside another's repulsion) from all
   others; rejection sampling with a bounded number of candidates per robot.
 * :func:`random_spanning_tree` -- a uniformly random spanning tree of the disk graph of a radius
   (Wilson's algorithm: loop-erased random walks; compiled with numba when it is installed, the
@@ -66,12 +66,17 @@ def _check_common(n: object, rng: object, params: object) -> int:
     return n
 
 
-def _separation(value: float | None, default: float, params: WorldParams) -> float:
+def _separation(
+    value: float | None, default: float, params: WorldParams, default_name: str = "default"
+) -> float:
+    """``value`` or ``default``, checked to lie in ``[r_collision, R_mission)``; a failing
+    default is reported as ``default_name`` (the ``params`` field it comes from) and its value."""
     s = default if value is None else float(value)
     if not (math.isfinite(s) and params.r_collision <= s < params.R_mission):
+        got = f"the default {default_name} = {s!r}" if value is None else repr(value)
         raise ValueError(
             f"min_separation must be in [r_collision, R_mission) = "
-            f"[{params.r_collision}, {params.R_mission}), got {value!r}"
+            f"[{params.r_collision}, {params.R_mission}), got {got}"
         )
     return s
 
@@ -157,7 +162,7 @@ def random_connected_positions(
         On bad arguments, or if a robot cannot be placed within ``max_tries`` candidates.
     """
     n = _check_common(n, rng, params)
-    s = _separation(min_separation, params.r_repulsion, params)
+    s = _separation(min_separation, params.r_repulsion, params, "r_repulsion")
     if isinstance(max_tries, bool) or not isinstance(max_tries, int) or max_tries < 1:
         raise ValueError(f"max_tries must be an integer >= 1, got {max_tries!r}")
     R = params.R_mission
@@ -589,7 +594,7 @@ def realise_tree(
     if not isinstance(tree, Tree):
         raise ValueError(f"tree must be a Tree, got {type(tree).__name__}")
     n = _check_common(tree.n, rng, params)
-    s = _separation(min_separation, params.r_collision, params)
+    s = _separation(min_separation, params.r_collision, params, "r_collision")
     for name, val in (("max_restarts", max_restarts), ("tries_per_robot", tries_per_robot)):
         if isinstance(val, bool) or not isinstance(val, int) or val < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {val!r}")
