@@ -125,8 +125,17 @@ def test_the_documented_constraints_are_the_real_ones(R, m, t, v, dt) -> None:
     # apart (a tree edge within R_range, beyond r_collision = 0.25 R_transfer < 0.15 R_range).
     pos = np.array([[0.0, 0.0], [R / 2, 0.0]])
     try:
-        SwarmConfig(n_robots=2, R_range=R, R_mission=Rm, R_transfer=Rt, v_max=v, dt=dt,
-                    op_timeout=max(10.0, dt), positions=pos, initial_tree="path")
+        SwarmConfig(
+            n_robots=2,
+            R_range=R,
+            R_mission=Rm,
+            R_transfer=Rt,
+            v_max=v,
+            dt=dt,
+            op_timeout=max(10.0, dt),
+            positions=pos,
+            initial_tree="path",
+        )
         ok = True
     except ValueError:
         ok = False
@@ -211,15 +220,14 @@ def test_star_scaled_fixes_its_distances() -> None:
         pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=60, R_mission=5.0)
     with pytest.raises(ValueError, match=r"fixes op_timeout = 20\.0 .*got op_timeout = 5"):
         pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=30, op_timeout=5)
-    with pytest.raises(
-        ValueError, match=r"fixes world_options\['r_repulsion'\] = 0\.4 .*got 0\.5"
-    ):
-        pettingzoo.make(
-            "parallel", "SwarmTopo/StarScaled-v1", world_options={"r_repulsion": 0.5}
-        )
+    with pytest.raises(ValueError, match=r"fixes world_options\['r_repulsion'\] = 0\.4 .*got 0\.5"):
+        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", world_options={"r_repulsion": 0.5})
     # Its own values, and world options it does not fix, are accepted (and merged).
     cfg = pettingzoo.make(
-        "parallel", "SwarmTopo/StarScaled-v1", n_robots=30, R_range=5.0,
+        "parallel",
+        "SwarmTopo/StarScaled-v1",
+        n_robots=30,
+        R_range=5.0,
         world_options={"k_spring": 2.0, "r_collision": 0.25},
     ).config
     assert (cfg.R_range, cfg.R_transfer, cfg.R_mission) == (5.0, 2.0, 3.0)

@@ -52,18 +52,23 @@ Edge = tuple[int, int]
 
 
 # ---------------------------------------------------------------------------- helpers
-def _label(x: Any, name: str) -> int:
+def _label(op: Operation, x: Any, name: str) -> int:
+    """``x`` as a Python int; ``op`` (being constructed) names the operation in the message."""
     if isinstance(x, bool | np.bool_):
-        raise InvalidOperationError(f"{name} must be an integer node label, got {x!r}")
+        raise InvalidOperationError(f"{op}: {name} must be an integer node label, got {x!r}")
     try:
         return operator.index(x)
     except TypeError:
-        raise InvalidOperationError(f"{name} must be an integer node label, got {x!r}") from None
+        raise InvalidOperationError(
+            f"{op}: {name} must be an integer node label, got {x!r}"
+        ) from None
 
 
-def _in_range(tree: Tree, name: str, x: int) -> None:
+def _in_range(op: Operation, tree: Tree, name: str, x: int) -> None:
     if not 0 <= x < tree.n:
-        raise InvalidOperationError(f"node out of range: {name} = {x} is not in 0..{tree.n - 1}")
+        raise InvalidOperationError(
+            f"{op}: node out of range: {name} = {x} is not in 0..{tree.n - 1}"
+        )
 
 
 def _adjacent(nbrs: tuple[int, ...], v: int) -> bool:
@@ -185,13 +190,13 @@ class Leafization(Operation):
     k: int
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "j", _label(self.j, "j"))
-        object.__setattr__(self, "k", _label(self.k, "k"))
+        object.__setattr__(self, "j", _label(self, self.j, "j"))
+        object.__setattr__(self, "k", _label(self, self.k, "k"))
 
     def check(self, tree: Tree) -> None:
         j, k = self.j, self.k
-        _in_range(tree, "j", j)
-        _in_range(tree, "k", k)
+        _in_range(self, tree, "j", j)
+        _in_range(self, tree, "k", k)
         nj = tree.adjacency[j]
         if not _adjacent(nj, k):
             raise InvalidOperationError(f"{self}: k = {k} is not a neighbour of j = {j}")
@@ -231,15 +236,15 @@ class LeafTransfer(Operation):
     k: int
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "l", _label(self.l, "l"))
-        object.__setattr__(self, "j", _label(self.j, "j"))
-        object.__setattr__(self, "k", _label(self.k, "k"))
+        object.__setattr__(self, "l", _label(self, self.l, "l"))
+        object.__setattr__(self, "j", _label(self, self.j, "j"))
+        object.__setattr__(self, "k", _label(self, self.k, "k"))
 
     def check(self, tree: Tree) -> None:
         l, j, k = self.l, self.j, self.k
-        _in_range(tree, "l", l)
-        _in_range(tree, "j", j)
-        _in_range(tree, "k", k)
+        _in_range(self, tree, "l", l)
+        _in_range(self, tree, "j", j)
+        _in_range(self, tree, "k", k)
         adj = tree.adjacency
         if len(adj[l]) != 1:
             raise InvalidOperationError(
@@ -293,25 +298,25 @@ class SuperLeafization(Operation):
     keep: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "j", _label(self.j, "j"))
-        object.__setattr__(self, "k", _label(self.k, "k"))
+        object.__setattr__(self, "j", _label(self, self.j, "j"))
+        object.__setattr__(self, "k", _label(self, self.k, "k"))
         if isinstance(self.keep, str | bytes) or not isinstance(self.keep, Iterable):
             raise InvalidOperationError(
-                f"keep must be an iterable of node labels, got {self.keep!r}"
+                f"{self}: keep must be an iterable of node labels, got {self.keep!r}"
             )
-        keep = [_label(x, "keep node") for x in self.keep]
+        keep = [_label(self, x, "keep node") for x in self.keep]
         unique = sorted(set(keep))
         if len(unique) != len(keep):
             dup = next(x for x in unique if keep.count(x) > 1)
-            raise InvalidOperationError(f"keep lists node {dup} more than once")
+            raise InvalidOperationError(f"{self}: keep lists node {dup} more than once")
         object.__setattr__(self, "keep", tuple(unique))
 
     def check(self, tree: Tree) -> None:
         j, k, keep = self.j, self.k, self.keep
-        _in_range(tree, "j", j)
-        _in_range(tree, "k", k)
+        _in_range(self, tree, "j", j)
+        _in_range(self, tree, "k", k)
         for x in keep:
-            _in_range(tree, "keep node", x)
+            _in_range(self, tree, "keep node", x)
         nj = tree.adjacency[j]
         for x in keep:
             if not _adjacent(nj, x):
@@ -361,15 +366,15 @@ class SuperLeafTransfer(Operation):
     k: int
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "l", _label(self.l, "l"))
-        object.__setattr__(self, "j", _label(self.j, "j"))
-        object.__setattr__(self, "k", _label(self.k, "k"))
+        object.__setattr__(self, "l", _label(self, self.l, "l"))
+        object.__setattr__(self, "j", _label(self, self.j, "j"))
+        object.__setattr__(self, "k", _label(self, self.k, "k"))
 
     def check(self, tree: Tree) -> None:
         l, j, k = self.l, self.j, self.k
-        _in_range(tree, "l", l)
-        _in_range(tree, "j", j)
-        _in_range(tree, "k", k)
+        _in_range(self, tree, "l", l)
+        _in_range(self, tree, "j", j)
+        _in_range(self, tree, "k", k)
         nj = tree.adjacency[j]
         if not _adjacent(nj, l):
             raise InvalidOperationError(f"{self}: l = {l} is not adjacent to j = {j}")

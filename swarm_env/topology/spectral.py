@@ -683,15 +683,21 @@ def _lambda2_tree_numpy(n: int, edges: np.ndarray) -> float:
 
 
 # ============================================================================ public, trees
-def _tree_input(tree: _TreeLike) -> tuple[int, np.ndarray]:
+def _tree_input(tree: _TreeLike, caller: str) -> tuple[int, np.ndarray]:
     n = int(tree.n)
     if n < 1:
-        raise ValueError(f"a tree has n >= 1 nodes, got n = {n}")
+        raise ValueError(f"{caller}: a tree has n >= 1 nodes, got n = {n}")
     edges = np.ascontiguousarray(tree.edge_array(), dtype=np.int64).reshape(-1, 2)
     if edges.shape != (n - 1, 2):
-        raise ValueError(f"edge_array() must have shape ({n - 1}, 2), got {edges.shape}")
+        raise ValueError(
+            f"{caller}: edge_array() must have shape ({n - 1}, 2), got {edges.shape}"
+        )
     if edges.size and (edges.min() < 0 or edges.max() >= n):
-        raise ValueError(f"edge label out of range 0..{n - 1}")
+        row = int(np.flatnonzero(((edges < 0) | (edges >= n)).any(axis=1))[0])
+        raise ValueError(
+            f"{caller}: node out of range: edge {tuple(edges[row].tolist())} has a label not "
+            f"in 0..{n - 1}"
+        )
     return n, edges
 
 
@@ -747,7 +753,7 @@ def algebraic_connectivity(tree: _TreeLike, *, backend: Backend = "auto") -> flo
     True
     """
     which = _resolve_backend(backend)
-    n, edges = _tree_input(tree)
+    n, edges = _tree_input(tree, "algebraic_connectivity")
     if n == 1:
         raise ValueError("λ2 is undefined for a tree on n = 1 node; need n >= 2")
     if n == 2:
@@ -784,7 +790,7 @@ def tree_laplacian_inertia(
         If ``x`` or ``pivmin`` is not finite, ``pivmin <= 0``, or the edges are not a tree.
     """
     which = _resolve_backend(backend)
-    n, edges = _tree_input(tree)
+    n, edges = _tree_input(tree, "tree_laplacian_inertia")
     x = float(x)
     if not math.isfinite(x):
         raise ValueError(f"shift x must be finite, got {x}")

@@ -245,9 +245,11 @@ class Tree:
         try:
             c = _as_label(center)
         except TypeError:
-            raise InvalidTreeError(f"star center must be an integer, got {center!r}") from None
+            raise InvalidTreeError(
+                f"Tree.star: star center must be an integer, got {center!r}"
+            ) from None
         if not 0 <= c < n:
-            raise InvalidTreeError(f"star center {c} is not in 0..{n - 1}")
+            raise InvalidTreeError(f"Tree.star: star center {c} is not in 0..{n - 1}")
         hub = tuple(i for i in range(n) if i != c)
         leaf = (c,)
         return cls._trusted(n, tuple(hub if i == c else leaf for i in range(n)))
@@ -285,15 +287,17 @@ class Tree:
         return f"Tree({self._n}, {list(self.edges())})"
 
     # ------------------------------------------------------------------ queries
-    def _node(self, i: Any, what: str = "node") -> int:
-        """Validate a node argument and return it as a Python int."""
+    def _node(self, i: Any, query: str, what: str = "node") -> int:
+        """Validate the node argument ``what`` of the query ``query`` and return it as an int."""
         if type(i) is not int:
             try:
                 i = _as_label(i)
             except TypeError:
-                raise InvalidNodeError(f"{what} {i!r} is not an integer node label") from None
+                raise InvalidNodeError(
+                    f"Tree.{query}: {what} {i!r} is not an integer node label"
+                ) from None
         if not 0 <= i < self._n:
-            raise InvalidNodeError(f"{what} {i} is out of range 0..{self._n - 1}")
+            raise InvalidNodeError(f"Tree.{query}: {what} {i} is out of range 0..{self._n - 1}")
         return i
 
     @property
@@ -325,11 +329,11 @@ class Tree:
 
     def neighbors(self, i: int) -> tuple[int, ...]:
         """Sorted tuple of the neighbours of ``i``."""
-        return self._adj[self._node(i)]
+        return self._adj[self._node(i, "neighbors")]
 
     def degree(self, i: int) -> int:
         """Number of neighbours of ``i``."""
-        return len(self._adj[self._node(i)])
+        return len(self._adj[self._node(i, "degree")])
 
     def degrees(self) -> np.ndarray:
         """Read-only int64 array of all node degrees (cached)."""
@@ -342,12 +346,12 @@ class Tree:
 
     def is_leaf(self, i: int) -> bool:
         """Whether ``i`` has exactly one neighbour (the single node of ``n = 1`` is no leaf)."""
-        return len(self._adj[self._node(i)]) == 1
+        return len(self._adj[self._node(i, "is_leaf")]) == 1
 
     def has_edge(self, u: int, v: int) -> bool:
         """Whether ``(u, v)`` is an edge of the tree."""
-        u = self._node(u)
-        v = self._node(v)
+        u = self._node(u, "has_edge")
+        v = self._node(v, "has_edge")
         return v in self._adj[u]
 
     def branch(self, root: int, away_from: int) -> frozenset[int]:
@@ -363,8 +367,8 @@ class Tree:
         InvalidTreeError
             If ``root - away_from`` is not an edge of the tree.
         """
-        root = self._node(root, "root")
-        away_from = self._node(away_from, "away_from")
+        root = self._node(root, "branch", "root")
+        away_from = self._node(away_from, "branch", "away_from")
         adj = self._adj
         if away_from not in adj[root]:
             raise InvalidTreeError(f"({root}, {away_from}) is not an edge of the tree")
@@ -380,8 +384,8 @@ class Tree:
 
     def path_between(self, a: int, b: int) -> list[int]:
         """The unique path from ``a`` to ``b`` as a list of nodes ``[a, ..., b]``."""
-        a = self._node(a, "a")
-        b = self._node(b, "b")
+        a = self._node(a, "path_between", "a")
+        b = self._node(b, "path_between", "b")
         if a == b:
             return [a]
         adj = self._adj
