@@ -10,4 +10,7 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet "torch==2.13.*"
-.venv/bin/python -m pip install --quiet -e ".[fast,train,dev]"
+.venv/bin/python -m pip install --quiet -e ".[train,dev]"
+# numba compiles each kernel on its first call (about half a minute on a fresh clone) and caches
+# it; take that cost here, with a message, rather than silently inside the first episode.
+.venv/bin/python scripts/warm_numba.py
