@@ -333,3 +333,8 @@ def test_placement_names_its_default_separation() -> None:
         r"default r_repulsion = 0\.4$",
     ):
         random_connected_positions(4, np.random.default_rng(0), params)
+
+
+def test_from_ranges_leaves_unknown_fields_to_the_constructor() -> None:
+    with pytest.raises(TypeError, match="unexpected keyword argument 'gain'"):
+        WorldParams.from_ranges(2.5, 1.5, 1.0, gain=1.0)

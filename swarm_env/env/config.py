@@ -103,7 +103,7 @@ class SwarmConfig:
         ``2 <= N <= 1000`` (:data:`MAX_SUPPORTED_ROBOTS`), the sizes the rules, benchmarks and
         tests run at. A larger ``N`` is accepted with a ``UserWarning`` naming ``n_robots`` and
         that range, issued before anything is built: it is untested, and construction, reset and
-        step cost grows with ``N`` (``N = 100000`` takes about 30 s and 0.8 GB to construct).
+        step cost grows with ``N`` (``N = 100000`` takes some 25 s and 0.8 GB to construct).
     R_range : float
         Communication range: every tree edge is at most this long at every tick (2.5).
     R_mission : float
@@ -208,7 +208,8 @@ class SwarmConfig:
     * ``v_max * dt < (r_repulsion - r_collision) / 2 = 0.075 * R_transfer`` (0.075 at 1; at
       the default ``v_max * dt = 0.05`` this needs ``R_transfer > 2/3``);
     * ``v_max < k_repulsion = 1`` m/s;
-    * ``op_timeout >= dt``; a float λ2 ``target`` in ``[2(1 - cos(π/N)), 1]``;
+    * ``op_timeout >= dt``; a float λ2 ``target`` in ``[2(1 - cos(π/N)), star_lambda2(N)]``
+      (the path's λ2 to the star's: 1, or 2 at ``N = 2``);
     * without ``positions``: ``R_mission > r_repulsion = 0.4 * R_transfer`` for
       ``initial_tree="random"`` (the random placement keeps robots ``r_repulsion`` apart
       within ``R_mission`` of each other), ``R_mission > r_collision = 0.25 * R_transfer`` for
@@ -280,7 +281,7 @@ class SwarmConfig:
                 f"n_robots = {self.n_robots} is outside the supported range 2.."
                 f"{MAX_SUPPORTED_ROBOTS}: the environment is built and run, but untested at this "
                 "size, and its per-robot spaces, dicts and observations make construction and "
-                "every reset and step slow and large (n_robots = 100000 takes about 30 s and "
+                "every reset and step slow and large (n_robots = 100000 takes some 25 s and "
                 "0.8 GB before the first reset)",
                 UserWarning,
                 stacklevel=3,  # the caller of SwarmConfig(...)

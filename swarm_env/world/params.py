@@ -208,8 +208,8 @@ class WorldParams:
         for name in derived:
             factor, base = DERIVED_LENGTHS[name]
             values[name] = factor * values[base]
-        # Bad kinds and non-positive values are left to the constructor's own messages.
-        if all(_positive_real(v) for v in values.values()):
+        # Unknown fields, bad kinds and non-positive values are left to the constructor.
+        if values.keys() == _DEFAULTS.keys() and all(map(_positive_real, values.values())):
             plain = {k: float(v) for k, v in values.items()}
             _check_rules(plain, derived, _changed(plain, frozenset(DERIVED_LENGTHS)))
         return cls(**values)
