@@ -1,4 +1,4 @@
-"""Environment ids and presets, registered with PettingZoo's registry on ``import swarm_env``.
+"""Environment ids and presets, registered with PettingZoo and Gymnasium on ``import swarm_env``.
 
 Contract
 --------
@@ -45,13 +45,14 @@ id                                preset, fixed (on top of the :class:`SwarmConf
 keys, such as gains, are merged in); for other distances use ``Star-v1`` with
 :func:`paper_preset`'s values changed.
 
-Why not ``gymnasium.register``
-------------------------------
-Gymnasium's registry makes single-agent ``gymnasium.Env`` objects: ``gymnasium.make`` raises
-``TypeError`` for anything else and wraps the result in single-agent wrappers (passive env
-checker, order enforcing, time limit) that do not apply to a multi-agent ``ParallelEnv``.
-The ids therefore live in PettingZoo's registry only; single-agent views (e.g. the training
-VecEnv) are built on top of the parallel env, not registered here.
+Gymnasium
+---------
+The same ids are registered with Gymnasium for the centralised single-agent view
+:class:`~swarm_env.env.gym_view.SwarmGymEnv` (one ``MultiDiscrete`` action per robot,
+``action_masks()`` for MaskablePPO): ``gymnasium.make("SwarmTopo/Star-v1", n_robots=30)`` after
+``import swarm_env``, with the same presets and the same refusal of overridden defining
+options. ``gymnasium.make`` adds its usual wrappers (passive env checker, order enforcing); the
+episode limit stays the env's own ``max_steps`` (no ``TimeLimit``).
 """
 
 from __future__ import annotations
@@ -61,27 +62,33 @@ from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
 
+import gymnasium
 import pettingzoo
 
 __all__ = [
     "ENV_IDS",
     "PRESETS",
     "coverage_env",
+    "coverage_gym_env",
     "coverage_parallel_env",
     "line_env",
+    "line_gym_env",
     "line_parallel_env",
     "paper_distances",
     "paper_preset",
     "preset_kwargs",
     "register_envs",
     "star_env",
+    "star_gym_env",
     "star_parallel_env",
     "star_scaled_env",
+    "star_scaled_gym_env",
     "star_scaled_parallel_env",
 ]
 
 _PARALLEL_ENTRY = "swarm_env.topology_v1:parallel_env"
 _AEC_ENTRY = "swarm_env.topology_v1:env"
+_GYM_ENTRY = "swarm_env.env.gym_view:SwarmGymEnv"
 
 #: Preset keyword arguments of every id (read-only).
 PRESETS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
@@ -100,11 +107,15 @@ ENV_IDS: tuple[str, ...] = tuple(PRESETS)
 # Topology-v1 has no preset and goes straight to the versioned module; every other id goes
 # through its _PresetFactory, which alone can tell a preset's value from an override (pettingzoo
 # merges make's kwargs over the registered ones before calling the entry point).
-_ENTRY_POINTS: Mapping[str, tuple[str, str]] = MappingProxyType(
+_ENTRY_POINTS: Mapping[str, tuple[str, str, str]] = MappingProxyType(
     {
-        "SwarmTopo/Topology-v1": (_PARALLEL_ENTRY, _AEC_ENTRY),
+        "SwarmTopo/Topology-v1": (_PARALLEL_ENTRY, _AEC_ENTRY, _GYM_ENTRY),
         **{
-            i: (f"swarm_env.registry:{name}_parallel_env", f"swarm_env.registry:{name}_env")
+            i: (
+                f"swarm_env.registry:{name}_parallel_env",
+                f"swarm_env.registry:{name}_env",
+                f"swarm_env.registry:{name}_gym_env",
+            )
             for i, name in (
                 ("SwarmTopo/Star-v1", "star"),
                 ("SwarmTopo/Line-v1", "line"),
@@ -252,17 +263,23 @@ def _same(given: Any, preset: Any) -> bool:
 
 class _PresetFactory:
     """The entry point of one id: :func:`preset_kwargs`, then ``swarm_env.topology_v1``'s
-    ``parallel_env`` or ``env`` (imported on first use, so registering imports no env)."""
+    ``parallel_env`` or ``env``, or the Gymnasium view (imported on first use, so registering
+    imports no env)."""
 
     def __init__(self, env_id: str, form: str) -> None:
         self.env_id, self.form = env_id, form
-        kind = "parallel" if form == "parallel_env" else "AEC"
+        kind = {"parallel_env": "parallel", "env": "AEC", "gym_env": "Gymnasium"}[form]
         self.__doc__ = f"``{env_id}`` ({kind}): its preset, which keyword arguments cannot change."
 
     def __call__(self, **kwargs: Any) -> Any:
+        options = preset_kwargs(self.env_id, kwargs)
+        if self.form == "gym_env":
+            from swarm_env.env.gym_view import SwarmGymEnv
+
+            return SwarmGymEnv(**options)
         from swarm_env import topology_v1
 
-        return getattr(topology_v1, self.form)(**preset_kwargs(self.env_id, kwargs))
+        return getattr(topology_v1, self.form)(**options)
 
     def __repr__(self) -> str:
         return f"<{self.env_id} {self.form} factory>"
@@ -270,13 +287,17 @@ class _PresetFactory:
 
 star_parallel_env = _PresetFactory("SwarmTopo/Star-v1", "parallel_env")
 star_env = _PresetFactory("SwarmTopo/Star-v1", "env")
+star_gym_env = _PresetFactory("SwarmTopo/Star-v1", "gym_env")
 line_parallel_env = _PresetFactory("SwarmTopo/Line-v1", "parallel_env")
 line_env = _PresetFactory("SwarmTopo/Line-v1", "env")
+line_gym_env = _PresetFactory("SwarmTopo/Line-v1", "gym_env")
 coverage_parallel_env = _PresetFactory("SwarmTopo/Coverage-v1", "parallel_env")
 coverage_env = _PresetFactory("SwarmTopo/Coverage-v1", "env")
+coverage_gym_env = _PresetFactory("SwarmTopo/Coverage-v1", "gym_env")
 #: ``SwarmTopo/StarScaled-v1``: the star task with distances scaled by ``n_robots / 15``.
 star_scaled_parallel_env = _PresetFactory("SwarmTopo/StarScaled-v1", "parallel_env")
 star_scaled_env = _PresetFactory("SwarmTopo/StarScaled-v1", "env")
+star_scaled_gym_env = _PresetFactory("SwarmTopo/StarScaled-v1", "gym_env")
 
 
 def _register(env_type: str, env_id: str, entry_point: str, kwargs: Mapping[str, Any]) -> None:
@@ -293,12 +314,23 @@ def _register(env_type: str, env_id: str, entry_point: str, kwargs: Mapping[str,
     pettingzoo.register(env_type, env_id, entry_point=entry_point, kwargs=dict(kwargs))
 
 
+def _register_gym(env_id: str, entry_point: str, kwargs: Mapping[str, Any]) -> None:
+    existing = gymnasium.registry.get(env_id)
+    if existing is not None and existing.entry_point == entry_point and existing.kwargs == dict(
+        kwargs
+    ):
+        return
+    gymnasium.register(env_id, entry_point=entry_point, kwargs=dict(kwargs))
+
+
 def register_envs() -> None:
-    """Register every id of :data:`ENV_IDS` (parallel and AEC); a no-op when already done."""
+    """Register every id of :data:`ENV_IDS` (parallel, AEC and Gymnasium); a no-op when
+    already done."""
     for env_id in ENV_IDS:
-        parallel_entry, aec_entry = _ENTRY_POINTS[env_id]
+        parallel_entry, aec_entry, gym_entry = _ENTRY_POINTS[env_id]
         _register("parallel", env_id, parallel_entry, PRESETS[env_id])
         _register("aec", env_id, aec_entry, PRESETS[env_id])
+        _register_gym(env_id, gym_entry, PRESETS[env_id])
 
 
 register_envs()
