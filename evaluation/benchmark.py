@@ -27,9 +27,21 @@ Contract
   ``summary.md`` (one shape per run, so the table itself is unchanged).
 * Worker processes get one BLAS / OpenMP / numba thread each (unless the caller set the
   variables), so ``workers`` processes use ``workers`` cores.
+* Everything a user can get wrong is checked before any episode runs and before anything is
+  written (exit status 2 with the message): counts out of range (at parse time), unknown or
+  duplicate policies and sizes (refused, not merged), a ``ppo:PATH`` that is missing, empty or
+  unloadable, env options, a learned policy's observation options
+  (:func:`~evaluation.runner.check_spec`), an ``--out`` that cannot be a directory.
+* Each finished episode's row is appended (flushed) to ``results.partial.csv`` as its result
+  comes back; at the end -- also after Ctrl-C / SIGTERM or a crash of the sweep --
+  ``results.csv`` and ``summary.md`` are written from the finished episodes in spec order and
+  the partial file is removed, so no finished episode is lost.
 * An episode that raises is reported on stderr with its traceback, gets a row with ``error``
-  set, and makes the command exit with status 1 after writing everything else.
-* :func:`run_benchmark` is the same as a function (returns the records and the paths).
+  set, and makes the command exit with status 1 after writing everything else. Ctrl-C or
+  SIGTERM (also a SIGINT the command was started with ignored) ends the running episodes,
+  writes the finished ones (no plots) and exits with :data:`EXIT_INTERRUPTED` (130).
+* :func:`run_benchmark` is the same as a function (returns the records and the paths; an
+  interrupted run returns with ``interrupted`` set instead of raising).
 """
 
 from __future__ import annotations
@@ -61,7 +73,15 @@ from evaluation.runner import (
 from evaluation.summary import RowJournal, write_csv, write_summary
 from swarm_env.topology.shapes import SHAPES, make_shape
 
-__all__ = ["INITIAL_TREES", "QUICK", "BenchmarkResult", "main", "run_benchmark"]
+__all__ = [
+    "EXIT_INTERRUPTED",
+    "INITIAL_TREES",
+    "PARTIAL_CSV",
+    "QUICK",
+    "BenchmarkResult",
+    "main",
+    "run_benchmark",
+]
 
 DEFAULT_POLICIES = ("star", "line", "planner", "random", "noop")
 DEFAULT_SIZES = (15, 30, 60)
@@ -254,9 +274,14 @@ def run_benchmark(
     Raises
     ------
     ValueError, KeyError
-        On an unknown policy, distance preset, planner target or initial tree, a
-        non-positive size, seed count, step cap or worker count, or an env option that is not
-        a settable field or has an invalid value (before anything runs).
+        On an unknown or duplicate policy or size, an unloadable ``ppo:`` model, a distance
+        preset, planner target or initial tree that is unknown, a size < 2, a non-positive
+        seed count, step cap or worker count, a negative ``seed_base``, an env option that is
+        not a settable field or has an invalid value, or an ``out`` that cannot be a
+        directory (before anything runs or is written).
+
+    A ``KeyboardInterrupt`` (Ctrl-C; the CLI turns SIGTERM into one) during the sweep is not
+    raised: the finished episodes are written and returned with ``interrupted = True``.
     """
     extra = _check_env_options(env_options)
     # Only runs that set env options get the column, so default CSVs keep their columns.

@@ -18,6 +18,9 @@ Contract
   (attribute ``swarmtopo_task`` in the zip's ``data``). :attr:`PPOPolicy.env_kwargs` exposes
   them and :func:`target_kind` reads, without loading torch, the target the evaluation harness
   should measure it against: ``"star"`` (λ2 max), ``"path"`` (λ2 min) or ``None`` (coverage).
+* :meth:`PPOPolicy.load` raises ``FileNotFoundError`` for a missing file and ``ValueError``
+  naming the path for one that is not an intact model zip or that SB3 cannot load;
+  :func:`read_model_zip` makes the zip checks alone, without torch.
 * :func:`load_cached` shares one loaded policy per file (stateless, so sharing is safe), for
   harnesses that build a policy per episode.
 """
@@ -27,6 +30,7 @@ from __future__ import annotations
 import functools
 import json
 import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -269,18 +273,25 @@ def read_model_zip(path: str | Path) -> dict[str, Any]:
         If ``path`` is not a file.
     ValueError
         Naming the path and the fault, if it is not a zip (random bytes, truncated), a member
-        fails its CRC check (damaged), ``data`` or ``policy.pth`` is missing, or ``data`` is
-        not JSON. (A ``policy.pth`` that is intact as a zip member but not a torch file is
-        found only by loading it: :meth:`PPOPolicy.load`.)
+        fails its CRC or decompression check (damaged), ``data`` or ``policy.pth`` is missing,
+        or ``data`` is not JSON. (A ``policy.pth`` that is intact as a zip member but not a
+        torch file is found only by loading it: :meth:`PPOPolicy.load`.)
     """
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"no PPO model at {str(p)!r}")
     try:
         with zipfile.ZipFile(p) as z:
-            bad = z.testzip()
-            if bad is not None:
-                raise ValueError(f"{str(p)!r} is damaged: member {bad!r} fails its CRC check")
+            for info in z.infolist():
+                try:
+                    with z.open(info) as f:
+                        while f.read(1 << 20):
+                            pass
+                except (zipfile.BadZipFile, zlib.error, EOFError):
+                    raise ValueError(
+                        f"{str(p)!r} is damaged: member {info.filename!r} fails its CRC or "
+                        "decompression check"
+                    ) from None
             missing = [m for m in _MODEL_MEMBERS if m not in z.namelist()]
             if missing:
                 raise ValueError(f"{str(p)!r} is not an SB3 model zip: it lacks {missing}")

@@ -33,14 +33,19 @@ Contract
   ``time/env_share`` is the wall-time fraction spent stepping/resetting the env copies.
 * Ctrl-C (``KeyboardInterrupt``) stops training cleanly: a checkpoint
   ``checkpoints/model_<frames>_steps_interrupted.zip`` and ``model.zip`` are saved, the logs and
-  the curve are written, and the exit status is 0.
+  the curve are written, and the exit status is 0. While the model learns, SIGTERM takes the
+  same path, and SIGINT does even if the process was started with it ignored (a background job
+  of a shell script); stderr names the signal.
 * ``--resume CKPT`` loads the model and its frame count from a checkpoint and trains on to the
   total in a **new** run folder; without ``--config`` the checkpoint's run folder's
   ``config.json`` is used (``CKPT`` must then lie in ``RUN_DIR/checkpoints/``). The config's
   hyper-parameters apply on resume (the network architecture must match the checkpoint's);
   the copies are re-seeded with ``seed + frames`` so they do not replay the start. Episodes
   of the source run up to the checkpoint are copied into the new ``episodes.csv``, so its
-  learning curve is continuous.
+  learning curve is continuous. The checkpoint is checked (:func:`check_checkpoint`) and loaded
+  before the run folder is made: a missing, truncated or damaged file, or one SB3 cannot load
+  for the config, is a :class:`~training.config.ConfigError` (exit status 2) that leaves no
+  run folder.
 * One torch thread by default (``run.torch_threads``): on this 2-core machine the env and the
   net share a core better than they fight over two.
 """
@@ -343,7 +348,7 @@ def _stop_on_signals() -> Iterator[None]:
 
 def check_checkpoint(path: str | Path) -> None:
     """Raise :class:`ConfigError` naming ``path`` and the fault unless it is an intact SB3
-    model zip (exists, is a zip, every member passes its CRC check, has ``data`` and
+    model zip (exists, is a zip, every member reads back intact, has ``data`` and
     ``policy.pth``). Cheap (no torch); :func:`train` then loads it before it makes a run
     folder, which finds a ``policy.pth`` that is not a torch file, or a mismatched network."""
     from training.policy import read_model_zip
