@@ -178,9 +178,10 @@ class SwarmConfig:
     potential_scale : float
         Positive factor on the potential difference in the reward (1.0).
     info_metrics : {"basic", "full"}
-        ``"basic"`` (default) keeps the step cheap: ``lambda2_graph`` and ``hull_area`` are NaN,
-        ``coverage`` is NaN unless it is the objective. ``"full"`` computes them every step
-        (disk-graph λ2 is O(N^3), coverage O(P log P)); use it for evaluation.
+        ``"basic"`` (default) keeps the step cheap: ``lambda2_graph`` and ``hull_area`` are left
+        out of the infos, ``coverage`` too unless it is the objective (no NaN in the infos).
+        ``"full"`` computes them every step (disk-graph λ2 is O(N^3), coverage O(P log P));
+        use it for evaluation.
     physics : {"reference", "fused"}
         How the world is computed. ``"reference"`` (default): the world's reference backend,
         bit-identical between numpy and numba and the one every published figure uses.
