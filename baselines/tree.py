@@ -172,6 +172,13 @@ class TargetRouting:
                     order.append(w)
         self.parent, self.depth = parent, depth
 
+    def is_ancestor(self, u: int, z: int) -> bool:
+        """Whether ``u`` is a proper target ancestor of ``z``."""
+        x = z
+        while self.depth[x] > self.depth[u]:
+            x = self.parent[x]
+        return x == u and u != z
+
     def next_hop(self, u: int, z: int) -> int:
         """The robot after ``u`` on the target path from ``u`` to ``z != u``."""
         du = self.depth[u]
@@ -297,8 +304,9 @@ class TreePolicy(DecentralisedPolicy):
             "wait": 0,
             "asked": False,
             "mine": False,
-            "deg": -1,
+            "nbrs": frozenset(),
             "kin": frozenset(),
+            "attached": False,
         }
 
     # ------------------------------------------------------------------ the step
@@ -308,9 +316,11 @@ class TreePolicy(DecentralisedPolicy):
         mems = {a: self.memory(a) for a in observations}
         n = self.target.n
         bits = np.zeros(n, bool)
+        attached = np.zeros(n, bool)
         kin: list[frozenset[int]] = [frozenset()] * n
         for m in self._memory.values():
             bits[m["label"]] = m["settled"]
+            attached[m["label"]] = m["attached"]
             kin[m["label"]] = m["kin"]
         lay = self.layout
         for a, obs in observations.items():
@@ -320,123 +330,131 @@ class TreePolicy(DecentralisedPolicy):
             present = lay.get(vec, "nbr_present") > 0.5
             rel_obs = lay.get(vec, "nbr_rel_pos").astype(np.float64)
             labels = match_slots(present, rel_obs, rel[j], in_range[j])
-            known = labels >= 0
+            safe = np.maximum(labels, 0)
             m["inbox"] = (
                 labels,
-                np.where(known, bits[np.maximum(labels, 0)], False),
+                np.where(labels >= 0, bits[safe], False),
                 [kin[x] if x >= 0 else frozenset() for x in labels.tolist()],
+                np.where(labels >= 0, attached[safe], False),
             )
         return {a: int(self.act_one(o, mems[a])) for a, o in observations.items()}
 
     def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
         v = self.view(observation)
-        labels, bits, kin = memory["inbox"]
+        labels, bits, kin, attached = memory["inbox"]
         me = memory["label"]
         par = self.routing.parent
         if not memory["settled"]:
             memory["settled"] = bool(np.any((labels == par[me]) & bits))
+        memory["attached"] = not memory["settled"] and bool(np.any(bits))
         if memory["settled"]:
-            # The beacon's relay: my target neighbours now in my slots (all settled).
+            # Relayed in the next beacon: my target neighbours in my slots (all settled).
             memory["kin"] = frozenset(
                 x for x in labels.tolist() if x >= 0 and (x == par[me] or par[x] == me)
             )
         # Back-off after an abort: locked after a request means accepted; freed with the same
-        # degree means it aborted (every rule changes the initiator's degree when it commits).
+        # degree and neighbours means it aborted (a commit changes the initiator's neighbours).
+        nbrs = frozenset(labels.tolist())
         if v.locked:
             memory["mine"] = memory["mine"] or memory["asked"]
         else:
-            if memory["mine"] and memory["deg"] == v.degree and self.backoff:
+            if memory["mine"] and memory["nbrs"] == nbrs and self.backoff:
                 memory["wait"] = int(memory["rng"].integers(1, self.backoff + 1))
             memory["mine"] = False
         memory["asked"] = False
-        memory["deg"] = v.degree
+        memory["nbrs"] = nbrs
         if v.locked:
             return 0
         if memory["wait"] > 0:
             memory["wait"] -= 1
             return 0
-        if memory["settled"]:
-            action = self._route(v, me, labels, memory["kin"])
-        else:
-            action = self._frontier(v, me, labels, bits, kin)
-        if action and v.mask[action]:
-            memory["asked"] = True
-            return action
+        for action in self._candidates(v, me, labels, bits, kin, attached, memory["settled"]):
+            if v.mask[action]:
+                memory["asked"] = True
+                return action
         return 0
 
-    def useful(self, x: int, u: int, kin_u: frozenset[int]) -> bool:
-        """Whether robot ``x`` can go on from settled ``u``: ``u`` is its target parent, or the
-        next hop toward its target parent is ``par*(u)`` or a target child present at ``u``."""
-        p = self.routing.parent[x]
-        if p == u:
-            return True
-        h = self.routing.next_hop(u, p)
-        return h == self.routing.parent[u] or h in kin_u
+    def _transfer(self, v: Any, s: int, t: int) -> int:
+        """``T(slot s, me, slot t)``: ``LT`` for a leaf, ``SLT`` for a branch."""
+        return self.codec.encode("LT" if v.nbr_degree[s] == 1 else "SLT", s, t)
 
-    def _route(self, v: Any, me: int, labels: np.ndarray, kin: frozenset[int]) -> int:
-        """Rules 1-2 of a settled robot: route a useful wrong leaf, park a useless one."""
+    def _candidates(
+        self,
+        v: Any,
+        me: int,
+        labels: np.ndarray,
+        bits: np.ndarray,
+        kin: list[frozenset[int]],
+        attached: np.ndarray,
+        settled: bool,
+    ) -> list[int]:
+        """The actions robot ``me`` would take, best first (rules A, B, E, C of the module)."""
         par = self.routing.parent
-        where = {int(x): s for s, x in enumerate(labels.tolist()) if x >= 0}
-        wrong = [
-            (s, w)
-            for s, w in enumerate(labels.tolist())
-            if w >= 0 and w != par[me] and par[w] != me
-        ]
-        useless = [(s, w) for s, w in wrong if not self.useful(w, me, kin)]
-        for s, w in wrong:
-            if v.nbr_degree[s] != 1:
+        seen = [(s, int(x)) for s, x in enumerate(labels.tolist()) if x >= 0]
+        where = {x: s for s, x in seen}
+        out: list[int] = []
+        # A. hand-over: two neighbours x, y with par*(x) = y are joined, over a non-target edge.
+        for s, x in seen:
+            t = where.get(par[x])
+            if t is None:
                 continue
-            h = self.routing.next_hop(me, par[w])
-            t = where.get(h)
-            if t is not None:
-                a = self.codec.encode("LT", s, t)
-                if v.mask[a]:
-                    return a
-        # Park: a useless leaf joins another useless wrong neighbour (a lot), internal first.
-        lots = sorted(useless, key=lambda sw: -int(v.nbr_degree[sw[0]]))
-        for s, _w in useless:
-            if v.nbr_degree[s] != 1:
-                continue
-            for t, _y in lots:
-                if t != s:
-                    a = self.codec.encode("LT", s, t)
-                    if v.mask[a]:
-                        return a
-        return 0
+            y = par[x]
+            if par[me] != x:
+                out.append(self._transfer(v, s, t))  # (x, me) is not a target edge
+            elif par[y] != me and par[me] != y:
+                out.append(self._transfer(v, t, s))  # move y onto x instead
+        if out:
+            return out
 
-    def _frontier(
-        self, v: Any, me: int, labels: np.ndarray, bits: np.ndarray, kin: list[frozenset[int]]
-    ) -> int:
-        """Rules 3-5 of an unsettled robot beside a settled one; ``0`` elsewhere."""
-        if v.degree < 2:
-            return 0
-        up = np.flatnonzero(bits)
-        if len(up) == 0:
-            return 0
-        t = int(up[0])
-        u = int(labels[t])
-        others = [
-            (s, int(x)) for s, x in enumerate(labels.tolist()) if s != t and v.present[s]
-        ]
-        if any(x < 0 for _s, x in others):
-            return 0  # an unlabelled neighbour: wait until its beacon is matched
-        # 3. hand up a useful neighbour (with its branch).
-        for s, x in others:
-            if self.useful(x, u, kin[t]):
-                kind = "LT" if v.nbr_degree[s] == 1 else "SLT"
-                a = self.codec.encode(kind, s, t)
-                if v.mask[a]:
-                    return a
-                return 0
-        # 4. rotate onto the internal neighbour of highest degree (explores its branch).
-        inner = [(s, x) for s, x in others if v.nbr_degree[s] >= 2]
-        if inner:
-            s = max(inner, key=lambda sx: int(v.nbr_degree[sx[0]]))[0]
-            return self.codec.encode("L", s)
-        # 5. swap: I am useful but hold only useless leaves: one of them takes my place.
-        if others and self.useful(me, u, kin[t]):
-            return self.codec.encode("L", others[0][0])
-        return 0
+        def target_edge(x: int) -> bool:
+            return par[x] == me or par[me] == x
+
+        wrong = [(s, x) for s, x in seen if not target_edge(x)]
+        if settled:
+            # B. route a wrong neighbour (with its branch) one hop toward its target place.
+            waiting: dict[int, list[int]] = {}
+            for s, w in wrong:
+                h = self.routing.next_hop(me, w)
+                t = where.get(h)
+                if t is not None:
+                    out.append(self._transfer(v, s, t))
+                else:
+                    waiting.setdefault(h, []).append(s)
+            if v.hidden and not out:
+                # S. a hub that cannot see all its neighbours stacks a waiting robot on another
+                # one (waiting for the same child first), to bring a hidden neighbour into view.
+                flat = [s for group in waiting.values() for s in group]
+                for group in waiting.values():
+                    for s in sorted(group, key=lambda s: int(v.nbr_degree[s])):
+                        same = [t for t in group if t != s]
+                        other = [t for t in flat if t != s and t not in group]
+                        out.extend(self._transfer(v, s, t) for t in same + other)
+            return out
+        up = where.get(par[me]) if par[me] >= 0 else None
+        if up is not None:
+            # E. lift: hand every non-target neighbour to my target parent.
+            return [self._transfer(v, s, up) for s, _x in wrong]
+        if not bits.any():
+            # P. pull: a piece top beside an attached robot (a neighbour of a settled one) hands
+            # it its other non-target neighbours, toward the settled part.
+            for t in np.flatnonzero(attached).tolist():
+                return [self._transfer(v, s, t) for s, _x in wrong if s != t]
+            return out
+        # C. peel: a piece top beside a settled target ancestor u hands it the neighbours u can
+        # route at once, and branches while u has room; waiting leaves stay with me.
+        for t in np.flatnonzero(bits).tolist():
+            u = int(labels[t])
+            if not self.routing.is_ancestor(u, me):
+                continue
+            room = int(v.nbr_degree[t]) < self.K
+            for s, x in wrong:
+                if x == u:
+                    continue
+                h = self.routing.next_hop(u, x)
+                if h == par[u] or h in kin[t] or (room and v.nbr_degree[s] >= 2):
+                    out.append(self._transfer(v, s, t))
+            return out
+        return out
 
 
 def _label(agent: str) -> int:
