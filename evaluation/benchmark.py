@@ -8,6 +8,8 @@ Usage
         --sizes 15 30 60 --seeds 5 --out results/
     python -m evaluation.benchmark --quick          # the README's < 2 minute run
     python -m evaluation.benchmark --policies star line --initial-tree broom --stop-at topology
+    python -m evaluation.benchmark --quick --ray                  # episodes as local Ray tasks
+    python -m evaluation.benchmark --quick --ray 127.0.0.1:6379   # ... on a running cluster
 
 Writes into ``--out``: ``results.csv`` (one row per episode: :meth:`EpisodeRecord.row`),
 ``summary.md`` (mean ± std per policy × size, :mod:`evaluation.summary`) and the PNG plots
@@ -25,6 +27,12 @@ Contract
   ``0..N-1`` (passed as the env's ``initial_tree``), placed in the plane from the seed. The
   shape is the ``initial_tree`` column of ``results.csv`` and is named in the preamble of
   ``summary.md`` (one shape per run, so the table itself is unchanged).
+* ``--ray [ADDRESS]`` (``ray_address``) runs the episodes as Ray tasks instead
+  (:mod:`evaluation.ray_backend`; docs/ray.md): a private local Ray by default, a running
+  cluster with an address. Every row is the same as the pool's (all but ``wall_time``, the
+  only wall-clock column); journaling, interruption and exit statuses are the same. Ray is
+  imported only then (it lives in ``.venv-ray``); ``--workers`` then caps the tasks in flight
+  (and sizes the local instance). Without Ray installed the command exits 2 saying so.
 * Worker processes get one BLAS / OpenMP / numba thread each (unless the caller set the
   variables), so ``workers`` processes use ``workers`` cores.
 * Everything a user can get wrong is checked before any episode runs and before anything is
@@ -156,7 +164,21 @@ def _run_all(
     specs: Sequence[EpisodeSpec],
     workers: int,
     on_done: Callable[[EpisodeSpec, EpisodeRecord | None, str], None],
+    ray_address: str | None = None,
+    workers_given: bool = False,
 ) -> None:
+    if ray_address is not None:
+        from evaluation.ray_backend import run_on_ray
+
+        run_on_ray(
+            specs,
+            _job,
+            on_done,
+            address=ray_address,
+            num_cpus=workers,
+            max_in_flight=workers if workers_given else None,
+        )
+        return
     if workers == 1:
         for spec in specs:
             on_done(*_job(spec))
@@ -263,6 +285,7 @@ def run_benchmark(
     stop_at: str = "arrangement",
     initial_tree: str = "random",
     env_options: Mapping[str, Any] | None = None,
+    ray_address: str | None = None,
 ) -> BenchmarkResult:
     """Run the benchmark and write ``results.csv``, ``summary.md`` and ``plots/*.png``.
 
@@ -271,6 +294,10 @@ def run_benchmark(
     ``n_robots``, ``max_steps``, ``objective``, ``target`` or ``initial_tree``, which the
     harness sets.
 
+    ``ray_address`` (``None``: the process pool) runs the episodes as Ray tasks: ``""`` on a
+    private local Ray instance of ``workers`` CPUs, else on the cluster at that address
+    (``ray.init(address=...)``), with at most ``workers`` (when given) in flight.
+
     Raises
     ------
     ValueError, KeyError
@@ -278,7 +305,8 @@ def run_benchmark(
         preset, planner target or initial tree that is unknown, a size < 2, a non-positive
         seed count, step cap or worker count, a negative ``seed_base``, an env option that is
         not a settable field or has an invalid value, or an ``out`` that cannot be a
-        directory (before anything runs or is written).
+        directory, or ``ray_address`` given without Ray installed (before anything runs or
+        is written).
 
     A ``KeyboardInterrupt`` (Ctrl-C; the CLI turns SIGTERM into one) during the sweep is not
     raised: the finished episodes are written and returned with ``interrupted = True``.
@@ -317,10 +345,15 @@ def run_benchmark(
         raise ValueError(
             f"initial_tree = {initial_tree!r} is invalid: must be one of {INITIAL_TREES}"
         )
+    workers_given = workers is not None
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     criteria = ArrangementCriteria() if criteria is None else criteria
+    if ray_address is not None:
+        from evaluation.ray_backend import import_ray
+
+        import_ray()  # fails now, before anything is written, if Ray is missing
 
     def tree_options(n: int) -> tuple[tuple[str, Any], ...]:
         # "random" passes nothing, so the env draws its own tree exactly as before the option.
@@ -380,12 +413,18 @@ def run_benchmark(
     interrupted = False
     t0 = time.perf_counter()
     try:
-        _run_all(run_order, workers, on_done)
+        _run_all(run_order, workers, on_done, ray_address, workers_given)
     except KeyboardInterrupt:
         interrupted = True
     finally:
         bar.close()
         wall = time.perf_counter() - t0
+        where = (
+            f"{workers} worker(s)"
+            if ray_address is None
+            else f"Ray ({ray_address or 'local'}"
+            + (f", at most {workers} in flight)" if workers_given else ")")
+        )
         # Also when the sweep itself crashed: what finished is written before the error goes on.
         journal.close()
         records: list[EpisodeRecord] = []
@@ -410,10 +449,10 @@ def run_benchmark(
             + f"planner target {planner_target}; max steps "
             f"{max_steps if max_steps is not None else 'default (400 + 20 N)'}; "
             + (
-                f"{len(specs)} episodes in {wall:.1f} s wall on {workers} worker(s)."
+                f"{len(specs)} episodes in {wall:.1f} s wall on {where}."
                 if len(rows) == len(specs)
                 else f"INCOMPLETE: {len(rows)} of {len(specs)} episodes finished in {wall:.1f} s "
-                f"wall on {workers} worker(s)."
+                f"wall on {where}."
             )
         )
         table = write_summary(rows, summary_path, preamble=preamble)
@@ -534,6 +573,15 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help=f"small run for a first look: {QUICK} where not given explicitly",
     )
+    ap.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDRESS",
+        help="run the episodes as Ray tasks: on a private local Ray (no ADDRESS) or on the "
+        "cluster at ADDRESS (host:port, auto); needs .venv-ray (scripts/setup_ray.sh)",
+    )
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
@@ -570,6 +618,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 stop_at=args.stop_at,
                 initial_tree=args.initial_tree,
                 env_options=dict(args.env_options),
+                ray_address=args.ray,
             )
     except (ValueError, KeyError) as e:
         # KeyError's str() is the repr of its message; print the message itself.
