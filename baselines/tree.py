@@ -1,92 +1,110 @@
-"""TreePolicy: a decentralised executor that builds any target tree, top-down.
+"""TreePolicy: a decentralised executor that builds any target tree.
 
 What each robot knows and uses
 ------------------------------
 * **The target, once.** Before the episode every robot is told the same rooted target tree
   (a one-time broadcast: a :class:`~swarm_env.topology.tree.Tree` or Prüfer sequence plus the
-  root; default root: the target's centre, lowest label on ties). A robot reads from it its
-  own target parent and, for routing, target paths (below). The target is static knowledge,
+  root; default root: the target's centre, lowest label on ties). From it a robot reads target
+  parents ``par*``, depths and target paths (:class:`TargetRouting`); it is static knowledge,
   not a view of the current tree.
-* **Its own label and its own memory.** Robot ``robot_i`` has label ``i`` and one bit of
-  memory that matters, ``settled`` (below).
+* **Its own label** (``robot_i`` is ``i``) **and its own memory** (whether it is *settled*,
+  below; a back-off counter).
 * **Its 2-hop observation**, as the env gives it (degrees, locks, relative positions, mask).
 * **The one extra piece of communication: a 1-hop beacon.** Observations carry no ids, so a
   robot cannot tell which robot sits in which neighbour slot. Every step every robot
-  broadcasts a beacon ``(label, settled)``; a robot hears the beacons of the robots within
-  ``R_range`` together with their relative positions (a range-and-bearing sensor, as ARGoS's
-  ``range_and_bearing`` device gives real robots) and matches each of its visible slots to the
-  beacon heard at that slot's observed relative position. So a robot knows the label and the
-  ``settled`` bit of each of its *visible tree neighbours* and nothing about 2-hop robots
-  besides what the observation already shows.
+  broadcasts a beacon ``(label, settled, attached, kin)`` -- ``attached``: it is unsettled and
+  has a settled neighbour; ``kin``: for a settled robot, the labels of its target neighbours
+  that are now its tree neighbours (what it heard last step) -- and hears the beacons of the
+  robots within ``R_range`` with their relative positions (a range-and-bearing sensor, as
+  ARGoS's ``range_and_bearing`` device gives real robots). It matches each visible slot to the
+  beacon heard at that slot's observed relative position (:func:`match_slots`). So a robot
+  knows label and beacon of each *visible tree neighbour*, and of 2-hop robots only what the
+  observation shows. The flags and ``kin`` are last step's (one step stale); the label match
+  is this step's.
 
-  The beacon is simulated by :class:`BeaconChannel`, the only place where the policy touches
-  the env: it reads the robots' world positions (``env.positions``) and ``R_range`` to produce,
-  for each robot, the beacons it hears and their relative positions -- what the sensor would
-  measure. The slot-to-label match is done from the *observation's* relative positions
-  (:func:`match_slots`); the env's tree, slots, locks and pending operations are never read.
-  Through the :class:`~baselines.base.Policy` protocol alone (observations only) it cannot be
-  done: a robot hidden behind a hub's ``K`` slots is absent from the hub's observation, so an
-  echo of relative positions between observations would leave that link unlabelled, while a
-  radio beacon is heard regardless of slot visibility.
+  :class:`BeaconChannel` simulates the sensor and is the only place the policy touches the env:
+  it reads the world positions (``env.positions``) and ``R_range``, i.e. what the sensor would
+  measure. The slot-to-beacon match uses the *observation's* relative positions; the env's
+  tree, slots, locks and pending operations are never read. The Policy protocol alone
+  (observations only) cannot do it: a robot hidden behind a hub's ``K`` slots is absent from
+  the hub's observation, so an echo of relative positions between observations would leave
+  that link unlabelled, while a radio beacon is heard regardless of slot visibility.
 
-The rule (robot ``x``; ``par*`` the target parent, ``r`` the root)
-----------------------------------------------------------------
-**Settled.** ``r`` is settled from the start; any other robot becomes settled the step it sees
-``par*(x)`` in a slot with the ``settled`` bit set in its beacon, and stays settled. Let ``S``
-be the settled robots. Nothing below ever removes an edge ``(x, par*(x))`` of a settled ``x``
-(checked per rule), so ``S`` only grows, a settled robot really is joined to ``r`` by target
-edges, ``S`` induces a subtree of both the current and the target tree, and two adjacent
-settled robots are target-adjacent (another edge would close a cycle through ``S``). A
-neighbour ``w`` of a settled ``u`` that is neither ``par*(u)`` nor a target child of ``u`` is
-*wrong* at ``u``; it is unsettled.
+The rule
+--------
+A **target edge** is an edge of the target tree. **Settled**: the root from the start; any
+other robot ``x`` the step it sees ``par*(x)`` in a slot with ``settled`` in its beacon, for
+good. A **piece** is a component of the current tree's target edges; its **top** is its robot
+of least target depth (``par*(top)`` is not a neighbour); the settled robots ``S`` are the
+root's piece. A neighbour is *wrong* when the edge to it is not a target edge. ``T(x, j, y)``
+moves neighbour ``x`` of ``j`` (with its branch) onto neighbour ``y`` of ``j``: ``LT`` for a
+leaf, ``SLT`` otherwise. Every rule below is such a transfer, and it removes a non-target edge
+``(x, j)``. A free robot ``j`` requests the first of these that the mask allows:
 
-A free robot requests at most one action, only if the mask allows it:
+* **A. Hand-over** (any robot): two neighbours ``x, y`` with ``par*(x) = y``: ``T(x, j, y)``
+  if ``(x, j)`` is not a target edge, else ``T(y, j, x)`` (then ``(y, j)`` is not: a target
+  triangle is impossible). One more target edge.
+* **B. Route** (settled ``j``): a wrong neighbour ``w`` goes one hop along the target path from
+  ``j`` toward ``w``: ``T(w, j, h)``, ``h`` the next robot on it, when ``h`` is a visible
+  neighbour (``par*(j)``, or a settled target child of ``j``). Otherwise ``w`` *waits* at ``j``.
+* **S. Stack** (settled ``j`` with hidden neighbours and nothing to route): a waiting neighbour
+  is moved onto another waiting one (one waiting for the same child first), lowering ``j``'s
+  degree until the hidden neighbours come into view.
+* **E. Lift** (unsettled ``j`` whose ``par*(j)`` is a neighbour): each wrong neighbour is handed
+  to ``par*(j)``: wrong edges climb to the tops of pieces.
+* **P. Pull** (an unsettled top ``j`` with no settled neighbour but an ``attached`` one ``t``):
+  each other wrong neighbour is handed to ``t``, one hop toward ``S``.
+* **C. Peel** (an unsettled top ``j`` beside a settled ``u`` that is a target ancestor of
+  ``j``): a wrong neighbour ``x`` is handed to ``u`` if ``u`` can route it at once (the next hop
+  from ``u`` toward ``x`` is ``par*(u)`` or in ``u``'s ``kin``), or if ``x`` is a branch and
+  ``deg(u) < K``. Other wrong neighbours wait with ``j``.
+* Otherwise nothing: a robot whose every edge is a target edge never acts, so the target,
+  once reached, is left alone (tested).
 
-1. **Route (settled ``u``).** For a visible wrong *leaf* ``w``, let ``h`` be the next robot
-   after ``u`` on the target path from ``u`` to ``par*(w)``. ``h`` is ``par*(u)`` (always
-   adjacent and settled) or a target child of ``u``, which is usable only if it is a visible
-   neighbour (then it is settled). ``u`` requests ``LT(w, u, h)``; if ``h`` is a child of ``u``
-   not yet adjacent, ``w`` is *parked* at ``u`` and waits. Wrong neighbours that are not leaves
-   are left to rule 2.
-2. **Peel (unsettled ``w`` with a settled neighbour ``u``, ``deg(w) >= 2``).** ``w`` requests
-   ``L(w, u)``: every other neighbour of ``w`` (with its branch) is re-attached to ``u`` and
-   ``w`` becomes a leaf of ``u``. (If ``par*(w) = u``, ``w`` is settled and does not peel.)
-   ``u`` is unique: two settled neighbours would close a cycle through ``S``.
-3. Everyone else (unsettled robots without a settled neighbour, settled robots with nothing
-   to route) does nothing; the target, once reached, is left alone.
+Robots everywhere act at once: hand-overs and lifts build pieces all over the swarm from the
+first step, and pieces travel whole (``SLT``), so a piece settles in one cascade when its top
+reaches its target parent.
 
-Only ``L`` and ``LT`` are used. Edges removed: ``L(w, u)`` removes ``(w, p)`` for ``p != u``,
-``LT(w, u, h)`` removes ``(w, u)``, all with an unsettled endpoint (``p`` is unsettled: a
-settled ``p`` beside ``w`` and ``u`` would close a cycle through ``S``), so no settled edge.
+Why it reaches the target
+-------------------------
+*Safety.* No rule removes a target edge, so the number ``Φ`` of target edges never falls, a
+settled robot stays settled, and a settled robot really is joined to the root by target edges.
+Two adjacent settled robots are target-adjacent (another edge would close a cycle through
+``S``), so the wrong neighbours of a settled robot are unsettled. The env's locks keep an
+accepted request the same operation until it commits (its robots cannot change links
+meanwhile), so the conditions checked at the request still hold at the commit; an abort
+changes nothing.
 
-Why it reaches the target (progress and liveness)
--------------------------------------------------
-*Progress.* For an unsettled ``x`` let ``d(x) >= 1`` be its tree distance to ``S`` and, for an
-unsettled leaf ``w`` of a settled ``u``, ``ψ(w)`` the target distance from ``u`` to ``a(w)``,
-the deepest settled robot on the target path from ``r`` to ``par*(w)`` (the target path from
-``u`` to ``a(w)`` runs inside ``S``, so routing can follow it hop by hop). A committed peel
-lowers ``D = Σ d`` by at least one (every robot beyond ``w`` comes one hop nearer ``S``; ``w``
-stays at distance 1) and ``|S|`` does not fall; a committed route keeps ``D`` and lowers
-``Ψ = Σ ψ`` by one. So every commit strictly decreases ``(-|S|, D, Ψ)`` lexicographically,
-which is bounded below: there are finitely many commits. Aborted or refused requests change no
-link (the env's locks keep an accepted request the same operation until it commits, so the
-case analysis above holds when it commits).
+*Progress (rules A, B, C, E).* Give each non-target edge ``(a, b)`` the weight ``dist*(a, b)``
+(target distance) when an endpoint is settled, else ``depth*(a) + depth*(b) >= dist*(a, b)``,
+and let ``M`` be the sum (``M = 0`` exactly at the target). Each commit lowers ``M``: A removes
+a non-target edge; B replaces ``(w, j)`` by ``(w, h)`` with ``h`` one hop nearer ``w``; E
+replaces ``(x, j)`` by ``(x, par*(j))``, one less in depth, or, for a settled ``x``, one hop
+nearer ``x`` (``par*(j)`` lies on the target path from ``x`` to ``j``: ``x`` is not below the
+unsettled ``j``); C replaces ``(x, j)`` by ``(x, u)`` with ``dist*(u, x) <= depth*(u) +
+depth*(x) < depth*(j) + depth*(x)``; settling only turns weights into smaller ones.
 
-*Liveness.* Suppose the tree is not the target, so ``S != V`` (all settled means every robot
-is adjacent to its target parent: ``N - 1`` target edges, the target). If an unsettled robot
-with a settled neighbour is internal, it peels. Otherwise every unsettled robot is a leaf of a
-settled one (an unsettled robot farther away would sit in a branch whose first robot is
-internal). Take an unsettled ``x`` of least target depth: ``par*(x)`` is settled, so
-``a(x) = par*(x)``; if ``x`` were parked it would hang off ``par*(x)`` and be settled. So some
-leaf is routable. Requests are refused only while robots are locked, and every lock ends (commit
-or abort) within ``op_timeout``; a robot whose operation aborts waits a random ``1..backoff``
-steps (its own seeded generator) before asking again, which breaks lock-step repeats. The
-argument needs the robots named to be visible: a robot with more than ``K`` neighbours sees
-only ``K`` (internal ones first); the sweep in ``docs/baselines.md`` measures whether that
-bites (a settled hub with parked leaves can hide a routable leaf until its degree falls).
+*Liveness (rules A, B, C, E, with every robot visible).* Suppose none applies and the tree is
+not the target. With no lift, every wrong edge joins two tops or a top and a settled robot.
+A top ``w`` beside a settled ``u`` that is not its target ancestor is routed up by B, so each
+such ``w`` waits at a target ancestor ``u`` and (no peel) has no other wrong neighbour: the
+pieces beside ``S`` are the only unsettled ones. Let ``x`` be an unsettled robot of least
+target depth: ``par*(x)`` is settled, ``x`` is the top of its piece, beside a settled target
+ancestor ``u``, waiting for ``u``'s child ``c`` on the path to ``x``. If ``c != x``, ``c`` is an
+ancestor of the settled ``par*(x)``, so settled and adjacent to ``u``: B routes ``x``. So
+``c = x``, ``u = par*(x)``, and ``x`` is settled: a contradiction. (C peels only what ``u`` can
+route or branches while ``u`` has room; the argument needs the unrestricted peel, and P and S
+below make up for the restriction.) Requests are refused only while robots are locked, and
+every lock ends (commit or abort) within ``op_timeout``; after its own operation aborts a robot
+waits a random ``1..backoff`` steps (its own seeded generator), which breaks lock-step repeats.
 
-Cost: at most one peel per robot beyond the settled part per layer it is peeled through, and
-one route hop per target edge on a robot's way; the settled robots route in parallel.
+*What is measured, not proved.* A hub with more than ``K`` neighbours sees only ``K``
+(internal ones first); the unrestricted peel piles waiting robots on the settled part until
+the root hides the very robots it could route (seen at N = 60). The capacity rules trade the
+proof for that: P lowers the total distance to ``S`` but can raise ``M``; S raises ``M`` to
+lower a hub's degree; the restricted C keeps waiting leaves off the settled part. With them the
+target was reached on every pair tried (``docs/baselines.md``), without a proof that P and S
+cannot cycle.
 """
 
 from __future__ import annotations
@@ -100,7 +118,7 @@ from baselines.base import DecentralisedPolicy, Observation
 from swarm_env.topology.prufer import tree_from_prufer
 from swarm_env.topology.tree import Tree
 
-__all__ = ["BeaconChannel", "TargetRouting", "TreePolicy", "match_slots"]
+__all__ = ["BeaconChannel", "TargetRouting", "TreePolicy", "match_all", "match_slots"]
 
 #: Largest mismatch (units of R_range) between a slot's observed relative position and the
 #: sensed one of the beacon it is matched to: the observation is rounded once to float32
@@ -235,6 +253,18 @@ def match_slots(
     return out
 
 
+def match_all(
+    present: np.ndarray, rel_obs: np.ndarray, rel_heard: np.ndarray, heard: np.ndarray
+) -> np.ndarray:
+    """:func:`match_slots` for many robots at once: ``present (M, K)``, ``rel_obs (M, K, 2)``,
+    ``rel_heard (M, N, 2)``, ``heard (M, N)`` -> ``(M, K)`` labels (row ``i`` is exactly
+    ``match_slots`` of robot ``i``'s arrays)."""
+    err = np.abs(rel_heard[:, None, :, :] - rel_obs[:, :, None, :]).max(axis=3)  # (M, K, N)
+    close = (err <= _MATCH_TOL) & heard[:, None, :] & present[:, :, None]
+    count = close.sum(axis=2)
+    return np.where(count == 1, close.argmax(axis=2), -1).astype(np.int64)
+
+
 class TreePolicy(DecentralisedPolicy):
     """Decentralised construction of a rooted target tree (see the module).
 
@@ -323,15 +353,16 @@ class TreePolicy(DecentralisedPolicy):
             attached[m["label"]] = m["attached"]
             kin[m["label"]] = m["kin"]
         lay = self.layout
-        for a, obs in observations.items():
-            m = mems[a]
-            j = m["label"]
-            vec = np.asarray(obs["observation"])
-            present = lay.get(vec, "nbr_present") > 0.5
-            rel_obs = lay.get(vec, "nbr_rel_pos").astype(np.float64)
-            labels = match_slots(present, rel_obs, rel[j], in_range[j])
+        agents = list(observations)
+        own = np.array([mems[a]["label"] for a in agents], np.int64)
+        vecs = np.stack([np.asarray(observations[a]["observation"]) for a in agents])
+        present = lay.get(vecs, "nbr_present") > 0.5
+        rel_obs = lay.get(vecs, "nbr_rel_pos").astype(np.float64)
+        all_labels = match_all(present, rel_obs, rel[own], in_range[own])
+        for i, a in enumerate(agents):
+            labels = all_labels[i]
             safe = np.maximum(labels, 0)
-            m["inbox"] = (
+            mems[a]["inbox"] = (
                 labels,
                 np.where(labels >= 0, bits[safe], False),
                 [kin[x] if x >= 0 else frozenset() for x in labels.tolist()],

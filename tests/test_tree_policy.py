@@ -13,7 +13,14 @@ import pytest
 from strategies import decode_prufer
 
 from baselines.planner import PlannerPolicy
-from baselines.tree import BeaconChannel, TargetRouting, TreePolicy, centre, match_slots
+from baselines.tree import (
+    BeaconChannel,
+    TargetRouting,
+    TreePolicy,
+    centre,
+    match_all,
+    match_slots,
+)
 from swarm_env.env.parallel_env import parallel_env
 from swarm_env.topology.tree import Tree
 
@@ -135,6 +142,19 @@ def test_match_slots_by_relative_position() -> None:
     assert match_slots(present, rel_obs, rel_heard, heard).tolist() == [2, -1, -1]
     heard[3] = False
     assert match_slots(present, rel_obs, rel_heard, heard).tolist() == [2, 1, -1]
+
+
+def test_match_all_is_match_slots_per_robot() -> None:
+    rng = np.random.default_rng(9)
+    M, K, N = 6, 4, 7
+    rel_heard = rng.uniform(-1, 1, (M, N, 2)).round(1)  # coarse: ties and near-ties happen
+    heard = rng.random((M, N)) < 0.7
+    present = rng.random((M, K)) < 0.8
+    rel_obs = rel_heard[:, rng.integers(0, N, K), :] + rng.choice([0.0, 1e-6, 0.1], (M, K, 2))
+    got = match_all(present, rel_obs, rel_heard, heard)
+    for i in range(M):
+        one = match_slots(present[i], rel_obs[i], rel_heard[i], heard[i])
+        assert got[i].tolist() == one.tolist()
 
 
 def test_next_hop_follows_the_target_path() -> None:
