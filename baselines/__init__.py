@@ -10,6 +10,7 @@ from baselines.line import LinePolicy
 from baselines.planner import PlannerPolicy
 from baselines.simple import NoOpPolicy, RandomPolicy
 from baselines.star import StarPolicy
+from baselines.tree import TreePolicy as TreePolicy
 
 __all__ = [
     "DecentralisedPolicy",
