@@ -1,0 +1,68 @@
+#!/usr/bin/env bash
+# Create / update (idempotently) the venvs of the researcher-library adapters (integrations/):
+#   .venv           torchrl, tianshou   (they share the main venv: pip check stays clean)
+#   .venv-benchmarl benchmarl           (needs torchrl < 0.12, older than the torchrl extra)
+#   .venv-agilerl   agilerl             (see the agilerl section below)
+# Usage: bash scripts/setup_integrations.sh [torchrl|tianshou|benchmarl|agilerl ...]
+# (default: all). torch is pinned to the 2.13 CPU build first in every venv; the script fails
+# if any nvidia-* (CUDA) package ended up in one.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3}
+TORCH="torch==2.13.*"
+# torchvision (a benchmarl dependency) must match torch 2.13, else pip swaps torch for another
+# release, with CUDA libraries.
+TORCHVISION="torchvision==0.28.*"
+LIBS=("$@")
+[ ${#LIBS[@]} -eq 0 ] && LIBS=(torchrl)
+
+pipq() { "$1"/bin/python -m pip install --quiet "${@:2}"; }
+
+make_venv() {  # make_venv DIR: a venv with pip upgraded and the CPU torch in it
+  if [ ! -x "$1/bin/python" ]; then
+    "$PY" -m venv "$1"
+  fi
+  pipq "$1" --upgrade pip
+  pipq "$1" "$TORCH"
+}
+
+check_venv() {  # check_venv DIR: no CUDA packages, consistent requirements
+  if "$1"/bin/python -m pip list 2>/dev/null | grep -i '^nvidia'; then
+    echo "setup_integrations: CUDA packages (nvidia-*) were installed in $1; remove $1 and" \
+      "check the torch pin" >&2
+    exit 1
+  fi
+  "$1"/bin/python -c "import torch, sys; sys.exit(torch.version.cuda is not None)" || {
+    echo "setup_integrations: $1 has a CUDA torch build; remove $1" >&2
+    exit 1
+  }
+}
+
+for lib in "${LIBS[@]}"; do
+  case "$lib" in
+    torchrl | tianshou)
+      [ -x .venv/bin/python ] || bash scripts/setup.sh
+      pipq .venv "$TORCH"
+      pipq .venv -e ".[train,dev,$lib]"
+      .venv/bin/python -m pip check
+      check_venv .venv
+      ;;
+    benchmarl)
+      make_venv .venv-benchmarl
+      pipq .venv-benchmarl "$TORCHVISION"
+      pipq .venv-benchmarl -e ".[dev,benchmarl]"
+      .venv-benchmarl/bin/python -m pip check
+      check_venv .venv-benchmarl
+      ;;
+    agilerl)
+      make_venv .venv-agilerl
+      pipq .venv-agilerl -e ".[dev,agilerl]"
+      .venv-agilerl/bin/python -m pip check
+      check_venv .venv-agilerl
+      ;;
+    *)
+      echo "setup_integrations: unknown library '$lib' (torchrl, tianshou, benchmarl, agilerl)" >&2
+      exit 2
+      ;;
+  esac
+done
