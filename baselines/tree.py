@@ -419,7 +419,7 @@ class TreePolicy(DecentralisedPolicy):
         attached: np.ndarray,
         settled: bool,
     ) -> list[int]:
-        """The actions robot ``me`` would take, best first (rules A, B, E, C of the module)."""
+        """The actions robot ``me`` would take, best first (rules A, B, S, E, P, C, module)."""
         par = self.routing.parent
         seen = [(s, int(x)) for s, x in enumerate(labels.tolist()) if x >= 0]
         where = {x: s for s, x in seen}
