@@ -62,7 +62,7 @@ from scipy.optimize import linear_sum_assignment
 
 from baselines.base import DecentralisedPolicy, LocalView, Observation
 
-__all__ = ["LinePolicy"]
+__all__ = ["LinePolicy", "peel_bound"]
 
 
 class LinePolicy(DecentralisedPolicy):
@@ -96,8 +96,18 @@ class LinePolicy(DecentralisedPolicy):
         avoid = self._update_memory(v, memory)
         if v.locked or v.degree < 3:
             return 0
-        action = self._progress(v)
-        if action is None:
+        leaves = v.present & (v.nbr_degree == 1)
+        b = _inner(v)  # non-leaf neighbours: a branching robot's deficit is b - 2
+        action = None
+        if b >= 3:
+            action = self._export(v, avoid)
+        if action is None and (leaves.any() or v.hidden):
+            if b <= 1 and self._deficit_neighbour(v):
+                return 0  # keep the spare leaf beside the neighbour that needs it
+            action = self._progress(v)
+            if action is None:
+                return 0  # wait for the leaf (or the branch) to be free
+        if action is None and b >= 3 and not leaves.any() and not v.hidden:
             action = self._push(v, avoid)
         return 0 if action is None else action
 
@@ -142,10 +152,33 @@ class LinePolicy(DecentralisedPolicy):
                     continue
                 # A branch onto a leaf spends one of j's leaves, a leaf onto a leaf two: keep
                 # leaves for later progress (fewer pushes), then take the shortest move.
-                key = (0 if kind == "SLT" else 1, float(np.hypot(*(v.rel[ell] - v.rel[t]))))
+                key = (-_depth(v, int(ell)), float(np.hypot(*(v.rel[ell] - v.rel[t]))))
                 if best is None or key < best[0]:
                     best = (key, action)
         return None if best is None else best[1]
+
+    def _export(self, v: LocalView, avoid: int | None) -> int | None:
+        """Rule 0: hand a non-leaf branch (one unit of deficit) to a neighbour with a spare leaf."""
+        free = v.present & ~v.nbr_locked
+        best: tuple[tuple[int, float], int] | None = None
+        for k in np.flatnonzero(free & (v.nbr_degree >= 2)):
+            if _inner_of(v, int(k)) != 1:
+                continue
+            for ell in np.flatnonzero(free & (v.nbr_degree >= 2)):
+                if ell == k:
+                    continue
+                action = self.codec.encode("SLT", int(ell), int(k))
+                if not v.mask[action]:
+                    continue
+                key = (-_depth(v, int(ell)), float(np.hypot(*(v.rel[ell] - v.rel[k]))))
+                if best is None or key < best[0]:
+                    best = (key, action)
+        return None if best is None else best[1]
+
+    def _deficit_neighbour(self, v: LocalView) -> bool:
+        """Whether a non-leaf neighbour has three or more non-leaf neighbours (a deficit)."""
+        inner = np.flatnonzero(v.present & (v.nbr_degree >= 2))
+        return any(_inner_of(v, int(m)) >= 3 for m in inner)
 
     def _push(self, v: LocalView, avoid: int | None) -> int | None:
         """Rule 2: hand a branch to the internal neighbour best placed to pass it to a leaf."""
@@ -161,7 +194,12 @@ class LinePolicy(DecentralisedPolicy):
             hop_leaf = bool(np.any(v.hop2_present[k] & (v.hop2_degree[k] == 1)))
             rk = v.rel[k]
             toward = 0.0 if away is None else float(rk @ away) / max(float(np.hypot(*rk)), 1e-12)
-            k_key = (0.0 if hop_leaf else 1.0, float(v.nbr_degree[k]), toward)
+            k_key = (
+                float(_inner_of(v, int(k))),
+                0.0 if hop_leaf else 1.0,
+                float(v.nbr_degree[k]),
+                toward,
+            )
             for ell in np.flatnonzero(free):
                 if ell == k:
                     continue
@@ -171,12 +209,60 @@ class LinePolicy(DecentralisedPolicy):
                     continue
                 key = (
                     *k_key,
+                    -float(_depth(v, int(ell))),
                     0.0 if ell == avoid else 1.0,
                     float(np.hypot(*(v.rel[ell] - rk))),
                 )
                 if best is None or key < best[0]:
                     best = (key, action)
         return None if best is None else best[1]
+
+
+def peel_bound(tree: Any) -> int:
+    """A lower bound on the operations that turn ``tree`` into a path: ``Σ_i excess_degree(T_i)``
+    over the peeling ``T_0 = tree``, ``T_{i+1} = T_i`` without its leaves, while ``T_i`` has at
+    least three nodes (so ``peel_bound >= excess_degree``, with equality when the internal
+    robots already form a path; ``0`` on a path).
+
+    Why it bounds (checked, not proved: ``tests/test_line_rule.py`` applies legal operations of
+    all four kinds to random trees, and every one lowers it by at most one; a path has 0): an
+    operation onto a leaf lowers ``excess_degree(T_0)`` by one but only subdivides or grows
+    ``T_1``; a transfer between internal robots leaves ``T_0``'s excess alone and is, in
+    ``T_1``, the same kind of move one level up.
+
+    ``tree`` is anything with ``.n`` and ``.neighbors(v)``, normally a
+    :class:`~swarm_env.topology.tree.Tree`.
+    """
+    adj = {v: set(tree.neighbors(v)) for v in range(tree.n)}
+    total = 0
+    while len(adj) >= 3:
+        deg = {v: len(a) for v, a in adj.items()}
+        total += sum(max(0, d - 2) for d in deg.values())
+        keep = {v for v, d in deg.items() if d >= 2}
+        adj = {v: adj[v] & keep for v in keep}
+    return total
+
+
+def _inner(v: LocalView) -> int:
+    """The robot's non-leaf neighbours (hidden ones are leaves: slots show non-leaves first)."""
+    return int(np.count_nonzero(v.present & (v.nbr_degree >= 2)))
+
+
+def _depth(v: LocalView, s: int) -> int:
+    """How deep neighbour ``s`` sits, as far as the robot sees: 0 a leaf, 1 a robot whose only
+    non-leaf neighbour is this one, 2 a robot with another non-leaf neighbour."""
+    if v.nbr_degree[s] == 1:
+        return 0
+    return 1 if _inner_of(v, s) == 1 else 2
+
+
+def _inner_of(v: LocalView, k: int) -> int:
+    """Non-leaf neighbours of neighbour ``k``: the robot itself, the non-leaf 2-hop robots under
+    ``k``, and any of ``k``'s neighbours its 2-hop slots do not show (counted as non-leaves, so
+    a spare leaf is never assumed)."""
+    seen = v.hop2_present[k]
+    unseen = int(v.nbr_degree[k]) - 1 - int(np.count_nonzero(seen))
+    return 1 + int(np.count_nonzero(seen & (v.hop2_degree[k] >= 2))) + max(unseen, 0)
 
 
 def _sender_position(prev: dict[str, Any], cur: np.ndarray) -> np.ndarray | None:

@@ -27,6 +27,9 @@ One row per (family, distances, N), over the seeds:
 * ``bound`` -- mean lower bound over the same episodes (``excess_degree`` for a path,
   ``internal_nodes - 1`` for a star: ``Target.lower_bound``);
 * ``ops/bnd`` -- ``ops / bound`` (the ratio of the two means; ``nan`` when the mean bound is 0);
+* ``peel``, ``ops/peel`` -- for a path only: the mean of :func:`baselines.line.peel_bound` of the
+  initial tree (a sharper lower bound: ``excess_degree`` summed over the tree and its successive
+  internal subtrees) over the same episodes, and ``ops`` over it (``nan`` for a star);
 * ``steps``, ``max st`` -- mean and max env steps to the target (successful episodes);
 * ``time`` -- mean simulated seconds to the target;
 * ``abort run`` -- the most times one operation aborted in a row, over all episodes: per
@@ -54,6 +57,7 @@ import csv  # noqa: E402
 import importlib  # noqa: E402
 import math  # noqa: E402
 import multiprocessing as mp  # noqa: E402
+import signal  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable, Sequence  # noqa: E402
@@ -62,6 +66,7 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from baselines.line import peel_bound  # noqa: E402
 from evaluation.metrics import Target  # noqa: E402
 from evaluation.runner import (  # noqa: E402
     DISTANCES,
@@ -173,6 +178,7 @@ def run_one(task: tuple[str, str, str, int, int, int | None]) -> dict[str, Any]:
     elif family != "disk":
         raise ValueError(f"family = {family!r} is invalid: must be one of {FAMILIES}")
     env = _AbortWatch(parallel_env(n_robots=n, max_steps=cap, **opts))
+    peel = math.nan
     try:
         rec = run_policy(
             env,
@@ -182,6 +188,8 @@ def run_one(task: tuple[str, str, str, int, int, int | None]) -> dict[str, Any]:
             max_steps=cap,
             stop_at="topology",
         )
+        if rule.kind == "path":
+            peel = peel_bound(_initial_tree(rec))
     finally:
         env.close()
     m = rec.measures
@@ -195,6 +203,7 @@ def run_one(task: tuple[str, str, str, int, int, int | None]) -> dict[str, Any]:
         "ops": m["ops_committed_to_topology"],
         "ops_started": m["ops_started"],
         "bound": m["lower_bound"],
+        "peel": peel,
         "steps": m["topology_step"],
         "sim_time": m["topology_time"],
         "rounds": m["topology_rounds"],
@@ -202,6 +211,10 @@ def run_one(task: tuple[str, str, str, int, int, int | None]) -> dict[str, Any]:
         "max_abort_streak": env.max_streak,
         "wall": m["wall_time"],
     }
+
+
+def _initial_tree(rec: Any) -> Tree:
+    return Tree(len(rec.initial_positions), [tuple(map(int, e)) for e in rec.initial_edges])
 
 
 def run_all(
@@ -231,14 +244,15 @@ def _mean(xs: Sequence[float]) -> float:
 
 
 def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One summary per (family, distances, n), in first-seen order (see the module doc)."""
+    """One summary per (family, distances, n), sorted so (see the module doc)."""
     groups: dict[tuple[str, str, int], list[dict[str, Any]]] = {}
-    for r in rows:
+    for r in sorted(rows, key=lambda r: (r["family"], r["distances"], r["n"])):
         groups.setdefault((r["family"], r["distances"], r["n"]), []).append(r)
     out = []
     for (fam, dist, n), rs in groups.items():
         ok = [r for r in rs if r["success"]]
         ops, bound = _mean([r["ops"] for r in ok]), _mean([r["bound"] for r in ok])
+        peel = _mean([r["peel"] for r in ok])
         out.append(
             {
                 "family": fam,
@@ -249,6 +263,8 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "ops": ops,
                 "bound": bound,
                 "ratio": ops / bound if bound > 0 else math.nan,
+                "peel": peel,
+                "peel_ratio": ops / peel if peel > 0 else math.nan,
                 "steps": _mean([r["steps"] for r in ok]),
                 "max_steps": max((int(r["steps"]) for r in ok), default=0),
                 "sim_time": _mean([r["sim_time"] for r in ok]),
@@ -262,6 +278,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 def format_table(summary: Sequence[dict[str, Any]]) -> str:
     head = (
         f"{'family':<8}{'dist':<8}{'N':>5}{'succ':>9}{'ops':>8}{'bound':>8}{'ops/bnd':>9}"
+        f"{'peel':>8}{'ops/peel':>9}"
         f"{'steps':>8}{'max st':>8}{'time s':>8}{'abort run':>10}{'aborts':>8}"
     )
     lines = [head, "-" * len(head)]
@@ -269,7 +286,7 @@ def format_table(summary: Sequence[dict[str, Any]]) -> str:
         lines.append(
             f"{s['family']:<8}{s['distances']:<8}{s['n']:>5}"
             f"{str(s['success']) + '/' + str(s['episodes']):>9}{s['ops']:>8.2f}{s['bound']:>8.2f}"
-            f"{s['ratio']:>9.3f}{s['steps']:>8.1f}{s['max_steps']:>8d}{s['sim_time']:>8.1f}"
+            f"{s['ratio']:>9.3f}{s['peel']:>8.2f}{s['peel_ratio']:>9.3f}{s['steps']:>8.1f}{s['max_steps']:>8d}{s['sim_time']:>8.1f}"
             f"{s['max_abort_streak']:>10d}{s['aborts']:>8.2f}"
         )
     return "\n".join(lines)
@@ -300,11 +317,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(f"--workers must be >= 1, got {args.workers}")
     if args.max_steps is not None and args.max_steps < 1:
         ap.error(f"--max-steps must be >= 1, got {args.max_steps}")
+    # Smallest swarms first, so a run cut short still has complete rows for them.
     tasks = [
         (args.rule, fam, dist, n, args.seed_base + s, args.max_steps)
+        for n in sorted(args.sizes)
         for fam in args.families
         for dist in args.distances
-        for n in args.sizes
         for s in range(args.seeds)
     ]
     done = [0]
@@ -320,21 +338,42 @@ def main(argv: Sequence[str] | None = None) -> int:
                 flush=True,
             )
 
+    rows: list[dict[str, Any]] = []
+    out = open(args.csv, "w", newline="") if args.csv else None  # noqa: SIM115
+    writer: csv.DictWriter | None = None
+
+    def on_row(r: dict[str, Any]) -> None:
+        nonlocal writer
+        rows.append(r)
+        if out is not None:  # row by row, so a run cut short keeps what it measured
+            if writer is None:
+                writer = csv.DictWriter(out, fieldnames=list(r))
+                writer.writeheader()
+            writer.writerow(r)
+            out.flush()
+        progress(r)
+
+    # SIGTERM (e.g. from `timeout`) ends the run like Ctrl-C: the table of what finished.
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     t0 = time.perf_counter()
-    rows = run_all(tasks, args.workers, progress)
+    cut = False
+    try:
+        run_all(tasks, args.workers, on_row)
+    except KeyboardInterrupt:
+        cut = True
+    finally:
+        if out is not None:
+            out.close()
     wall = time.perf_counter() - t0
-    if args.csv:
-        with open(args.csv, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
     print(
         f"rule {args.rule}; {args.seeds} seed(s) from {args.seed_base}; step cap "
         f"{args.max_steps if args.max_steps is not None else '400 + 20 N'}; "
-        f"{len(tasks)} episodes in {wall:.1f} s on {args.workers} worker(s)"
+        f"{len(rows)} of {len(tasks)} episodes in {wall:.1f} s on {args.workers} worker(s)"
+        + (" (cut short: the table covers the finished episodes)" if cut else "")
     )
-    print(format_table(summarise(rows)))
-    return 0
+    if rows:
+        print(format_table(summarise(rows)))
+    return 1 if cut else 0
 
 
 if __name__ == "__main__":
