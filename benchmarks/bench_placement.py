@@ -75,7 +75,6 @@ def main() -> None:
     versions = {"current": placement}
     if args.baseline:
         versions = {"baseline": _load(args.baseline), **versions}
-    print(f"numba kernels: {placement.HAVE_NUMBA}")
     print(f"{'N':>5} {'function':<28} {'version':<9} {'median us':>10} {'best pass':>10}")
     for n in args.sizes:
         seeds = range(args.calls)

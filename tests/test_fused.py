@@ -2,7 +2,7 @@
 its hand-backs (safety filter, bearing ties, pair rebuilds), the watch semantics of
 ``World.advance`` and the env's ``physics`` option.
 
-The fused backend is not bit-identical to the reference (its modulus, ``atan2`` and complex
+The fused physics is not bit-identical to the reference (its modulus, ``atan2`` and complex
 products are numba's), so agreement is asserted to a tolerance far below any physical length
 (1e-9 m) and far above rounding; the guarantees (every tree edge within ``R_range``, speed limit,
 collision guard) are asserted exactly, as for the reference.
@@ -13,19 +13,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarm_env.env import config as config_module
 from swarm_env.env.actions import LT
 from swarm_env.env.config import SwarmConfig
 from swarm_env.env.parallel_env import parallel_env
 from swarm_env.env.scheduler import Scheduler
 from swarm_env.topology.tree import Tree
-from swarm_env.world import _fused
 from swarm_env.world.params import WorldParams
 from swarm_env.world.placement import random_connected_positions, random_spanning_tree
 from swarm_env.world.safety import edge_lengths
 from swarm_env.world.world import World
-
-pytestmark = pytest.mark.skipif(not _fused.HAVE_NUMBA, reason="the fused backend needs numba")
 
 P = WorldParams()
 
@@ -53,7 +49,7 @@ def _attraction(edges: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarr
 def _pair(n: int, seed: int) -> tuple[World, World, np.ndarray | None]:
     pos, edges = _start(n, seed)
     att = _attraction(edges, n, np.random.default_rng(seed + 1))
-    return World(P, pos, edges), World(P, pos, edges, backend="fused"), att
+    return World(P, pos, edges), World(P, pos, edges, physics="fused"), att
 
 
 @pytest.mark.parametrize("n", [2, 5, 15, 60])
@@ -83,7 +79,7 @@ def test_guarantees_hold_at_every_tick(seed: int) -> None:
     """Edges within R_range, speeds within v_max, no pair closer than min(r_collision, start)."""
     n = 15
     pos, edges = _start(n, 100 + seed)
-    w = World(P, pos, edges, backend="fused")
+    w = World(P, pos, edges, physics="fused")
     rng = np.random.default_rng(seed)
     iu, ju = np.triu_indices(n, 1)
 
@@ -112,7 +108,7 @@ def _stretched() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def test_a_stretched_edge_goes_through_the_reference_safety_filter() -> None:
     pos, edges, att = _stretched()
-    ref, fus = World(P, pos, edges), World(P, pos, edges, backend="fused")
+    ref, fus = World(P, pos, edges), World(P, pos, edges, physics="fused")
     calls: list[int] = []
     original = World._finish_tick
 
@@ -139,7 +135,7 @@ def test_a_bearing_tie_runs_the_reference_tick_bit_for_bit(attract) -> None:
     pos = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.5]])
     edges = np.array([[0, 1], [0, 2], [0, 3]])
     att = None if attract is None else np.array(attract)
-    ref, fus = World(P, pos, edges), World(P, pos, edges, backend="fused")
+    ref, fus = World(P, pos, edges), World(P, pos, edges, physics="fused")
     ref.tick(att)
     fus.tick(att)
     assert np.array_equal(fus.positions, ref.positions)  # the reference itself ran this tick
@@ -150,7 +146,7 @@ def test_a_bearing_tie_runs_the_reference_tick_bit_for_bit(attract) -> None:
 
 def test_advance_stops_after_the_tick_a_watched_group_becomes_ready() -> None:
     """A leaf transfer's pull: robot 3 is drawn to robot 2; the group is ready once the new link
-    3-2 is within the limit. Both backends stop at that tick, and the reference does so at the
+    3-2 is within the limit. Both physics stop at that tick, and the reference does so at the
     first tick where the scheduler's test holds."""
     pos = np.array([[0.0, 0.0], [1.5, 0.0], [3.0, 0.0], [0.0, 1.5]])
     edges = np.array([[0, 1], [1, 2], [0, 3]])
@@ -159,8 +155,8 @@ def test_advance_stops_after_the_tick_a_watched_group_becomes_ready() -> None:
     owner = np.zeros(1, dtype=np.int64)
     limit2 = 1.2**2
     stops = []
-    for backend in ("auto", "fused"):
-        w = World(P, pos, edges, backend=backend)
+    for physics in ("reference", "fused"):
+        w = World(P, pos, edges, physics=physics)
         k = w.advance(10_000, att, watch, owner, 1, limit2)
         d = w.positions[3] - w.positions[2]
         assert d @ d <= limit2
@@ -179,22 +175,12 @@ def test_advance_stops_after_the_tick_a_watched_group_becomes_ready() -> None:
 
 def test_advance_validates_its_arguments() -> None:
     pos, edges = _start(5, 0)
-    w = World(P, pos, edges, backend="fused")
+    w = World(P, pos, edges, physics="fused")
     with pytest.raises(ValueError, match="max_ticks must be >= 0"):
         w.advance(-1)
     with pytest.raises(ValueError, match="watch must be"):
         w.advance(1, None, np.zeros((2, 3), np.int64), np.zeros(2, np.int64), 1, 1.0)
     assert w.advance(0) == 0 and w.ticks == 0
-
-
-def test_fused_needs_numba(monkeypatch: pytest.MonkeyPatch) -> None:
-    pos, edges = _start(5, 0)
-    monkeypatch.setattr(_fused, "HAVE_NUMBA", False)
-    with pytest.raises(ValueError, match="backend='fused' needs numba"):
-        World(P, pos, edges, backend="fused")
-    monkeypatch.setattr(config_module, "HAVE_NUMBA", False)
-    with pytest.raises(ValueError, match="physics = 'fused' is invalid here: it needs numba"):
-        SwarmConfig(physics="fused")
 
 
 def test_physics_option_is_validated() -> None:
@@ -311,6 +297,6 @@ def test_a_copied_fused_world_continues_exactly_as_the_original() -> None:
     twins = [copy.deepcopy(fus), pickle.loads(pickle.dumps(fus))]
     fus.advance(60, att)
     for w in twins:
-        assert w.backend == "fused"
+        assert w.physics == "fused"
         w.advance(60, att)
         assert np.array_equal(w.positions, fus.positions) and w.ticks == fus.ticks

@@ -4,8 +4,8 @@ Every held-out benchmark seed is defined by :func:`random_connected_positions` a
 :func:`random_spanning_tree`, so the faster versions must return bit-identical results for the
 same generator state *and* leave the generator in the same state (same draws, same order, same
 sizes). The ``_reference_*`` functions below are the implementations as they were before the
-speed-up (commit e034f70), copied verbatim except for their names; every test compares the
-current functions with them, on the compiled (numba) and the pure-Python paths.
+speed-up (commit e034f70), copied verbatim except for their names: the oracles every test
+compares the current functions with.
 """
 
 from __future__ import annotations
@@ -190,23 +190,6 @@ def _reference_random_spanning_tree(
 
 # ---------------------------------------------------------------- helpers
 
-BACKENDS = [
-    pytest.param(
-        "numba",
-        marks=pytest.mark.skipif(not placement.HAVE_NUMBA, reason="numba is not installed"),
-    ),
-    "numpy",
-]
-
-
-@pytest.fixture(params=BACKENDS)
-def backend(request, monkeypatch):
-    """Run the test on the compiled kernels, then as if numba were absent."""
-    if request.param == "numpy":
-        monkeypatch.setattr(placement, "HAVE_NUMBA", False)
-    return request.param
-
-
 def _twin_rngs(seed: int, kind: str = "pcg64", odd: bool = False):
     """Two generators in the same state; ``odd`` leaves half a 64-bit draw buffered (the
     ``has_uint32`` part of the state that bounded integer draws use)."""
@@ -352,7 +335,7 @@ def _line(n: int, step: float) -> NDArray[np.float64]:
 
 @pytest.mark.parametrize("n", SIZES + [250])
 @pytest.mark.parametrize("radius", [P.R_mission, P.R_range, 5.0])
-def test_spanning_tree_bit_identical(backend: str, n: int, radius: float) -> None:
+def test_spanning_tree_bit_identical(n: int, radius: float) -> None:
     for seed in range(25 if n <= 40 else 5):
         pos = _reference_random_connected_positions(n, np.random.default_rng(10**6 + seed), P)
         r1, r2 = _twin_rngs(seed, odd=seed % 3 == 1)
@@ -363,7 +346,7 @@ def test_spanning_tree_bit_identical(backend: str, n: int, radius: float) -> Non
 
 
 @pytest.mark.parametrize("kind", ["pcg64dxsm", "mt19937", "philox", "sfc64"])
-def test_spanning_tree_bit_identical_other_bit_generators(backend: str, kind: str) -> None:
+def test_spanning_tree_bit_identical_other_bit_generators(kind: str) -> None:
     for seed in range(8):
         pos = _reference_random_connected_positions(30, np.random.default_rng(seed), P)
         r1, r2 = _twin_rngs(seed, kind, odd=seed % 2 == 1)
@@ -375,7 +358,7 @@ def test_spanning_tree_bit_identical_other_bit_generators(backend: str, kind: st
 
 
 @pytest.mark.parametrize("n", [40, 150])
-def test_spanning_tree_long_walks_cross_blocks(backend: str, n: int) -> None:
+def test_spanning_tree_long_walks_cross_blocks(n: int) -> None:
     # A path (robots 1 m apart on a line, radius R_mission) or a ladder has hitting times
     # ~ n**2, so at n = 150 the walk draws several 4096-number blocks.
     ladder = np.concatenate((_line(n // 2, 1.0), _line(n - n // 2, 1.0) + [0.0, 1.0]))
@@ -397,7 +380,7 @@ def test_spanning_tree_long_walks_cross_blocks(backend: str, n: int) -> None:
         assert multi_block >= (1 if n == 150 else 0)
 
 
-def test_spanning_tree_disconnected_identical(backend: str) -> None:
+def test_spanning_tree_disconnected_identical() -> None:
     pos = np.concatenate((_line(5, 1.0), _line(4, 1.0) + [20.0, 0.0], [[0.0, 9.0]]))
     for radius in (1.5, 2.5):
         r1, r2 = _twin_rngs(0)
@@ -408,7 +391,7 @@ def test_spanning_tree_disconnected_identical(backend: str) -> None:
         assert _same_state(r1, r2)
 
 
-def test_spanning_tree_bad_arguments_identical(backend: str) -> None:
+def test_spanning_tree_bad_arguments_identical() -> None:
     for args in (
         (np.zeros((0, 2)), 1.0),
         (np.zeros((3, 3)), 1.0),
@@ -421,13 +404,9 @@ def test_spanning_tree_bad_arguments_identical(backend: str) -> None:
         assert isinstance(want, tuple) and got == want
 
 
-@pytest.mark.parametrize("compiled", [True, False])
-def test_graph_kernel_is_csr_lists(compiled: bool) -> None:
-    # The compiled walk indexes these arrays; they must be _csr_lists' entry for entry, and the
-    # reach flags those of the list search, for any pair order (the k-d tree's is not sorted).
-    if compiled and not placement.HAVE_NUMBA:
-        pytest.skip("numba is not installed")
-    graph = placement._graph_nb if compiled else placement._graph
+def test_graph_kernel_is_csr_lists() -> None:
+    # The walk indexes these arrays; they must be the reference's CSR lists entry for entry, and
+    # the reach flags those of its list search, for any pair order (the k-d tree's is not sorted).
     rng = np.random.default_rng(5)
     for _ in range(200):
         n = int(rng.integers(1, 60))
@@ -440,7 +419,7 @@ def test_graph_kernel_is_csr_lists(compiled: bool) -> None:
         a = np.concatenate((pairs[:, 0], pairs[:, 1]))
         b = np.concatenate((pairs[:, 1], pairs[:, 0]))
         indptr, indices, deg = _reference_csr_lists(a, b, n)
-        gp, gi, reached = graph(pairs, n)
+        gp, gi, reached = placement._graph(pairs, n)
         assert gp.tolist() == indptr and gi.tolist() == indices
         assert reached.tolist() == _reference_reached_from_0(indptr, indices, n)
 
@@ -448,7 +427,7 @@ def test_graph_kernel_is_csr_lists(compiled: bool) -> None:
 # ---------------------------------------------------------------- the env reset
 
 
-def test_env_reset_observations_identical(backend: str, monkeypatch) -> None:
+def test_env_reset_observations_identical(monkeypatch) -> None:
     def reset_all(seeds):
         env = parallel_env(n_robots=15)
         out = []

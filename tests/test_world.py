@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from oracles import world_control as oracle
 from scipy.spatial.distance import pdist
 from scipy.stats import chisquare
 from strategies import trees
@@ -34,10 +35,8 @@ from swarm_env.world.placement import (
 from swarm_env.world.safety import (
     MAX_HALVINGS,
     ConnectivityViolation,
-    advance,
     edge_lengths,
     filter_inplace,
-    pair_lengths,
     safety_filter,
 )
 from swarm_env.world.world import World
@@ -271,88 +270,33 @@ def test_collision_guard_stops_a_head_on_approach() -> None:
 
 
 # ---------------------------------------------------------------------------- controller
-def reference_command(
-    params: WorldParams, pos: np.ndarray, edges: np.ndarray, attract: np.ndarray
-) -> np.ndarray:
-    """The control law of swarm_env.world.controller, written robot by robot."""
-    n = pos.shape[0]
-    v = np.zeros((n, 2))
-    nbrs: list[list[int]] = [[] for _ in range(n)]
-    for a, b in edges.tolist():
-        nbrs[a].append(b)
-        nbrs[b].append(a)
-    edge_set = {frozenset(x) for x in edges.tolist()}
-    tethers = {frozenset(x) for x in attract.tolist() if frozenset(x) in edge_set}
-    for a, b in edges.tolist():
-        d = pos[b] - pos[a]
-        L = float(np.hypot(*d))
-        if frozenset((a, b)) in tethers:
-            s = max(L - params.R_transfer, 0.0)
-        else:
-            s = L - params.R_mission
-        v[a] += params.k_spring * s * d / L
-        v[b] -= params.k_spring * s * d / L
-    for i in range(n):
-        if len(nbrs[i]) < 2:
-            continue
-        th = {q: math.atan2(*(pos[q] - pos[i])[::-1]) for q in nbrs[i]}
-        ring = sorted(nbrs[i], key=lambda q: th[q])
-        k = len(ring)
-        for m, q in enumerate(ring):
-            a, b = th[ring[m - 1]], th[ring[(m + 1) % k]]
-            gap = 2 * math.pi if k == 2 else (b - a) % (2 * math.pi)
-            err = (a + gap / 2 - th[q] + math.pi) % (2 * math.pi) - math.pi
-            d = pos[q] - pos[i]
-            push = (
-                params.k_bearing * params.R_mission * err * np.array([-d[1], d[0]]) / np.hypot(*d)
-            )
-            v[q] += push
-            v[i] -= push
-    for a, c in attract.tolist():
-        d = pos[c] - pos[a]
-        L = float(np.hypot(*d))
-        v[a] += params.k_attract * max(L - params.attract_target, 0.0) * d / L
-
-    def clip(v: np.ndarray) -> np.ndarray:
-        sp = np.hypot(v[:, 0], v[:, 1])
-        return v * (params.v_max / np.maximum(sp, params.v_max))[:, None]
-
-    close = [
-        (i, j)
-        for i in range(n)
-        for j in range(i + 1, n)
-        if np.hypot(*(pos[i] - pos[j])) < params.r_repulsion
-    ]
-    if close:
-        v = clip(v)
-        for i, j in close:
-            d = pos[i] - pos[j]
-            L = float(np.hypot(*d))
-            mag = (
-                params.k_repulsion
-                * (params.r_repulsion - L)
-                / (params.r_repulsion - params.r_collision)
-            )
-            v[i] += mag * d / L
-            v[j] -= mag * d / L
-    return clip(v)
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_controller_matches_robot_by_robot_reference(seed: int) -> None:
+def _shaken_state(seed: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A realised random tree, shaken so every term (tether, attraction, repulsion) is active."""
     rng = np.random.default_rng(seed)
-    n = 25
     tree = Tree(n, [(i, int(rng.integers(i))) for i in range(1, n)])
-    edges = tree.edge_array()
-    # Realised, then shaken so that every term (spring, bearing, repulsion) is active.
+    edges = np.array(tree.edge_array())
     pos = realise_tree(tree, rng, P, min_separation=0.3) + rng.normal(scale=0.15, size=(n, 2))
-    # Attraction: three along tree edges (tethers) and one across the tree.
-    a = int(edges[5, 0])
-    attract = np.concatenate((edges[:3], [[a, (a + 7) % n]]))
-    w = World(P, pos, edges)
+    pick = edges[rng.choice(n - 1, size=min(4, n - 1), replace=False)]
+    extra = rng.integers(0, n, size=(3, 2))
+    attract = np.concatenate((pick, extra[extra[:, 0] != extra[:, 1]]))
+    return pos, edges, attract
+
+
+# The oracle sums the terms in another order with hypot and atan2: agreement to rounding (speeds
+# are <= v_max = 0.5 m/s, so 1e-12 m/s is a few hundred ulps).
+CMD_ATOL = 1e-12
+
+
+@FAST
+@given(st.integers(0, 2**32 - 1), st.integers(2, 70))
+def test_controller_matches_robot_by_robot_oracle(seed: int, n: int) -> None:
+    pos, edges, attract = _shaken_state(seed, n)
+    try:
+        w = World(P, pos, edges)
+    except ValueError:
+        return  # the shake stretched an edge past R_range (rare): not a valid state
     got = w.command(attract)
-    want = reference_command(P, pos, edges, attract)
-    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got, oracle.command(P, pos, edges, attract), rtol=0, atol=CMD_ATOL)
     assert w.ticks == 0  # command() does not advance time
     assert np.array_equal(w.positions, pos)
 
@@ -362,7 +306,7 @@ def test_controller_reference_exercises_repulsion() -> None:
     edges = np.array([[0, 1], [1, 3], [2, 3]])
     w = World(P, pos, edges)
     got = w.command()
-    np.testing.assert_allclose(got, reference_command(P, pos, edges, np.zeros((0, 2), int)))
+    np.testing.assert_allclose(got, oracle.command(P, pos, edges, None), rtol=0, atol=CMD_ATOL)
     assert got[1, 1] < 0 and got[2, 1] > 0  # robots 1 and 2 (0.3 m apart) push apart
 
 
@@ -398,7 +342,7 @@ def test_close_pairs_matches_brute_force(n: int) -> None:
     st.integers(0, 2**32 - 1),
     st.sampled_from([0.1, 1.0, 30.0, 1e4]),
 )
-def test_compiled_dense_pairs_are_close_pairs_in_the_same_order(n: int, seed: int, scale: float):
+def test_dense_pairs_are_pdists_in_the_same_order(n: int, seed: int, scale: float):
     rng = np.random.default_rng(seed)
     pos = rng.normal(scale=scale, size=(n, 2)) + rng.choice([0.0, 1e3])
     r = float(np.quantile(pdist(pos), 0.2))  # a radius that keeps about a fifth of the pairs
@@ -573,7 +517,7 @@ def test_connectivity_violation_when_the_filter_is_broken(monkeypatch) -> None:
 
     def no_filter(z, v, ecat, R, dt, new, **kw):  # a "filter" that lets anything through
         v[:] = runaway
-        advance(z, v, dt, new)
+        new[:] = z + v * dt
         return 0
 
     monkeypatch.setattr(world_module, "filter_inplace", no_filter)
@@ -596,16 +540,15 @@ def test_connectivity_violation_on_forced_bad_state_and_bad_set_edges() -> None:
         w.tick(np.array([[2, 0]]))  # the broken edge cannot be repaired by standing still
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_world_input_validation(backend: str) -> None:
+def test_world_input_validation() -> None:
     two = np.array([[0.0, 0.0], [1.0, 0.0]])
     with pytest.raises(ValueError, match="R_range"):
-        World(P, np.array([[0.0, 0.0], [3.0, 0.0]]), [[0, 1]], backend=backend)
+        World(P, np.array([[0.0, 0.0], [3.0, 0.0]]), [[0, 1]])
     with pytest.raises(ValueError, match=re.escape("duplicate edge [0, 1]")):
-        World(P, two, [[0, 1], [1, 0]], backend=backend)
+        World(P, two, [[0, 1], [1, 0]])
     three = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
     with pytest.raises(ValueError, match=re.escape("duplicate edge [1, 2]")):
-        World(P, three, [[2, 1], [0, 1], [1, 2], [0, 2]], backend=backend)
+        World(P, three, [[2, 1], [0, 1], [1, 2], [0, 2]])
     with pytest.raises(ValueError, match="itself"):
         World(P, two, [[1, 1]])
     with pytest.raises(ValueError, match="outside"):
@@ -850,12 +793,19 @@ def scenario_start(kind: str, n: int, rng: np.random.Generator) -> tuple[np.ndar
 
 
 def run_lockstep(
-    worlds: list[World], edges: np.ndarray, rng: np.random.Generator, ticks: int
+    worlds: list[World],
+    edges: np.ndarray,
+    rng: np.random.Generator,
+    ticks: int,
+    oracle_every: int = 0,
 ) -> tuple[np.ndarray, Counter]:
     """Drive ``worlds`` with the same scripted inputs; assert they agree bit for bit every tick.
 
-    Returns the edge array in use at the end and counts of what the run exercised (ticks in
-    which the filter slowed someone, repulsion was active, a tether was pulled).
+    With ``oracle_every``, also check the first world against the oracles at every tick
+    (:func:`check_against_oracles`; the command's robot-by-robot oracle every
+    ``oracle_every``-th tick). Returns the edge array in use at the end and counts of what the
+    run exercised (ticks in which the filter slowed someone, repulsion was active, a tether was
+    pulled).
     """
     n = worlds[0].n
     att = None
@@ -875,8 +825,15 @@ def run_lockstep(
             for w in worlds:
                 w.set_edges(edges)
         before = np.array(worlds[0].positions)
+        if oracle_every:
+            expect = check_against_oracles(worlds[0], att, edges, t % oracle_every == 0)
         for w in worlds:
             w.tick(att)
+        if oracle_every:
+            v, new, slowed = expect
+            assert same_bits(worlds[0].velocities, v.view(np.float64).reshape(n, 2)), f"tick {t}"
+            assert same_bits(worlds[0].positions, new.view(np.float64).reshape(n, 2)), f"tick {t}"
+            assert worlds[0].last_slowed == slowed, f"tick {t}"
         for w in worlds[1:]:
             assert same_bits(w.positions, worlds[0].positions), f"tick {t}"
             assert same_bits(w.velocities, worlds[0].velocities), f"tick {t}"
@@ -922,246 +879,53 @@ def pickle_round_trip(w: World) -> World:
     return pickle.loads(pickle.dumps(w))
 
 
-# ---------------------------------------------------------------------------- reference world
-class ReferenceWorld:
-    """The world as first written, kept as the reference for the fast paths (never optimise it).
+# ---------------------------------------------------------------------------- oracles
+def check_against_oracles(
+    w: World, att: np.ndarray | None, edges: np.ndarray, command_too: bool
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Check what ``w``'s next tick will use, and return what the tick must then produce.
 
-    Same control law, same floating-point operations in the same order, computed the plain way:
-    half-edge tables rebuilt from scratch with ``lexsort`` on every edge change, per-half-edge
-    gain and floor arrays for the tethers, and a safety filter that re-integrates and re-measures
-    everything on every pass. :class:`World` must reproduce its trajectories bit for bit.
+    If ``command_too``, the command is checked against the robot-by-robot oracle (to rounding)
+    and the candidate list for completeness (every pair within ``r_repulsion``). The safety
+    filter oracle, given the world's own command and candidate pairs, gives the filtered
+    velocities, the next positions and the slowed count, which the tick must reproduce exactly
+    (the filter only halves or zeroes moves and measures with the same elementwise operations).
     """
-
-    def __init__(self, params: WorldParams, positions: np.ndarray, edges: np.ndarray) -> None:
-        self.p = params
-        self._pos = np.array(positions, dtype=np.float64)
-        self.n = n = self._pos.shape[0]
-        self._z = self._pos.view(np.complex128)[:, 0]
-        self._vel = np.zeros(n, dtype=np.complex128)
-        self._new = np.empty(n, dtype=np.complex128)
-        self.radius = params.r_repulsion + params.pair_skin
-        self.half_skin = 0.5 * params.pair_skin * (1 - 1e-9)
-        self.travel = np.inf
-        self.pcat = np.zeros(0, dtype=np.intp)
-        self.attract: np.ndarray | None = None
-        self.au = self.aa = np.zeros(0, dtype=np.intp)
-        self.last_slowed = 0
-        self.set_edges(edges)
-
-    @property
-    def positions(self) -> np.ndarray:
-        return self._pos
-
-    @property
-    def velocities(self) -> np.ndarray:
-        return self._vel.view(np.float64).reshape(self.n, 2)
-
-    def set_edges(self, edges: np.ndarray) -> None:
-        e = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
-        self.ecat = np.ascontiguousarray(e.T).reshape(-1)
-        eu, ev = e[:, 0].copy(), e[:, 1].copy()
-        n, m = self.n, eu.size
-        hc = np.concatenate((eu, ev))
-        hq = np.concatenate((ev, eu))
-        perm = np.lexsort((hq, hc))
-        inv = np.empty_like(perm)
-        inv[perm] = np.arange(2 * m)
-        hc, hq = hc[perm], hq[perm]
-        self.h = 2 * m
-        self.hc = hc
-        self.hcat = np.concatenate((hq, hc))
-        self.twin = inv[(perm + m) % (2 * m)] if m else perm
-        deg = np.bincount(hc, minlength=n)
-        starts = np.zeros(n, dtype=np.intp)
-        np.cumsum(deg[:-1], out=starts[1:])
-        self.starts = starts
-        self.all_have_edges = bool(m) and bool((deg > 0).all())
-        gdeg, gstart = deg[hc], starts[hc]
-        rank = np.arange(2 * m) - gstart
-        one = np.maximum(gdeg, 1)
-        self.prevnext = np.concatenate((gstart + (rank - 1) % one, gstart + (rank + 1) % one))
-        first = (rank == 0).astype(np.float64)
-        last = (rank == gdeg - 1).astype(np.float64)
-        self.shift2 = 2 * math.pi * (last - first)
-        self.key_off = hc.astype(np.float64) * 8.0
-        self.kw = np.where(gdeg >= 2, -0.5 * self.p.k_bearing * self.p.R_mission, 0.0)
-        self.hkey = hc.astype(np.int64) * n + hq
-        self._tables()
-
-    def _tables(self) -> None:
-        p, au, aa = self.p, self.au, self.aa
-        self.kt = np.full(self.h, p.k_spring * p.R_mission)
-        floor = np.full(self.h, -np.inf)
-        on_edge = np.zeros(au.size, dtype=bool)
-        ha = np.zeros(0, dtype=np.intp)
-        if au.size and self.h:
-
-            def lookup(a: np.ndarray, c: np.ndarray) -> np.ndarray:
-                key = a.astype(np.int64) * self.n + c
-                k = np.minimum(np.searchsorted(self.hkey, key), self.h - 1)
-                return np.where(self.hkey[k] == key, k, -1)
-
-            ha = lookup(au, aa)
-            on_edge = ha >= 0
-            ha = ha[on_edge]
-            for k in (ha, lookup(aa[on_edge], au[on_edge])):
-                self.kt[k] = p.k_spring * p.R_transfer
-                floor[k] = 0.0
-        self.floor = floor if ha.size else None
-        self.ha = ha
-        self.acat = np.concatenate((aa[~on_edge], au[~on_edge]))
-        self.au_off = au[~on_edge].copy()
-
-    def _attraction(self, attract: np.ndarray | None) -> None:
-        a = None if attract is None or np.asarray(attract).size == 0 else np.asarray(attract)
-        if (a is None) != (self.attract is None) or (
-            a is not None and not np.array_equal(a, self.attract)
-        ):
-            self.attract = None if a is None else a.copy()
-            self.au = np.zeros(0, np.intp) if a is None else a[:, 0].astype(np.intp)
-            self.aa = np.zeros(0, np.intp) if a is None else a[:, 1].astype(np.intp)
-            self._tables()
-
-    @staticmethod
-    def _clip(v: np.ndarray, vmax: float) -> float:
-        sp = np.abs(v)
-        top = float(sp.max()) if sp.size else 0.0
-        np.maximum(sp, vmax, out=sp)
-        np.divide(vmax, sp, out=sp)
-        v *= sp
-        return min(top, vmax)
-
-    def _command(self, z: np.ndarray, out: np.ndarray) -> float:
-        p, n, h = self.p, self.n, self.h
-        if h:
-            zz = z.take(self.hcat)
-            D = zz[:h] - zz[h:]
-            inv = 1.0 / np.abs(D)
-            theta = np.arctan2(D.imag, D.real)
-            order = np.argsort(theta + self.key_off)
-            ts = theta.take(order)
-            ab = ts.take(self.prevnext)
-            e2 = ab[:h] + ab[h:]
-            ts *= 2.0
-            e2 -= ts
-            e2 += self.shift2
-            berr = np.empty(h)
-            berr[order] = e2
-            berr *= self.kw
-            berr *= inv
-            re = p.k_spring - self.kt * inv
-            if self.floor is not None:
-                re = np.maximum(re, self.floor)
-                fa = inv.take(self.ha)
-                fa *= -p.k_attract * p.attract_target
-                fa += p.k_attract
-                np.maximum(fa, 0.0, out=fa)
-                np.add.at(re, self.ha, fa)
-            coef = np.empty(h, dtype=np.complex128)
-            coef.real = re
-            coef.imag = berr.take(self.twin) + berr
-            coef *= D
-            if self.all_have_edges:
-                np.add.reduceat(coef, self.starts, out=out)
-            else:
-                out.real = np.bincount(self.hc, coef.real, n)
-                out.imag = np.bincount(self.hc, coef.imag, n)
-        else:
-            out[:] = 0.0
-        m = self.acat.size // 2
-        if m:
-            zz = z.take(self.acat)
-            dz = zz[:m] - zz[m:]
-            f = np.abs(dz)
-            np.divide(-p.k_attract * p.attract_target, f, out=f)
-            f += p.k_attract
-            np.maximum(f, 0.0, out=f)
-            dz *= f
-            np.add.at(out, self.au_off, dz)
-        c = self.pcat.size // 2
-        self.pair_dist = np.zeros(0)
-        if c:
-            zz = z.take(self.pcat)
-            dz = zz[:c] - zz[c:]
-            d = np.abs(dz)
-            self.pair_dist = d
-            rep_r = p.r_repulsion
-            if d.min() < rep_r:
-                self._clip(out, p.v_max)
-                f = np.maximum(rep_r - d, 0.0)
-                f *= p.k_repulsion / (p.r_repulsion - p.r_collision)
-                f /= d
-                dz *= f
-                w = np.concatenate((dz, -dz))
-                out.real += np.bincount(self.pcat, w.real, n)
-                out.imag += np.bincount(self.pcat, w.imag, n)
-        return self._clip(out, p.v_max)
-
-    def _filter(self, v: np.ndarray) -> int:
-        z, new, R, dt, r_min = self._z, self._new, self.p.R_range, self.p.dt, self.p.r_collision
-        ecat, pcat, old = self.ecat, self.pcat, self.pair_dist
-        advance(z, v, dt, new)
-        if not (pcat.size and pair_lengths(new, pcat).min() < r_min) and (
-            ecat.size == 0 or pair_lengths(new, ecat).max() <= R
-        ):
-            return 0
-        e, c = ecat.size // 2, pcat.size // 2
-        slowed = np.zeros(self.n, dtype=bool)
-        halvings = 0
-        while True:
-            mark = np.zeros(self.n, dtype=bool)
-            bad = ~(pair_lengths(new, ecat) <= R)
-            mark[ecat[:e][bad]] = mark[ecat[e:][bad]] = True
-            if c:
-                nd = pair_lengths(new, pcat)
-                hit = ~(nd >= r_min) & ~(nd >= old)
-                mark[pcat[:c][hit]] = mark[pcat[c:][hit]] = True
-            if not mark.any():
-                return int(np.count_nonzero(slowed))
-            slowed |= mark
-            if halvings < MAX_HALVINGS:
-                v[mark] *= 0.5
-                halvings += 1
-            else:
-                assert v[mark].any(), "the reference filter is stuck"
-                v[mark] = 0.0
-            advance(z, v, dt, new)
-
-    def tick(self, attract: np.ndarray | None = None) -> None:
-        self._attraction(attract)
-        if self.travel > self.half_skin:
-            pairs = close_pairs(self._pos, self.radius)
-            self.pcat = np.ascontiguousarray(pairs.T).reshape(-1)
-            self.travel = 0.0
-        top = self._command(self._z, self._vel)
-        self.last_slowed = self._filter(self._vel)
-        self._z[...] = self._new
-        self.travel += top * self.p.dt
-        assert (pair_lengths(self._z, self.ecat) <= self.p.R_range).all()
+    pos = np.array(w.positions)
+    cmd = w.command(att)  # rebuilds the candidate list if due, as the tick would
+    pcat = w._pairs.pcat
+    if command_too:
+        want = oracle.command(P, pos, edges, att)
+        np.testing.assert_allclose(cmd, want, rtol=0, atol=CMD_ATOL)
+        c = pcat.size // 2
+        listed = {tuple(sorted(x)) for x in zip(pcat[:c].tolist(), pcat[c:].tolist(), strict=True)}
+        assert set(oracle.close_pairs(pos, P.r_repulsion)) <= listed
+    z = pos.view(np.complex128)[:, 0]
+    ecat = np.ascontiguousarray(np.asarray(edges, dtype=np.intp).reshape(-1, 2).T).reshape(-1)
+    v = np.ascontiguousarray(cmd).view(np.complex128)[:, 0]
+    return oracle.safety_filter(z, v, ecat, P.R_range, P.dt, pcat, P.r_collision, MAX_HALVINGS)
 
 
-REFERENCE_CASES = [
-    ("random", 15, 1, 300),
-    ("random", 60, 2, 300),
-    ("star", 15, 4, 200),
-    ("star", 40, 7, 200),  # hub of degree 39: long reduction groups
-    ("caterpillar", 60, 5, 300),
-    ("forest", 60, 8, 300),  # isolated robots: the bincount path
-    ("random", 250, 6, 200),  # the filter re-measures incrementally from here on
-    ("random", 1000, 3, 300),
+# (kind, n, seed, ticks, oracle_every): the command's oracle is slow at large n.
+ORACLE_CASES = [
+    ("random", 15, 1, 300, 1),
+    ("random", 60, 2, 300, 1),
+    ("star", 15, 4, 200, 1),
+    ("star", 40, 7, 200, 1),  # hub of degree 39: long reduction groups
+    ("caterpillar", 60, 5, 300, 1),
+    ("forest", 60, 8, 300, 1),  # isolated robots: the bincount path
+    ("random", 250, 6, 200, 10),
+    ("random", 1000, 3, 300, 50),
 ]
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-@pytest.mark.parametrize(("kind", "n", "seed", "ticks"), REFERENCE_CASES)
-def test_world_matches_the_reference_bit_for_bit(
-    kind: str, n: int, seed: int, ticks: int, backend: str
-) -> None:
+@pytest.mark.parametrize(("kind", "n", "seed", "ticks", "every"), ORACLE_CASES)
+def test_world_ticks_match_the_oracles(kind: str, n: int, seed: int, ticks: int, every: int):
     rng = np.random.default_rng(seed)
     pos, edges = scenario_start(kind, n, rng)
-    worlds = [World(P, pos, edges, backend=backend), ReferenceWorld(P, pos, edges)]
-    _, seen = run_lockstep(worlds, edges, rng, ticks)  # type: ignore[list-item]
-    assert worlds[0].ticks == ticks
+    w = World(P, pos, edges)
+    _, seen = run_lockstep([w], edges, rng, ticks, oracle_every=every)
+    assert w.ticks == ticks
     if n >= 60 and kind != "forest":  # it exercised the filter, repulsion and tethers
         assert min(seen["slowed"], seen["repulsion"], seen["tether"]) > 0, seen
 
@@ -1184,44 +948,43 @@ def edge_sets(draw: st.DrawFn) -> tuple[int, np.ndarray]:
 
 
 @FAST
-@given(edge_sets(), st.integers(0, 2**32 - 1), st.sampled_from(["numpy", "numba"]))
-def test_controller_tables_match_the_reference_construction(case, seed: int, backend: str) -> None:
+@given(edge_sets(), st.integers(0, 2**32 - 1))
+def test_controller_tables_match_the_oracle(case, seed: int) -> None:
+    # Integer work and constants: exact.
     n, edges = case
     rng = np.random.default_rng(seed)
     pos = rng.uniform(-0.8, 0.8, size=(n, 2))  # every pair within R_range: any edge set fits
-    w = World(P, pos, np.zeros((0, 2), dtype=np.int64), backend=backend)
+    w = World(P, pos, np.zeros((0, 2), dtype=np.int64))
     w.set_edges(edges)
-    ref = ReferenceWorld(P, pos, edges)
+    want = oracle.half_edge_tables(n, edges, -0.5 * P.k_bearing * P.R_mission)
     c = w._ctrl
-    assert c.h == ref.h
+    assert c.h == want["hkey"].size
     for name in ("hkey", "hc", "hcat", "twin", "prevnext"):
-        assert np.array_equal(getattr(c, name), getattr(ref, name)), name
+        assert np.array_equal(getattr(c, name), want[name]), name
     for name in ("shift2", "key_off", "kw"):
-        assert same_bits(getattr(c, name), getattr(ref, name)), name
-    assert c.all_have_edges == ref.all_have_edges
-    if c.all_have_edges:
-        assert np.array_equal(c.starts, ref.starts)
+        assert same_bits(getattr(c, name), want[name]), name
+    assert np.array_equal(c._gbounds, want["gbounds"])
+    assert c.all_have_edges == (c.h > 0 and len(set(want["hc"].tolist())) == n)
     # Attraction tables: tether gains and floors, and the pairs off the tree.
     if n >= 2:
         att = rng.integers(0, n, size=(int(rng.integers(1, 8)), 2))
         att = att[att[:, 0] != att[:, 1]]
         if edges.shape[0]:
             att = np.concatenate((att, edges[: int(rng.integers(0, edges.shape[0] + 1))]))
-        ref._attraction(att)
         w.command(att)
-        assert np.array_equal(c._ha, ref.ha)
-        assert same_bits(c._kt, ref.kt)
-        assert (c._floor is None) == (ref.floor is None)
+        want = oracle.attraction_tables(P, n, edges, att)
+        assert np.array_equal(c._ha, want["ha"])
+        assert same_bits(c._kt, want["kt"])
+        assert (c._floor is None) == (want["floor"] is None)
         if c._floor is not None:
-            assert same_bits(c._floor, ref.floor)
-        assert np.array_equal(c._acat, ref.acat) and np.array_equal(c._au_off, ref.au_off)
+            assert same_bits(c._floor, want["floor"])
+        assert np.array_equal(c._acat, want["acat"]) and np.array_equal(c._au_off, want["au_off"])
 
 
 @FAST
-@given(stretched_states(), st.integers(0, 2**32 - 1))
-def test_incremental_and_compiled_filters_are_bit_identical_to_the_plain_one(
-    state, seed: int
-) -> None:
+@given(stretched_states(), st.integers(0, 2**32 - 1), st.integers(0, MAX_HALVINGS))
+def test_filter_matches_the_plain_oracle(state, seed: int, max_halvings: int) -> None:
+    # Exact: the filter's decisions are comparisons of the same moduli, its changes halvings.
     tree, pos, vel, dt = state
     e = tree.edge_array()
     if not (edge_lengths(pos, e) <= P.R_range).all():
@@ -1235,58 +998,22 @@ def test_incremental_and_compiled_filters_are_bit_identical_to_the_plain_one(
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
     pcat = np.ascontiguousarray(pairs.T).reshape(-1)
     r_min = float(rng.choice([0.0, 0.25, 1.0]))
-    out = []
-    for inc, compiled in ((False, False), (True, False), (False, True)):
-        v = vel.copy().view(np.complex128)[:, 0]
-        new = np.empty_like(z)
-        s = filter_inplace(
-            z,
-            v,
-            ecat,
-            P.R_range,
-            dt,
-            new,
-            pcat=pcat,
-            r_min=r_min,
-            incremental=inc,
-            compiled=compiled,
-        )
-        out.append((s, v.view(np.float64), new.view(np.float64)))
-    for other in out[1:]:
-        assert other[0] == out[0][0]
-        assert same_bits(other[1], out[0][1]) and same_bits(other[2], out[0][2])
+    v = vel.copy().view(np.complex128)[:, 0]
+    new = np.empty_like(z)
+    s = filter_inplace(
+        z, v, ecat, P.R_range, dt, new, pcat=pcat, r_min=r_min, max_halvings=max_halvings
+    )
+    want_v, want_new, want_s = oracle.safety_filter(
+        z, vel.copy().view(np.complex128)[:, 0], ecat, P.R_range, dt, pcat, r_min, max_halvings
+    )
+    assert s == want_s
+    assert same_bits(v.view(np.float64), want_v.view(np.float64))
+    assert same_bits(new.view(np.float64), want_new.view(np.float64))
 
 
-def _shaken_state(seed: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A realised random tree, shaken so every term (tether, attraction, repulsion) is active."""
-    rng = np.random.default_rng(seed)
-    tree = Tree(n, [(i, int(rng.integers(i))) for i in range(1, n)])
-    edges = np.array(tree.edge_array())
-    pos = realise_tree(tree, rng, P, min_separation=0.3) + rng.normal(scale=0.15, size=(n, 2))
-    pick = edges[rng.choice(n - 1, size=min(4, n - 1), replace=False)]
-    extra = rng.integers(0, n, size=(3, 2))
-    attract = np.concatenate((pick, extra[extra[:, 0] != extra[:, 1]]))
-    return pos, edges, attract
-
-
-@FAST
-@given(st.integers(0, 2**32 - 1), st.integers(2, 70))
-def test_compiled_command_is_bit_identical_to_numpy(seed: int, n: int) -> None:
-    pos, edges, attract = _shaken_state(seed, n)
-    try:
-        worlds = [World(P, pos, edges, backend=b) for b in ("numpy", "numba")]
-    except ValueError:
-        return  # the shake stretched an edge past R_range (rare): not a valid state
-    got = [w.command(attract) for w in worlds]
-    assert same_bits(got[0], got[1])
-    for _ in range(5):
-        for w in worlds:
-            w.tick(attract)
-    assert same_bits(worlds[0].positions, worlds[1].positions)
-
-
-def test_compiled_command_defers_to_numpy_on_a_bearing_tie(monkeypatch) -> None:
-    # Robots 1 and 2 on one ray from hub 0: equal bearings, so the sort order is numpy's call.
+def test_a_bearing_tie_takes_numpys_order_and_matches_the_oracle(monkeypatch) -> None:
+    # Robots 1 and 2 on one ray from hub 0: equal bearings, so their order is numpy's argsort's;
+    # the law leaves it open, so the oracle is asked for both orders.
     pos = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.5], [-1.2, -0.4]])
     edges = np.array([[0, 1], [0, 2], [0, 3], [0, 4]])
     seen: list[int] = []
@@ -1297,32 +1024,38 @@ def test_compiled_command_defers_to_numpy_on_a_bearing_tie(monkeypatch) -> None:
         return seen[-1]
 
     monkeypatch.setattr(_kernels, "tree_terms", spy)
-    fast, slow = World(P, pos, edges, backend="numba"), World(P, pos, edges, backend="numpy")
-    assert same_bits(fast.command(), slow.command())
-    assert seen == [_kernels.TIE]
+    w = World(P, pos, edges)
+    got = w.command()
+    assert seen[0] == _kernels.TIE and seen[1] != _kernels.TIE  # then given numpy's order
+    gaps = [np.abs(got - oracle.command(P, pos, edges, None, tie_break=t)).max() for t in (1, -1)]
+    assert min(gaps) <= CMD_ATOL < max(gaps)  # one order exactly, and the two do differ
+    twin = World(P, pos, edges)
     for _ in range(30):
-        fast.tick()
-        slow.tick()
-        assert same_bits(fast.positions, slow.positions)
-    assert seen[-1] != _kernels.TIE  # the spread broke the tie; compiled again
+        w.tick()
+        twin.tick()
+        assert same_bits(w.positions, twin.positions)  # deterministic through the tie
+    assert seen[-1] != _kernels.TIE  # the spread broke the tie
 
 
-def test_backend_validation() -> None:
+def test_physics_validation() -> None:
     two = np.array([[0.0, 0.0], [1.0, 0.0]])
-    with pytest.raises(ValueError, match="backend"):
-        World(P, two, [[0, 1]], backend="fortran")
-    assert World(P, two, [[0, 1]], backend="auto")._ctrl._use_numba == _kernels.HAVE_NUMBA
+    with pytest.raises(ValueError, match="physics must be one of"):
+        World(P, two, [[0, 1]], physics="numba")
+    with pytest.raises(ValueError, match="backend must be 'auto' or 'fused'"):
+        World(P, two, [[0, 1]], backend="numpy")
+    assert World(P, two, [[0, 1]]).physics == "reference"
+    assert World(P, two, [[0, 1]], backend="auto").physics == "reference"
+    assert World(P, two, [[0, 1]], backend="fused").physics == "fused"
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_trajectory_does_not_depend_on_edge_order_or_orientation(backend: str) -> None:
+def test_trajectory_does_not_depend_on_edge_order_or_orientation() -> None:
     rng = np.random.default_rng(11)
     pos, edges = scenario_start("random", 60, rng)
     shuffled = edges[rng.permutation(edges.shape[0])]
     flip = rng.random(edges.shape[0]) < 0.5
     shuffled[flip] = shuffled[flip][:, ::-1]
-    a = World(P, pos, edges, backend=backend)
-    b = World(P, pos, shuffled, backend=backend)
+    a = World(P, pos, edges)
+    b = World(P, pos, shuffled)
     att = attraction_set(60, edges, rng)
     for _ in range(150):
         a.tick(att)
@@ -1333,11 +1066,12 @@ def test_trajectory_does_not_depend_on_edge_order_or_orientation(backend: str) -
 @settings(max_examples=60, deadline=None)
 @given(st.integers(1, 60), st.integers(0, 10**6))
 def test_spanning_tree_csr_is_scipys(n: int, seed: int) -> None:
-    # random_spanning_tree indexes the disk graph's CSR lists; they must be scipy's tocsr()
+    # random_spanning_tree indexes the disk graph's CSR arrays; they must be scipy's tocsr()
     # arrays entry for entry, or the same seed would grow another tree.
     from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order
 
-    from swarm_env.world.placement import _csr_lists
+    from swarm_env.world.placement import _graph
 
     rng = np.random.default_rng(seed)
     pairs = rng.integers(0, n, (int(rng.integers(0, 4 * n)), 2))
@@ -1346,10 +1080,12 @@ def test_spanning_tree_csr_is_scipys(n: int, seed: int) -> None:
     a = np.concatenate((pairs[:, 0], pairs[:, 1]))
     b = np.concatenate((pairs[:, 1], pairs[:, 0]))
     ref = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n)).tocsr()
-    indptr, indices, deg = _csr_lists(a, b, n)
-    assert indptr == ref.indptr.tolist()
-    assert indices == ref.indices.tolist()
-    assert deg == np.diff(ref.indptr).tolist()
+    indptr, indices, reached = _graph(np.ascontiguousarray(pairs, dtype=np.intp).reshape(-1, 2), n)
+    assert indptr.tolist() == ref.indptr.tolist()
+    assert indices.tolist() == ref.indices.tolist()
+    want = np.zeros(n, dtype=bool)
+    want[breadth_first_order(ref, 0, directed=False, return_predecessors=False)] = True
+    assert np.array_equal(reached, want)
 
 
 @settings(max_examples=100, deadline=None)

@@ -1,23 +1,21 @@
-"""The ``"fused"`` physics backend: several whole ticks in one compiled call.
+"""The ``"fused"`` physics: several whole ticks in one compiled call.
 
 Contract
 --------
 :func:`run_ticks` advances the world by up to ``max_ticks`` ticks of the same control law as
 :meth:`swarm_env.world.controller.TreeController.command` followed by the tentative integration
-of :func:`swarm_env.world.safety.advance`, entirely in numba, with no Python between ticks. It
-exists for speed (training): the reference backends spend most of a small swarm's tick in the
-overhead of a few dozen numpy calls. Measured (``benchmarks/bench_world.py``, one thread): 2.0 µs
-per tick at N = 15 against 16.7 for the compiled reference, 6.9 against 24.2 at N = 60, 52
-against 59 at N = 250, and 278 against 204 at N = 1000, where its scalar ``atan2`` and modulus
-cost more than numpy's vectorised ones and the safety filter engages on 14 % of ticks.
+``z + v * dt`` (per real component), entirely in numba, with no Python between ticks. It exists
+for speed (training): the reference physics spends most of a small swarm's tick in the overhead
+of a few dozen numpy calls.
 
-**Not bit-identical.** The complex modulus, ``atan2`` and complex products here are numba's (libm
-and plain multiply-adds), which differ in the last bit from numpy's CPU-specific versions (see
-:mod:`swarm_env.world._kernels`). A fused trajectory therefore agrees with the reference to
-rounding over a tick and drifts apart over long horizons, as a run on another CPU would; it is
-deterministic on a given machine. Everything else is the reference's -- the terms, the bearing
-sort (:func:`swarm_env.world._kernels.tree_terms` itself), the attraction and repulsion factors,
-the two clips -- so the dynamics are the same; only sums may be associated differently.
+**Not bit-identical to the reference physics.** The complex modulus, ``atan2`` and complex
+products here are numba's (libm and plain multiply-adds), which differ in the last bit from the
+numpy versions the reference computes them with (see :mod:`swarm_env.world._kernels`). A fused
+trajectory therefore agrees with the reference to rounding over a tick and drifts apart over
+long horizons, as a run on another CPU would; it is deterministic on a given machine. Everything
+else is the reference's -- the terms, the bearing sort
+(:func:`swarm_env.world._kernels.tree_terms` itself), the attraction and repulsion factors, the
+two clips -- so the dynamics are the same; only sums may be associated differently.
 
 Safety is never left to these numbers alone. A tick is kept only if every tree edge ends at most
 ``R_range * (1 - SAFETY_MARGIN)`` long and no candidate pair ends closer than ``r_collision * (1 +
@@ -40,13 +38,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
-from swarm_env._accel import HAVE_NUMBA
-from swarm_env._accel import njit as _njit
 from swarm_env.world import _kernels
 
-__all__ = ["DONE", "FILTER", "HAVE_NUMBA", "READY", "REBUILD", "SAFETY_MARGIN", "TIE", "run_ticks"]
+__all__ = ["DONE", "FILTER", "READY", "REBUILD", "SAFETY_MARGIN", "TIE", "run_ticks", "watch_ready"]
 
 #: Every ``max_ticks`` ticks ran.
 DONE = 0
@@ -63,7 +60,8 @@ FILTER = 4
 SAFETY_MARGIN = 1e-9
 
 
-def _clip_py(out: NDArray[np.complex128], vmax: float) -> float:
+@njit(cache=True)
+def _clip(out: NDArray[np.complex128], vmax: float) -> float:
     """Scale each entry down to modulus ``<= vmax`` (as the reference ``_clip``); return the
     largest modulus before clipping, capped at ``vmax``."""
     top = 0.0
@@ -76,10 +74,8 @@ def _clip_py(out: NDArray[np.complex128], vmax: float) -> float:
     return min(top, vmax)
 
 
-_clip = _njit(cache=True)(_clip_py) if HAVE_NUMBA else _clip_py
-
-
-def _run_ticks(
+@njit(cache=True)
+def run_ticks(
     z: NDArray[np.complex128],
     vel: NDArray[np.complex128],
     travel: NDArray[np.float64],
@@ -155,7 +151,7 @@ def _run_ticks(
             dist[h + ma + j] = math.hypot(d.real, d.imag)
         state = _kernels.tree_terms(
             dist, theta, key_off, gbounds, prevnext, shift2, kw, twin, kt, floor, use_floor,
-            ha, h, ma, consts, coef_f, berr, order, keys, frep,
+            ha, h, ma, consts, coef_f, berr, order, keys, frep, False,
         )  # fmt: skip
         if state == _kernels.TIE:
             return TIE, ran
@@ -217,8 +213,3 @@ def watch_ready(
     too_long = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] > limit2
     return bool((np.bincount(owner[too_long], minlength=n_groups) == 0).any())
 
-
-if HAVE_NUMBA:
-    run_ticks = _njit(cache=True)(_run_ticks)
-else:  # pragma: no cover - the world refuses the fused backend without numba
-    run_ticks = None

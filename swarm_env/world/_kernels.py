@@ -1,40 +1,34 @@
-"""Compiled (numba, optional) parts of the controller's command and of the safety filter.
+"""Compiled (numba) parts of the controller's command and of the safety filter.
 
 Contract
 --------
 Each kernel performs a stretch of :meth:`swarm_env.world.controller.TreeController.command`
-or of the safety filter's passes (:func:`swarm_env.world.safety.filter_inplace`) that is made of
-real IEEE operations only -- ``+ - * /``, comparisons, gathers, scatters and
-sums taken in a fixed order -- exactly as the numpy path performs them, element by element and
-in the same order, so the results are bit-identical (tested on the reference scenarios and on
-random states). The operations whose numpy implementation is dispatched to CPU-specific SIMD code
-stay in numpy between the kernels: the complex modulus (a scaled ``sqrt`` with a fused
-multiply-add), ``arctan2`` (SVML on AVX-512), complex products (fused multiply-add/subtract;
-this includes the filter's halving ``v *= 0.5``, a complex-by-real product), ``add.reduceat``
-(pairwise summation); numba's versions of these differ in the last bit.
+or of the safety filter's passes (:func:`swarm_env.world.safety.filter_inplace`) made of real
+IEEE operations only -- ``+ - * /``, comparisons, gathers, scatters and sums taken in a fixed
+order. The operations whose numpy implementation is dispatched to CPU-specific SIMD code stay in
+numpy between the kernels, so that the reference physics computes them as numpy does on every
+call: the complex modulus (a scaled ``sqrt`` with a fused multiply-add), ``arctan2``, complex
+products (this includes the filter's halving ``v *= 0.5``, a complex-by-real product) and
+``add.reduceat`` (pairwise summation).
 
-The one place where two correct implementations could differ is the order of equal keys in the
-bearing sort: :func:`tree_terms` reports a tie instead of guessing, and the caller then runs the
-numpy path for that tick.
+The bearing sort of :func:`tree_terms` sorts each robot's half-edges by bearing; when two keys of
+one robot are equal (or NaN) the order is not the kernel's to choose: it reports ``TIE`` and the
+caller passes numpy's ``argsort`` of the keys back in (``given_order``).
 
-The functions are plain Python in the numba subset; ``HAVE_NUMBA`` says whether they are
-compiled (``cache=True``: compiled once per machine, then loaded).
+Every kernel is compiled with ``cache=True`` (once per machine, then loaded).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
-from swarm_env._accel import HAVE_NUMBA
-from swarm_env._accel import njit as _njit
-
 __all__ = [
-    "HAVE_NUMBA",
     "REPULSION",
+    "TIE",
     "advance_offsets",
     "attraction_tables",
-    "TIE",
     "clip_scale",
     "dense_pairs",
     "edge_tables",
@@ -56,7 +50,8 @@ REPULSION = 2
 _INSERTION_MAX = 16
 
 
-def _tree_terms(
+@njit(cache=True)
+def tree_terms(
     dist: NDArray[np.float64],
     theta: NDArray[np.float64],
     key_off: NDArray[np.float64],
@@ -77,21 +72,25 @@ def _tree_terms(
     order: NDArray[np.intp],
     keys: NDArray[np.float64],
     frep: NDArray[np.float64],
+    given_order: bool,
 ) -> int:
     """The real-valued middle of a command: bearing sort, spring, tether, attraction, repulsion.
 
     ``dist`` holds the moduli of the half-edge, attraction and pair offsets (``h``, ``ma`` and
-    the rest). On return, as in the numpy path: ``dist[:h]`` is ``1 / d``, ``dist[h:h+ma]`` the
-    attraction factors, ``coef_f`` the float view of the half-edge coefficients (real: spring,
-    imaginary: bearing), ``frep`` the repulsion factors (only if the return value has the
-    ``REPULSION`` bit). Returns ``TIE`` (and changes nothing) when the bearing sort is ambiguous,
-    else ``1 | REPULSION`` if the closest pair is within ``r_repulsion``, else ``1``.
+    the rest), ``theta`` the half-edges' bearings. On return: ``dist[:h]`` is ``1 / d``,
+    ``dist[h:h+ma]`` the attraction factors, ``coef_f`` the float view of the half-edge
+    coefficients (real: spring, imaginary: bearing), ``frep`` the repulsion factors (only if the
+    return value has the ``REPULSION`` bit). ``keys`` receives the sort keys ``theta + key_off``
+    and ``order`` the half-edges in (centre, bearing) order -- unless ``given_order``, when
+    ``order`` is taken as it is. Returns ``TIE``, having changed nothing else, when two keys of
+    one centre are equal (or NaN); else ``1 | REPULSION`` if the closest pair is within
+    ``r_repulsion``, else ``1``.
     ``consts`` = ``[k_spring, -k_attract * attract_target, k_attract, r_repulsion, rep_gain]``.
     """
     # Sort keys, sorted per group (the groups are the centres' index ranges).
     for i in range(h):
         keys[i] = theta[i] + key_off[i]
-    for g in range(gbounds.size - 1):
+    for g in range(0 if given_order else gbounds.size - 1):
         a = gbounds[g]
         b = gbounds[g + 1]
         if b - a <= _INSERTION_MAX:
@@ -111,7 +110,7 @@ def _tree_terms(
                 order[a + i] = a + sub[i]
         for i in range(a + 1, b):
             if not keys[order[i - 1]] < keys[order[i]]:
-                return TIE  # equal keys (or NaN): let numpy decide the order
+                return TIE  # equal keys (or NaN): the caller decides the order
     k_spring = consts[0]
     c_att = consts[1]
     k_att = consts[2]
@@ -171,7 +170,8 @@ def _tree_terms(
     return 1 | REPULSION
 
 
-def _clip_scale(sp: NDArray[np.float64], vmax: float) -> float:
+@njit(cache=True)
+def clip_scale(sp: NDArray[np.float64], vmax: float) -> float:
     """``vmax / max(sp, vmax)`` in place; returns ``sp.max()`` (NaN if any, 0 if empty)."""
     top = 0.0
     if sp.size:
@@ -186,7 +186,8 @@ def _clip_scale(sp: NDArray[np.float64], vmax: float) -> float:
     return top
 
 
-def _scatter_pairs(
+@njit(cache=True)
+def scatter_pairs(
     out_f: NDArray[np.float64], pcat: NDArray[np.intp], dz_f: NDArray[np.float64]
 ) -> None:
     """Add ``+dz`` to each pair's first robot and ``-dz`` to its second, summed per robot in
@@ -206,7 +207,8 @@ def _scatter_pairs(
         out_f[i] += bins[i]
 
 
-def _incidence(
+@njit(cache=True)
+def incidence(
     lo: NDArray[np.intp], hi: NDArray[np.intp], n: int
 ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """CSR robot -> constraints: constraint ids touching robot ``i`` are
@@ -227,7 +229,8 @@ def _incidence(
     return start, items
 
 
-def _mark_violations(
+@njit(cache=True)
+def mark_violations(
     lengths: NDArray[np.float64],
     sign: NDArray[np.float64],
     bound: NDArray[np.float64],
@@ -247,9 +250,9 @@ def _mark_violations(
     re-measured in the last one (no other can violate: its ends were not marked, so it was not
     violated, and they did not move). Clears the ``prev`` marks listed in ``idx``, then writes
     ``mark``, ors it into ``slowed``, lists the marked robots in ``idx`` in increasing order
-    (the order of a boolean-mask selection, so that the caller's ``v[idx] *= 0.5`` is the very
-    numpy call of the plain path: numpy's complex product can depend on an element's position
-    for subnormal inputs) and returns how many there are (0: nothing violates).
+    (the order of a boolean-mask selection: numpy's complex product in the caller's
+    ``v[idx] *= 0.5`` can depend on an element's position for subnormal inputs) and returns
+    how many there are (0: nothing violates).
     """
     for q in range(prev):
         mark[idx[q]] = False
@@ -276,7 +279,8 @@ def _mark_violations(
     return cnt
 
 
-def _remeasure(
+@njit(cache=True)
+def remeasure(
     z: NDArray[np.complex128],
     v: NDArray[np.complex128],
     dt: float,
@@ -318,11 +322,17 @@ def _remeasure(
     return m
 
 
-def _edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # type: ignore[type-arg]
-    """:func:`swarm_env.world.controller.edge_tables_numpy` from the sorted half-edge keys
-    (numpy sorts them: numba's sort is several times slower), one half-edge at a time.
+@njit(cache=True)
+def edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # type: ignore[type-arg]
+    """The fields of :class:`swarm_env.world.controller.EdgeTables`, in order, from the sorted
+    half-edge keys (numpy sorts them: numba's sort is several times slower).
 
-    Integer work plus constant assignments (``key_off = 8.0 * c`` is exact): the same tables.
+    Integer work plus constant assignments (``key_off = 8.0 * c`` is exact). The twin of
+    ``(c -> q)`` is ``(q -> c)``: the half-edges into ``q``, in index order, have increasing
+    centres, as ``q``'s own group. Around each centre the previous and next half-edge in
+    (centre, bearing) order are cyclic within its index range; ``shift2`` unwraps twice the
+    bisector at the range's ends (``-2 pi`` first, ``+2 pi`` last, 0 for a single half-edge) and
+    ``kw`` is ``kw_value`` except 0 on a leaf's single half-edge.
     """
     h = key.size
     dup = -1
@@ -386,7 +396,8 @@ def _edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # t
     return dup, key, hc, hcat, twin, pn, shift2, kw, key_off, gbounds
 
 
-def _attraction_tables(
+@njit(cache=True)
+def attraction_tables(
     au: NDArray[np.intp],
     aa: NDArray[np.intp],
     hkey: NDArray[np.int64],
@@ -434,7 +445,8 @@ def _attraction_tables(
     return ha, kt, floor, au_off, acat
 
 
-def _advance_offsets(
+@njit(cache=True)
+def advance_offsets(
     z: NDArray[np.complex128],
     v: NDArray[np.complex128],
     dt: float,
@@ -457,7 +469,8 @@ def _advance_offsets(
         offsets[j] = complex(a.real - b.real, a.imag - b.imag)
 
 
-def _within_bounds(lengths: NDArray[np.float64], e: int, R: float, r_min: float) -> bool:
+@njit(cache=True)
+def within_bounds(lengths: NDArray[np.float64], e: int, R: float, r_min: float) -> bool:
     """The filter's quick test, as numpy evaluates it: ``not (min(pairs) < r_min)`` and
     ``max(edges) <= R``, where a NaN makes the minimum or the maximum NaN."""
     c = lengths.size - e
@@ -485,7 +498,8 @@ def _within_bounds(lengths: NDArray[np.float64], e: int, R: float, r_min: float)
     return True
 
 
-def _dense_pairs(points: NDArray[np.float64], r2: float) -> NDArray[np.intp]:
+@njit(cache=True)
+def dense_pairs(points: NDArray[np.float64], r2: float) -> NDArray[np.intp]:
     """``close_pairs`` by brute force, as ``[firsts, seconds]``: pairs ``i < j`` in row-major
     order with ``dx * dx + dy * dy <= r2`` -- scipy's ``pdist(points, "sqeuclidean")``, whose
     squared distances are these very operations (tested bit for bit)."""
@@ -510,7 +524,8 @@ def _dense_pairs(points: NDArray[np.float64], r2: float) -> NDArray[np.intp]:
     return out
 
 
-def _pairs_valid(pairs: NDArray[np.intp], n: int) -> bool:
+@njit(cache=True)
+def pairs_valid(pairs: NDArray[np.intp], n: int) -> bool:
     """Whether every row of the ``(E, 2)`` index array is two different robots in ``0..n-1``
     (:func:`swarm_env.world.safety.as_index_pairs`' test, without building its message)."""
     for e in range(pairs.shape[0]):
@@ -519,31 +534,3 @@ def _pairs_valid(pairs: NDArray[np.intp], n: int) -> bool:
         if a < 0 or a >= n or b < 0 or b >= n or a == b:
             return False
     return True
-
-
-if HAVE_NUMBA:
-    tree_terms = _njit(cache=True)(_tree_terms)
-    clip_scale = _njit(cache=True)(_clip_scale)
-    scatter_pairs = _njit(cache=True)(_scatter_pairs)
-    mark_violations = _njit(cache=True)(_mark_violations)
-    remeasure = _njit(cache=True)(_remeasure)
-    incidence = _njit(cache=True)(_incidence)
-    edge_tables = _njit(cache=True)(_edge_tables)
-    attraction_tables = _njit(cache=True)(_attraction_tables)
-    advance_offsets = _njit(cache=True)(_advance_offsets)
-    within_bounds = _njit(cache=True)(_within_bounds)
-    dense_pairs = _njit(cache=True)(_dense_pairs)
-    pairs_valid = _njit(cache=True)(_pairs_valid)
-else:  # pragma: no cover - the world does not call them without numba
-    tree_terms = _tree_terms
-    clip_scale = _clip_scale
-    scatter_pairs = _scatter_pairs
-    mark_violations = _mark_violations
-    remeasure = _remeasure
-    incidence = _incidence
-    edge_tables = _edge_tables
-    attraction_tables = _attraction_tables
-    advance_offsets = _advance_offsets
-    within_bounds = _within_bounds
-    dense_pairs = _dense_pairs
-    pairs_valid = _pairs_valid

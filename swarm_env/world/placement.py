@@ -12,8 +12,7 @@ and what to change. Results are ``(N, 2)`` float64 arrays (m) or :class:`Tree` v
   ``r_repulsion``, so that no robot starts inside another's repulsion) from all
   others; rejection sampling with a bounded number of candidates per robot.
 * :func:`random_spanning_tree` -- a uniformly random spanning tree of the disk graph of a radius
-  (Wilson's algorithm: loop-erased random walks; compiled with numba when it is installed, the
-  same draws and the same tree either way).
+  (Wilson's algorithm: loop-erased random walks, compiled).
 * :func:`realise_tree` -- positions realising a given tree: every tree edge ``<= R_mission``, no
   two robots closer than ``min_separation`` (default ``r_collision``).
 
@@ -32,13 +31,12 @@ import operator
 from collections import deque
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial.distance import pdist
 
-from swarm_env._accel import HAVE_NUMBA
-from swarm_env._accel import njit as _njit
 from swarm_env.topology.tree import Tree
 from swarm_env.world.controller import close_pairs
 from swarm_env.world.params import WorldParams
@@ -253,30 +251,6 @@ def _disk_mask(
     return (np.hypot(dp[:, 0], dp[:, 1]) <= R).tolist()
 
 
-def _csr_lists(a: NDArray[np.intp], b: NDArray[np.intp], n: int) -> tuple[list, list, list]:
-    """``(indptr, indices, degrees)`` lists of the graph with arcs ``a[k] -> b[k]`` (no
-    duplicates), neighbours in increasing order: exactly the arrays of scipy's
-    ``coo_matrix(...).tocsr()`` (tested), which the walk of :func:`random_spanning_tree` indexes,
-    built without its per-call overhead (this runs at every env reset)."""
-    counts = np.bincount(a, minlength=n)
-    indptr = [0, *np.cumsum(counts).tolist()]
-    return indptr, b[np.lexsort((b, a))].tolist(), counts.tolist()
-
-
-def _reached_from_0(indptr: list[int], indices: list[int], n: int) -> list[bool]:
-    """Which robots a search from robot 0 reaches in the CSR graph ``(indptr, indices)``."""
-    seen = [False] * n
-    seen[0] = True
-    stack = [0]
-    while stack:
-        u = stack.pop()
-        for w in indices[indptr[u] : indptr[u + 1]]:
-            if not seen[w]:
-                seen[w] = True
-                stack.append(w)
-    return seen
-
-
 def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Generator) -> Tree:
     """Uniformly random spanning tree of the disk graph of ``positions`` (Wilson's algorithm).
 
@@ -323,10 +297,26 @@ def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Gen
     pairs = close_pairs(pos, float(radius) * (1 + 1e-12))
     z = pos.view(np.complex128)[:, 0]
     pairs = pairs[pair_lengths(z, np.ascontiguousarray(pairs.T).reshape(-1)) <= radius]
-    # HAVE_NUMBA is read at call time, so tests can run this module as if numba were absent.
-    if HAVE_NUMBA:
-        return _wilson_compiled(pairs, n, radius, rng)
-    return _wilson_python(pairs, n, radius, rng)
+    indptr, indices, reached = _graph(pairs, n)
+    if not reached.all():
+        _raise_disconnected(pairs, n, radius, int(np.argmin(reached)))
+    root = int(rng.integers(n))
+    in_tree = np.zeros(n, dtype=np.bool_)
+    in_tree[root] = True
+    nxt = np.full(n, -1, dtype=np.int64)
+    buf = np.empty(0)  # the kernel asks for the first block when it first needs a number
+    start = u = k = 0
+    while True:
+        start, u, k = _walk(indptr, indices, in_tree, nxt, buf, start, u, k)
+        if start == n:
+            break
+        buf = rng.random(_WALK_BLOCK)
+        k = 0
+    ptr, ind = _tree_adjacency(nxt, root)
+    p = ptr.tolist()
+    v = ind.tolist()
+    # A spanning tree by construction: Tree's validation would only repeat what Wilson proves.
+    return Tree._trusted(n, tuple(tuple(v[p[i] : p[i + 1]]) for i in range(n)))
 
 
 def _raise_disconnected(pairs: NDArray[np.intp], n: int, radius: float, lost: int) -> None:
@@ -343,82 +333,9 @@ def _raise_disconnected(pairs: NDArray[np.intp], n: int, radius: float, lost: in
 # The walk's uniforms come in blocks of _WALK_BLOCK draws, each drawn when the walk first needs
 # a number past the previous block (so a call consumes whole blocks, in the order it needs them).
 _WALK_BLOCK = 4096
-_WALK_CHUNK = 256  # the pure-Python walk converts a block to floats this many at a time
 
 
-def _wilson_python(
-    pairs: NDArray[np.intp], n: int, radius: float, rng: np.random.Generator
-) -> Tree:
-    """Wilson's walk on Python lists (the path without numba; same draws, same tree)."""
-    a = np.concatenate((pairs[:, 0], pairs[:, 1]))
-    b = np.concatenate((pairs[:, 1], pairs[:, 0]))
-    indptr, indices, deg = _csr_lists(a, b, n)
-    reached = _reached_from_0(indptr, indices, n)
-    if not all(reached):
-        _raise_disconnected(pairs, n, radius, reached.index(False))
-    root = int(rng.integers(n))
-    in_tree = [False] * n
-    in_tree[root] = True
-    nxt = [-1] * n
-    block = None
-    off = _WALK_BLOCK
-    buf: list[float] = []
-    pos_in_buf = 0
-    for start in range(n):
-        u = start
-        while not in_tree[u]:
-            if pos_in_buf == len(buf):
-                if off == _WALK_BLOCK:
-                    block = rng.random(_WALK_BLOCK)
-                    off = 0
-                # A walk often needs far fewer numbers than a block: convert a chunk at a time.
-                buf = block[off : off + _WALK_CHUNK].tolist()
-                off += _WALK_CHUNK
-                pos_in_buf = 0
-            r = buf[pos_in_buf]
-            pos_in_buf += 1
-            w = indices[indptr[u] + int(r * deg[u])]
-            nxt[u] = w
-            u = w
-        u = start
-        while not in_tree[u]:
-            in_tree[u] = True
-            u = nxt[u]
-    nbrs: list[list[int]] = [[] for _ in range(n)]
-    for i in range(n):
-        if i != root:
-            j = nxt[i]
-            nbrs[i].append(j)
-            nbrs[j].append(i)
-    # A spanning tree by construction: Tree's validation would only repeat what Wilson proves.
-    return Tree._trusted(n, tuple(tuple(sorted(x)) for x in nbrs))
-
-
-def _wilson_compiled(
-    pairs: NDArray[np.intp], n: int, radius: float, rng: np.random.Generator
-) -> Tree:
-    """Wilson's walk in compiled kernels; the same draws and the same tree as the Python path."""
-    indptr, indices, reached = _graph_nb(pairs, n)
-    if not reached.all():
-        _raise_disconnected(pairs, n, radius, int(np.argmin(reached)))
-    root = int(rng.integers(n))
-    in_tree = np.zeros(n, dtype=np.bool_)
-    in_tree[root] = True
-    nxt = np.full(n, -1, dtype=np.int64)
-    buf = np.empty(0)  # the kernel asks for the first block when it first needs a number
-    start = u = k = 0
-    while True:
-        start, u, k = _walk_nb(indptr, indices, in_tree, nxt, buf, start, u, k)
-        if start == n:
-            break
-        buf = rng.random(_WALK_BLOCK)
-        k = 0
-    ptr, ind = _tree_adjacency_nb(nxt, root)
-    p = ptr.tolist()
-    v = ind.tolist()
-    return Tree._trusted(n, tuple(tuple(v[p[i] : p[i + 1]]) for i in range(n)))
-
-
+@njit(cache=True)
 def _sort_rows(indptr: NDArray[np.int64], indices: NDArray[np.int64]) -> None:
     """Sort each CSR row of ``indices`` in place (insertion sort: rows are short, often sorted)."""
     for i in range(indptr.shape[0] - 1):
@@ -432,12 +349,13 @@ def _sort_rows(indptr: NDArray[np.int64], indices: NDArray[np.int64]) -> None:
             indices[q + 1] = v
 
 
+@njit(cache=True)
 def _graph(
     pairs: NDArray[np.intp], n: int
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
     """CSR ``(indptr, indices)`` of the undirected graph with edges ``pairs`` (no duplicates),
-    neighbours in increasing order (the arrays of :func:`_csr_lists`), and which robots a
-    search from robot 0 reaches. Integer work only: compiled, it is exact."""
+    neighbours in increasing order (the arrays of scipy's ``coo_matrix(...).tocsr()``, which the
+    walk indexes), and which robots a search from robot 0 reaches."""
     m = pairs.shape[0]
     indptr = np.zeros(n + 1, dtype=np.int64)
     for k in range(m):
@@ -454,7 +372,7 @@ def _graph(
         fill[a] += 1
         indices[fill[b]] = a
         fill[b] += 1
-    _sort_rows_nb(indptr, indices)
+    _sort_rows(indptr, indices)
     seen = np.zeros(n, dtype=np.bool_)
     seen[0] = True
     stack = np.empty(n, dtype=np.int64)
@@ -472,6 +390,7 @@ def _graph(
     return indptr, indices, seen
 
 
+@njit(cache=True)
 def _walk(
     indptr: NDArray[np.int64],
     indices: NDArray[np.int64],
@@ -486,7 +405,7 @@ def _walk(
 
     Returns ``(n, 0, k)`` when every robot is in the tree, or ``(start, u, k)`` with
     ``k == buf.size`` when the next step needs a number: the caller draws a new block and calls
-    again. The neighbour index ``int(r * deg)`` is the Python walk's float product, truncated:
+    again. The neighbour index is ``int(r * deg)``, the float product truncated:
     ``r <= 1 - 2**-53`` keeps it below ``deg``.
     """
     n = in_tree.shape[0]
@@ -509,6 +428,7 @@ def _walk(
     return n, 0, k
 
 
+@njit(cache=True)
 def _tree_adjacency(
     nxt: NDArray[np.int64], root: int
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -530,20 +450,9 @@ def _tree_adjacency(
             fill[i] += 1
             ind[fill[j]] = i
             fill[j] += 1
-    _sort_rows_nb(ptr, ind)
+    _sort_rows(ptr, ind)
     return ptr, ind
 
-
-if HAVE_NUMBA:
-    _sort_rows_nb = _njit(cache=True)(_sort_rows)
-    _graph_nb = _njit(cache=True)(_graph)
-    _walk_nb = _njit(cache=True)(_walk)
-    _tree_adjacency_nb = _njit(cache=True)(_tree_adjacency)
-else:  # pragma: no cover - exercised only where numba is absent
-    _sort_rows_nb = _sort_rows
-    _graph_nb = _graph
-    _walk_nb = _walk
-    _tree_adjacency_nb = _tree_adjacency
 
 
 def realise_tree(

@@ -19,8 +19,9 @@ Why it terminates and why it is correct: moves only shrink. An edge whose two en
 stand still keeps its previous length exactly (``x + 0.0 * dt == x`` in floating point), which was
 ``<= R_range`` by the precondition, so it cannot violate; hence every pass of step 3 zeroes at
 least one robot that still moved, and step 3 ends after at most ``N`` passes. The final test is
-the very computation the world's own check uses (:func:`edges_within` on positions made by
-:func:`advance`), so a filtered step can never fail that check.
+the very computation the world's own check uses (the complex modulus of :func:`pair_lengths` on
+the accepted positions ``x + v' * dt``, integrated per real component), so a filtered step can
+never fail that check.
 
 A robot is slowed only when it is on an edge that violates at that pass; an edge that violates
 at a later pass but not at the first has an endpoint slowed before. So every slowed robot is joined
@@ -37,13 +38,10 @@ one function. :func:`edge_lengths` gives the same numbers for ``(N, 2)`` inputs.
 
 NaN never passes a test here (comparisons are written so that NaN counts as a violation).
 
-Cost: :func:`filter_inplace` measures the edges and the guarded pairs together (one gather, one
-modulus); when nothing violates, that is all. Otherwise each pass re-integrates and re-measures
-either everything (plain), or only the slowed robots and the edges and pairs touching them
-(``incremental``, or ``compiled``: the index work in numba kernels, the halvings and moduli in
-numpy). All three give bit-identical results (tested): the numbers that are recomputed come
-from the same elementwise operations, and the others are unchanged because their inputs are.
-:func:`safety_filter` runs the numpy forms (chosen by size).
+Cost: :func:`filter_inplace` measures the edges and the guarded pairs together (one compiled
+integration, one modulus); when nothing violates, that is all. Otherwise each pass re-integrates
+and re-measures only the slowed robots and the edges and pairs touching them (the index work in
+the kernels of :mod:`swarm_env.world._kernels`, the halvings and moduli in numpy).
 """
 
 from __future__ import annotations
@@ -55,7 +53,6 @@ from swarm_env.world import _kernels
 
 __all__ = [
     "ConnectivityViolation",
-    "advance",
     "edge_lengths",
     "edges_within",
     "filter_inplace",
@@ -68,27 +65,10 @@ __all__ = [
 MAX_HALVINGS = 8
 
 _NO_PAIRS = np.zeros(0, dtype=np.intp)
-_NO_DIST = np.zeros(0)
-
-#: Edges plus pairs above which :func:`filter_inplace` re-measures only what a pass changed
-#: (measured with ``benchmarks/bench_world.py``: below it the extra index work costs more than
-#: re-measuring everything).
-INCREMENTAL_MIN = 400
 
 
 class ConnectivityViolation(AssertionError):
     """A tree edge is longer than ``R_range``: connectivity was lost. It is always a bug."""
-
-
-def advance(z: NDArray[np.complex128], v: NDArray[np.complex128], dt: float, out: NDArray) -> None:
-    """Write ``z + v * dt`` into ``out`` (all complex, one entry per robot).
-
-    The arithmetic is per real component, ``x + (v_x * dt)``, exactly as ``positions + velocities
-    * dt`` on ``(N, 2)`` float arrays; every integration in the world goes through here.
-    """
-    of = out.view(np.float64)
-    np.multiply(v.view(np.float64), dt, out=of)
-    np.add(z.view(np.float64), of, out=of)
 
 
 def pair_lengths(z: NDArray[np.complex128], cat: NDArray[np.intp]) -> NDArray[np.float64]:
@@ -136,28 +116,20 @@ def filter_inplace(
     r_min: float = 0.0,
     max_halvings: int = MAX_HALVINGS,
     joined: NDArray[np.intp] | None = None,
-    incremental: bool | None = None,
-    compiled: bool = False,
 ) -> int:
     """Core of :func:`safety_filter` on complex arrays, without input validation.
 
     ``ecat`` holds the edges' first endpoints then their second endpoints; ``pcat`` likewise the
     collision-guard pairs, with ``old_pair_dist`` their current distances (computed here if not
-    given). Shrinks ``v`` in place, writes the accepted next positions into ``new`` (via
-    :func:`advance`) and returns how many robots were on a violating edge or pair. The caller
-    guarantees the precondition (every edge of ``z`` is ``<= R``); if a violation persists with
-    both ends standing still, :class:`ConnectivityViolation` is raised.
+    given). Shrinks ``v`` in place, writes the accepted next positions ``z + v * dt`` (per real
+    component) into ``new`` and returns how many robots were on a violating edge or pair. The
+    caller guarantees the precondition (every edge of ``z`` is ``<= R``); if a violation persists
+    with both ends standing still, :class:`ConnectivityViolation` is raised.
 
     ``joined`` is ``join_pairs(ecat, pcat)`` if the caller keeps it (it is built here
-    otherwise): edges and pairs are measured together, one gather and one modulus per pass.
-    ``incremental`` chooses how a pass re-measures after shrinking some moves: ``False``
-    re-integrates every robot and re-measures every edge and pair; ``True`` only the shrunk
-    robots and the edges and pairs that touch them; ``None`` (default) the latter when there are
-    more than ``INCREMENTAL_MIN`` edges and pairs. Every number is computed by the same
-    elementwise operations either way (the others are unchanged because their positions are),
-    so the two give bit-identical results (tested); they differ only in cost. ``compiled``
-    runs the passes' index work with the numba kernels of :mod:`swarm_env.world._kernels`
-    (incrementally; the halvings and the moduli stay numpy's), again bit-identically.
+    otherwise): edges and pairs are measured together. After the first pass, a pass costs
+    O(robots slowed + constraints touching them): only those are re-integrated, re-measured and
+    re-tested (no other constraint can change).
     """
     e = ecat.size // 2
     c = pcat.size // 2
@@ -167,21 +139,12 @@ def filter_inplace(
     if c and old_pair_dist is None:
         old_pair_dist = pair_lengths(z, pcat)
     # The lengths of the edges, then the pairs, at the tentative positions.
-    if compiled:
-        offsets = np.empty(ec, dtype=np.complex128)
-        _kernels.advance_offsets(z, v, dt, new, joined, offsets)
-        lengths = np.abs(offsets)
-        if _kernels.within_bounds(lengths, e, R, r_min):
-            return 0  # the common case: nothing to do
-    else:
-        advance(z, v, dt, new)
-        lengths = pair_lengths(new, joined)
-        collide = bool(lengths[e:].min() < r_min) if c else False
-        if not collide and (e == 0 or bool(lengths[:e].max() <= R)):
-            return 0  # the common case: nothing to do
+    offsets = np.empty(ec, dtype=np.complex128)
+    _kernels.advance_offsets(z, v, dt, new, joined, offsets)
+    lengths = np.abs(offsets)
+    if _kernels.within_bounds(lengths, e, R, r_min):
+        return 0  # the common case: nothing to do
 
-    if incremental is None:
-        incremental = ec > INCREMENTAL_MIN
     n = z.shape[0]
     # One test for both kinds: an edge violates when not (length <= R), i.e. not (-length >= -R);
     # a pair when not (d >= r_min) and not (d >= old), i.e. not (d >= fmin(old, r_min)) (fmin
@@ -193,72 +156,6 @@ def filter_inplace(
     if c:
         np.fmin(old_pair_dist, r_min, out=bound[e:])
     lo, hi = joined[:ec], joined[ec:]
-    if compiled:
-        return _passes_compiled(z, v, dt, new, lo, hi, lengths, sign, bound, max_halvings)
-    scaled = np.empty(ec)
-    slowed = np.zeros(n, dtype=bool)
-    mark = np.empty(n, dtype=bool)
-    halvings = 0
-    zero_passes = 0
-    while True:
-        # ``lengths`` are those at the current ``new`` (measured, or kept from the last pass).
-        np.multiply(lengths, sign, out=scaled)
-        bad = np.flatnonzero(~(scaled >= bound))
-        if not bad.size:
-            return int(np.count_nonzero(slowed))
-        mark[:] = False
-        mark[lo.take(bad)] = True
-        mark[hi.take(bad)] = True
-        slowed |= mark
-        if halvings < max_halvings:
-            v[mark] *= 0.5
-            halvings += 1
-        else:
-            if not v[mark].any():
-                # Everyone on a violating edge already stands still: the state itself violates.
-                raise ConnectivityViolation(
-                    "safety filter precondition failed: a tree edge (or a guarded pair) violates "
-                    "its bound with both endpoints standing still; robots "
-                    f"{np.flatnonzero(mark).tolist()[:16]}"
-                )
-            v[mark] = 0.0
-            zero_passes += 1
-            if zero_passes > n + 1:  # cannot happen (see module docstring); never loop forever
-                raise ConnectivityViolation("safety filter did not converge")
-        if not incremental:
-            advance(z, v, dt, new)
-            lengths = pair_lengths(new, joined)
-            continue
-        # Only the marked robots moved differently: re-integrate them, and re-measure the edges
-        # and pairs with a marked end (the same operations as ``advance`` and ``pair_lengths``).
-        idx = np.flatnonzero(mark)
-        step = v.take(idx).view(np.float64)
-        step *= dt
-        step += z.take(idx).view(np.float64)
-        new[idx] = step.view(np.complex128)
-        k = np.flatnonzero(mark.take(lo) | mark.take(hi))
-        lengths[k] = np.abs(new.take(lo.take(k)) - new.take(hi.take(k)))
-
-
-def _passes_compiled(
-    z: NDArray[np.complex128],
-    v: NDArray[np.complex128],
-    dt: float,
-    new: NDArray[np.complex128],
-    lo: NDArray[np.intp],
-    hi: NDArray[np.intp],
-    lengths: NDArray[np.float64],
-    sign: NDArray[np.float64],
-    bound: NDArray[np.float64],
-    max_halvings: int,
-) -> int:
-    """The filter's passes with the index work compiled (see :func:`filter_inplace`).
-
-    After the first pass, a pass costs O(robots slowed + constraints touching them): only those
-    are re-integrated, re-measured and re-tested.
-    """
-    n = z.shape[0]
-    ec = lengths.size
     start, items = _kernels.incidence(lo, hi, n)
     mark = np.zeros(n, dtype=bool)
     slowed = np.zeros(n, dtype=bool)
@@ -280,6 +177,7 @@ def _passes_compiled(
             halvings += 1
         else:
             if not v[sel].any():
+                # Everyone on a violating edge already stands still: the state itself violates.
                 raise ConnectivityViolation(
                     "safety filter precondition failed: a tree edge (or a guarded pair) violates "
                     "its bound with both endpoints standing still; robots "
@@ -314,8 +212,7 @@ def as_index_pairs(name: str, a: ArrayLike, n: int) -> NDArray[np.intp]:
     # The world's own per-step arrays (int64, C order) pass through one compiled scan; anything
     # else, and every failure (for its message), takes the general path below.
     if (
-        _kernels.HAVE_NUMBA
-        and arr.dtype == np.intp
+        arr.dtype == np.intp
         and arr.ndim == 2
         and arr.shape[1] == 2
         and arr.flags.c_contiguous

@@ -16,11 +16,15 @@ Contract
   the rule that makes its candidate list complete).
 * :attr:`World.positions` is a read-only view that ``tick`` updates in place; copy it to keep a
   snapshot. :meth:`World.set_positions` teleports (validated).
+* Two physics compute a tick: ``"reference"`` (the controller, the safety filter and the check
+  as separate vectorised steps) and ``"fused"`` (:mod:`swarm_env.world._fused`: whole ticks in
+  one compiled call, the same control law and guarantees, handing a tick back to the reference
+  when the safety filter must act, the bearing sort ties or the pair list is rebuilt; its
+  rounding differs from the reference's in the last bits, so the two drift apart over long
+  horizons).
 * Determinism: for the same inputs (initial state, then the same sequence of ``tick`` and
-  ``set_edges`` calls) the trajectory is the same bit for bit, whichever reference ``backend``
-  (``"auto"``, ``"numba"``, ``"numpy"``) runs it and
-  in whatever order or orientation the edges are given; ``tests/test_world.py`` checks both
-  backends against a plain reference implementation kept there.
+  ``set_edges`` calls) the trajectory is the same bit for bit on a given machine, in whatever
+  order or orientation the edges are given.
 * Cost per tick: O(N + E + P) vectorised work (P the Verlet candidate pairs) plus a pair-list
   rebuild whenever the robots may have moved half the skin (at most every
   ``pair_skin / (2 v_max dt)`` ticks, rarely once settled), plus, when the safety filter
@@ -52,7 +56,11 @@ from swarm_env.world.safety import (
     pair_lengths,
 )
 
-__all__ = ["World"]
+__all__ = ["PHYSICS", "World"]
+
+#: The physics a :class:`World` can run.
+PHYSICS = ("reference", "fused")
+_BACKEND_ALIAS = {"auto": "reference", "fused": "fused"}
 
 _NO_WATCH = np.zeros((0, 2), dtype=np.int64)
 _NO_OWNER = np.zeros(0, dtype=np.int64)
@@ -79,15 +87,12 @@ class World:
     edges : array_like, shape (E, 2)
         Tree edges as robot index pairs (any simple graph is accepted; the environment passes
         spanning trees). Every edge must be ``<= R_range`` long.
-    backend : {"auto", "numba", "numpy", "fused"}, optional
-        Who runs the controller's real-valued stretches: compiled kernels
-        (:mod:`swarm_env.world._kernels`; ``"auto"`` when numba is importable) or numpy. The
-        two give bit-identical trajectories (tested); only the cost differs. ``"fused"`` (needs
-        numba) runs whole ticks in one compiled call (:mod:`swarm_env.world._fused`): several
-        times cheaper for small swarms (8x at N = 15, 3.5x at 60; no gain from about 250 and a
-        loss at 1000), the same dynamics and guarantees, but its rounding
-        differs from the reference's in the last bits, so trajectories drift apart over long
-        horizons (as on another CPU).
+    physics : {"reference", "fused"}, optional
+        How a tick is computed (see the module docstring). ``"fused"`` is cheaper for small
+        swarms (``benchmarks/bench_world.py``).
+    backend : {"auto", "fused"}, optional
+        Transitional alias of ``physics`` (``"auto"`` is ``"reference"``), for callers not yet
+        passing ``physics``; it will be removed.
 
     Attributes
     ----------
@@ -105,7 +110,7 @@ class World:
     ValueError
         On malformed positions or edges (shape, dtype, non-finite, index out of range, self-loop,
         duplicate edge), two robots at the same point, an edge longer than ``R_range``, or an
-        unknown ``backend`` (or ``"numba"`` without numba); the message names the fault.
+        unknown ``physics``; the message names the fault.
 
     Notes
     -----
@@ -129,10 +134,17 @@ class World:
         positions: ArrayLike,
         edges: ArrayLike,
         *,
-        backend: str = "auto",
+        physics: str = "reference",
+        backend: str | None = None,
     ) -> None:
         if not isinstance(params, WorldParams):
             raise TypeError(f"params must be a WorldParams, got {type(params).__name__}")
+        if backend is not None:
+            if backend not in _BACKEND_ALIAS:
+                raise ValueError(f"backend must be 'auto' or 'fused', got {backend!r}")
+            physics = _BACKEND_ALIAS[backend]
+        if physics not in PHYSICS:
+            raise ValueError(f"physics must be one of {PHYSICS}, got {physics!r}")
         pos = _as_points("positions", positions)
         n = pos.shape[0]
         if n < 1:
@@ -145,13 +157,11 @@ class World:
         self._new = np.empty(n, dtype=np.complex128)
         self._vel = np.zeros(n, dtype=np.complex128)
         self._bind_views()
-        if backend == "fused" and not _fused.HAVE_NUMBA:
-            raise ValueError("backend='fused' needs numba, which is not importable")
-        self.backend = backend
-        self._fused = backend == "fused"
-        # The fused backend falls back to the compiled reference for the ticks it hands back.
-        self._ctrl = TreeController(params, n, "numba" if self._fused else backend)
-        self._pairs = CandidatePairs(params, compiled=self._ctrl._use_numba)
+        self.physics = physics
+        self._fused = physics == "fused"
+        # The fused physics hands some ticks back to the reference, which uses these.
+        self._ctrl = TreeController(params, n)
+        self._pairs = CandidatePairs(params)
         self._travel = np.zeros(1)
         self._speed = np.zeros(1)
         self._attract: NDArray[np.intp] | None = None
@@ -326,7 +336,7 @@ class World:
             self._tick_reference(attract_pairs)
 
     def _tick_reference(self, attract_pairs: ArrayLike | None = None) -> None:
-        """One tick by the reference path (numpy or its compiled twin)."""
+        """One tick by the reference physics."""
         self._set_attraction(attract_pairs)
         pairs = self._pairs
         pairs.update(self._pos)
@@ -351,7 +361,6 @@ class World:
             r_min=self.params.r_collision,
             max_halvings=MAX_HALVINGS,
             joined=self._joined,
-            compiled=self._ctrl._use_numba,
         )
         self._z[...] = self._new
         # The filter only shrinks moves, so the commanded top speed bounds everyone's travel.
@@ -374,7 +383,7 @@ class World:
         ``watch`` is an ``(W, 2)`` int64 array of robot pairs, ``owner[w]`` the group (``0 ..
         n_groups - 1``) of pair ``w``; a group is ready when every pair of it has ``dx * dx + dy
         * dy <= limit2`` (the environment's commit test). With ``n_groups = 0`` all
-        ``max_ticks`` run. The reference backends run :meth:`tick` ``max_ticks`` times (testing
+        ``max_ticks`` run. The reference physics runs :meth:`tick` ``max_ticks`` times (testing
         the groups after each); ``"fused"`` runs them in one compiled call where it can (see
         :mod:`swarm_env.world._fused`), handing single ticks back to the reference when the
         safety filter engages or the bearing sort ties.
