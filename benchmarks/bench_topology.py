@@ -7,8 +7,8 @@ Usage::
 Three tables:
 
 1. ``algebraic_connectivity`` on uniformly random labelled trees (random Prüfer sequences):
-   median µs per call over ``--calls`` calls spread across 10 trees, for every backend the
-   module offers (the numba kernel is compiled and warmed before timing).
+   median µs per call over ``--calls`` calls spread across 10 trees (the compiled kernel is
+   warmed before timing).
 2. ``plan(source, target)`` for a random source and a random target: median ms per call over
    ``--plan-repeats`` pairs, with the median plan length.
 3. Plan lengths over ``--pairs`` random sources at N = 10, 30, 100 for random, star
@@ -27,10 +27,8 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
     os.environ[_var] = "1"  # before numpy is imported
 
 import argparse  # noqa: E402
-import inspect  # noqa: E402
 import random  # noqa: E402
 import statistics  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
 
 from swarm_env.topology.bounds import excess_degree, internal_nodes  # noqa: E402
@@ -44,39 +42,23 @@ def random_tree(n: int, rng: random.Random) -> Tree:
     return tree_from_prufer([rng.randrange(n) for _ in range(n - 2)])
 
 
-def _backends() -> list[str]:
-    """The λ2 backends the spectral module exposes (only ``auto`` if it has no choice)."""
-    params = inspect.signature(algebraic_connectivity).parameters
-    if "backend" not in params:
-        return ["auto"]
-    names = ["numpy"]
-    if getattr(sys.modules[algebraic_connectivity.__module__], "HAVE_NUMBA", False):
-        names.insert(0, "numba")
-    return names
-
-
 def bench_lambda2(sizes: list[int], calls: int, seed: int) -> None:
-    backends = _backends()
     rng = random.Random(seed)
     print("algebraic_connectivity, random trees, median µs/call")
-    header = f"{'N':>6} " + " ".join(f"{b:>12}" for b in backends)
+    header = f"{'N':>6} {'µs':>10}"
     print(header)
     print("-" * len(header))
     for n in sizes:
         pool = [random_tree(n, rng) for _ in range(10)]
-        row = []
-        for b in backends:
-            kw = {} if b == "auto" else {"backend": b}
-            for t in pool:  # warm-up (numba compilation, caches)
-                algebraic_connectivity(t, **kw)
-            times = []
-            for i in range(calls):
-                t = pool[i % len(pool)]
-                t0 = time.perf_counter()
-                algebraic_connectivity(t, **kw)
-                times.append(time.perf_counter() - t0)
-            row.append(statistics.median(times) * 1e6)
-        print(f"{n:>6} " + " ".join(f"{x:>12.1f}" for x in row))
+        for t in pool:  # warm-up (numba's cache load, CPU caches)
+            algebraic_connectivity(t)
+        times = []
+        for i in range(calls):
+            t = pool[i % len(pool)]
+            t0 = time.perf_counter()
+            algebraic_connectivity(t)
+            times.append(time.perf_counter() - t0)
+        print(f"{n:>6} {statistics.median(times) * 1e6:>10.1f}")
     print()
 
 
@@ -157,7 +139,7 @@ def bench_lengths(sizes: list[int], pairs: int, seed: int) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[15, 60, 250, 1000])
-    ap.add_argument("--calls", type=int, default=300, help="λ2 calls per size and backend")
+    ap.add_argument("--calls", type=int, default=300, help="λ2 calls per size")
     ap.add_argument("--plan-repeats", type=int, default=21, help="plan pairs per size")
     ap.add_argument("--length-sizes", type=int, nargs="+", default=[10, 30, 100])
     ap.add_argument("--pairs", type=int, default=100, help="pairs per size in the length table")

@@ -1,16 +1,13 @@
 """λ2 of trees and graphs against closed forms and ``numpy.linalg.eigvalsh``; inertia counts.
 
-Both tree backends are tested everywhere (``BACKENDS``), and so are the numpy level sweep, which
-the public numpy backend only reaches above 320 nodes, and the uncompiled source of the numba
-kernel. The reference is a dense ``eigvalsh`` of the Laplacian; its own error is about
-``ε ‖L‖ / λ2`` relative, so closed forms (exact to an ulp) check the small-λ2 end instead.
+The compiled tree kernel is checked against the oracle in ``tests/oracles/topology_spectral.py``
+(a dense ``eigvalsh`` of the Laplacian); its own error is about ``ε ‖L‖ / λ2`` relative, so
+closed forms (exact to an ulp) check the small-λ2 end instead.
 """
 
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 
 import networkx as nx
 import numpy as np
@@ -18,11 +15,12 @@ import pytest
 import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from oracles.topology_spectral import inertia as expected_inertia
+from oracles.topology_spectral import spectrum as eig
 from strategies import trees
 
 from swarm_env.topology import spectral
 from swarm_env.topology.spectral import (
-    HAVE_NUMBA,
     algebraic_connectivity,
     algebraic_connectivity_of,
     path_lambda2,
@@ -30,24 +28,11 @@ from swarm_env.topology.spectral import (
 )
 from swarm_env.topology.tree import Tree
 
-BACKENDS = ["numba", "numpy"]
 RTOL = 1e-9  # the contract against eigvalsh
 RTOL_CLOSED = 1e-12  # against closed forms (the kernels reach a few 1e-14)
 
 
 # ---------------------------------------------------------------------------- helpers
-def laplacian(t: Tree) -> np.ndarray:
-    lap = np.zeros((t.n, t.n))
-    for u, v in t.edges():
-        lap[u, v] = lap[v, u] = -1.0
-    lap[np.diag_indices(t.n)] = t.degrees()
-    return lap
-
-
-def eig(t: Tree) -> np.ndarray:
-    return np.linalg.eigvalsh(laplacian(t))
-
-
 def spider(legs: list[int]) -> Tree:
     """A centre 0 with one path of each given length hanging from it."""
     edges, k = [], 1
@@ -74,31 +59,6 @@ def random_tree(n: int, seed: int) -> Tree:
     return Tree.from_networkx(nx.random_labeled_tree(n, seed=seed))
 
 
-def levels_lambda2(t: Tree) -> float:
-    """λ2 by the numpy level sweep at any size (the public backend sends n <= 320 to eigh)."""
-    lv = spectral._Levels(t.n, np.ascontiguousarray(t.edge_array(), dtype=np.int64))
-    return spectral._lambda2_levels(lv, spectral._K_NUMPY, spectral._RTOL, spectral.PIVMIN)
-
-
-def python_lambda2(t: Tree) -> float:
-    """λ2 by the uncompiled source of the numba kernel."""
-    par = spectral._tree_order_py(t.n, np.ascontiguousarray(t.edge_array(), dtype=np.int64))
-    return spectral._lambda2_from_order_py(par, spectral._RTOL, spectral.PIVMIN)
-
-
-def expected_inertia(t: Tree, x: float, tol: float) -> tuple[int, int, int]:
-    """Inertia from eigvalsh, eigenvalues within ``tol`` of ``x`` counted as equal to it."""
-    ev = eig(t)
-    below = int(np.count_nonzero(ev < x - tol))
-    at = int(np.count_nonzero(np.abs(ev - x) <= tol))
-    return below, at, t.n - below - at
-
-
-def test_numba_is_installed_here() -> None:
-    # The dev environment has numba; without this the "numba" cases would silently not run.
-    assert HAVE_NUMBA
-
-
 # ---------------------------------------------------------------------------- closed forms
 @pytest.mark.parametrize("n", [2, 3, 4, 5, 7, 10, 64, 100])
 def test_path_lambda2_matches_cosine_formula_and_eigvalsh(n: int) -> None:
@@ -123,87 +83,49 @@ def test_path_lambda2_rejects_non_integers(bad: object) -> None:
         path_lambda2(bad)  # type: ignore[arg-type]
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("n", [2, 3, 4, 5, 10, 37, 250, 999, 1000, 2000])
-def test_path_closed_form(backend: str, n: int) -> None:
-    got = algebraic_connectivity(Tree.path(n), backend=backend)
+def test_path_closed_form(n: int) -> None:
+    got = algebraic_connectivity(Tree.path(n))
     assert isinstance(got, float)
     assert got == pytest.approx(path_lambda2(n), rel=RTOL_CLOSED, abs=0.0)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("n", [3, 4, 5, 10, 250, 1000, 2000])
-def test_star_is_exactly_one(backend: str, n: int) -> None:
-    assert algebraic_connectivity(Tree.star(n, center=n // 2), backend=backend) == 1.0
+def test_star_is_exactly_one(n: int) -> None:
+    assert algebraic_connectivity(Tree.star(n, center=n // 2)) == 1.0
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_two_nodes_is_exactly_two(backend: str) -> None:
-    assert algebraic_connectivity(Tree.path(2), backend=backend) == 2.0
-
-
-@pytest.mark.parametrize("n", [3, 4, 10, 333, 2000])
-def test_level_sweep_closed_forms(n: int) -> None:
-    assert levels_lambda2(Tree.star(n)) == 1.0
-    assert levels_lambda2(Tree.path(n)) == pytest.approx(path_lambda2(n), rel=RTOL_CLOSED)
-
-
-@pytest.mark.parametrize("n", [3, 4, 9, 40])
-def test_uncompiled_kernel_closed_forms(n: int) -> None:
-    assert python_lambda2(Tree.star(n)) == 1.0
-    assert python_lambda2(Tree.path(n)) == pytest.approx(path_lambda2(n), rel=RTOL_CLOSED)
+def test_two_nodes_is_exactly_two() -> None:
+    assert algebraic_connectivity(Tree.path(2)) == 2.0
 
 
 def test_kernel_reaches_lambda2_above_one_by_doubling_the_bracket() -> None:
     # n = 2 is answered by the public function directly; the kernel itself must find λ2 = 2 > 1
     # by moving its upper end outwards.
     e = np.array([[0, 1]], dtype=np.int64)
-    assert spectral._lambda2_tree_numba(2, e) == pytest.approx(2.0, rel=RTOL_CLOSED)
-    par = spectral._tree_order_py(2, e)
-    got = spectral._lambda2_from_order_py(par, spectral._RTOL, spectral.PIVMIN)
+    got = spectral._lambda2_tree(2, e, spectral._RTOL, spectral.PIVMIN)
     assert got == pytest.approx(2.0, rel=RTOL_CLOSED)
-    lv = spectral._Levels(2, e)
-    assert spectral._lambda2_levels(lv, 16, spectral._RTOL, spectral.PIVMIN) == pytest.approx(
-        2.0, rel=RTOL_CLOSED
-    )
 
 
 # ---------------------------------------------------------------------------- random trees
-@pytest.mark.parametrize("backend", BACKENDS)
 @settings(max_examples=40, deadline=None)
 @given(t=trees(min_n=2, max_n=300))
-def test_random_trees_match_eigvalsh(backend: str, t: Tree) -> None:
-    assert algebraic_connectivity(t, backend=backend) == pytest.approx(eig(t)[1], rel=RTOL)
+def test_random_trees_match_eigvalsh(t: Tree) -> None:
+    assert algebraic_connectivity(t) == pytest.approx(eig(t)[1], rel=RTOL)
 
 
-@settings(max_examples=30, deadline=None)
-@given(t=trees(min_n=2, max_n=300))
-def test_level_sweep_matches_eigvalsh(t: Tree) -> None:
-    assert levels_lambda2(t) == pytest.approx(eig(t)[1], rel=RTOL)
-
-
-@settings(max_examples=15, deadline=None)
-@given(t=trees(min_n=2, max_n=40))
-def test_uncompiled_kernel_matches_eigvalsh(t: Tree) -> None:
-    assert python_lambda2(t) == pytest.approx(eig(t)[1], rel=RTOL)
-
-
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_networkx_random_trees_match_eigvalsh(backend: str) -> None:
+def test_networkx_random_trees_match_eigvalsh() -> None:
     rng = np.random.default_rng(20250611)
     for _ in range(25):
         t = random_tree(int(rng.integers(2, 301)), int(rng.integers(1 << 31)))
-        assert algebraic_connectivity(t, backend=backend) == pytest.approx(eig(t)[1], rel=RTOL)
+        assert algebraic_connectivity(t) == pytest.approx(eig(t)[1], rel=RTOL)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_large_random_tree_matches_eigvalsh(backend: str) -> None:
-    # Above 320 nodes the numpy backend runs the level sweep.
+def test_large_random_tree_matches_eigvalsh() -> None:
     t = random_tree(700, 7)
-    assert algebraic_connectivity(t, backend=backend) == pytest.approx(eig(t)[1], rel=RTOL)
+    assert algebraic_connectivity(t) == pytest.approx(eig(t)[1], rel=RTOL)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize(
     "t",
     [
@@ -218,63 +140,46 @@ def test_large_random_tree_matches_eigvalsh(backend: str) -> None:
     ],
     ids=lambda t: f"n{t.n}",
 )
-def test_structured_trees_match_eigvalsh(backend: str, t: Tree) -> None:
+def test_structured_trees_match_eigvalsh(t: Tree) -> None:
     want = eig(t)[1]
-    assert algebraic_connectivity(t, backend=backend) == pytest.approx(want, rel=RTOL)
-    assert levels_lambda2(t) == pytest.approx(want, rel=RTOL)
+    assert algebraic_connectivity(t) == pytest.approx(want, rel=RTOL)
 
 
-def test_backends_agree_far_below_the_eigvalsh_tolerance() -> None:
-    # Two independent elimination orders (numba: BFS from node 0; numpy: levels from a centre)
-    # with different arithmetic agree much better than eigvalsh is accurate.
-    rng = np.random.default_rng(3)
-    for _ in range(20):
-        t = random_tree(int(rng.integers(330, 800)), int(rng.integers(1 << 31)))
-        a = algebraic_connectivity(t, backend="numba")
-        b = algebraic_connectivity(t, backend="numpy")
-        assert a == pytest.approx(b, rel=1e-12)
-
-
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_relabelling_does_not_change_lambda2(backend: str) -> None:
+def test_relabelling_does_not_change_lambda2() -> None:
     t = random_tree(400, 11)
     perm = np.random.default_rng(5).permutation(t.n)
     u = Tree(t.n, [(int(perm[a]), int(perm[b])) for a, b in t.edges()])
-    assert algebraic_connectivity(u, backend=backend) == pytest.approx(
-        algebraic_connectivity(t, backend=backend), rel=1e-12
+    assert algebraic_connectivity(u) == pytest.approx(
+        algebraic_connectivity(t), rel=1e-12
     )
 
 
 # ---------------------------------------------------------------------------- inertia
-@pytest.mark.parametrize("backend", BACKENDS)
 @settings(max_examples=30, deadline=None)
 @given(t=trees(min_n=1, max_n=120))
-def test_inertia_at_zero_is_exact(backend: str, t: Tree) -> None:
+def test_inertia_at_zero_is_exact(t: Tree) -> None:
     # σ = 0: every leaf pivot is exactly zero, so the Jacobs–Trevisan rule cascades up the tree.
-    assert tree_laplacian_inertia(t, 0.0, backend=backend) == (0, 1, t.n - 1)
+    assert tree_laplacian_inertia(t, 0.0) == (0, 1, t.n - 1)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("n", [2, 3, 4, 9, 50, 1000])
-def test_star_inertia_at_its_eigenvalue_one(backend: str, n: int) -> None:
+def test_star_inertia_at_its_eigenvalue_one(n: int) -> None:
     # Spectrum 0, 1 (n - 2 times), n: one leaf edge gets the 2, the others stay zero.
-    assert tree_laplacian_inertia(Tree.star(n), 1.0, backend=backend) == (1, n - 2, 1)
+    assert tree_laplacian_inertia(Tree.star(n), 1.0) == (1, n - 2, 1)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("n", [3, 4, 5, 6, 7, 8, 9, 30, 31, 32, 300])
-def test_path_inertia_at_one(backend: str, n: int) -> None:
+def test_path_inertia_at_one(n: int) -> None:
     # 2 - 2cos(πj/n) < 1 iff j < n/3; equality iff 3j = n.
     below = sum(1 for j in range(n) if 3 * j < n)
     at = 1 if n % 3 == 0 else 0
-    assert tree_laplacian_inertia(Tree.path(n), 1.0, backend=backend) == (
+    assert tree_laplacian_inertia(Tree.path(n), 1.0) == (
         below,
         at,
         n - below - at,
     )
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize(
     "legs",
     [
@@ -289,24 +194,22 @@ def test_path_inertia_at_one(backend: str, n: int) -> None:
         [1] * 12 + [7, 8],
     ],
 )
-def test_spider_inertia_at_one(backend: str, legs: list[int]) -> None:
+def test_spider_inertia_at_one(legs: list[int]) -> None:
     # At σ = 1 every pivot along a leg is an integer, so the zero-pivot rule fires exactly
     # where the eigenvalue 1 lives.
     t = spider(legs)
-    assert tree_laplacian_inertia(t, 1.0, backend=backend) == expected_inertia(t, 1.0, 1e-9)
+    assert tree_laplacian_inertia(t, 1.0) == expected_inertia(t, 1.0, 1e-9)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_inertia_below_zero_and_on_one_node(backend: str) -> None:
-    assert tree_laplacian_inertia(Tree.path(5), -0.5, backend=backend) == (0, 0, 5)
-    assert tree_laplacian_inertia(Tree(1, []), 0.0, backend=backend) == (0, 1, 0)
-    assert tree_laplacian_inertia(Tree(1, []), 2.0, backend=backend) == (1, 0, 0)
+def test_inertia_below_zero_and_on_one_node() -> None:
+    assert tree_laplacian_inertia(Tree.path(5), -0.5) == (0, 0, 5)
+    assert tree_laplacian_inertia(Tree(1, []), 0.0) == (0, 1, 0)
+    assert tree_laplacian_inertia(Tree(1, []), 2.0) == (1, 0, 0)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @settings(max_examples=30, deadline=None)
 @given(t=trees(min_n=2, max_n=150), data=st.data())
-def test_inertia_within_rounding_at_any_shift(backend: str, t: Tree, data: st.DataObject) -> None:
+def test_inertia_within_rounding_at_any_shift(t: Tree, data: st.DataObject) -> None:
     # Shifts anywhere, eigenvalues themselves included: the count must be that of a shift within
     # a rounding-sized window (the count is exact only up to the backward error).
     ev = eig(t)
@@ -318,7 +221,7 @@ def test_inertia_within_rounding_at_any_shift(backend: str, t: Tree, data: st.Da
         )
     )
     tol = 1e-9 * max(1.0, x)
-    neg, zer, pos = tree_laplacian_inertia(t, x, backend=backend)
+    neg, zer, pos = tree_laplacian_inertia(t, x)
     assert neg + zer + pos == t.n
     assert np.count_nonzero(ev < x - tol) <= neg <= np.count_nonzero(ev < x + tol)
     assert np.count_nonzero(ev <= x - tol) <= neg + zer <= np.count_nonzero(ev <= x + tol)
@@ -326,10 +229,9 @@ def test_inertia_within_rounding_at_any_shift(backend: str, t: Tree, data: st.Da
         assert (neg, zer, pos) == expected_inertia(t, x, tol)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @settings(max_examples=30, deadline=None)
 @given(t=trees(min_n=3, max_n=100), k=st.integers(0, 99))
-def test_tiny_pivot_branch_is_a_small_diagonal_perturbation(backend: str, t: Tree, k: int) -> None:
+def test_tiny_pivot_branch_is_a_small_diagonal_perturbation(t: Tree, k: int) -> None:
     # A large pivmin makes pivots near zero (not exactly zero) take the Jacobs–Trevisan branch.
     # The count is then that of A(S) with its diagonal moved by less than pivmin, i.e. of a
     # shift within ~2 sqrt(x) pivmin: exactly what the window below allows.
@@ -337,22 +239,9 @@ def test_tiny_pivot_branch_is_a_small_diagonal_perturbation(backend: str, t: Tre
     x = float(ev[k % t.n]) + 1e-12  # at an eigenvalue: some pivot is tiny
     pivmin = 1e-7
     tol = 2.0 * math.sqrt(x) * pivmin + 4.0 * pivmin**2 + 1e-9
-    neg, zer, _ = tree_laplacian_inertia(t, x, backend=backend, pivmin=pivmin)
+    neg, zer, _ = tree_laplacian_inertia(t, x, pivmin=pivmin)
     assert np.count_nonzero(ev < x - tol) <= neg <= np.count_nonzero(ev < x + tol)
     assert np.count_nonzero(ev <= x - tol) <= neg + zer <= np.count_nonzero(ev <= x + tol)
-
-
-def test_numpy_fast_and_careful_sweeps_agree_when_no_pivot_is_tiny() -> None:
-    t = random_tree(300, 2)
-    lv = spectral._Levels(t.n, np.ascontiguousarray(t.edge_array(), dtype=np.int64))
-    xs = np.linspace(0.003, 3.7, 16)
-    fast = spectral._sweep_levels_fast(lv, xs, spectral.PIVMIN)
-    assert fast is not None
-    careful = spectral._sweep_levels_careful(lv, xs, spectral.PIVMIN)
-    np.testing.assert_array_equal(fast[0], careful[0])
-    np.testing.assert_array_equal(fast[1], careful[1])
-    # and at σ = 1 the fast pass divides by an exact zero, so it must hand over
-    assert spectral._sweep_levels_fast(lv, np.array([1.0]), spectral.PIVMIN) is None
 
 
 # ---------------------------------------------------------------------------- tree errors
@@ -367,13 +256,11 @@ class _Fake:
         return self._e
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_one_node_is_undefined(backend: str) -> None:
+def test_one_node_is_undefined() -> None:
     with pytest.raises(ValueError, match="undefined"):
-        algebraic_connectivity(Tree(1, []), backend=backend)
+        algebraic_connectivity(Tree(1, []))
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize(
     ("fake", "msg"),
     [
@@ -385,22 +272,9 @@ def test_one_node_is_undefined(backend: str) -> None:
         (_Fake(400, [(0, 1), (1, 0)] + [(i, i + 1) for i in range(1, 398)]), "do not connect"),
     ],
 )
-def test_non_trees_are_refused(backend: str, fake: _Fake, msg: str) -> None:
+def test_non_trees_are_refused(fake: _Fake, msg: str) -> None:
     with pytest.raises(ValueError, match=msg):
-        algebraic_connectivity(fake, backend=backend)
-
-
-def test_unknown_backend_is_refused() -> None:
-    with pytest.raises(ValueError, match="backend must be"):
-        algebraic_connectivity(Tree.path(4), backend="cuda")  # type: ignore[arg-type]
-
-
-def test_numba_backend_without_numba_is_an_error(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(spectral, "HAVE_NUMBA", False)
-    with pytest.raises(RuntimeError, match="numba"):
-        algebraic_connectivity(Tree.path(4), backend="numba")
-    # auto then means numpy, and still answers
-    assert algebraic_connectivity(Tree.path(40)) == pytest.approx(path_lambda2(40), rel=1e-12)
+        algebraic_connectivity(fake)
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
@@ -413,32 +287,6 @@ def test_inertia_rejects_non_finite_shift(bad: float) -> None:
 def test_inertia_rejects_bad_pivmin(bad: float) -> None:
     with pytest.raises(ValueError, match="pivmin"):
         tree_laplacian_inertia(Tree.path(4), 1.0, pivmin=bad)
-
-
-def test_module_works_without_numba() -> None:
-    code = (
-        "import sys; sys.modules['numba'] = None\n"
-        "import numpy as np\n"
-        "from swarm_env.topology import spectral as s\n"
-        "from swarm_env.topology.tree import Tree\n"
-        "assert not s.HAVE_NUMBA\n"
-        "t = Tree(6, [(0, 1), (1, 2), (1, 3), (3, 4), (3, 5)])\n"
-        "L = np.diag(t.degrees()).astype(float)\n"
-        "for u, v in t.edges(): L[u, v] = L[v, u] = -1.0\n"
-        "want = np.linalg.eigvalsh(L)[1]\n"
-        "assert abs(s.algebraic_connectivity(t) - want) <= 1e-12 * want\n"
-        "assert s.algebraic_connectivity(Tree.star(9)) == 1.0\n"
-        "assert s.tree_laplacian_inertia(Tree.star(9), 1.0) == (1, 7, 1)\n"
-        "try:\n"
-        "    s.algebraic_connectivity(t, backend='numba')\n"
-        "except RuntimeError:\n"
-        "    print('ok')\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
-    )
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "ok"
 
 
 # ---------------------------------------------------------------------------- general graphs

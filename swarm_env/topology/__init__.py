@@ -24,7 +24,6 @@ from swarm_env.topology.operations import (
 from swarm_env.topology.prufer import plan, prufer_sequence, tree_from_prufer
 from swarm_env.topology.shapes import SHAPES, binary, broom, caterpillar, make_shape, spider
 from swarm_env.topology.spectral import (
-    HAVE_NUMBA,
     algebraic_connectivity,
     algebraic_connectivity_of,
     path_lambda2,
@@ -32,7 +31,6 @@ from swarm_env.topology.spectral import (
 from swarm_env.topology.tree import Tree
 
 __all__ = [
-    "HAVE_NUMBA",
     "InvalidNodeError",
     "InvalidOperationError",
     "InvalidTreeError",

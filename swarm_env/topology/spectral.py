@@ -16,9 +16,8 @@ Contract
   A disconnected graph gives exactly ``0.0``. Bad input raises ``ValueError`` naming the fault.
 * :func:`path_lambda2` ``(n)`` is the closed form ``2 (1 - cos(π/n))``, the smallest λ2 of any
   connected graph on ``n`` nodes (the path's).
-* Backends: the tree kernel is compiled with numba when numba is importable (``HAVE_NUMBA``)
-  and runs on numpy/scipy otherwise; ``backend="numba" | "numpy" | "auto"`` chooses explicitly.
-  Both are tested against ``numpy.linalg.eigvalsh``.
+* The tree kernel is compiled with numba (``cache=True``); the tests check it against a dense
+  ``numpy.linalg.eigvalsh`` of ``L`` and against closed forms.
 
 Method
 ------
@@ -81,16 +80,9 @@ few 1e-14 at ``n = 2000``. The computed count need not be monotone in ``x`` insi
 the search only ever moves an end of the bracket to a shift whose count puts it on that side,
 so it keeps a valid bracket regardless.
 
-*Costs (one thread, median, on a shared 2-core machine).* Compiled: about 0.004 / 0.006 / 0.015 /
-0.06-0.09 ms for random trees with ``n = 15 / 60 / 250 / 1000`` (0.13 ms for the path at
-``n = 1000``; ~15 sweeps, ~50 when λ2 is multiple); the first call in a fresh environment compiles
-for 2-5 s, later processes load numba's on-disk cache (~0.5 s). The numpy fallback returns the
-star's closed form, sends a path to LAPACK's bisection ``dstebz`` on the zero-diagonal tridiagonal
-``A(S)`` (``scipy.linalg.eigvalsh_tridiagonal`` with the tolerance at the underflow threshold,
-where it attains full relative accuracy; ~1 ms at ``n = 1000``), uses a dense ``eigh`` of ``L`` up
-to 320 nodes (~0.1 ms at 15, ~2 ms at 250; error ~ε‖L‖/λ2, at worst ~1e-11 relative there), and
-above that eliminates one BFS level at a time for 16 shifts at once from a tree centre (so the
-number of levels is the radius): 8-15 ms at ``n = 1000``.
+*Costs (one thread).* About 0.004 / 0.006 / 0.015 / 0.06-0.09 ms for random trees with
+``n = 15 / 60 / 250 / 1000`` (~15 sweeps, ~50 when λ2 is multiple); the first call in a fresh
+environment compiles for 2-5 s, later processes load numba's on-disk cache.
 
 References
 ----------
@@ -110,20 +102,16 @@ from __future__ import annotations
 
 import math
 import operator
-from collections.abc import Callable
 from typing import Any, Literal, Protocol
 
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
+from numba import njit
 from scipy.sparse import csgraph
 from scipy.sparse.linalg import LinearOperator, eigsh, splu
 
-from swarm_env._accel import HAVE_NUMBA, resolve_backend
-from swarm_env._accel import njit as _njit
-
 __all__ = [
-    "HAVE_NUMBA",
     "PIVMIN",
     "algebraic_connectivity",
     "algebraic_connectivity_of",
@@ -131,19 +119,12 @@ __all__ = [
     "tree_laplacian_inertia",
 ]
 
-Backend = Literal["auto", "numba", "numpy"]
-
 #: Pivots smaller than this in magnitude are treated as exact zeros (see module Notes).
 PIVMIN = 2.0**-960
 #: Relative width of the final bracket around λ2.
 _RTOL = 2.0**-45
-#: Shifts per numpy sweep: each level costs a few numpy calls whatever the number of shifts.
-_K_NUMPY = 16
-#: The numpy backend uses a dense ``eigh`` up to this many nodes (faster there than the sweep).
-_NUMPY_DENSE_MAX_N = 320
 #: Sweeps are capped so that a broken invariant cannot loop forever.
 _MAX_SWEEPS = 400
-_TINY = 2.0 * np.finfo(np.float64).tiny
 
 
 class _TreeLike(Protocol):
@@ -190,12 +171,9 @@ def path_lambda2(n: int) -> float:
     return 4.0 * s * s
 
 
-# ============================================================================ sequential kernel
-# Written once in the numba subset: compiled with njit when numba is present, and otherwise still
-# callable as plain Python (slow; a reference for the tests).
-
-
-def _tree_order_py(n: int, edges: np.ndarray) -> np.ndarray:
+# ============================================================================ compiled kernel
+@njit(cache=True)
+def _tree_order(n: int, edges: np.ndarray) -> np.ndarray:
     """Relabel a tree children first: ``par[i] > i`` is the parent of ``i``; the root is ``n - 1``.
 
     Raises ``ValueError`` if a label is out of range or the edges do not connect all ``n`` nodes.
@@ -250,7 +228,8 @@ def _tree_order_py(n: int, edges: np.ndarray) -> np.ndarray:
     return par
 
 
-def _sweep_py(par: np.ndarray, x: float, pivmin: float) -> tuple[int, int, float]:
+@njit(cache=True)
+def _sweep(par: np.ndarray, x: float, pivmin: float) -> tuple[int, int, float]:
     """Inertia of ``A(S) - sqrt(x) I`` (``x >= 0``) and ``log |g(x)|``, ``g = Π_{i>=2} (λ_i - x)``.
 
     Returns ``(neg, zer, logg)``: the numbers of negative and zero pivots, and ``log |g(x)|``
@@ -338,114 +317,113 @@ def _sweep_py(par: np.ndarray, x: float, pivmin: float) -> tuple[int, int, float
     return neg, zer, logg
 
 
-def _make_solver(sweep: Callable[..., tuple[int, int, float]]) -> Callable[..., float]:
-    """Bind the λ2 search to a sweep (so that numba compiles the pair together)."""
-
-    def solve(par: np.ndarray, rtol: float, pivmin: float) -> float:
-        n = par.shape[0] + 1
-        base = n - 1  # A(S) has n - 1 negative eigenvalues and one zero below every σ > 0
-        # Lower end: λ2 >= path_lambda2(n) (Fiedler); half of it, verified by a count.
-        sn = math.sin(math.pi / (2 * n))
-        lo = 2.0 * sn * sn
-        glo = np.nan
-        for _ in range(2100):
-            neg, zer, glo = sweep(par, lo, pivmin)
-            if neg - base <= 1:
-                break
-            lo *= 0.5
-        # Upper end: λ2 <= 1 for trees with n >= 3; verified, and doubled while it fails
-        # (which is how n = 2, λ2 = 2, gets there).
-        hi = 1.0
-        ghi = np.nan
-        chi = 0
-        for _ in range(64):
-            neg, zer, ghi = sweep(par, hi, pivmin)
-            chi = neg - base
-            if chi >= 2:
-                break
-            if chi + zer >= 2:
-                return hi  # at most one eigenvalue below hi and at least two at or below it
-            lo = hi
-            glo = ghi
-            hi *= 2.0
-        # Phase 1, bisection (geometric while hi > 2 lo) until the bracket is narrow and holds
-        # λ2 alone (count 2 at hi: λ3 >= hi), so that g has a single simple root in it.
-        for _ in range(_MAX_SWEEPS):
-            if hi - lo <= rtol * lo:
-                return lo + 0.5 * (hi - lo)
-            if hi <= 2.0 * lo and chi == 2:
-                break
-            x = math.sqrt(lo) * math.sqrt(hi) if hi > 2.0 * lo else lo + 0.5 * (hi - lo)
-            if not lo < x < hi:
-                return lo + 0.5 * (hi - lo)
-            neg, zer, gx = sweep(par, x, pivmin)
-            cx = neg - base
-            if cx >= 2:
-                hi, ghi, chi = x, gx, cx
-            elif cx + zer >= 2:
-                return x
+@njit(cache=True)
+def _lambda2_from_order(par: np.ndarray, rtol: float, pivmin: float) -> float:
+    """λ2 of the tree given children first (``par`` from :func:`_tree_order`), by the search
+    of the module Method: bracket, bisection until λ2 is isolated, then Brent on counts."""
+    n = par.shape[0] + 1
+    base = n - 1  # A(S) has n - 1 negative eigenvalues and one zero below every σ > 0
+    # Lower end: λ2 >= path_lambda2(n) (Fiedler); half of it, verified by a count.
+    sn = math.sin(math.pi / (2 * n))
+    lo = 2.0 * sn * sn
+    glo = np.nan
+    for _ in range(2100):
+        neg, zer, glo = _sweep(par, lo, pivmin)
+        if neg - base <= 1:
+            break
+        lo *= 0.5
+    # Upper end: λ2 <= 1 for trees with n >= 3; verified, and doubled while it fails
+    # (which is how n = 2, λ2 = 2, gets there).
+    hi = 1.0
+    ghi = np.nan
+    chi = 0
+    for _ in range(64):
+        neg, zer, ghi = _sweep(par, hi, pivmin)
+        chi = neg - base
+        if chi >= 2:
+            break
+        if chi + zer >= 2:
+            return hi  # at most one eigenvalue below hi and at least two at or below it
+        lo = hi
+        glo = ghi
+        hi *= 2.0
+    # Phase 1, bisection (geometric while hi > 2 lo) until the bracket is narrow and holds
+    # λ2 alone (count 2 at hi: λ3 >= hi), so that g has a single simple root in it.
+    for _ in range(_MAX_SWEEPS):
+        if hi - lo <= rtol * lo:
+            return lo + 0.5 * (hi - lo)
+        if hi <= 2.0 * lo and chi == 2:
+            break
+        x = math.sqrt(lo) * math.sqrt(hi) if hi > 2.0 * lo else lo + 0.5 * (hi - lo)
+        if not lo < x < hi:
+            return lo + 0.5 * (hi - lo)
+        neg, zer, gx = _sweep(par, x, pivmin)
+        cx = neg - base
+        if cx >= 2:
+            hi, ghi, chi = x, gx, cx
+        elif cx + zer >= 2:
+            return x
+        else:
+            lo, glo = x, gx
+    # Phase 2, Brent's method (Brent 1973, "zeroin") on g over [lo, hi]: g > 0 at count 1,
+    # g < 0 at count 2. Signs come from the counts, which alone move the bracket, so the
+    # result is certified exactly as by bisection; |g| only steers the interpolation, and a
+    # missing |g| (nan: the J&T rule fired) forces a bisection step.
+    tol = rtol * lo
+    lref = glo if math.isfinite(glo) else 0.0  # a common scale for exp(log|g|)
+    a, b = lo, hi
+    fa, ka = _scaled(1.0, glo, lref)  # k*: whether |f*| is known
+    fb, kb = _scaled(-1.0, ghi, lref)
+    c, fc, kc = a, fa, ka
+    d = b - a
+    e = d
+    for _ in range(_MAX_SWEEPS):
+        if (fb > 0.0) == (fc > 0.0):
+            c, fc, kc = a, fa, ka
+            d = b - a
+            e = d
+        if abs(fc) < abs(fb):
+            a, b, c = b, c, b
+            fa, fb, fc = fb, fc, fb
+            ka, kb, kc = kb, kc, kb
+        tol1 = 0.5 * tol
+        xm = 0.5 * (c - b)
+        if abs(xm) <= tol1:
+            break
+        if ka and kb and kc and abs(e) >= tol1 and abs(fa) > abs(fb):
+            sr = fb / fa
+            if a == c:
+                pp = 2.0 * xm * sr
+                q = 1.0 - sr
             else:
-                lo, glo = x, gx
-        # Phase 2, Brent's method (Brent 1973, "zeroin") on g over [lo, hi]: g > 0 at count 1,
-        # g < 0 at count 2. Signs come from the counts, which alone move the bracket, so the
-        # result is certified exactly as by bisection; |g| only steers the interpolation, and a
-        # missing |g| (nan: the J&T rule fired) forces a bisection step.
-        tol = rtol * lo
-        lref = glo if math.isfinite(glo) else 0.0  # a common scale for exp(log|g|)
-        a, b = lo, hi
-        fa, ka = _scaled(1.0, glo, lref)  # k*: whether |f*| is known
-        fb, kb = _scaled(-1.0, ghi, lref)
-        c, fc, kc = a, fa, ka
-        d = b - a
-        e = d
-        for _ in range(_MAX_SWEEPS):
-            if (fb > 0.0) == (fc > 0.0):
-                c, fc, kc = a, fa, ka
-                d = b - a
+                q = fa / fc
+                r = fb / fc
+                pp = sr * (2.0 * xm * q * (q - r) - (b - a) * (r - 1.0))
+                q = (q - 1.0) * (r - 1.0) * (sr - 1.0)
+            if pp > 0.0:
+                q = -q
+            pp = abs(pp)
+            if 2.0 * pp < min(3.0 * xm * q - abs(tol1 * q), abs(e * q)):
                 e = d
-            if abs(fc) < abs(fb):
-                a, b, c = b, c, b
-                fa, fb, fc = fb, fc, fb
-                ka, kb, kc = kb, kc, kb
-            tol1 = 0.5 * tol
-            xm = 0.5 * (c - b)
-            if abs(xm) <= tol1:
-                break
-            if ka and kb and kc and abs(e) >= tol1 and abs(fa) > abs(fb):
-                sr = fb / fa
-                if a == c:
-                    pp = 2.0 * xm * sr
-                    q = 1.0 - sr
-                else:
-                    q = fa / fc
-                    r = fb / fc
-                    pp = sr * (2.0 * xm * q * (q - r) - (b - a) * (r - 1.0))
-                    q = (q - 1.0) * (r - 1.0) * (sr - 1.0)
-                if pp > 0.0:
-                    q = -q
-                pp = abs(pp)
-                if 2.0 * pp < min(3.0 * xm * q - abs(tol1 * q), abs(e * q)):
-                    e = d
-                    d = pp / q
-                else:
-                    d = xm
-                    e = d
+                d = pp / q
             else:
                 d = xm
                 e = d
-            a, fa, ka = b, fb, kb
-            b = b + d if abs(d) > tol1 else b + (tol1 if xm > 0.0 else -tol1)
-            neg, zer, gx = sweep(par, b, pivmin)
-            cx = neg - base
-            if cx <= 1 and cx + zer >= 2:
-                return b
-            fb, kb = _scaled(1.0 if cx <= 1 else -1.0, gx, lref)
-        return b + 0.5 * (c - b)
+        else:
+            d = xm
+            e = d
+        a, fa, ka = b, fb, kb
+        b = b + d if abs(d) > tol1 else b + (tol1 if xm > 0.0 else -tol1)
+        neg, zer, gx = _sweep(par, b, pivmin)
+        cx = neg - base
+        if cx <= 1 and cx + zer >= 2:
+            return b
+        fb, kb = _scaled(1.0 if cx <= 1 else -1.0, gx, lref)
+    return b + 0.5 * (c - b)
 
-    return solve
 
-
-def _scaled_py(sign: float, logg: float, lref: float) -> tuple[float, bool]:
+@njit(cache=True)
+def _scaled(sign: float, logg: float, lref: float) -> tuple[float, bool]:
     """``(sign · exp(logg - lref), True)`` clamped to the float range, or ``(sign, False)``.
 
     The second item says whether the magnitude is known (``logg`` is ``nan`` when the
@@ -457,229 +435,15 @@ def _scaled_py(sign: float, logg: float, lref: float) -> tuple[float, bool]:
     return sign * math.exp(z), True
 
 
-_lambda2_from_order_py = _make_solver(_sweep_py)
-_scaled = _scaled_py
-
-if HAVE_NUMBA:
-    _scaled = _njit(cache=True)(_scaled_py)
-    _tree_order_nb = _njit(cache=True)(_tree_order_py)
-    _sweep_nb = _njit(cache=True)(_sweep_py)
-    _lambda2_from_order_nb = _njit(cache=True)(_make_solver(_sweep_nb))
-
-    @_njit(cache=True)
-    def _lambda2_tree_nb(n: int, edges: np.ndarray, rtol: float, pivmin: float) -> float:
-        return _lambda2_from_order_nb(_tree_order_nb(n, edges), rtol, pivmin)
-
-    @_njit(cache=True)
-    def _inertia_tree_nb(n: int, edges: np.ndarray, x: float, pivmin: float) -> tuple[int, int]:
-        neg, zer, _ = _sweep_nb(_tree_order_nb(n, edges), x, pivmin)
-        return neg, zer
+@njit(cache=True)
+def _lambda2_tree(n: int, edges: np.ndarray, rtol: float, pivmin: float) -> float:
+    return _lambda2_from_order(_tree_order(n, edges), rtol, pivmin)
 
 
-def _lambda2_tree_numba(n: int, edges: np.ndarray) -> float:
-    """λ2 by the compiled kernel (``n >= 2``; ``edges`` a contiguous ``(n-1, 2)`` int64 array)."""
-    if not HAVE_NUMBA:
-        raise RuntimeError("the numba backend was requested but numba is not importable")
-    return float(_lambda2_tree_nb(n, edges, _RTOL, PIVMIN))
-
-
-# ============================================================================ numpy kernel
-class _Levels:
-    """A tree in BFS order from a centre, cut into levels for a vectorised children-first sweep.
-
-    Attributes
-    ----------
-    n : int
-        Number of nodes; label 0 is the root.
-    levels : list of tuple
-        Deepest level first. Each ``(s, e, pidx, gstart, sizes)``: the level's nodes are the
-        labels ``s..e-1``, grouped by parent in increasing parent order (a BFS property);
-        ``pidx`` holds the distinct parents, ``gstart`` each group's first offset in ``s..e-1``,
-        ``sizes`` the group sizes.
-    """
-
-    __slots__ = ("levels", "n")
-
-    def __init__(self, n: int, edges: np.ndarray) -> None:
-        self.n = n
-        if n == 1:
-            self.levels: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]] = []
-            return
-        g = _tree_csr(n, edges)
-        # A centre minimises the depth (the number of sequential numpy steps); it is the middle
-        # of a longest path a..b, found by the classical double sweep.
-        d0 = csgraph.shortest_path(g, unweighted=True, indices=0)
-        if not np.all(np.isfinite(d0)):
-            raise ValueError("the edges do not connect all n nodes (not a spanning tree)")
-        a = int(np.argmax(d0))
-        da = csgraph.shortest_path(g, unweighted=True, indices=a)
-        b = int(np.argmax(da))
-        db = csgraph.shortest_path(g, unweighted=True, indices=b)
-        on_path = np.flatnonzero(da + db == da[b])
-        root = int(on_path[np.argmin(np.maximum(da[on_path], db[on_path]))])
-        order, pred = csgraph.breadth_first_order(g, root, directed=False)
-        new = np.empty(n, np.int64)
-        new[order] = np.arange(n)
-        depth = csgraph.shortest_path(g, unweighted=True, indices=root)[order].astype(np.int64)
-        par = np.full(n, -1, np.int64)
-        par[1:] = new[pred[order[1:]]]
-        starts = np.flatnonzero(np.diff(depth)) + 1  # first label of each level >= 1
-        ends = np.append(starts[1:], n)
-        levels = []
-        for s, e in zip(starts[::-1], ends[::-1], strict=True):
-            ps = par[s:e]
-            gstart = np.flatnonzero(np.r_[True, ps[1:] != ps[:-1]])
-            sizes = np.diff(np.append(gstart, e - s))
-            levels.append((int(s), int(e), ps[gstart], gstart, sizes))
-        self.levels = levels
-
-
-def _tree_csr(n: int, edges: np.ndarray) -> sp.csr_array:
-    u = edges[:, 0]
-    v = edges[:, 1]
-    return sp.csr_array(
-        (np.ones(2 * (n - 1)), (np.concatenate([u, v]), np.concatenate([v, u]))), shape=(n, n)
-    )
-
-
-def _sweep_levels(lv: _Levels, xs: np.ndarray, pivmin: float) -> tuple[np.ndarray, np.ndarray]:
-    """Vectorised :func:`_sweep_py`: one numpy step per BFS level, all shifts at once.
-
-    A fast pass ignores the zero-pivot rule; if any pivot it divided by was below ``pivmin``
-    (or not finite), the careful pass recomputes the sweep with the rule. Without such a pivot
-    the two passes do the same arithmetic. Returns ``(neg, zer)`` for ``A(S) - sqrt(x) I``.
-    """
-    res = _sweep_levels_fast(lv, xs, pivmin)
-    return res if res is not None else _sweep_levels_careful(lv, xs, pivmin)
-
-
-def _count(a: np.ndarray, ae: np.ndarray, pivmin: float) -> tuple[np.ndarray, np.ndarray]:
-    tiny_a = np.abs(a) < pivmin
-    tiny_e = np.abs(ae[1:]) < pivmin  # row 0 is the root, which has no parent edge
-    neg = np.count_nonzero((a < 0.0) & ~tiny_a, axis=0) + np.count_nonzero(
-        (ae[1:] < 0.0) & ~tiny_e, axis=0
-    )
-    zer = np.count_nonzero(tiny_a, axis=0) + np.count_nonzero(tiny_e, axis=0)
-    return neg.astype(np.int64), zer.astype(np.int64)
-
-
-def _sweep_levels_fast(
-    lv: _Levels, xs: np.ndarray, pivmin: float
-) -> tuple[np.ndarray, np.ndarray] | None:
-    n = lv.n
-    negsig = -np.sqrt(xs)
-    a = np.broadcast_to(negsig, (n, xs.shape[0])).copy()  # pivots of the original nodes
-    ae = np.empty_like(a)  # pivots of the edge nodes (row i: the edge from i to its parent)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        for s, e, pidx, gstart, _sizes in lv.levels:
-            np.subtract(negsig, 1.0 / a[s:e], out=ae[s:e])
-            a[pidx] -= np.add.reduceat(1.0 / ae[s:e], gstart, axis=0)
-    if n > 1 and not (np.abs(a[1:]).min() >= pivmin and np.abs(ae[1:]).min() >= pivmin):
-        return None  # a tiny, zero or non-finite divisor: the careful pass decides
-    return _count(a, ae, pivmin)
-
-
-def _sweep_levels_careful(
-    lv: _Levels, xs: np.ndarray, pivmin: float
-) -> tuple[np.ndarray, np.ndarray]:
-    n = lv.n
-    negsig = -np.sqrt(xs)
-    a = np.broadcast_to(negsig, (n, xs.shape[0])).copy()
-    ae = np.zeros_like(a)
-    fixed = np.zeros(a.shape, np.bool_)  # cut by the Jacobs–Trevisan rule: pivot -1/2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for s, e, pidx, gstart, sizes in lv.levels:
-            ch = a[s:e]  # view: the pivots of this level are final
-            cut = fixed[s:e]
-            small_i = ~cut & (np.abs(ch) < pivmin)  # J&T at the edge node above i
-            live = ~cut & ~small_i
-            ch[small_i] = 2.0
-            ce = np.where(live, negsig - 1.0 / np.where(live, ch, 1.0), negsig)
-            ce[small_i] = -0.5
-            # J&T at the parent p (a cut child's edge pivot is -σ, zero only at σ = 0)
-            small_e = ~small_i & (np.abs(ce) < pivmin)
-            cs = np.cumsum(small_e, axis=0)
-            before = np.repeat(cs[gstart] - small_e[gstart], sizes, axis=0)
-            first = small_e & (cs - before == 1)
-            pfix = np.logical_or.reduceat(small_e, gstart, axis=0)
-            ce[small_e] = 0.0
-            ce[first] = 2.0
-            feeds = ~small_i & ~small_e & ~np.repeat(pfix, sizes, axis=0)
-            contrib = np.where(feeds, 1.0 / np.where(feeds, ce, 1.0), 0.0)
-            a[pidx] -= np.add.reduceat(contrib, gstart, axis=0)
-            a[pidx] = np.where(pfix, -0.5, a[pidx])
-            fixed[pidx] |= pfix
-            ae[s:e] = ce
-    return _count(a, ae, pivmin)
-
-
-def _lambda2_levels(lv: _Levels, kk: int, rtol: float, pivmin: float) -> float:
-    """Multisection for λ2 on :func:`_sweep_levels` (the same rules as the compiled driver)."""
-    n = lv.n
-    base = n - 1
-    lo = 0.5 * path_lambda2(n)
-    for _ in range(2100):
-        neg, _zer = _sweep_levels(lv, np.array([lo]), pivmin)
-        if neg[0] - base <= 1:
-            break
-        lo *= 0.5
-    hi = 1.0
-    for _ in range(64):
-        neg, zer = _sweep_levels(lv, np.array([hi]), pivmin)
-        if neg[0] - base >= 2:
-            break
-        if neg[0] - base + zer[0] >= 2:
-            return hi
-        lo, hi = hi, 2.0 * hi
-    frac = np.arange(1, kk + 1) / (kk + 1.0)
-    for _ in range(_MAX_SWEEPS):
-        if hi - lo <= rtol * lo:
-            break
-        xs = lo * (hi / lo) ** frac if hi > 2.0 * lo else lo + (hi - lo) * frac
-        neg, zer = _sweep_levels(lv, xs, pivmin)
-        cnt = neg - base
-        above = xs[cnt >= 2]
-        new_hi = min(hi, float(above.min())) if above.size else hi
-        ok = (xs < new_hi) & (cnt <= 1)
-        exact = ok & (cnt + zer >= 2)
-        if exact.any():
-            return float(xs[np.argmax(exact)])
-        new_lo = max(lo, float(xs[ok].max())) if ok.any() else lo
-        if new_lo == lo and new_hi == hi:
-            break
-        lo, hi = new_lo, new_hi
-    return lo + 0.5 * (hi - lo)
-
-
-def _lambda2_tree_numpy(n: int, edges: np.ndarray) -> float:
-    """λ2 without numba (``n >= 3``): closed form, LAPACK, dense or level-vectorised sweep.
-
-    The star is ``1.0`` exactly. A path goes to LAPACK's bisection on its zero-diagonal ``A(S)``
-    (tridiagonal of order ``2n - 1``; its ``(n+1)``-th eigenvalue is ``sqrt(λ2)``). Up to
-    ``_NUMPY_DENSE_MAX_N`` nodes a dense ``eigh`` is faster than the level sweep.
-    """
-    deg = np.bincount(edges.ravel(), minlength=n)
-    if deg.max() == n - 1:
-        return 1.0  # a star (n - 1 edges at one node): spectrum 0, 1 (n - 2 times), n
-    if deg.max() <= 2:
-        order = csgraph.breadth_first_order(
-            _tree_csr(n, edges), int(np.argmin(deg)), directed=False, return_predecessors=False
-        )
-        if order.shape[0] != n:
-            raise ValueError("the edges do not connect all n nodes (not a spanning tree)")
-        sig = scipy.linalg.eigvalsh_tridiagonal(
-            np.zeros(2 * n - 1), np.ones(2 * n - 2), select="i", select_range=(n, n), tol=_TINY
-        )[0]
-        return float(sig * sig)
-    if n <= _NUMPY_DENSE_MAX_N:
-        lap = np.zeros((n, n))
-        lap[edges[:, 0], edges[:, 1]] = -1.0
-        lap[edges[:, 1], edges[:, 0]] = -1.0
-        if not _connected_dense(lap != 0.0):
-            raise ValueError("the edges do not connect all n nodes (not a spanning tree)")
-        lap[np.diag_indices(n)] = deg
-        return float(scipy.linalg.eigh(lap, eigvals_only=True, subset_by_index=[1, 1])[0])
-    return _lambda2_levels(_Levels(n, edges), _K_NUMPY, _RTOL, PIVMIN)
+@njit(cache=True)
+def _inertia_tree(n: int, edges: np.ndarray, x: float, pivmin: float) -> tuple[int, int]:
+    neg, zer, _ = _sweep(_tree_order(n, edges), x, pivmin)
+    return neg, zer
 
 
 # ============================================================================ public, trees
@@ -701,12 +465,7 @@ def _tree_input(tree: _TreeLike, caller: str) -> tuple[int, np.ndarray]:
     return n, edges
 
 
-def _resolve_backend(backend: str) -> str:
-    # HAVE_NUMBA is read at call time, so tests can run this module as if numba were absent.
-    return resolve_backend(backend, HAVE_NUMBA)
-
-
-def algebraic_connectivity(tree: _TreeLike, *, backend: Backend = "auto") -> float:
+def algebraic_connectivity(tree: _TreeLike) -> float:
     """Algebraic connectivity λ2 of a tree's Laplacian ``L = D - A``.
 
     Parameters
@@ -714,9 +473,6 @@ def algebraic_connectivity(tree: _TreeLike, *, backend: Backend = "auto") -> flo
     tree : Tree
         Any object with ``.n`` and ``.edge_array()`` (an ``(n - 1, 2)`` int array of the edges of
         a spanning tree on ``0..n-1``), normally a :class:`~swarm_env.topology.tree.Tree`.
-    backend : {"auto", "numba", "numpy"}
-        ``"auto"`` uses the compiled kernel when numba is installed; ``"numpy"`` never touches
-        numba (level-vectorised sweep; LAPACK bisection for a path).
 
     Returns
     -------
@@ -727,9 +483,7 @@ def algebraic_connectivity(tree: _TreeLike, *, backend: Backend = "auto") -> flo
     ------
     ValueError
         If ``n < 2`` (λ2 is undefined on one node), the edge array has the wrong shape or does not
-        form a spanning tree, or ``backend`` is not one of the three names.
-    RuntimeError
-        If ``backend="numba"`` and numba is not importable.
+        form a spanning tree.
 
     Notes
     -----
@@ -752,19 +506,16 @@ def algebraic_connectivity(tree: _TreeLike, *, backend: Backend = "auto") -> flo
     >>> abs(algebraic_connectivity(Tree.path(50)) / path_lambda2(50) - 1) < 1e-13
     True
     """
-    which = _resolve_backend(backend)
     n, edges = _tree_input(tree, "algebraic_connectivity")
     if n == 1:
         raise ValueError("λ2 is undefined for a tree on n = 1 node; need n >= 2")
     if n == 2:
         return 2.0  # K2: eigenvalues 0 and 2
-    if which == "numba":
-        return _lambda2_tree_numba(n, edges)
-    return _lambda2_tree_numpy(n, edges)
+    return float(_lambda2_tree(n, edges, _RTOL, PIVMIN))
 
 
 def tree_laplacian_inertia(
-    tree: _TreeLike, x: float, *, backend: Backend = "auto", pivmin: float = PIVMIN
+    tree: _TreeLike, x: float, *, pivmin: float = PIVMIN
 ) -> tuple[int, int, int]:
     """Inertia of ``L - x I`` for a tree Laplacian ``L``: ``(#eig < x, #eig == x, #eig > x)``.
 
@@ -779,8 +530,6 @@ def tree_laplacian_inertia(
     x : float
         The shift, finite. For ``x < 0`` the answer ``(0, 0, n)`` is that of any positive
         semidefinite matrix and is not counted.
-    backend : {"auto", "numba", "numpy"}
-        ``"numpy"`` runs the level-vectorised sweep.
     pivmin : float
         Pivots with ``|a| < pivmin`` count as exact zeros; exposed to test that branch.
 
@@ -789,7 +538,6 @@ def tree_laplacian_inertia(
     ValueError
         If ``x`` or ``pivmin`` is not finite, ``pivmin <= 0``, or the edges are not a tree.
     """
-    which = _resolve_backend(backend)
     n, edges = _tree_input(tree, "tree_laplacian_inertia")
     x = float(x)
     if not math.isfinite(x):
@@ -800,11 +548,7 @@ def tree_laplacian_inertia(
         return 0, 0, n
     if n == 1:
         return (0, 1, 0) if x == 0.0 else (1, 0, 0)  # L = [0]
-    if which == "numba":
-        nega, zer = _inertia_tree_nb(n, edges, x, pivmin)
-    else:
-        negs, zers = _sweep_levels(_Levels(n, edges), np.array([x]), pivmin)
-        nega, zer = int(negs[0]), int(zers[0])
+    nega, zer = _inertia_tree(n, edges, x, pivmin)
     neg = int(nega) - (n - 1)
     zer = int(zer)
     return neg, zer, n - neg - zer
