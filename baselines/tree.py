@@ -240,29 +240,23 @@ def match_slots(
     (N, 2)`` and ``heard (N,)`` are what that robot's sensor measures. Returns ``(K,)`` labels,
     ``-1`` for an empty slot or where no single beacon lies within ``_MATCH_TOL``.
     """
-    out = np.full(len(present), -1, np.int64)
     idx = np.flatnonzero(heard)
     if len(idx) == 0:
-        return out
-    cand = rel_heard[idx]
-    for s in np.flatnonzero(present):
-        err = np.abs(cand - rel_obs[s]).max(axis=1)
-        close = np.flatnonzero(err <= _MATCH_TOL)
-        if len(close) == 1:
-            out[s] = idx[close[0]]
-    return out
+        return np.full(len(present), -1, np.int64)
+    err = np.abs(rel_heard[idx][None, :, :] - rel_obs[:, None, :]).max(axis=2)  # (K, heard)
+    close = (err <= _MATCH_TOL) & present[:, None]
+    one = close.sum(axis=1) == 1
+    return np.where(one, idx[close.argmax(axis=1)], -1).astype(np.int64)
 
 
 def match_all(
     present: np.ndarray, rel_obs: np.ndarray, rel_heard: np.ndarray, heard: np.ndarray
 ) -> np.ndarray:
-    """:func:`match_slots` for many robots at once: ``present (M, K)``, ``rel_obs (M, K, 2)``,
-    ``rel_heard (M, N, 2)``, ``heard (M, N)`` -> ``(M, K)`` labels (row ``i`` is exactly
-    ``match_slots`` of robot ``i``'s arrays)."""
-    err = np.abs(rel_heard[:, None, :, :] - rel_obs[:, :, None, :]).max(axis=3)  # (M, K, N)
-    close = (err <= _MATCH_TOL) & heard[:, None, :] & present[:, :, None]
-    count = close.sum(axis=2)
-    return np.where(count == 1, close.argmax(axis=2), -1).astype(np.int64)
+    """:func:`match_slots` of many robots: ``present (M, K)``, ``rel_obs (M, K, 2)``,
+    ``rel_heard (M, N, 2)``, ``heard (M, N)`` -> ``(M, K)`` labels."""
+    return np.stack(
+        [match_slots(present[i], rel_obs[i], rel_heard[i], heard[i]) for i in range(len(present))]
+    ).reshape(present.shape)
 
 
 class TreePolicy(DecentralisedPolicy):
