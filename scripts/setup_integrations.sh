@@ -2,7 +2,7 @@
 # Create / update (idempotently) the venvs of the researcher-library adapters (integrations/):
 #   .venv           torchrl, tianshou   (they share the main venv: pip check stays clean)
 #   .venv-benchmarl benchmarl           (needs torchrl < 0.12, older than the torchrl extra)
-#   .venv-agilerl   agilerl             (see the agilerl section below)
+#   .venv-agilerl   agilerl             (its pettingzoo < 1.27 pin conflicts with the env's)
 # Usage: bash scripts/setup_integrations.sh [torchrl|tianshou|benchmarl|agilerl ...]
 # (default: all). torch is pinned to the 2.13 CPU build first in every venv; the script fails
 # if any nvidia-* (CUDA) package ended up in one.
@@ -14,7 +14,7 @@ TORCH="torch==2.13.*"
 # release, with CUDA libraries.
 TORCHVISION="torchvision==0.28.*"
 LIBS=("$@")
-[ ${#LIBS[@]} -eq 0 ] && LIBS=(torchrl)
+[ ${#LIBS[@]} -eq 0 ] && LIBS=(torchrl tianshou)
 
 pipq() { "$1"/bin/python -m pip install --quiet "${@:2}"; }
 
@@ -55,9 +55,18 @@ for lib in "${LIBS[@]}"; do
       check_venv .venv-benchmarl
       ;;
     agilerl)
+      # agilerl 2.58 pins pettingzoo < 1.27; the env needs >= 1.27 (PettingZoo's registry).
+      # The extra holds agilerl's other dependencies; agilerl itself goes in without its pins,
+      # and pip check may then report that one pin and nothing else.
       make_venv .venv-agilerl
       pipq .venv-agilerl -e ".[dev,agilerl]"
-      .venv-agilerl/bin/python -m pip check
+      pipq .venv-agilerl --no-deps "agilerl==2.58.*"
+      problems=$(.venv-agilerl/bin/python -m pip check 2>&1 | grep -v '^No broken' \
+        | grep -v '^agilerl 2\.58\.[0-9]* has requirement pettingzoo<1\.27' || true)
+      if [ -n "$problems" ]; then
+        echo "setup_integrations: pip check in .venv-agilerl: $problems" >&2
+        exit 1
+      fi
       check_venv .venv-agilerl
       ;;
     *)
