@@ -1,4 +1,4 @@
-"""Time of :func:`swarm_env.env.observations.neighbor_slots`, numpy vs compiled (a script).
+"""Time of :func:`swarm_env.env.observations.neighbor_slots` (a script).
 
 For each swarm size ``N`` and tree kind (``random``: a uniformly random labelled tree, from a
 random Prüfer sequence; ``star``: one hub of degree ``N - 1``, so every call takes the
@@ -6,9 +6,7 @@ random Prüfer sequence; ``star``: one hub of degree ``N - 1``, so every call ta
 positions uniform in a square of side ``sqrt(N)``: ``runs`` rounds of ``calls`` calls on
 ``trees`` different trees, each round's time per call, median over rounds, in µs: wall clock
 and the process's CPU time (``time.process_time``; on a shared machine it discounts the time
-spent waiting for a core). The numpy
-backend is the reference implementation (what ``neighbor_slots`` always ran before the
-compiled kernel); the compiled one is the default where numba is importable.
+spent waiting for a core).
 
 Run with one thread, e.g.::
 
@@ -29,7 +27,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
 
 import numpy as np  # noqa: E402
 
-from swarm_env.env.observations import HAVE_NUMBA, TreeArrays, neighbor_slots  # noqa: E402
+from swarm_env.env.observations import TreeArrays, neighbor_slots  # noqa: E402
 from swarm_env.topology.prufer import tree_from_prufer  # noqa: E402
 
 SIZES = (15, 60, 1000)
@@ -49,10 +47,10 @@ def _cases(n: int, kind: str, count: int, seed: int) -> list[tuple[TreeArrays, n
     return out
 
 
-def time_per_call(cases, backend: str, calls: int, runs: int) -> tuple[float, float]:
+def time_per_call(cases, calls: int, runs: int) -> tuple[float, float]:
     """Medians over ``runs`` rounds of the mean wall and CPU time per call, in µs."""
     for arrays, pos in cases:  # warm-up (compilation, caches)
-        neighbor_slots(arrays, pos, K, backend=backend)
+        neighbor_slots(arrays, pos, K)
     gc.collect()
     wall, cpu = [], []
     for _ in range(runs):
@@ -60,7 +58,7 @@ def time_per_call(cases, backend: str, calls: int, runs: int) -> tuple[float, fl
         c0 = time.process_time()
         for c in range(calls):
             arrays, pos = cases[c % len(cases)]
-            neighbor_slots(arrays, pos, K, backend=backend)
+            neighbor_slots(arrays, pos, K)
         cpu.append((time.process_time() - c0) / calls * 1e6)
         wall.append((time.perf_counter() - t) / calls * 1e6)
     return statistics.median(wall), statistics.median(cpu)
@@ -73,28 +71,18 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=7)
     ap.add_argument("--trees", type=int, default=20)
     args = ap.parse_args()
-    if not HAVE_NUMBA:
-        raise SystemExit("numba is not importable: there is no compiled backend to compare")
     load = os.getloadavg()[0]
     print(
         f"# K = {K}, internal_first; median of {args.runs} rounds, µs per call; one thread; "
         f"load average {load:.2f} on {os.cpu_count()} CPUs"
     )
-    print(
-        f"{'N':>5} {'tree':>7} {'numpy µs':>9} {'numba µs':>9} {'speed-up':>9}"
-        f" {'numpy CPU':>10} {'numba CPU':>10} {'speed-up':>9}"
-    )
+    print(f"{'N':>5} {'tree':>7} {'wall µs':>9} {'CPU µs':>9}")
     for n in args.sizes:
         for kind in args.kinds:
             cases = _cases(n, kind, args.trees, seed=n)
             calls = max(200, 100_000 // n)
-            ref, ref_cpu = time_per_call(cases, "numpy", calls, args.runs)
-            fast, fast_cpu = time_per_call(cases, "numba", calls, args.runs)
-            print(
-                f"{n:>5} {kind:>7} {ref:>9.1f} {fast:>9.1f} {ref / fast:>8.1f}x"
-                f" {ref_cpu:>10.1f} {fast_cpu:>10.1f} {ref_cpu / fast_cpu:>8.1f}x",
-                flush=True,
-            )
+            wall, cpu = time_per_call(cases, calls, args.runs)
+            print(f"{n:>5} {kind:>7} {wall:>9.1f} {cpu:>9.1f}", flush=True)
 
 
 if __name__ == "__main__":

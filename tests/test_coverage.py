@@ -22,16 +22,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from oracles.env_coverage import union_area
 from scipy.spatial import ConvexHull, cKDTree
 from shapely import affinity
 from shapely.geometry import Point
 from shapely.ops import unary_union
 
-from swarm_env.env import coverage as cov
-from swarm_env.env.coverage import HAVE_NUMBA, convex_hull_area, coverage_area
-
-# Both implementations of the sweep are checked against the references wherever numba exists.
-BACKENDS = ["numpy", "numba"] if HAVE_NUMBA else ["numpy"]
+from swarm_env.env.coverage import convex_hull_area, coverage_area
 
 QUAD_SEGS = 256
 M = 4 * QUAD_SEGS
@@ -96,43 +93,38 @@ def configurations() -> list[tuple[str, np.ndarray, float]]:
 CONFIGS = configurations()
 
 
-@pytest.fixture(params=BACKENDS)
-def backend(request: pytest.FixtureRequest) -> str:
-    return request.param
-
-
 @pytest.mark.parametrize("r", [0.3, 1.0, 2.5])
-def test_single_disk(r: float, backend: str) -> None:
-    area = coverage_area([[0.3, -0.7]], r, backend=backend)
+def test_single_disk(r: float) -> None:
+    area = coverage_area([[0.3, -0.7]], r)
     assert area == pytest.approx(math.pi * r * r, rel=1e-12)
 
 
 @pytest.mark.parametrize("d", [0.0, 1e-7, 0.2, 1.0, 1.7, 1.999999, 2.0, 2.5])
-def test_two_disks_match_lens_formula(d: float, backend: str) -> None:
+def test_two_disks_match_lens_formula(d: float) -> None:
     r = 1.0
     expected = 2 * math.pi - lens_area(d, r)
     pts = np.array([[0.0, 0.0], [d * 0.6, d * 0.8]])
-    assert coverage_area(pts, r, backend=backend) == pytest.approx(expected, rel=1e-12)
+    assert coverage_area(pts, r) == pytest.approx(expected, rel=1e-12)
 
 
-def test_empty_and_identical(backend: str) -> None:
-    assert coverage_area(np.zeros((0, 2)), 1.0, backend=backend) == 0.0
-    area = coverage_area(np.ones((9, 2)), 0.5, backend=backend)
+def test_empty_and_identical() -> None:
+    assert coverage_area(np.zeros((0, 2)), 1.0) == 0.0
+    area = coverage_area(np.ones((9, 2)), 0.5)
     assert area == pytest.approx(math.pi * 0.25, rel=1e-12)
 
 
-def test_three_collinear_overlapping_disks(backend: str) -> None:
+def test_three_collinear_overlapping_disks() -> None:
     # Disks at 0, 1, 2 on a line, r = 1. Disks 0 and 2 are tangent, so their intersection
     # (and the triple one) has zero area: inclusion-exclusion leaves the two lenses.
     r = 1.0
     pts = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
     expected = 3 * math.pi - 2 * lens_area(1.0, r)
-    assert coverage_area(pts, r, backend=backend) == pytest.approx(expected, rel=1e-12)
+    assert coverage_area(pts, r) == pytest.approx(expected, rel=1e-12)
 
 
 @pytest.mark.parametrize(("name", "pts", "r"), CONFIGS, ids=[c[0] for c in CONFIGS])
-def test_against_shapely_bracket(name: str, pts: np.ndarray, r: float, backend: str) -> None:
-    a = coverage_area(pts, r, backend=backend)
+def test_against_shapely_bracket(name: str, pts: np.ndarray, r: float) -> None:
+    a = coverage_area(pts, r)
     centred = pts - pts.mean(axis=0)  # shapely in far-offset coordinates loses digits
     lo, hi = shapely_bracket(centred, r)
     slack = 1e-9 * len(pts) * math.pi * r * r
@@ -144,24 +136,15 @@ def test_against_shapely_bracket(name: str, pts: np.ndarray, r: float, backend: 
     [c for c in CONFIGS if c[0] in {"cluster", "ring_with_hole", "nested", "lattice"}],
     ids=lambda v: v if isinstance(v, str) else "",
 )
-def test_against_grid_bracket(name: str, pts: np.ndarray, r: float, backend: str) -> None:
-    a = coverage_area(pts, r, backend=backend)
+def test_against_grid_bracket(name: str, pts: np.ndarray, r: float) -> None:
+    a = coverage_area(pts, r)
     lo, hi = grid_bracket(pts, r, cells=700)
     assert lo <= a <= hi, (name, lo, a, hi)
 
 
-def test_dense_and_kdtree_pair_search_agree(monkeypatch: pytest.MonkeyPatch) -> None:
-    rng = np.random.default_rng(7)
-    pts = rng.uniform(0, 6, (35, 2))
-    pts[5] = pts[3]  # a coincident pair goes through both paths too
-    monkeypatch.setattr(cov, "_DENSE_PAIRS_MAX_N", 10_000)
-    dense = coverage_area(pts, 0.7, backend="numpy")
-    monkeypatch.setattr(cov, "_DENSE_PAIRS_MAX_N", 0)
-    kd = coverage_area(pts, 0.7, backend="numpy")
-    assert dense == pytest.approx(kd, rel=1e-13)
-
-
-def test_backends_agree_on_random_swarms() -> None:
+def test_kernel_matches_the_oracle_on_random_swarms() -> None:
+    # Same formulas, different summation order and pair search: agreement to rounding, 1e-12
+    # relative (the old twin test's tolerance).
     rng = np.random.default_rng(11)
     for k in range(150):
         n = int(rng.integers(2, 120))
@@ -169,14 +152,24 @@ def test_backends_agree_on_random_swarms() -> None:
         if k % 3 == 0:  # coincident groups
             pts[rng.integers(0, n, n // 2)] = pts[rng.integers(0, n)]
         r = float(rng.uniform(0.1, 2.0))
-        ref = coverage_area(pts, r, backend="numpy")
-        for b in BACKENDS:
-            assert coverage_area(pts, r, backend=b) == pytest.approx(ref, rel=1e-12)
+        assert coverage_area(pts, r) == pytest.approx(union_area(pts, r), rel=1e-12)
 
 
-def test_unknown_backend_raises() -> None:
-    with pytest.raises(ValueError, match="backend"):
-        coverage_area([[0.0, 0.0]], 1.0, backend="fortran")  # type: ignore[arg-type]
+@pytest.mark.parametrize("name", ["cluster", "nested", "ring_with_hole", "lattice", "large"])
+def test_kernel_matches_the_oracle_on_the_configurations(name: str) -> None:
+    _, pts, r = next(c for c in CONFIGS if c[0] == name)
+    assert coverage_area(pts, r) == pytest.approx(union_area(pts, r), rel=1e-12)
+
+
+def test_swarm_wider_than_the_cell_grid() -> None:
+    # More than 1e9 disk diameters across: the cells widen instead of overflowing their keys.
+    # Two far clusters add up to the sum of their separate areas.
+    rng = np.random.default_rng(3)
+    a = rng.normal(0.0, 1.0, (12, 2))
+    b = rng.normal(0.0, 1.0, (9, 2))
+    far = np.vstack([a - [3e9, 0.0], b + [3e9, 1e9]])
+    want = coverage_area(a, 0.7) + coverage_area(b, 0.7)
+    assert coverage_area(far, 0.7) == pytest.approx(want, rel=1e-6)
 
 
 points_2d = st.lists(

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from oracles.env_actions import masks as oracle_masks
 from strategies import trees
 
-from swarm_env.env.actions import HAVE_NUMBA, KIND_NAMES, SLT, ActionCodec, sample_masked
+from swarm_env.env.actions import KIND_NAMES, ActionCodec, sample_masked
 from swarm_env.env.observations import TreeArrays, neighbor_slots
 from swarm_env.env.parallel_env import parallel_env
 from swarm_env.env.scheduler import request_footprint
-from swarm_env.topology.errors import InvalidOperationError
 from swarm_env.topology.operations import (
     Leafization,
     LeafTransfer,
@@ -81,9 +81,9 @@ def test_codec_errors() -> None:
         c.encode("L", 0, 1)
     with pytest.raises(ValueError, match=r"max_neighbors must be >= 2"):
         ActionCodec(1)
-    z = np.zeros((2, 4), np.int64)
-    with pytest.raises(ValueError, match=r"backend must be 'auto', 'numba' or 'numpy'"):
-        c.masks(z, np.ones(2, np.int64), np.zeros(2, bool), np.zeros(2, np.int64), backend="gpu")
+    z = np.zeros((2, 3), np.int64)
+    with pytest.raises(ValueError, match=r"slot array has 3 columns, the codec 4"):
+        c.masks(z, np.ones(2, np.int64), np.zeros(2, bool), np.zeros(2, np.int64))
 
 
 def test_to_operation_maps_slots_to_the_documented_operations() -> None:
@@ -102,29 +102,6 @@ def test_to_operation_maps_slots_to_the_documented_operations() -> None:
 # ---------------------------------------------------------------------------- mask oracle
 
 
-def oracle(codec: ActionCodec, tree: Tree, slots: np.ndarray, locked: np.ndarray) -> np.ndarray:
-    """Brute force: build each operation and ask the topology core (check + involved free)."""
-    n = tree.n
-    out = np.zeros((n, codec.n_actions), np.int8)
-    for j in range(n):
-        out[j, 0] = 1
-        for a in range(1, codec.n_actions):
-            try:
-                op = codec.to_operation(j, a, slots[j], n)
-            except ValueError:  # empty slot
-                continue
-            try:
-                op.check(tree)
-            except InvalidOperationError:
-                continue
-            # The action space exposes SLT on branches of >= 2 nodes only (LT moves leaves).
-            if codec.kind[a] == SLT and tree.degree(op.l) < 2:
-                continue
-            if not any(locked[x] for x in op.involved(tree)):
-                out[j, a] = 1
-    return out
-
-
 def _state(draw: st.DrawFn, min_n: int, max_n: int) -> tuple[Tree, np.ndarray, np.ndarray]:
     tree = draw(trees(min_n, max_n))
     seed = draw(st.integers(0, 2**32 - 1))
@@ -140,15 +117,12 @@ def states(draw: st.DrawFn, min_n: int = 2, max_n: int = 12):
 
 
 def _masks(codec: ActionCodec, tree: Tree, pos: np.ndarray, locked: np.ndarray):
-    """Slots and masks; the compiled and the numpy backend must agree exactly."""
+    """Slots and the compiled mask."""
     arrays = TreeArrays.from_tree(tree)
     slots, _ = neighbor_slots(arrays, pos, codec.K)
     n_locked = np.bincount(arrays.src[locked[arrays.dst]], minlength=tree.n)
-    mask = codec.masks(slots, arrays.degrees, locked, n_locked, backend="numpy")
-    if HAVE_NUMBA:
-        compiled = codec.masks(slots, arrays.degrees, locked, n_locked, backend="numba")
-        assert compiled.dtype == np.int8
-        np.testing.assert_array_equal(compiled, mask)
+    mask = codec.masks(slots, arrays.degrees, locked, n_locked)
+    assert mask.dtype == np.int8 and mask.shape == (tree.n, codec.n_actions)
     return slots, mask
 
 
@@ -161,7 +135,7 @@ def test_mask_equals_topology_oracle(K: int, data: st.DataObject) -> None:
     codec = ActionCodec(K)
     slots, mask = _masks(codec, tree, pos, locked)
     assert mask.dtype == np.int8
-    np.testing.assert_array_equal(mask, oracle(codec, tree, slots, locked))
+    np.testing.assert_array_equal(mask, oracle_masks(codec, tree, slots, locked))
 
 
 @pytest.mark.parametrize("K", [3, 8])
@@ -177,7 +151,7 @@ def test_mask_equals_oracle_on_larger_random_states(K: int) -> None:
         for p_lock in (0.0, 0.1, 0.3):
             locked = rng.random(n) < p_lock
             slots, mask = _masks(codec, tree, pos, locked)
-            np.testing.assert_array_equal(mask, oracle(codec, tree, slots, locked))
+            np.testing.assert_array_equal(mask, oracle_masks(codec, tree, slots, locked))
             legal_ops += int(mask[:, 1:].sum())
     assert legal_ops > 100  # the comparison is not vacuous
 
@@ -188,10 +162,9 @@ def test_refusal_reason_and_footprint_agree_with_mask(data: st.DataObject) -> No
     tree, pos, locked = data.draw(states(2, 14))
     codec = ActionCodec(3)
     slots, mask = _masks(codec, tree, pos, locked)
-    deg = tree.degrees()
     for j in range(tree.n):
         for a in range(codec.n_actions):
-            reason = codec.refusal_reason(a, j, slots[j], deg, locked, tree.neighbors(j))
+            reason = codec.refusal_reason(a, j, slots[j], tree, locked)
             assert (reason is None) == bool(mask[j, a]), (j, codec.describe(a), reason)
             if a and mask[j, a]:
                 op = codec.to_operation(j, a, slots[j], tree.n)
@@ -296,7 +269,9 @@ def test_masked_out_action_raises_with_robot_action_and_reason() -> None:
     # An end of the path has degree 1: leafization is refused with its reason.
     end = next(i for i in range(7) if env.tree.degree(i) == 1)
     with pytest.raises(
-        ValueError, match=r"leafization needs deg\(j\) > 1, but the robot has degree 1"
+        ValueError,
+        match=rf"Leafization\(j={end}, k=\d+\): leafization needs deg\(j\) > 1, "
+        rf"but j = {end} has degree 1",
     ):
         env.step({f"robot_{end}": codec.encode("L", 0)})
 
@@ -351,34 +326,47 @@ def test_every_refusal_reason_is_named() -> None:
     free = np.zeros(6, bool)
     slots, mask = _masks(codec, tree, pos, free)
     assert slots[0].tolist() == [1, 2, 3] and slots[3].tolist() == [0, 4, 6]
-    deg = tree.degrees()
+    busy = "locked in a pending operation; every robot the operation rewires must be free"
 
     def reason(j: int, kind: str, *args: int, locked=()) -> str | None:
         lk = free.copy()
         lk[list(locked)] = True
         a = codec.encode(kind, *args)
         s, m = _masks(codec, tree, pos, lk)
-        r = codec.refusal_reason(a, j, s[j], deg, lk, tree.neighbors(j))
+        r = codec.refusal_reason(a, j, s[j], tree, lk)
         assert (r is None) == bool(m[j, a])
         return r
 
-    assert reason(1, "L", 0) == "leafization needs deg(j) > 1, but the robot has degree 1"
+    # The operation's own refusal is Operation.check's message, naming the robots.
+    assert reason(1, "L", 0) == (
+        "Leafization(j=1, k=0): leafization needs deg(j) > 1, but j = 1 has degree 1"
+    )
     assert reason(1, "L", 1) == "neighbour slot 1 (k) is empty"
     assert reason(3, "LT", 0, 2) == "neighbour slot 2 (k) is empty"
-    assert reason(0, "LT", 2, 0) == "the robot in slot 2 (l) has degree 2, not a leaf"
-    assert (
-        reason(0, "SLT", 0, 1) == "the robot in slot 0 (l) is a leaf; use LT to move a single leaf"
+    assert reason(0, "LT", 2, 0) == (
+        "LeafTransfer(l=3, j=0, k=1): l = 3 is not a leaf (degree 2); "
+        "use SuperLeafTransfer to move a branch"
     )
-    assert reason(3, "SL", 0, 1) == "super leafization with a kept branch needs deg(j) >= 3, got 2"
-    assert reason(0, "LT", 0, 2, locked=[3]) == "the robot in slot 2 (k) is locked"
-    assert reason(0, "LT", 0, 1, locked=[1]) == "the robot in slot 0 (l) is locked"
-    assert reason(0, "SLT", 2, 0, locked=[3]) == "the robot in slot 2 (l) is locked"
-    assert (
-        reason(0, "L", 0, locked=[2]) == "1 neighbour(s) locked; leafization moves every neighbour"
+    assert reason(0, "SLT", 0, 1) == (
+        "SuperLeafTransfer(l=1, j=0, k=2): l = 1 is a leaf; use LT to move a single leaf"
     )
+    assert reason(3, "SL", 0, 1) == (
+        "SuperLeafization(j=3, k=4, keep=(0,)): j = 3 has 1 neighbour(s) outside keep; "
+        "needs at least 2"
+    )
+    # Locks: the locked robots of Operation.involved, by label.
+    assert reason(0, "LT", 0, 2, locked=[3]) == f"LeafTransfer(l=1, j=0, k=3): robot(s) [3] {busy}"
+    assert reason(0, "LT", 0, 1, locked=[1]) == f"LeafTransfer(l=1, j=0, k=2): robot(s) [1] {busy}"
+    assert reason(0, "SLT", 2, 0, locked=[3]) == (
+        f"SuperLeafTransfer(l=3, j=0, k=1): robot(s) [3] {busy}"
+    )
+    assert reason(0, "L", 0, locked=[2]) == f"Leafization(j=0, k=1): robot(s) [2] {busy}"
+    assert reason(0, "L", 0, locked=[2, 3]) == f"Leafization(j=0, k=1): robot(s) [2, 3] {busy}"
     assert reason(0, "L", 0, locked=[4]) is None  # a 2-hop lock does not matter
     assert reason(0, "SL", 1, 0, locked=[2]) is None  # the kept branch may be busy
-    assert reason(0, "SL", 1, 0, locked=[3]) == "1 neighbour(s) to be moved are locked"
+    assert reason(0, "SL", 1, 0, locked=[3]) == (
+        f"SuperLeafization(j=0, k=1, keep=(2,)): robot(s) [3] {busy}"
+    )
     assert reason(0, "LT", 0, 1, locked=[0]) == "the robot itself is locked in a pending operation"
     assert reason(0, "LT", 0, 1) is None and reason(0, "SLT", 2, 0) is None
     assert reason(0, "noop") is None
@@ -393,8 +381,8 @@ def test_every_refusal_reason_is_named() -> None:
     with pytest.raises(
         ValueError,
         match=re.escape(
-            f"robot_0: illegal action {a} = SLT(l=slot 0, k=slot 1): the robot in slot 0 (l) "
-            "is a leaf; use LT to move a single leaf"
+            f"robot_0: illegal action {a} = SLT(l=slot 0, k=slot 1): "
+            "SuperLeafTransfer(l=1, j=0, k=2): l = 1 is a leaf; use LT to move a single leaf"
         ),
     ):
         env.step({"robot_0": a})

@@ -474,9 +474,10 @@ def test_slot_visibility_reaches_the_env_and_is_validated() -> None:
 
 @pytest.mark.parametrize("encoding", ["linear", "saturating", "relative"])
 @pytest.mark.parametrize("K", [2, 3, 8])
-def test_compiled_and_numpy_observations_are_identical(K: int, encoding: str) -> None:
-    # "auto" is the compiled kernel where numba is importable (the "fast" extra, installed by
-    # scripts/setup.sh); without numba both sides are the numpy path.
+def test_observation_kernel_equals_the_oracle(K: int, encoding: str) -> None:
+    # Bit for bit (signed zeros included): the oracle does the kernel's IEEE operations,
+    # vectorised instead of per robot.
+    from oracles.env_observations import build
     from strategies import decode_prufer
 
     from swarm_env.env.actions import ActionCodec
@@ -492,17 +493,13 @@ def test_compiled_and_numpy_observations_are_identical(K: int, encoding: str) ->
         locked = rng.random(n) < 0.3
         arrays = TreeArrays.from_tree(tree)
         slots, back = neighbor_slots(arrays, pos, K)
-        a = layout.build(pos, slots, back, arrays.degrees, locked, task, 2.5, backend="numpy")
-        b = layout.build(pos, slots, back, arrays.degrees, locked, task, 2.5, backend="auto")
-        assert a.dtype == b.dtype == np.float32
-        np.testing.assert_array_equal(a, b)
-        assert a.tobytes() == b.tobytes()  # bit for bit, signed zeros included
-        views = [
-            observe_swarm(codec, layout, arrays, pos, locked, task, 2.5, backend=x)
-            for x in ("numpy", "auto")
-        ]
-        for u, v in zip(*views, strict=True):
-            np.testing.assert_array_equal(u, v)
+        got = layout.build(pos, slots, back, arrays.degrees, locked, task, 2.5)
+        want = build(layout, pos, slots, back, arrays.degrees, locked, task, 2.5)
+        assert got.dtype == want.dtype == np.float32
+        assert got.tobytes() == want.tobytes()
+        s2, _, o2 = observe_swarm(codec, layout, arrays, pos, locked, task, 2.5)
+        np.testing.assert_array_equal(s2, slots)
+        assert o2.tobytes() == got.tobytes()
 
 
 @pytest.mark.parametrize("K", [2, 3, 8, 16])
@@ -711,11 +708,9 @@ def test_reset_arrays_is_reset_with_arrays() -> None:
     _assert_rows_are_dicts(res, obs, agents)
 
 
-def test_compiled_request_gathers_match_their_python_twins() -> None:
+def test_compiled_request_gathers_match_the_mask_and_the_codec() -> None:
     # The module itself (the package's attribute of that name is the factory function).
     pe = importlib.import_module("swarm_env.env.parallel_env")
-    if not pe.HAVE_NUMBA:
-        pytest.skip("numba is not importable: the Python twins are the only path")
     rng = np.random.default_rng(3)
     env = parallel_env(n_robots=12)
     codec = env.codec
@@ -726,26 +721,24 @@ def test_compiled_request_gathers_match_their_python_twins() -> None:
         act = sample_masked(rng, masks.astype(bool))
         wild = rng.random(12) < 0.3  # any action, legal or not
         act[wild] = rng.integers(0, codec.n_actions, int(wild.sum()))
-        legal = [np.empty(12, bool), np.empty(12, bool)]
-        twins = (pe._screen, pe._screen_py)
-        bad = [f(masks, act, out) for f, out in zip(twins, legal, strict=True)]
-        assert bad[0] == bad[1] == int(np.sum(masks[np.arange(12), act] == 0))
-        n_bad += bad[0]
-        np.testing.assert_array_equal(legal[0], masks[np.arange(12), act] != 0)
-        np.testing.assert_array_equal(legal[0], legal[1])
-        act[~legal[0]] = 0
+        legal = np.empty(12, bool)
+        bad = pe._screen(masks, act, legal)
+        assert bad == int(np.sum(masks[np.arange(12), act] == 0))
+        n_bad += bad
+        np.testing.assert_array_equal(legal, masks[np.arange(12), act] != 0)
+        act[~legal] = 0
         req = rng.permutation(np.flatnonzero(act))
-        args = (req, act, env._slots, codec.kind, codec.first, codec.second)
-        got, want = pe._request_args(*args), pe._request_args_py(*args)
-        for g, w in zip(got, want, strict=True):
-            np.testing.assert_array_equal(g, w)
-        # Against the codec's own decoding: the kind and the robots in the addressed slots.
+        got = pe._request_args(req, act, env._slots, codec.kind, codec.first, codec.second)
+        # Against the codec's own decoding: the kind and the robots in the addressed slots
+        # (L has no second slot: its y is the sentinel N).
         for t, r in enumerate(req.tolist()):
             a = int(act[r])
             assert got[0][t] == codec.kind[a]
             assert got[1][t] == env._slots[r, codec.first[a]]
             if codec.second[a] >= 0:
                 assert got[2][t] == env._slots[r, codec.second[a]]
+            else:
+                assert got[2][t] == 12
         n_req += len(req)
     assert n_bad > 0 and n_req > 0
 

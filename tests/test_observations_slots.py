@@ -1,11 +1,11 @@
-"""``neighbor_slots``: the compiled kernel gives the numpy path's arrays exactly.
+"""``neighbor_slots`` and ``TreeArrays``: the compiled kernels against the oracles in
+``tests/oracles/env_observations.py``, exactly.
 
-The numpy path (``backend="numpy"``) is the reference. The compiled one (``"auto"`` with numba)
-must return identical ``slots`` and ``back`` (values and dtype) on random trees, with the exact
-ties the sort has to break the same way: equal bearings (collinear neighbours), equal
-distances (neighbours on a circle at symmetric bearings), and both at once (coincident
-neighbours, which integer grids produce). The kernel's Python source (``_slots_py``, what runs
-where numba is absent) is checked the same way, so its logic is tested without numba too.
+The kernel must return the oracle's ``slots`` and ``back`` (values and dtype) on random trees,
+with the exact ties the sort has to break the same way: equal bearings (collinear neighbours),
+equal distances (neighbours on a circle at symmetric bearings), and both at once (coincident
+neighbours, which integer grids produce). Exact equality: both sort the same floats, so there is
+no rounding to tolerate.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from oracles import env_observations as oracle
 from strategies import decode_prufer
 
-import swarm_env.env.observations as obs_mod
-from swarm_env.env.observations import HAVE_NUMBA, TreeArrays, neighbor_slots
+from swarm_env.env.observations import TreeArrays, neighbor_slots
 from swarm_env.topology.tree import Tree
 
 VISIBILITIES = ("internal_first", "nearest")
@@ -72,32 +72,14 @@ def _assert_same(got: tuple[np.ndarray, np.ndarray], ref: tuple[np.ndarray, np.n
         assert np.array_equal(g, r)
 
 
-def _python_kernel(arrays: TreeArrays, pos: np.ndarray, K: int, visibility: str):
-    """``neighbor_slots`` through the compiled branch, with the kernel run as plain Python."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(obs_mod, "_slots_nb", obs_mod._slots_py)
-        mp.setattr(obs_mod, "_use_numba", lambda backend: True)
-        return neighbor_slots(arrays, pos, K, visibility)
-
-
-@pytest.mark.skipif(not HAVE_NUMBA, reason="needs numba (the 'fast' extra)")
 @pytest.mark.parametrize("visibility", VISIBILITIES)
 @pytest.mark.parametrize("K", [2, 3, 8])
 @settings(max_examples=60, deadline=None)
 @given(case=cases())
-def test_compiled_slots_equal_numpy(case, K: int, visibility: str) -> None:
+def test_kernel_slots_equal_the_oracle(case, K: int, visibility: str) -> None:
     arrays, pos = case
-    ref = neighbor_slots(arrays, pos, K, visibility, backend="numpy")
-    _assert_same(neighbor_slots(arrays, pos, K, visibility, backend="numba"), ref)
-    _assert_same(neighbor_slots(arrays, pos, K, visibility), ref)  # the default is compiled
-
-
-@settings(max_examples=40, deadline=None)
-@given(case=cases(), K=st.sampled_from([2, 3, 8]), visibility=st.sampled_from(VISIBILITIES))
-def test_python_kernel_equals_numpy(case, K: int, visibility: str) -> None:
-    arrays, pos = case
-    ref = neighbor_slots(arrays, pos, K, visibility, backend="numpy")
-    _assert_same(_python_kernel(arrays, pos, K, visibility), ref)
+    ref = oracle.neighbor_slots(arrays, pos, K, visibility)
+    _assert_same(neighbor_slots(arrays, pos, K, visibility), ref)
 
 
 def _tied_hub() -> tuple[TreeArrays, np.ndarray]:
@@ -121,13 +103,11 @@ _EXPECTED = {
 
 
 @pytest.mark.parametrize(("K", "visibility"), list(_EXPECTED))
-@pytest.mark.parametrize("backend", ["numpy", "auto", "python"])
-def test_exact_ties_follow_the_rule(K: int, visibility: str, backend: str) -> None:
+@pytest.mark.parametrize("impl", ["kernel", "oracle"])
+def test_exact_ties_follow_the_rule(K: int, visibility: str, impl: str) -> None:
     arrays, pos = _tied_hub()
-    if backend == "python":
-        slots, back = _python_kernel(arrays, pos, K, visibility)
-    else:
-        slots, back = neighbor_slots(arrays, pos, K, visibility, backend=backend)
+    slots_of = neighbor_slots if impl == "kernel" else oracle.neighbor_slots
+    slots, back = slots_of(arrays, pos, K, visibility)
     assert slots[0].tolist() == _EXPECTED[K, visibility]
     # Robot 1 sees 6 at bearing 0 and the hub at π: the hub is in its slot 1.
     assert slots[1, :2].tolist() == [6, 0]
@@ -146,39 +126,40 @@ def test_exact_ties_follow_the_rule(K: int, visibility: str, backend: str) -> No
 
 
 @pytest.mark.parametrize("n", [1, 5])
-def test_unknown_backend_raises(n: int) -> None:
+def test_unknown_visibility_raises(n: int) -> None:
     tree = Tree(n, [(0, j) for j in range(1, n)])
     pos = np.zeros((n, 2))
-    with pytest.raises(ValueError, match="backend"):
-        neighbor_slots(TreeArrays.from_tree(tree), pos, 3, backend="bogus")
-
-
-def _tree_arrays_numpy(n: int, edges: np.ndarray) -> TreeArrays:
-    """``TreeArrays.from_edges`` as numpy computes it (with numba absent)."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(obs_mod, "HAVE_NUMBA", False)
-        return TreeArrays.from_edges(n, edges)
+    with pytest.raises(ValueError, match="visibility = 'bogus' is invalid"):
+        neighbor_slots(TreeArrays.from_tree(tree), pos, 3, "bogus")
 
 
 @settings(max_examples=60, deadline=None)
 @given(st.integers(1, 60), st.integers(0, 2**32 - 1))
-def test_tree_arrays_compiled_and_numpy_agree(n: int, seed: int) -> None:
+def test_tree_arrays_equal_the_oracle(n: int, seed: int) -> None:
     rng = np.random.default_rng(seed)
     seq = rng.integers(0, n, max(0, n - 2)).tolist() if n > 2 else []
     edges = Tree(n, decode_prufer(seq, n)).edge_array() if n > 1 else np.zeros((0, 2), np.int64)
     edges = np.array(edges, np.int64)[rng.permutation(len(edges))]  # any edge order
-    got, want = TreeArrays.from_edges(n, edges.copy()), _tree_arrays_numpy(n, edges.copy())
-    assert got.n == want.n and got.max_degree == want.max_degree
-    assert type(got.max_degree) is int
-    for name in ("edges", "src", "dst", "degrees"):
-        g, w = getattr(got, name), getattr(want, name)
-        assert g.dtype == w.dtype == np.int64 and np.array_equal(g, w), name
+    got = TreeArrays.from_edges(n, edges.copy())
+    src, dst, deg, top = oracle.tree_arrays(n, edges)
+    assert got.n == n and got.max_degree == top and type(got.max_degree) is int
+    np.testing.assert_array_equal(got.edges, edges)
+    for g, w in ((got.src, src), (got.dst, dst), (got.degrees, deg)):
+        assert g.dtype == np.int64 and np.array_equal(g, w)
 
 
-def test_tree_arrays_of_bad_edges_fail_as_numpy_does() -> None:
-    with pytest.raises(ValueError):  # bincount of a negative label
-        TreeArrays.from_edges(3, np.array([[0, 1], [1, -2]], np.int64))
-    # An index >= n: numpy's bincount lengthens the degrees; the compiled pass defers to it.
-    bad = np.array([[0, 1], [1, 5]], np.int64)
-    got, want = TreeArrays.from_edges(3, bad.copy()), _tree_arrays_numpy(3, bad.copy())
-    assert np.array_equal(got.degrees, want.degrees) and got.degrees.size == 6
+def test_tree_arrays_keep_a_contiguous_edge_array_and_copy_others() -> None:
+    edges = np.array([[0, 1], [1, 2]], np.int64)
+    assert np.shares_memory(TreeArrays.from_edges(3, edges).edges, edges)
+    strided = np.array([[0, 9, 1], [1, 9, 2]], np.int64)[:, ::2]
+    got = TreeArrays.from_edges(3, strided)
+    assert not np.shares_memory(got.edges, strided) and got.edges.flags.c_contiguous
+    np.testing.assert_array_equal(got.edges, edges)
+    assert got.degrees.tolist() == [1, 2, 1]
+
+
+@pytest.mark.parametrize("bad", [[[0, 1], [1, -2]], [[0, 1], [1, 5]]])
+def test_tree_arrays_of_bad_edges_name_the_edge(bad: list[list[int]]) -> None:
+    u, v = bad[1]
+    with pytest.raises(ValueError, match=rf"edge \({u}, {v}\) has a node outside 0\.\.2"):
+        TreeArrays.from_edges(3, np.array(bad, np.int64))

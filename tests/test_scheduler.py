@@ -54,3 +54,51 @@ def test_disjoint_operations_each_contribute_their_own_rows() -> None:
     assert ok.tolist() == [True, True]
     rows = sorted(map(tuple, sched.attract_pairs().tolist()))
     assert rows == sorted([(2, 0), (0, 1), (1, 0), (4, 6), (6, 5), (5, 6)])
+
+
+def test_commit_check_kernel_matches_the_oracle() -> None:
+    # Exact: the same squared lengths compared with the same limit (integer decisions).
+    from oracles.env_scheduler import commit_check
+
+    from swarm_env.env.scheduler import _check
+
+    rng = np.random.default_rng(0)
+    decided = 0
+    for _ in range(200):
+        n = int(rng.integers(3, 40))
+        pos = rng.uniform(-3, 3, (n, 2))
+        q = int(rng.integers(1, 30))
+        added = rng.integers(0, n, (q, 2))
+        owner = np.sort(rng.integers(0, max(1, q // 2), q))
+        p = int(owner.max()) + 1
+        start = rng.integers(0, 10, p)
+        tick = int(rng.integers(0, 20))
+        d = pos[added[:, 0]] - pos[added[:, 1]]
+        # Limits exactly at some edge's squared length test the <= boundary.
+        limit2 = float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])[rng.integers(q)])
+        ready = np.empty(p, bool)
+        got = _check(pos, added, owner, start, tick, 12, limit2, ready)
+        want, want_ready = commit_check(pos, added, owner, start, tick, 12, limit2)
+        assert got == want
+        np.testing.assert_array_equal(ready, want_ready)
+        decided += int(want_ready.sum())
+    assert decided > 50  # ready operations occur, so the comparison is not vacuous
+
+
+def test_pending_row_drop_kernel_matches_the_oracle() -> None:
+    from oracles.env_scheduler import drop_rows
+
+    from swarm_env.env.scheduler import _drop
+
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        p = int(rng.integers(1, 12))
+        r = int(rng.integers(0, 40))
+        owner = np.sort(rng.integers(0, p, r)).astype(np.int64)
+        rows = rng.integers(0, 50, (r, 2)).astype(np.int64)
+        keep = rng.random(p) < 0.5
+        got, want = _drop(keep, rows, owner), drop_rows(keep, rows, owner)
+        for x, y in zip(got, want, strict=True):
+            assert x.dtype == np.int64
+            np.testing.assert_array_equal(x, y)
+        assert got[0].shape == (int(keep[owner].sum()), 2)

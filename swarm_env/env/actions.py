@@ -31,22 +31,24 @@ Legality (the mask; 1 exactly when the request would be accepted were it the ste
 * SLT(l, k): ``l != k`` both occupied, ``deg(s[l]) >= 2``, j, ``s[l]``, ``s[k]`` free (a leaf's
   branch move is LT, so SLT on a leaf is not offered).
 
-Each rule is exactly ``Operation.check`` plus "every robot in ``Operation.involved`` is free",
-read from 2-hop knowledge only (the degrees and locks of the neighbours, the number of locked
-neighbours). :meth:`ActionCodec.masks` computes it for all robots at once from a padded
-``(N, K)`` slot array whose empty slots hold the sentinel ``N``.
+Each rule is exactly ``Operation.check`` plus "every robot in ``Operation.involved`` is free"
+(and, for SLT, ``deg(s[l]) >= 2``), read from 2-hop knowledge only (the degrees and locks of the
+neighbours, the number of locked neighbours). :meth:`ActionCodec.masks` computes it for all
+robots at once, by a compiled loop, from a padded ``(N, K)`` slot array whose empty slots hold
+the sentinel ``N``; the tests check it against ``Operation.check`` by brute force.
+:meth:`ActionCodec.refusal_reason` says why an action is masked out by asking the operation
+itself (``Operation.check``'s message, else the locked robots of ``Operation.involved``).
 """
 
 from __future__ import annotations
 
 import operator
-import sys
 from typing import Any
 
 import numpy as np
+from numba import njit
 
-from swarm_env._accel import HAVE_NUMBA
-from swarm_env._accel import njit as _njit
+from swarm_env.topology.errors import InvalidOperationError
 from swarm_env.topology.operations import (
     Leafization,
     LeafTransfer,
@@ -54,9 +56,9 @@ from swarm_env.topology.operations import (
     SuperLeafization,
     SuperLeafTransfer,
 )
+from swarm_env.topology.tree import Tree
 
 __all__ = [
-    "HAVE_NUMBA",
     "KIND_NAMES",
     "L",
     "LT",
@@ -143,12 +145,6 @@ class ActionCodec:
         for arr in (kind, first, second):
             arr.setflags(write=False)
         self.kind, self.first, self.second = kind, first, second
-
-        # Lookup tables of _pairs: for every byte of K flags, its pair-expanded forms.
-        self._lut: tuple[np.ndarray, np.ndarray] | None = None
-        if K <= 8:
-            bits = (np.arange(256)[:, None] >> np.arange(K)) & 1 == 1  # (256, K)
-            self._lut = (bits[:, self.pair_first], bits[:, self.pair_second])
 
     def __repr__(self) -> str:
         return f"ActionCodec(max_neighbors={self.K})"
@@ -251,7 +247,6 @@ class ActionCodec:
         degrees: np.ndarray,
         locked: np.ndarray,
         n_locked_neighbors: np.ndarray,
-        backend: str = "auto",
     ) -> np.ndarray:
         """Legality mask of every action of every robot, shape ``(N, n_actions)``, ``np.int8``.
 
@@ -266,142 +261,64 @@ class ActionCodec:
         n_locked_neighbors : (N,) int array
             Number of locked tree neighbours of each robot, over **all** its neighbours (also
             those beyond the K slots).
-        backend : {"auto", "numba", "numpy"}
-            ``"auto"`` is the compiled loop when numba is importable, else the vectorised numpy
-            computation; both give identical masks (tested).
         """
         N, K = slots.shape
         if K != self.K:
             raise ValueError(f"slot array has {K} columns, the codec {self.K}")
-        if _use_numba(backend):
-            out = np.empty((N, self.n_actions), np.int8)
-            _masks_nb(
-                np.ascontiguousarray(slots, dtype=np.int64),
-                np.ascontiguousarray(degrees, dtype=np.int64),
-                np.ascontiguousarray(locked, dtype=np.bool_),
-                np.ascontiguousarray(n_locked_neighbors, dtype=np.int64),
-                self.pair_first,
-                self.pair_second,
-                out,
-            )
-            return out
-        # Per-robot facts, with a sentinel row N that is busy (so empty slots are refused).
-        deg_ext = np.zeros(N + 1, np.int64)
-        deg_ext[:N] = degrees
-        free_ext = np.zeros(N + 1, bool)
-        np.logical_not(locked, out=free_ext[:N])
-        nbr_deg = np.take(deg_ext, slots)
-        nbr_free = np.take(free_ext, slots)
-        free = free_ext[:N]
-
         out = np.empty((N, self.n_actions), np.int8)
-        out[:, 0] = 1
-        # L(k): j and all of N_j free (so k, which is in N_j, too), deg(j) > 1.
-        out[:, 1 : 1 + K] = (free & (degrees > 1) & (n_locked_neighbors == 0))[:, None] & nbr_free
-
-        # The pair segments LT, SL, SLT: a condition on the first slot (l or m) and, for all
-        # three, "the second slot k holds a free robot"; j itself must be free.
-        firsts = np.empty((N, 3, K), bool)
-        firsts[:, 0] = nbr_free & (nbr_deg == 1)  # LT: l a free leaf
-        # SL: m occupied and the moved set N_j \ {m, k} free, i.e. the locked neighbours are at
-        # most m (k's own lock is excluded by the second-slot condition); deg(j) >= 3.
-        locked_m = (slots < N) & ~nbr_free
-        firsts[:, 1] = (slots < N) & (n_locked_neighbors[:, None] == locked_m)
-        firsts[:, 1] &= (degrees >= 3)[:, None]
-        firsts[:, 2] = nbr_free & (nbr_deg >= 2)  # SLT: l a free non-leaf
-        firsts &= free[:, None, None]
-        out[:, 1 + K :].reshape(N, 3, self.n_pairs)[...] = self._pairs(firsts, nbr_free)
+        _masks(
+            np.ascontiguousarray(slots, dtype=np.int64),
+            np.ascontiguousarray(degrees, dtype=np.int64),
+            np.ascontiguousarray(locked, dtype=np.bool_),
+            np.ascontiguousarray(n_locked_neighbors, dtype=np.int64),
+            self.pair_first,
+            self.pair_second,
+            out,
+        )
         return out
 
-    def _pairs(self, first: np.ndarray, second: np.ndarray) -> np.ndarray:
-        """``first[..., a] & second[:, b]`` over the ordered slot pairs ``p(a, b)``.
-
-        ``first`` is ``(N, S, K)``, ``second`` ``(N, K)``; the result ``(N, S, P)`` bool. For
-        ``K <= 8`` each robot's K flags are packed into one byte and expanded through two
-        256-row lookup tables (``first[a]`` repeated over its row of pairs; ``second`` with
-        entry ``a`` left out), which is several times faster than gathering pairs of flags.
-        """
-        if self._lut is None:
-            return (
-                np.take(first, self.pair_first, axis=2)
-                & np.take(second, self.pair_second, axis=1)[:, None, :]
-            )
-        rows, cols = self._lut
-        return (
-            np.take(rows, _pack_flags(first), axis=0)
-            & np.take(cols, _pack_flags(second), axis=0)[:, None, :]
-        )
-
     def refusal_reason(
-        self,
-        action: int,
-        j: int,
-        slots_j: np.ndarray,
-        degrees: np.ndarray,
-        locked: np.ndarray,
-        neighbors_j: tuple[int, ...],
+        self, action: int, j: int, slots_j: np.ndarray, tree: Tree, locked: np.ndarray
     ) -> str | None:
-        """Why ``action`` of robot ``j`` is masked out, or ``None`` if it is legal.
+        """Why ``action`` of robot ``j`` is masked out on ``tree``, or ``None`` if it is legal.
 
-        The scalar twin of :meth:`masks`, for error messages (``illegal_action="raise"``); the
-        test suite checks that the two agree on every action.
+        For error messages (``illegal_action="raise"``); ``slots_j`` is ``j``'s row of the slot
+        array, ``locked`` the robots' lock flags. The reason is the first of: ``j`` locked, an
+        addressed slot empty, the operation's own refusal (``Operation.check``'s message), SLT
+        on a leaf (the action space offers LT for that), robots of ``Operation.involved``
+        locked. ``None`` exactly where :meth:`masks` is 1 (tested).
         """
         a = self.check_index(action)
         code = int(self.kind[a])
         if code == NOOP:
             return None
-        N = len(degrees)
         if locked[j]:
             return "the robot itself is locked in a pending operation"
         f, s = int(self.first[a]), int(self.second[a])
         names = _SLOT_NAMES[code]
         for slot, name in ((f, names[0]), (s, names[1])):
-            if slot >= 0 and not 0 <= slots_j[slot] < N:
+            if slot >= 0 and not 0 <= slots_j[slot] < tree.n:
                 return f"neighbour slot {slot} ({name}) is empty"
+        op = self.to_operation(j, a, slots_j, tree.n)
+        assert op is not None  # not the no-op
+        try:
+            op.check(tree)
+        except InvalidOperationError as e:
+            return str(e)
         x = int(slots_j[f])
-        deg_j = len(neighbors_j)
-        if code == L:
-            if deg_j <= 1:
-                return f"leafization needs deg(j) > 1, but the robot has degree {deg_j}"
-            busy = [p for p in neighbors_j if locked[p]]
-            if busy:
-                return f"{len(busy)} neighbour(s) locked; leafization moves every neighbour"
-            return None
-        y = int(slots_j[s])
-        if code == LT:
-            if degrees[x] != 1:
-                return f"the robot in slot {f} (l) has degree {degrees[x]}, not a leaf"
-        elif code == SLT:
-            if degrees[x] < 2:
-                return f"the robot in slot {f} (l) is a leaf; use LT to move a single leaf"
-        elif code == SL:
-            if deg_j < 3:
-                return f"super leafization with a kept branch needs deg(j) >= 3, got {deg_j}"
-        if locked[y]:
-            return f"the robot in slot {s} (k) is locked"
-        if code in (LT, SLT):
-            if locked[x]:
-                return f"the robot in slot {f} (l) is locked"
-        else:
-            busy = [p for p in neighbors_j if p not in (x, y) and locked[p]]
-            if busy:
-                return f"{len(busy)} neighbour(s) to be moved are locked"
+        if code == SLT and tree.degree(x) < 2:
+            return f"{op}: l = {x} is a leaf; use LT to move a single leaf"
+        busy = sorted(p for p in op.involved(tree) if locked[p])
+        if busy:
+            return (
+                f"{op}: robot(s) {busy} locked in a pending operation; "
+                "every robot the operation rewires must be free"
+            )
         return None
 
 
-def _use_numba(backend: str) -> bool:
-    if backend == "auto":
-        return HAVE_NUMBA
-    if backend == "numba":
-        if not HAVE_NUMBA:
-            raise ValueError("backend='numba' needs numba, which is not importable")
-        return True
-    if backend == "numpy":
-        return False
-    raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
-
-
-def _masks_py(
+@njit(cache=True)
+def _masks(
     slots: np.ndarray,
     degrees: np.ndarray,
     locked: np.ndarray,
@@ -410,7 +327,7 @@ def _masks_py(
     pair_second: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """The mask rules one robot at a time (numba subset; compiled when numba is present)."""
+    """The mask rules one robot at a time, written into ``out`` (see :meth:`ActionCodec.masks`)."""
     N, K = slots.shape
     P = len(pair_first)
     free = np.zeros(K, np.bool_)
@@ -445,21 +362,6 @@ def _masks_py(
                 out[j, 1 + K + P + p] = 1
             if free[a] and ndeg[a] >= 2:
                 out[j, 1 + K + 2 * P + p] = 1
-
-
-_masks_nb = _njit(cache=True)(_masks_py) if HAVE_NUMBA else _masks_py
-
-
-_BYTE_GATHER = np.uint64(sum(1 << (56 - 7 * i) for i in range(8)))
-
-
-def _pack_flags(flags: np.ndarray) -> np.ndarray:
-    """Pack the last axis (length <= 8) of a bool array into one byte, flag ``i`` as bit ``i``."""
-    if flags.shape[-1] == 8 and sys.byteorder == "little" and flags.flags.c_contiguous:
-        # Eight 0/1 bytes read as one uint64; one multiplication gathers bit 8i to bit 56 + i.
-        x = flags.view(np.uint64)[..., 0]
-        return ((x * _BYTE_GATHER) >> np.uint64(56)).astype(np.uint8)
-    return np.packbits(flags, axis=-1, bitorder="little")[..., 0]
 
 
 def sample_masked(rng: np.random.Generator, masks: np.ndarray) -> np.ndarray:

@@ -27,7 +27,6 @@ from typing import Any
 
 import numpy as np
 
-from swarm_env._accel import HAVE_NUMBA
 from swarm_env.env.observations import DEGREE_ENCODINGS
 from swarm_env.topology.errors import InvalidTreeError
 from swarm_env.topology.spectral import path_lambda2
@@ -183,9 +182,9 @@ class SwarmConfig:
         ``"full"`` computes them every step (disk-graph λ2 is O(N^3), coverage O(P log P));
         use it for evaluation.
     physics : {"reference", "fused"}
-        How the world is computed. ``"reference"`` (default): the world's reference backend,
-        bit-identical between numpy and numba and the one every published figure uses.
-        ``"fused"`` (needs numba): whole ticks in one compiled call (:mod:`swarm_env.world._fused`),
+        How the world is computed. ``"reference"`` (default): the world's reference physics,
+        the one every published figure uses.
+        ``"fused"``: whole ticks in one compiled call (:mod:`swarm_env.world._fused`),
         for training small swarms: a tick costs 2 µs instead of 17 at N = 15 and 7 instead of 24
         at N = 60, but no less at N = 250 and more at N = 1000 (its scalar ``atan2`` and
         modulus lose to numpy's vectorised ones; ``benchmarks/bench_world.py``). The same
@@ -359,11 +358,6 @@ class SwarmConfig:
         put(self, "potential_scale", _real("potential_scale", self.potential_scale, positive=True))
         put(self, "info_metrics", _choice("info_metrics", self.info_metrics, ("basic", "full")))
         put(self, "physics", _choice("physics", self.physics, PHYSICS))
-        if self.physics == "fused" and not HAVE_NUMBA:
-            raise ValueError(
-                "physics = 'fused' is invalid here: it needs numba, which is not importable "
-                "(pip install 'swarmtopo[fast]', or use physics = 'reference')"
-            )
 
     def _check_target(self) -> None:
         t = self.target

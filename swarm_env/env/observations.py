@@ -70,6 +70,9 @@ All are computed in float64 and rounded once to float32.
 Multi-dimensional fields are stored C-order: ``nbr_rel_pos`` is ``x0, y0, x1, y1, ...`` and
 ``hop2_*`` iterate the neighbour slot first, then its 2-hop slot (and x, y last).
 ``ObservationLayout.get(obs, name)`` undoes this.
+
+The slots and the observation are built by compiled loops (numba); distances and bearings are
+numpy's ``hypot`` and ``arctan2``. The tests check both against vectorised numpy oracles.
 """
 
 from __future__ import annotations
@@ -78,15 +81,12 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
-from swarm_env._accel import HAVE_NUMBA
-from swarm_env._accel import njit as _njit
-from swarm_env.env.actions import _use_numba
 from swarm_env.topology.tree import Tree
 
 __all__ = [
     "DEGREE_ENCODINGS",
-    "HAVE_NUMBA",
     "ObservationLayout",
     "TreeArrays",
     "neighbor_slots",
@@ -127,17 +127,19 @@ class TreeArrays:
 
     @classmethod
     def from_edges(cls, n: int, edges: np.ndarray) -> TreeArrays:
-        """From the ``(n - 1, 2)`` edge array of a tree on ``n`` nodes (kept, not copied)."""
-        e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-        if HAVE_NUMBA and n and e.flags.c_contiguous:
-            src, dst, deg, top = _directed_nb(e, n)
-            if top >= 0:
-                return cls(n, e, src, dst, deg, top)
-            # An index outside 0..n-1: the numpy path below fails (or not) as it always did.
-        src = np.concatenate((e[:, 0], e[:, 1]))
-        dst = np.concatenate((e[:, 1], e[:, 0]))
-        deg = np.bincount(src, minlength=n)
-        return cls(n, e, src, dst, deg, int(deg.max()) if n else 0)
+        """From the ``(n - 1, 2)`` edge array of a tree on ``n`` nodes (kept, not copied, when
+        it is already a C-contiguous int64 array).
+
+        Raises ``ValueError`` naming the first edge with a node outside ``0..n-1``.
+        """
+        e = np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2)
+        src, dst, deg, top = _directed(e, n)
+        if top < 0:
+            bad = int(np.flatnonzero(((e < 0) | (e >= n)).any(axis=1))[0])
+            raise ValueError(
+                f"edge {tuple(e[bad].tolist())} has a node outside 0..{n - 1} (n = {n})"
+            )
+        return cls(n, e, src, dst, deg, int(top))
 
     @classmethod
     def from_tree(cls, tree: Tree) -> TreeArrays:
@@ -153,7 +155,6 @@ def neighbor_slots(
     positions: np.ndarray,
     K: int,
     visibility: str = "internal_first",
-    backend: str = "auto",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Slots by the module's rule: ``(slots, back)``, both ``(N, K)`` int64.
 
@@ -163,33 +164,22 @@ def neighbor_slots(
     ``visibility`` (``"internal_first"`` or ``"nearest"``) picks the visible neighbours of
     robots with more than ``K``.
 
-    ``backend`` (``"auto"``, ``"numba"`` or ``"numpy"``) as in :meth:`ObservationLayout.build`:
-    ``"auto"`` is the compiled kernel when numba is importable. Distances, bearings and the
-    visibility key are computed in numpy either way; the kernel only groups and sorts them,
-    so both backends give identical arrays for finite positions (tested).
+    Distances, bearings and the visibility key are computed in numpy; a compiled loop groups
+    and sorts them.
     """
     if visibility not in ("internal_first", "nearest"):
         raise ValueError(
             f"visibility = {visibility!r} is invalid: must be 'internal_first' or 'nearest'"
         )
-    compiled = _use_numba(backend)  # validates the name even for an edgeless tree
     N = len(positions)
     src, dst, deg = arrays.src, arrays.dst, arrays.degrees
     E2 = len(src)
     if E2 == 0:
         return np.full((N, K), N, np.int64), np.full((N, K), K, np.int64)
-    if compiled:
-        # The same IEEE differences and 2 pi shifts as the numpy lines below, in two passes;
-        # hypot and arctan2 stay numpy's, on the same (strided) columns.
-        d = _offsets_nb(np.ascontiguousarray(positions, np.float64), src, dst)
-        dist = np.hypot(d[:, 0], d[:, 1])
-        ang = np.arctan2(d[:, 1], d[:, 0])
-        _wrap_angles_nb(ang)
-    else:
-        d = np.take(positions, dst, axis=0) - np.take(positions, src, axis=0)
-        dist = np.hypot(d[:, 0], d[:, 1])
-        ang = np.arctan2(d[:, 1], d[:, 0])
-        ang[ang < 0] += _TWO_PI
+    d = _offsets(np.ascontiguousarray(positions, np.float64), src, dst)
+    dist = np.hypot(d[:, 0], d[:, 1])
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    _wrap_angles(ang)
     truncate = arrays.max_degree > K
     if truncate:
         # Visible = the first K of each robot's neighbours by (leaf?, distance), ties by
@@ -198,46 +188,26 @@ def neighbor_slots(
         if visibility == "internal_first":
             span = float(dist.max()) * 2.0 + 1.0
             rank_key = dist + span * (np.take(deg, dst) == 1)
-    if compiled:
-        # float64 copies are exact, so they order and tie as the originals do.
-        f64 = np.float64
-        ang = np.ascontiguousarray(ang, f64)
-        dist = np.ascontiguousarray(dist, f64)
-        return _slots_nb(
-            np.ascontiguousarray(src, np.int64),
-            np.ascontiguousarray(dst, np.int64),
-            np.ascontiguousarray(rank_key, f64) if truncate else ang,
-            ang if truncate else dist,
-            ang,
-            dist,
-            truncate,
-            N,
-            K,
-        )
-    slots = np.full((N, K), N, np.int64)
-    back = np.full((N, K), K, np.int64)
-    rank = np.full(E2, K, np.int64)
-    if truncate:
-        order = _group_sort(src, rank_key, ang)
-        start = np.cumsum(deg) - deg
-        vis = order[np.arange(E2) - start[src[order]] < K]
-        nvis = np.minimum(deg, K)
-        order = vis[_group_sort(src[vis], ang[vis], dist[vis])]
-    else:
-        nvis = deg
-        order = _group_sort(src, ang, dist)
-    # order: the visible directed edges, grouped by robot and in slot order.
-    s = src[order]
-    start = np.cumsum(nvis) - nvis
-    r = np.arange(len(order)) - start[s]
-    rank[order] = r
-    slots[s, r] = dst[order]
-    back[s, r] = rank[(order + E2 // 2) % E2]  # the reverse edge's rank (K: hidden)
-    return slots, back
+    # float64 copies are exact, so they order and tie as the originals do.
+    f64 = np.float64
+    ang = np.ascontiguousarray(ang, f64)
+    dist = np.ascontiguousarray(dist, f64)
+    return _slots(
+        np.ascontiguousarray(src, np.int64),
+        np.ascontiguousarray(dst, np.int64),
+        np.ascontiguousarray(rank_key, f64) if truncate else ang,
+        ang if truncate else dist,
+        ang,
+        dist,
+        truncate,
+        N,
+        K,
+    )
 
 
-def _offsets_py(positions: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """``positions[dst] - positions[src]``, ``(E, 2)`` (numba subset)."""
+@njit(cache=True)
+def _offsets(positions: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """``positions[dst] - positions[src]``, ``(E, 2)``."""
     d = np.empty((src.size, 2))
     for e in range(src.size):
         d[e, 0] = positions[dst[e], 0] - positions[src[e], 0]
@@ -245,20 +215,18 @@ def _offsets_py(positions: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.n
     return d
 
 
-def _wrap_angles_py(ang: np.ndarray) -> None:
-    """``ang[ang < 0] += 2 pi`` in place (numba subset)."""
+@njit(cache=True)
+def _wrap_angles(ang: np.ndarray) -> None:
+    """``ang[ang < 0] += 2 pi`` in place."""
     for e in range(ang.size):
         if ang[e] < 0:
             ang[e] += _TWO_PI
 
 
-_offsets_nb = _njit(cache=True)(_offsets_py) if HAVE_NUMBA else _offsets_py
-_wrap_angles_nb = _njit(cache=True)(_wrap_angles_py) if HAVE_NUMBA else _wrap_angles_py
-
-
-def _directed_py(e: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """``(src, dst, degrees, max_degree)`` of :meth:`TreeArrays.from_edges` in one pass (numba
-    subset, ``n >= 1``); ``max_degree = -1`` if an index is outside ``0..n-1``."""
+@njit(cache=True)
+def _directed(e: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """``(src, dst, degrees, max_degree)`` of :meth:`TreeArrays.from_edges` in one pass;
+    ``max_degree = -1`` if an index is outside ``0..n-1``."""
     m = e.shape[0]
     src = np.empty(2 * m, np.int64)
     dst = np.empty(2 * m, np.int64)
@@ -281,26 +249,8 @@ def _directed_py(e: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndar
     return src, dst, deg, top
 
 
-_directed_nb = _njit(cache=True)(_directed_py) if HAVE_NUMBA else _directed_py
-
-
-def _group_sort(group: np.ndarray, primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
-    """``np.lexsort((secondary, primary, group))`` for integer groups and ``primary >= 0``.
-
-    Fast path: one stable argsort of the float key ``group * span + primary``. Rounding is
-    monotone, so the key can only merge nearly equal primaries into ties, never swap them; if
-    any two entries of a group share a key the exact three-key lexsort decides instead.
-    """
-    span = float(primary.max()) * 2.0 + 1.0
-    key = group * span + primary
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    if np.any(ks[1:] == ks[:-1]):
-        return np.lexsort((secondary, primary, group))
-    return order
-
-
-def _slots_py(
+@njit(cache=True)
+def _slots(
     src: np.ndarray,
     dst: np.ndarray,
     key1: np.ndarray,
@@ -311,16 +261,15 @@ def _slots_py(
     N: int,
     K: int,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The grouping and sorting of :func:`neighbor_slots`, one edge at a time (numba subset).
+    """The grouping and sorting of :func:`neighbor_slots`, one edge at a time.
 
     Returns ``(slots, back)`` for ``N`` robots and ``K`` slots. Each robot keeps its first
     ``K`` directed edges by ``(key1, key2, edge index)`` in a sorted list, by insertion: edges
-    arrive in index order and go after their ties, so the list is what the numpy path's
-    stable lexsort gives, with at most ``K`` shifts per edge even at a hub of degree ``N - 1``.
-    With ``truncate`` (``max_degree > K``; keys: visibility key, bearing) the kept lists are
-    then stably re-sorted by ``(ang, dist)``, as the numpy path re-sorts its visible edges from
-    their first order (full ties stay in that order); without it every robot has at most ``K``
-    edges and the keys already are ``(ang, dist)``. Inputs are assumed valid (no bounds
+    arrive in index order and go after their ties (a stable sort), with at most ``K`` shifts
+    per edge even at a hub of degree ``N - 1``. With ``truncate`` (``max_degree > K``; keys:
+    visibility key, bearing) the kept lists are then stably re-sorted by ``(ang, dist)`` (full
+    ties stay in their first order); without it every robot has at most ``K`` edges and the
+    keys already are ``(ang, dist)``. Inputs are assumed valid (no bounds
     checks): :func:`neighbor_slots` has indexed ``positions`` with ``src`` and ``dst``.
     """
     E2 = len(src)
@@ -376,9 +325,6 @@ def _slots_py(
                 rev -= E2
             back[i, r] = rank[rev]  # K: i is hidden from that neighbour
     return slots, back
-
-
-_slots_nb = _njit(cache=True)(_slots_py) if HAVE_NUMBA else _slots_py
 
 
 @lru_cache(maxsize=16)
@@ -608,7 +554,6 @@ class ObservationLayout:
         locked: np.ndarray,
         task: np.ndarray,
         R_range: float,
-        backend: str = "auto",
     ) -> np.ndarray:
         """Observations of all robots, ``(N, size)`` float32.
 
@@ -620,90 +565,35 @@ class ObservationLayout:
         locked : (N,) bool array
         task : (T,) float array
         R_range : float
-        backend : {"auto", "numba", "numpy"}
-            ``"auto"`` is the compiled loop when numba is importable, else the vectorised numpy
-            computation; both give identical arrays (tested).
         """
         N, K = slots.shape
-        sl = self._sl
-        if _use_numba(backend):
-            out = np.empty((N, self.size), np.float32)
-            offsets = self._nb_offsets
-            _build_nb(
-                np.ascontiguousarray(positions, dtype=np.float64),
-                np.ascontiguousarray(slots, dtype=np.int64),
-                np.ascontiguousarray(back, dtype=np.int64),
-                _skip_table(K),
-                np.ascontiguousarray(degrees, dtype=np.int64),
-                np.ascontiguousarray(locked, dtype=np.bool_),
-                np.ascontiguousarray(task, dtype=np.float32),
-                1.0 / R_range,
-                offsets,
-                self._enc_code,
-                out,
-            )
-            return out
-        hop2 = two_hop_slots(slots, back)
-        M = K * (K - 1)
         out = np.empty((N, self.size), np.float32)
-        # One table row per robot, [present, enc(degree), locked, leaf], gathered once per slot
-        # kind; the sentinel row N is all zero, so empty slots read as absent.
-        code = self._enc_code
-        tab = np.zeros((N + 1, 4), np.float32)
-        tab[:N, 0] = 1.0
-        tab[:N, 1] = _encode(degrees, K, self._self_code)
-        tab[:N, 2] = locked
-        tab[:N, 3] = degrees == 1
-        out[:, sl["self_degree"].start : sl["self_leaf"].stop] = tab[:N, 1:4]
-        out[:, sl["self_hidden"]] = _encode(np.maximum(degrees - K, 0), K, self._self_code)[:, None]
-
-        # Relative positions in complex128 (x + iy), so that |rel| <= 1 (2 for 2-hop) survives
-        # rounding and the x, y pairs come out interleaved by a float64 view. Empty slots
-        # gather the observer itself, which gives an exact zero.
-        z = np.empty(N, np.complex128)
-        z.real = positions[:, 0]
-        z.imag = positions[:, 1]
-        z *= 1.0 / R_range
-        me = np.arange(N)[:, None]
-
-        nb = np.take(tab, slots, axis=0)  # (N, K, 4); np.take beats fancy indexing here
-        a = sl["nbr_present"].start
-        out[:, a : a + 4 * K].reshape(N, 4, K)[...] = nb.transpose(0, 2, 1)
-        rel = np.take(z, np.where(slots == N, me, slots))
-        rel -= z[:, None]
-        out[:, sl["nbr_rel_pos"]] = rel.view(np.float64)
-
-        h2 = hop2.reshape(N, M)
-        h = np.take(tab, h2, axis=0)  # (N, M, 4)
-        b = sl["hop2_present"].start
-        out[:, b : b + 3 * M].reshape(N, 3, M)[...] = h[:, :, :3].transpose(0, 2, 1)
-        rel2 = np.take(z, np.where(h2 == N, me, h2))
-        rel2 -= z[:, None]
-        out[:, sl["hop2_rel_pos"]] = rel2.view(np.float64)
-
-        if code == 2:
-            # d / (d + s) per observer; the sentinel's degree 0 gives an exact 0 for empty slots
-            # (s >= 1 whenever a slot is occupied; a robot without neighbours has none).
-            dext = np.zeros(N + 1, np.float64)
-            dext[:N] = degrees
-            s = np.maximum(dext[:N], 1.0)[:, None]
-            dn = np.take(dext, slots)
-            out[:, sl["nbr_degree"]] = dn / (dn + s)
-            dh = np.take(dext, h2)
-            out[:, sl["hop2_degree"]] = dh / (dh + s)
-        out[:, sl["task"]] = task
+        _build(
+            np.ascontiguousarray(positions, dtype=np.float64),
+            np.ascontiguousarray(slots, dtype=np.int64),
+            np.ascontiguousarray(back, dtype=np.int64),
+            _skip_table(K),
+            np.ascontiguousarray(degrees, dtype=np.int64),
+            np.ascontiguousarray(locked, dtype=np.bool_),
+            np.ascontiguousarray(task, dtype=np.float32),
+            1.0 / R_range,
+            self._nb_offsets,
+            self._enc_code,
+            out,
+        )
         return out
 
 
 def _encode(d: np.ndarray, K: int, code: int) -> np.ndarray:
-    """float64 degree features (``code`` indexes :data:`DEGREE_ENCODINGS`); the compiled loop
-    repeats these operations per element, so both builders store the same float32."""
+    """float64 degree features (``code`` indexes :data:`DEGREE_ENCODINGS`); the compiled build
+    repeats these operations per element, so it stores the same float32."""
     if code == 0:
         return d * (1.0 / K)
     return d / (d + 0.5 * K)
 
 
-def _build_py(
+@njit(cache=True)
+def _build(
     pos: np.ndarray,
     slots: np.ndarray,
     back: np.ndarray,
@@ -716,11 +606,10 @@ def _build_py(
     enc: int,
     out: np.ndarray,
 ) -> None:
-    """:meth:`ObservationLayout.build` one robot at a time (numba subset).
+    """:meth:`ObservationLayout.build` one robot at a time, into ``out``.
 
     ``offs`` are the starts of the fields after the four ``self_*`` ones, in layout order;
-    ``enc`` the degree encoding's code. The arithmetic is the numpy path's, operation for
-    operation, so the results are identical.
+    ``enc`` the degree encoding's code.
     """
     N, K = slots.shape
     M1 = K - 1
@@ -766,6 +655,3 @@ def _build_py(
                 out[i, o_hr + 2 * c + 1] = pos[m, 1] * inv_r - yi
         for t in range(len(task)):
             out[i, o_t + t] = task[t]
-
-
-_build_nb = _njit(cache=True)(_build_py) if HAVE_NUMBA else _build_py

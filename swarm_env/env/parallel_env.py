@@ -11,10 +11,9 @@ from typing import Any, NamedTuple
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
+from numba import njit
 from pettingzoo import ParallelEnv
 
-from swarm_env._accel import HAVE_NUMBA
-from swarm_env._accel import njit as _njit
 from swarm_env.env.actions import ActionCodec
 from swarm_env.env.config import SwarmConfig
 from swarm_env.env.coverage import convex_hull_area, coverage_area
@@ -365,10 +364,7 @@ class SwarmEnv(ParallelEnv):
         self._edges = np.array(tree.edge_array(), dtype=np.int64)
         self._edge_rows = {(u, v): i for i, (u, v) in enumerate(self._edges.tolist())}
         self._world = World(
-            self.world_params,
-            positions,
-            self._edges,
-            backend="fused" if self.config.physics == "fused" else "auto",
+            self.world_params, positions, self._edges, physics=self.config.physics
         )
         self._scheduler.reset()
         self._steps = 0
@@ -850,12 +846,7 @@ class SwarmEnv(ParallelEnv):
 
     def _illegal_message(self, j: int, action: int) -> str:
         reason = self.codec.refusal_reason(
-            action,
-            j,
-            self._slots[j],
-            self._arrays.degrees,
-            self._scheduler.locked,
-            self._tree.adjacency[j],
+            action, j, self._slots[j], self._tree, self._scheduler.locked
         )
         return (
             f"robot_{j}: illegal action {action} = {self.codec.describe(action)}: "
@@ -871,28 +862,25 @@ def observe_swarm(
     locked: np.ndarray,
     task: np.ndarray,
     R_range: float,
-    backend: str = "auto",
     visibility: str = "internal_first",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(slots, masks, observations)`` of every robot: a pure function of the local state.
 
     ``slots`` ``(N, K)`` (:func:`~swarm_env.env.observations.neighbor_slots`), ``masks``
     ``(N, A)`` int8 (:meth:`ActionCodec.masks`), ``observations`` ``(N, D)`` float32
-    (:meth:`ObservationLayout.build`); ``backend`` as there; ``visibility`` the config's
-    ``slot_visibility``.
+    (:meth:`ObservationLayout.build`); ``visibility`` the config's ``slot_visibility``.
     """
     n = len(positions)
-    slots, back = neighbor_slots(arrays, positions, codec.K, visibility, backend=backend)
+    slots, back = neighbor_slots(arrays, positions, codec.K, visibility)
     n_locked = np.bincount(arrays.src[locked[arrays.dst]], minlength=n)
-    masks = codec.masks(slots, arrays.degrees, locked, n_locked, backend=backend)
-    obs = layout.build(
-        positions, slots, back, arrays.degrees, locked, task, R_range, backend=backend
-    )
+    masks = codec.masks(slots, arrays.degrees, locked, n_locked)
+    obs = layout.build(positions, slots, back, arrays.degrees, locked, task, R_range)
     return slots, masks, obs
 
 
-def _screen_py(mask: np.ndarray, act: np.ndarray, legal: np.ndarray) -> int:
-    """Fill ``legal[i] = mask[i, act[i]] != 0``; return how many are not (numba subset)."""
+@njit(cache=True)
+def _screen(mask: np.ndarray, act: np.ndarray, legal: np.ndarray) -> int:
+    """Fill ``legal[i] = mask[i, act[i]] != 0``; return how many are not."""
     bad = 0
     for i in range(act.size):
         ok = mask[i, act[i]] != 0
@@ -902,7 +890,8 @@ def _screen_py(mask: np.ndarray, act: np.ndarray, legal: np.ndarray) -> int:
     return bad
 
 
-def _request_args_py(
+@njit(cache=True)
+def _request_args(
     req: np.ndarray,
     act: np.ndarray,
     slots: np.ndarray,
@@ -927,9 +916,6 @@ def _request_args_py(
         y[t] = slots[r, s2] if s2 >= 0 else n
     return codes, x, y
 
-
-_screen = _njit(cache=True)(_screen_py) if HAVE_NUMBA else _screen_py
-_request_args = _njit(cache=True)(_request_args_py) if HAVE_NUMBA else _request_args_py
 
 
 def _disk_graph_lambda2(positions: np.ndarray, radius: float) -> float:

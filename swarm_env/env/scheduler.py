@@ -25,8 +25,9 @@ Contract
   hub that is already crowded with leaves -- measured, ``docs/baselines.md``.)
 
 The acceptance loop is plain Python over the requests (it is inherently sequential: a request's
-fate depends on the ones before it) but touches only O(involved) entries per request; everything
-per tick is vectorised over the pending operations.
+fate depends on the ones before it) but touches only O(involved) entries per request; the
+per-tick commit test and the compression of the flat arrays are compiled loops over the pending
+operations.
 """
 
 from __future__ import annotations
@@ -34,10 +35,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from swarm_env._accel import HAVE_NUMBA
-from swarm_env._accel import njit as _njit
-from swarm_env.env.actions import LT, SL, SLT, ActionCodec, _use_numba
+from swarm_env.env.actions import LT, SL, SLT, ActionCodec
 from swarm_env.topology.errors import InvalidOperationError
 from swarm_env.topology.operations import Operation
 from swarm_env.topology.tree import Tree
@@ -112,16 +112,13 @@ class Scheduler:
     commit_length : float
         An operation commits when all its added edges are at most this long
         (``R_range - commit_margin``).
-    backend : {"auto", "numba", "numpy"}
-        Who evaluates the per-tick commit test: a compiled loop when numba is importable
-        (``"auto"``), or numpy; the decisions are identical (tested).
 
     Notes
     -----
     Besides the list :attr:`pending`, the scheduler keeps flat arrays over all pending
     operations -- attraction rows, added edges (each with the index of its operation) and start
-    ticks -- appended to on acceptance and compressed on commit/abort, so a tick costs a few
-    numpy calls over them and no Python loop over the pending operations.
+    ticks -- appended to on acceptance and compressed on commit/abort, so a tick costs two
+    compiled loops over them and no Python loop over the pending operations.
 
     The operations that commit in the same tick are applied together: their involved sets are
     disjoint and every robot whose links an operation changes is involved, so each one's
@@ -130,9 +127,7 @@ class Scheduler:
     (tested). This keeps a tick with many commits at O(n + changes) instead of O(n) per commit.
     """
 
-    def __init__(
-        self, n: int, timeout_ticks: int, commit_length: float, backend: str = "auto"
-    ) -> None:
+    def __init__(self, n: int, timeout_ticks: int, commit_length: float) -> None:
         if timeout_ticks < 1:
             raise ValueError(f"timeout_ticks must be >= 1, got {timeout_ticks}")
         if not commit_length > 0:
@@ -140,20 +135,7 @@ class Scheduler:
         self.n = n
         self.timeout_ticks = int(timeout_ticks)
         self.commit_length = float(commit_length)
-        self.backend = backend
         self.reset()
-
-    @property
-    def backend(self) -> str:
-        """``"auto"``, ``"numba"`` or ``"numpy"``: who evaluates the per-tick commit test."""
-        return self._backend
-
-    @backend.setter
-    def backend(self, value: str) -> None:
-        compiled = _use_numba(value)
-        self._check = _check_nb if compiled else _check_numpy
-        self._drop = _drop_nb if compiled else _drop_numpy
-        self._backend = value
 
     def reset(self) -> None:
         """Release every lock and drop every pending operation."""
@@ -269,7 +251,7 @@ class Scheduler:
         if not pend:
             return tree, [], []
         ready = np.empty(len(pend), np.bool_)
-        any_done = self._check(
+        any_done = _check(
             positions,
             self._added,
             self._added_owner,
@@ -292,25 +274,16 @@ class Scheduler:
         released += [r for p in aborted for r in p.involved]
         self.locked[released] = False
         self.pending = kept
-        self._attract, self._attract_owner = self._drop(keep, self._attract, self._attract_owner)
-        self._added, self._added_owner = self._drop(keep, self._added, self._added_owner)
+        self._attract, self._attract_owner = _drop(keep, self._attract, self._attract_owner)
+        self._added, self._added_owner = _drop(keep, self._added, self._added_owner)
         self._start = self._start[keep]
         return tree, committed, aborted
 
 
-def _drop_numpy(
-    keep: np.ndarray, rows: np.ndarray, owner: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+@njit(cache=True)
+def _drop(keep: np.ndarray, rows: np.ndarray, owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The ``rows`` (``(R, 2)``) whose operation ``owner[r]`` is kept, with the owners
     renumbered over the kept operations (``keep`` is one bool per operation)."""
-    sel = keep[owner]
-    return rows[sel], (np.cumsum(keep) - 1)[owner[sel]]
-
-
-def _drop_py(
-    keep: np.ndarray, rows: np.ndarray, owner: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_drop_numpy` as a loop (numba subset): the same arrays."""
     new_index = np.empty(keep.size, np.int64)
     c = 0
     for p in range(keep.size):
@@ -332,9 +305,6 @@ def _drop_py(
             out_owner[m] = new_index[q]
             m += 1
     return out, out_owner
-
-
-_drop_nb = _njit(cache=True)(_drop_py) if HAVE_NUMBA else _drop_py
 
 
 def _commit_all(tree: Tree, ops: list[PendingOperation]) -> Tree:
@@ -361,7 +331,8 @@ def _commit_all(tree: Tree, ops: list[PendingOperation]) -> Tree:
     return Tree._trusted(tree.n, tuple(new))
 
 
-def _check_numpy(
+@njit(cache=True)
+def _check(
     positions: np.ndarray,
     added: np.ndarray,
     owner: np.ndarray,
@@ -373,24 +344,6 @@ def _check_numpy(
 ) -> bool:
     """Fill ``ready`` (every added edge of the operation within ``sqrt(limit2)``); return
     whether any operation is ready or has timed out."""
-    d = np.take(positions, added[:, 0], axis=0) - np.take(positions, added[:, 1], axis=0)
-    too_long = np.einsum("ij,ij->i", d, d) > limit2
-    ready[:] = np.bincount(owner[too_long], minlength=len(ready)) == 0
-    return bool(ready.any() or ((tick - start) >= timeout).any())
-
-
-def _check_py(
-    positions: np.ndarray,
-    added: np.ndarray,
-    owner: np.ndarray,
-    start: np.ndarray,
-    tick: int,
-    timeout: int,
-    limit2: float,
-    ready: np.ndarray,
-) -> bool:
-    """:func:`_check_numpy` as a loop (numba subset): the same squared lengths, compared the
-    same way."""
     ready[:] = True
     for e in range(added.shape[0]):
         u = added[e, 0]
@@ -404,5 +357,3 @@ def _check_py(
             return True
     return False
 
-
-_check_nb = _njit(cache=True)(_check_py) if HAVE_NUMBA else _check_py
