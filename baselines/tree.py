@@ -47,13 +47,13 @@ leaf, ``SLT`` otherwise. Every rule below is such a transfer, and it removes a n
 * **B. Route** (settled ``j``): a wrong neighbour ``w`` goes one hop along the target path from
   ``j`` toward ``w``: ``T(w, j, h)``, ``h`` the next robot on it, when ``h`` is a visible
   neighbour (``par*(j)``, or a settled target child of ``j``). Otherwise ``w`` *waits* at ``j``.
-* **S. Stack** (settled ``j`` with hidden neighbours and nothing to route): a waiting neighbour
-  is moved onto another waiting one (one waiting for the same child first), lowering ``j``'s
-  degree until the hidden neighbours come into view.
+* **S. Stack** (settled ``j`` with nothing to route and ``deg(j) >= K`` or hidden neighbours): a
+  waiting neighbour, leaves first, is moved onto another waiting one (one waiting for the same
+  child first), which makes room for peels and brings hidden neighbours into view.
 * **E. Lift** (unsettled ``j`` whose ``par*(j)`` is a neighbour): each wrong neighbour is handed
   to ``par*(j)``: wrong edges climb to the tops of pieces.
-* **P. Pull** (an unsettled top ``j`` with no settled neighbour but an ``attached`` one ``t``):
-  each other wrong neighbour is handed to ``t``, one hop toward ``S``.
+* **P. Pull** (an unsettled top ``j`` with no settled neighbour but an ``attached`` one ``t``
+  with ``deg(t) < K``): each other wrong neighbour is handed to ``t``, one hop toward ``S``.
 * **C. Peel** (an unsettled top ``j`` beside a settled ``u`` that is a target ancestor of
   ``j``): a wrong neighbour ``x`` is handed to ``u`` if ``u`` can route it at once (the next hop
   from ``u`` toward ``x`` is ``par*(u)`` or in ``u``'s ``kin``), or if ``x`` is a branch and
@@ -445,15 +445,17 @@ class TreePolicy(DecentralisedPolicy):
                     out.append(self._transfer(v, s, t))
                 else:
                     waiting.setdefault(h, []).append(s)
-            if v.hidden and not out:
-                # S. a hub that cannot see all its neighbours stacks a waiting robot on another
-                # one (waiting for the same child first), to bring a hidden neighbour into view.
+            if (v.hidden or v.degree >= self.K) and not out:
+                # S. a full hub (no room to be peeled into, or neighbours hidden) stacks a
+                # waiting robot, leaves first, on another one (waiting for the same child
+                # first), to make room and bring hidden neighbours into view.
                 flat = [s for group in waiting.values() for s in group]
-                for group in waiting.values():
-                    for s in sorted(group, key=lambda s: int(v.nbr_degree[s])):
-                        same = [t for t in group if t != s]
-                        other = [t for t in flat if t != s and t not in group]
-                        out.extend(self._transfer(v, s, t) for t in same + other)
+                movers = sorted(flat, key=lambda s: int(v.nbr_degree[s]))
+                for s in movers:
+                    group = next(g for g in waiting.values() if s in g)
+                    same = [t for t in group if t != s]
+                    other = [t for t in flat if t != s and t not in group]
+                    out.extend(self._transfer(v, s, t) for t in same + other)
             return out
         up = where.get(par[me]) if par[me] >= 0 else None
         if up is not None:
@@ -463,6 +465,8 @@ class TreePolicy(DecentralisedPolicy):
             # P. pull: a piece top beside an attached robot (a neighbour of a settled one) hands
             # it its other non-target neighbours, toward the settled part.
             for t in np.flatnonzero(attached).tolist():
+                if v.nbr_degree[t] >= self.K:
+                    return out  # t is full: pulling more onto it would hide its neighbours
                 return [self._transfer(v, s, t) for s, _x in wrong if s != t]
             return out
         # C. peel: a piece top beside a settled target ancestor u hands it the neighbours u can
