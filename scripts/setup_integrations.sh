@@ -14,7 +14,7 @@ TORCH="torch==2.13.*"
 # release, with CUDA libraries.
 TORCHVISION="torchvision==0.28.*"
 LIBS=("$@")
-[ ${#LIBS[@]} -eq 0 ] && LIBS=(torchrl tianshou)
+[ ${#LIBS[@]} -eq 0 ] && LIBS=(torchrl tianshou benchmarl agilerl)
 
 pipq() { "$1"/bin/python -m pip install --quiet "${@:2}"; }
 

@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 LIBS=("$@")
-[ ${#LIBS[@]} -eq 0 ] && LIBS=(torchrl tianshou)
+[ ${#LIBS[@]} -eq 0 ] && LIBS=(torchrl tianshou benchmarl agilerl)
 bash scripts/setup_integrations.sh "${LIBS[@]}"
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 NUMBA_NUM_THREADS=1 MPLBACKEND=Agg
 
