@@ -1,20 +1,38 @@
 """LinePolicy: decentralised path formation by leaf transfers and super leaf transfers.
 
+Words
+-----
+A robot's *inner* neighbours are its non-leaf neighbours; ``b`` is their number. The inner robots
+form a tree ``T_1`` (the tree without its leaves) in which a robot has degree ``b``. Reaching a
+path needs ``excess_degree(T_0)`` transfers onto leaves (``T_0`` the tree), and the inner tree
+must become a path too, which needs ``excess_degree(T_1)`` moves that only inner robots can make,
+and so on down the peeling: :func:`peel_bound` is that sum, a lower bound on the operations
+(``tests/test_line_rule.py`` checks that no legal operation lowers it by more than one). A
+robot with ``b >= 3`` has a *deficit* of ``b - 2`` units that its own leaves cannot absorb; a
+robot with ``b <= 1`` (all neighbours but one are leaves) has a *spare* leaf.
+
 Rule (robot ``j``, from its own observation and its own memory)
 ---------------------------------------------------------------
 Only a *branching* robot (``deg(j) >= 3``, free) acts; it moves one neighbour's branch to
 another neighbour, ``LT(l, k)`` when the moved neighbour ``l`` is a leaf, ``SLT(l, k)``
-otherwise, and only when the action mask allows it:
+otherwise, and only when the action mask allows it. Branches are ranked by how deep they visibly
+are (a non-leaf with another inner neighbour, then a non-leaf whose only inner neighbour is
+``j``, then a leaf), then by the shortest move:
 
-1. **Progress.** If ``j`` has a visible leaf neighbour ``t``, it moves another neighbour onto
-   ``t``: a non-leaf branch if it has one (that spends one of ``j``'s leaves, where moving a
-   leaf onto a leaf spends two, so ``j`` keeps leaves for later progress), else a leaf;
-   among those, the closest pair (the shortest move, so the quickest commit).
-2. **Push.** Otherwise ``j`` hands a branch to a neighbour ``k``, which becomes the branching
-   robot instead of ``j``: ``k`` next to a leaf first (``k`` will then apply rule 1), then
-   ``k`` of lowest degree, then ``k`` most nearly opposite to the neighbour the branching came
-   from (below), and never that neighbour itself. The branch moved is, by preference, the one
-   the branching came with.
+0. **Export.** If ``b >= 3`` and a free neighbour ``k`` has a spare leaf (``k``'s other
+   neighbours are all leaves, seen in ``j``'s 2-hop slots), ``j`` hands one of its non-leaf
+   branches to ``k``: one unit of deficit ends there, ``k`` now has two inner neighbours and
+   enough leaves for its own excess.
+1. **Progress.** Else, if ``j`` has a leaf neighbour ``t``, it moves another neighbour onto
+   ``t`` (the deepest branch: a non-leaf keeps ``j``'s other leaves and subdivides an inner edge
+   instead of growing a new inner leaf). A robot with a spare leaf whose inner neighbour has a
+   deficit waits instead, so that the spare leaf stays next to it. If no transfer is allowed
+   now (a robot locked), ``j`` waits: it never pushes while a leaf is beside it.
+2. **Push.** Otherwise (no leaf neighbour, ``b = deg(j) >= 3``) ``j`` hands a branch to a
+   neighbour ``k``, which becomes the branching robot instead of ``j``: ``k`` with the fewest
+   inner neighbours first, then ``k`` next to a leaf, then ``k`` of lowest degree, then ``k``
+   most nearly opposite to the neighbour the branching came from (below), and never that
+   neighbour itself; the deepest branch, then by preference the one the branching came with.
 
 **Memory** (a robot's own, keyed by its agent name; DESIGN's "local information"): the robot
 remembers its previous observation. When its degree has grown by one since then, it received a
@@ -33,24 +51,29 @@ Write ``E = Σ max(0, deg - 2) = #leaves - 2`` (the excess degree; 0 exactly on 
   edge ``(l, j) -> (l, k)`` with ``deg(j) >= 3``: ``j`` loses one (its excess drops by one),
   ``k`` gains one (its excess grows by one unless ``k`` was a leaf), nothing else changes
   degree. The initiator, ``l`` and ``k`` are locked until the commit, so the request is still
-  this move when it commits. Hence commits of rule 1 number exactly ``E_0`` at the end and
-  rule 2 commits are the price of locality: ``committed = excess_degree + pushes``.
-* **Liveness.** While ``E > 0`` some robot is branching. If a branching robot has a leaf
-  neighbour, rule 1 applies as soon as the three robots are free. Otherwise every neighbour
-  is internal and rule 2 applies (a branching robot has at least two neighbours besides the
-  avoided one). Requests are refused only while robots are locked, and locks end (commit or
-  abort) within ``op_timeout``.
-* **Termination.** A push moves one unit of excess one edge along the tree, onto a robot
-  that is not its sender; the edge it travelled is not changed by the move, and the robot it
-  left keeps degree 2 (no longer branching) unless another unit reaches it. So a unit of
-  excess performs a non-backtracking walk; on the part of the tree the walk crosses, such a
-  walk reaches a robot beside a leaf within a diameter of steps, where rule 1 removes it.
-  Rule 2 prefers a receiver already next to a leaf, which ends the walk one step early. (With
-  many units walking at once the tree under a walk can change; the walk is then over a
-  changing tree, which the argument does not cover; the sweep in ``docs/baselines.md`` measures
-  it. A path is reached on every tree tried.)
+  this move when it commits. Hence commits of rule 1 number exactly ``E_0`` at the end, and
+  rules 0 and 2 are the inner tree's share (``committed = excess_degree + exports + pushes``).
+* **Liveness.** While ``E > 0`` some robot is branching. One with a leaf neighbour transfers
+  as soon as the robots are free, unless it has a spare leaf and waits for a neighbour with a
+  deficit; that neighbour does not wait (it has ``b >= 3``): it exports or transfers onto its
+  own leaves or pushes, and its deficit only falls, so the wait ends. A branching robot with no
+  leaf neighbour has ``b >= 3`` and exports or pushes (it has at least two neighbours besides
+  the avoided one). Requests are refused only while robots are locked, and locks end (commit
+  or abort) within ``op_timeout``.
+* **Termination.** An export or a push moves one unit of deficit one edge along the inner tree,
+  onto a robot that is not its sender; the edge it travelled is not changed by the move, and
+  the robot it left keeps its other inner neighbours. An export ends the unit (the receiver had
+  a spare leaf); a push passes it on, so a unit performs a non-backtracking walk, which on the
+  part of the tree it crosses reaches a robot with a spare leaf within a diameter of steps.
+  (With many units walking at once the tree under a walk can change; the walk is then over a
+  changing tree, which the argument does not cover; ``benchmarks/bench_rules.py`` measures it.
+  A path is reached on every tree tried.)
 * At a path no robot is branching, nothing is requested, and the ``lambda2``/``min``
   objective terminates the episode.
+
+What it costs: the exports are the inner tree's transfers onto its own leaves; the pushes of
+rule 2 are blind (a robot sees two hops, and the nearest spare leaf may be further), which is
+where the rule spends more than :func:`peel_bound`.
 """
 
 from __future__ import annotations
@@ -66,7 +89,7 @@ __all__ = ["LinePolicy", "peel_bound"]
 
 
 class LinePolicy(DecentralisedPolicy):
-    """Decentralised path formation: shed branches onto leaves, push branching toward leaves.
+    """Decentralised path formation: shed branches onto leaves, export excess to spare leaves.
 
     Parameters
     ----------
@@ -136,7 +159,7 @@ class LinePolicy(DecentralisedPolicy):
 
     # ------------------------------------------------------------------ rules
     def _progress(self, v: LocalView) -> int | None:
-        """Rule 1: move a neighbour (a leaf by preference) onto a leaf neighbour."""
+        """Rule 1: move a neighbour (the deepest branch) onto a leaf neighbour."""
         free = v.present & ~v.nbr_locked
         targets = np.flatnonzero(free & (v.nbr_degree == 1))
         if len(targets) == 0:
@@ -150,8 +173,9 @@ class LinePolicy(DecentralisedPolicy):
                 action = self.codec.encode(kind, int(ell), int(t))
                 if not v.mask[action]:
                     continue
-                # A branch onto a leaf spends one of j's leaves, a leaf onto a leaf two: keep
-                # leaves for later progress (fewer pushes), then take the shortest move.
+                # Deepest first: a non-leaf keeps j's other leaves (a leaf onto a leaf spends
+                # two) and subdivides an inner edge, where a leaf would grow the inner tree a new
+                # leaf at j; a robot with another inner neighbour subdivides deeper still.
                 key = (-_depth(v, int(ell)), float(np.hypot(*(v.rel[ell] - v.rel[t]))))
                 if best is None or key < best[0]:
                     best = (key, action)
@@ -181,7 +205,7 @@ class LinePolicy(DecentralisedPolicy):
         return any(_inner_of(v, int(m)) >= 3 for m in inner)
 
     def _push(self, v: LocalView, avoid: int | None) -> int | None:
-        """Rule 2: hand a branch to the internal neighbour best placed to pass it to a leaf."""
+        """Rule 2: hand a branch to the inner neighbour best placed to pass it to a spare leaf."""
         free = v.present & ~v.nbr_locked
         away = None
         if avoid is not None:
