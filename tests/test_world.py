@@ -1041,11 +1041,10 @@ def test_physics_validation() -> None:
     two = np.array([[0.0, 0.0], [1.0, 0.0]])
     with pytest.raises(ValueError, match="physics must be one of"):
         World(P, two, [[0, 1]], physics="numba")
-    with pytest.raises(ValueError, match="backend must be 'auto' or 'fused'"):
-        World(P, two, [[0, 1]], backend="numpy")
+    with pytest.raises(TypeError, match="backend"):
+        World(P, two, [[0, 1]], backend="auto")  # type: ignore[call-arg]
     assert World(P, two, [[0, 1]]).physics == "reference"
-    assert World(P, two, [[0, 1]], backend="auto").physics == "reference"
-    assert World(P, two, [[0, 1]], backend="fused").physics == "fused"
+    assert World(P, two, [[0, 1]], physics="fused").physics == "fused"
 
 
 def test_trajectory_does_not_depend_on_edge_order_or_orientation() -> None:

@@ -60,7 +60,6 @@ __all__ = ["PHYSICS", "World"]
 
 #: The physics a :class:`World` can run.
 PHYSICS = ("reference", "fused")
-_BACKEND_ALIAS = {"auto": "reference", "fused": "fused"}
 
 _NO_WATCH = np.zeros((0, 2), dtype=np.int64)
 _NO_OWNER = np.zeros(0, dtype=np.int64)
@@ -90,9 +89,6 @@ class World:
     physics : {"reference", "fused"}, optional
         How a tick is computed (see the module docstring). ``"fused"`` is cheaper for small
         swarms (``benchmarks/bench_world.py``).
-    backend : {"auto", "fused"}, optional
-        Transitional alias of ``physics`` (``"auto"`` is ``"reference"``), for callers not yet
-        passing ``physics``; it will be removed.
 
     Attributes
     ----------
@@ -135,14 +131,9 @@ class World:
         edges: ArrayLike,
         *,
         physics: str = "reference",
-        backend: str | None = None,
     ) -> None:
         if not isinstance(params, WorldParams):
             raise TypeError(f"params must be a WorldParams, got {type(params).__name__}")
-        if backend is not None:
-            if backend not in _BACKEND_ALIAS:
-                raise ValueError(f"backend must be 'auto' or 'fused', got {backend!r}")
-            physics = _BACKEND_ALIAS[backend]
         if physics not in PHYSICS:
             raise ValueError(f"physics must be one of {PHYSICS}, got {physics!r}")
         pos = _as_points("positions", positions)
