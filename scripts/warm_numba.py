@@ -58,7 +58,7 @@ def main() -> None:
     z = np.array([0.0, 2.0, 4.0], dtype=np.complex128)
     v = np.array([-10.0, 0.0, 0.1], dtype=np.complex128)
     ecat = np.array([0, 1, 1, 2], dtype=np.intp)
-    filter_inplace(z, v, ecat, 2.5, 0.1, np.empty_like(z), compiled=True)
+    filter_inplace(z, v, ecat, 2.5, 0.1, np.empty_like(z))
     print(f"swarmtopo: numba kernels ready ({time.perf_counter() - t0:.1f} s)", flush=True)
 
 
