@@ -6,3 +6,5 @@ bash scripts/setup.sh
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 NUMBA_NUM_THREADS=1 MPLBACKEND=Agg
 .venv/bin/ruff check .
 .venv/bin/python -m pytest -q "$@"
+bash scripts/test_integrations.sh
+bash scripts/test_ray.sh
