@@ -68,6 +68,12 @@ Write ``E = Σ max(0, deg - 2) = #leaves - 2`` (the excess degree; 0 exactly on 
   (With many units walking at once the tree under a walk can change; the walk is then over a
   changing tree, which the argument does not cover; ``benchmarks/bench_rules.py`` measures it.
   A path is reached on every tree tried.)
+* **Aborts.** An operation whose robots cannot close in before ``op_timeout`` aborts, and the
+  same choice would request it again forever. A robot counts its requests that were accepted
+  and then aborted in a row (:func:`_aborts`: from its own lock state and degree) and, after
+  ``c`` of them, takes the candidate ``c`` places down its ranking (cyclically); a commit resets
+  the count. (The count cannot tell its own abort from being moved as the branch of a
+  neighbour's operation while its own request was refused; that only shifts its next choice.)
 * At a path no robot is branching, nothing is requested, and the ``lambda2``/``min``
   objective terminates the episode.
 
@@ -117,21 +123,28 @@ class LinePolicy(DecentralisedPolicy):
     def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
         v = self.view(observation)
         avoid = self._update_memory(v, memory)
+        retry = _aborts(v, memory)
         if v.locked or v.degree < 3:
             return 0
+        action = self._choose(v, avoid, retry)
+        if action:
+            memory["request"] = {"deg": v.degree, "locked": False}
+        return action
+
+    def _choose(self, v: LocalView, avoid: int | None, retry: int) -> int:
         leaves = v.present & (v.nbr_degree == 1)
         b = _inner(v)  # non-leaf neighbours: a branching robot's deficit is b - 2
         action = None
         if b >= 3:
-            action = self._export(v, avoid)
+            action = self._export(v, retry)
         if action is None and (leaves.any() or v.hidden):
             if b <= 1 and self._deficit_neighbour(v):
                 return 0  # keep the spare leaf beside the neighbour that needs it
-            action = self._progress(v)
+            action = self._progress(v, retry)
             if action is None:
                 return 0  # wait for the leaf (or the branch) to be free
         if action is None and b >= 3 and not leaves.any() and not v.hidden:
-            action = self._push(v, avoid)
+            action = self._push(v, avoid, retry)
         return 0 if action is None else action
 
     # ------------------------------------------------------------------ memory
@@ -158,13 +171,13 @@ class LinePolicy(DecentralisedPolicy):
         return int(slots[int(np.argmin(np.hypot(*(cur - avoid_pos).T)))])
 
     # ------------------------------------------------------------------ rules
-    def _progress(self, v: LocalView) -> int | None:
+    def _progress(self, v: LocalView, retry: int = 0) -> int | None:
         """Rule 1: move a neighbour (the deepest branch) onto a leaf neighbour."""
         free = v.present & ~v.nbr_locked
         targets = np.flatnonzero(free & (v.nbr_degree == 1))
         if len(targets) == 0:
             return None
-        best: tuple[tuple[int, float], int] | None = None
+        cands: list[tuple[tuple[float, ...], int]] = []
         for t in targets:
             for ell in np.flatnonzero(free):
                 if ell == t:
@@ -177,14 +190,13 @@ class LinePolicy(DecentralisedPolicy):
                 # two) and subdivides an inner edge, where a leaf would grow the inner tree a new
                 # leaf at j; a robot with another inner neighbour subdivides deeper still.
                 key = (-_depth(v, int(ell)), float(np.hypot(*(v.rel[ell] - v.rel[t]))))
-                if best is None or key < best[0]:
-                    best = (key, action)
-        return None if best is None else best[1]
+                cands.append((key, action))
+        return _pick(cands, retry)
 
-    def _export(self, v: LocalView, avoid: int | None) -> int | None:
+    def _export(self, v: LocalView, retry: int = 0) -> int | None:
         """Rule 0: hand a non-leaf branch (one unit of deficit) to a neighbour with a spare leaf."""
         free = v.present & ~v.nbr_locked
-        best: tuple[tuple[int, float], int] | None = None
+        cands: list[tuple[tuple[float, ...], int]] = []
         for k in np.flatnonzero(free & (v.nbr_degree >= 2)):
             if _inner_of(v, int(k)) != 1:
                 continue
@@ -195,23 +207,22 @@ class LinePolicy(DecentralisedPolicy):
                 if not v.mask[action]:
                     continue
                 key = (-_depth(v, int(ell)), float(np.hypot(*(v.rel[ell] - v.rel[k]))))
-                if best is None or key < best[0]:
-                    best = (key, action)
-        return None if best is None else best[1]
+                cands.append((key, action))
+        return _pick(cands, retry)
 
     def _deficit_neighbour(self, v: LocalView) -> bool:
         """Whether a non-leaf neighbour has three or more non-leaf neighbours (a deficit)."""
         inner = np.flatnonzero(v.present & (v.nbr_degree >= 2))
         return any(_inner_of(v, int(m)) >= 3 for m in inner)
 
-    def _push(self, v: LocalView, avoid: int | None) -> int | None:
+    def _push(self, v: LocalView, avoid: int | None, retry: int = 0) -> int | None:
         """Rule 2: hand a branch to the inner neighbour best placed to pass it to a spare leaf."""
         free = v.present & ~v.nbr_locked
         away = None
         if avoid is not None:
             a = v.rel[avoid]
             away = a / max(float(np.hypot(*a)), 1e-12)
-        best: tuple[tuple[float, ...], int] | None = None
+        cands: list[tuple[tuple[float, ...], int]] = []
         for k in np.flatnonzero(free):
             if k == avoid:
                 continue
@@ -237,9 +248,41 @@ class LinePolicy(DecentralisedPolicy):
                     0.0 if ell == avoid else 1.0,
                     float(np.hypot(*(v.rel[ell] - rk))),
                 )
-                if best is None or key < best[0]:
-                    best = (key, action)
-        return None if best is None else best[1]
+                cands.append((key, action))
+        return _pick(cands, retry)
+
+
+def _aborts(v: LocalView, memory: dict[str, Any]) -> int:
+    """How many of this robot's requests in a row were accepted and then aborted.
+
+    A request is remembered with the robot's degree. When the robot is next seen free, a lower
+    degree is a commit (only its own operations lower it; the count restarts); the same degree
+    after it was seen locked in between is an abort (the count grows); otherwise the request was
+    refused, which says nothing about the operation, and is forgotten.
+    """
+    req = memory.get("request")
+    count = int(memory.get("aborts", 0))
+    if req is not None:
+        if v.locked:
+            req["locked"] = True
+        else:
+            if v.degree < req["deg"]:  # only the robot's own commits lower its degree
+                count = 0
+            elif req["locked"] and v.degree == req["deg"]:
+                count += 1
+            memory["request"] = None
+    memory["aborts"] = count
+    return count
+
+
+def _pick(cands: list[tuple[tuple[float, ...], int]], retry: int) -> int | None:
+    """The best candidate by key (the first listed among equals); after ``retry`` aborts in a
+    row, the one ``retry`` places further down, cyclically, so that an operation that cannot
+    complete (robots that cannot close in before ``op_timeout``) is not requested forever."""
+    if not cands:
+        return None
+    ranked = sorted(cands, key=lambda c: c[0])
+    return ranked[retry % len(ranked)][1]
 
 
 def peel_bound(tree: Any) -> int:
