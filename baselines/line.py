@@ -90,6 +90,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from baselines.base import DecentralisedPolicy, LocalView, Observation
+from swarm_env.topology.bounds import peel_bound
 
 __all__ = ["LinePolicy", "peel_bound"]
 
@@ -283,31 +284,6 @@ def _pick(cands: list[tuple[tuple[float, ...], int]], retry: int) -> int | None:
         return None
     ranked = sorted(cands, key=lambda c: c[0])
     return ranked[retry % len(ranked)][1]
-
-
-def peel_bound(tree: Any) -> int:
-    """A lower bound on the operations that turn ``tree`` into a path: ``Σ_i excess_degree(T_i)``
-    over the peeling ``T_0 = tree``, ``T_{i+1} = T_i`` without its leaves, while ``T_i`` has at
-    least three nodes (so ``peel_bound >= excess_degree``, with equality when the internal
-    robots already form a path; ``0`` on a path).
-
-    Why it bounds (checked, not proved: ``tests/test_line_rule.py`` applies legal operations of
-    all four kinds to random trees, and every one lowers it by at most one; a path has 0): an
-    operation onto a leaf lowers ``excess_degree(T_0)`` by one but only subdivides or grows
-    ``T_1``; a transfer between internal robots leaves ``T_0``'s excess alone and is, in
-    ``T_1``, the same kind of move one level up.
-
-    ``tree`` is anything with ``.n`` and ``.neighbors(v)``, normally a
-    :class:`~swarm_env.topology.tree.Tree`.
-    """
-    adj = {v: set(tree.neighbors(v)) for v in range(tree.n)}
-    total = 0
-    while len(adj) >= 3:
-        deg = {v: len(a) for v, a in adj.items()}
-        total += sum(max(0, d - 2) for d in deg.values())
-        keep = {v for v, d in deg.items() if d >= 2}
-        adj = {v: adj[v] & keep for v in keep}
-    return total
 
 
 def _inner(v: LocalView) -> int:

@@ -12,7 +12,7 @@ No positions and no time live here; :mod:`swarm_env.world` and :mod:`swarm_env.e
 1.0
 """
 
-from swarm_env.topology.bounds import excess_degree, internal_nodes
+from swarm_env.topology.bounds import excess_degree, internal_nodes, peel_bound
 from swarm_env.topology.errors import InvalidNodeError, InvalidOperationError, InvalidTreeError
 from swarm_env.topology.operations import (
     Leafization,
@@ -45,6 +45,7 @@ __all__ = [
     "excess_degree",
     "internal_nodes",
     "path_lambda2",
+    "peel_bound",
     "plan",
     "prufer_sequence",
     "tree_from_prufer",

@@ -7,6 +7,10 @@ Contract
 * :func:`excess_degree` ``(tree)`` is ``Σ_v max(0, deg(v) - 2)``; reaching a path takes at least
   ``excess_degree(tree)`` operations.
 * Both read only ``tree.degrees()`` and cost O(n). They are exact integers (Python ``int``).
+* :func:`peel_bound` ``(tree)`` is a sharper path bound: ``excess_degree`` summed over the
+  successive leaf-strippings of the tree (a branch must be carried hop by hop to a leaf, one
+  operation per hop). ``excess_degree`` is not attainable on the mean: ``peel_bound`` is
+  1.3-2.2 times it on random trees of 15-120 nodes. O(n * depth).
 
 The argument behind both (checked for the four operations of
 :mod:`swarm_env.topology.operations`, each with initiator ``j`` and receiving neighbour ``k``):
@@ -39,11 +43,17 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["excess_degree", "internal_nodes"]
+__all__ = ["excess_degree", "internal_nodes", "peel_bound"]
 
 
 class _HasDegrees(Protocol):
     def degrees(self) -> np.ndarray: ...
+
+
+class _HasNeighbors(Protocol):
+    n: int
+
+    def neighbors(self, v: int) -> tuple[int, ...]: ...
 
 
 def internal_nodes(tree: _HasDegrees) -> int:
@@ -89,3 +99,30 @@ def excess_degree(tree: _HasDegrees) -> int:
     """
     deg = np.asarray(tree.degrees(), dtype=np.int64)
     return int(np.maximum(deg - 2, 0).sum())
+
+
+def peel_bound(tree: _HasNeighbors) -> int:
+    """A lower bound on the operations that turn ``tree`` into a path: ``Σ_i excess_degree(T_i)``
+    over the peeling ``T_0 = tree``, ``T_{i+1} = T_i`` without its leaves, while ``T_i`` has at
+    least three nodes (so ``peel_bound >= excess_degree``, with equality when the internal
+    robots already form a path; ``0`` on a path).
+
+    Why it bounds (checked, not proved: ``tests/test_line_rule.py`` applies legal operations of
+    all four kinds to random trees, and every one lowers it by at most one; a path has 0; a
+    centralised greedy and, at ``n = 8``, an exhaustive search reach the path in exactly this
+    many operations on every tree tried, so it looks tight where ``excess_degree`` is not): an
+    operation onto a leaf lowers ``excess_degree(T_0)`` by one but only subdivides or grows
+    ``T_1``; a transfer between internal robots leaves ``T_0``'s excess alone and is, in
+    ``T_1``, the same kind of move one level up.
+
+    ``tree`` is anything with ``.n`` and ``.neighbors(v)``, normally a
+    :class:`~swarm_env.topology.tree.Tree`.
+    """
+    adj = {v: set(tree.neighbors(v)) for v in range(tree.n)}
+    total = 0
+    while len(adj) >= 3:
+        deg = {v: len(a) for v, a in adj.items()}
+        total += sum(max(0, d - 2) for d in deg.values())
+        keep = {v for v, d in deg.items() if d >= 2}
+        adj = {v: adj[v] & keep for v in keep}
+    return total
