@@ -21,7 +21,11 @@ Contract
   (a missing or unreadable file, or an empty ``PATH``, raises ``ValueError`` naming it); its
   target is the one it was trained for (star / path / none for coverage). ``ppo-sampled:PATH``
   is the same model with each action drawn from its distribution, seeded per episode (a
-  diagnostic: the benchmark's learned-policy protocol is ``ppo:``, deterministic). Other
+  diagnostic: the benchmark's learned-policy protocol is ``ppo:``, deterministic).
+  ``ppo:`` never unpickles the zip (``docs/training.md``, "Loading models safely");
+  ``ppo-unsafe:PATH`` is the opt-in that does, for trusted files. A learned policy's
+  ``requires`` are every recorded option that changes observations, actions or dynamics,
+  defaults included (``n_robots`` never), and a model of another env version is refused. Other
   prefixes can be added with :func:`register_prefix`. :func:`resolve_policy` raises
   ``KeyError`` naming the known names.
 
@@ -200,25 +204,49 @@ POLICIES: dict[str, PolicyEntry] = {
 }
 
 
-def _ppo_entry(path: str) -> PolicyEntry:
-    """``ppo:PATH``: a learned policy; its target is read from the model's training env.
+def _ppo_entry(path: str, *, trust_pickles: bool = False) -> PolicyEntry:
+    """``ppo:PATH``: a learned policy; its target is read from the model's record.
 
-    The model is loaded here, so a missing, truncated or damaged file raises ``ValueError``
-    naming the path when the name is resolved (the benchmark: before any episode runs)."""
+    The model is loaded here -- without unpickling, unless ``trust_pickles``
+    (``ppo-unsafe:PATH``) -- so a missing, truncated, damaged or refused file, or one trained
+    in another env version, raises ``ValueError`` naming the path when the name is resolved
+    (the benchmark: before any episode runs). ``requires`` holds the recorded options an
+    episode's env must match (:func:`training.policy.match_options`)."""
+    prefix = "ppo-unsafe" if trust_pickles else "ppo"
     if not path:
-        raise ValueError("policy 'ppo:' names no model: give 'ppo:PATH' (a .zip of training.train)")
+        raise ValueError(
+            f"policy '{prefix}:' names no model: give '{prefix}:PATH' (a .zip of training.train)"
+        )
     # Imported here so that evaluation without learned policies never loads torch.
-    from training.policy import load_cached, observation_options, target_kind
+    from training.policy import (
+        check_env_version,
+        load_cached,
+        match_options,
+        model_record,
+        target_kind_of_env,
+    )
 
     try:
-        kind = target_kind(path)
-        requires = observation_options(path)
-        load_cached(path)
+        record = model_record(path)
+        check_env_version(f"{prefix}:{path}", record)
+        kind = target_kind_of_env(record["env"])
+        requires = match_options(record["env"])
+        load_cached(path, trust_pickles=trust_pickles)
     except FileNotFoundError:
-        raise ValueError(f"policy 'ppo:{path}': no model file at {path!r}") from None
+        raise ValueError(f"policy '{prefix}:{path}': no model file at {path!r}") from None
     except ValueError as e:
-        raise ValueError(f"policy 'ppo:{path}': {e}") from None
-    return PolicyEntry(lambda o, k=kind: k, lambda ctx: load_cached(path), requires=requires)
+        raise ValueError(f"policy '{prefix}:{path}': {e}") from None
+    return PolicyEntry(
+        lambda o, k=kind: k,
+        lambda ctx: load_cached(path, trust_pickles=trust_pickles),
+        requires=requires,
+    )
+
+
+def _ppo_unsafe_entry(path: str) -> PolicyEntry:
+    """``ppo-unsafe:PATH``: ``ppo:PATH`` loaded with ``MaskablePPO.load``, which unpickles the
+    zip and so runs any code in it: the explicit opt-in for a trusted file."""
+    return _ppo_entry(path, trust_pickles=True)
 
 
 def _ppo_sampled_entry(path: str) -> PolicyEntry:
@@ -233,6 +261,7 @@ def _ppo_sampled_entry(path: str) -> PolicyEntry:
 #: Handlers of ``prefix:arg`` names: ``prefix -> (arg -> PolicyEntry)``.
 PREFIX_HANDLERS: dict[str, Callable[[str], PolicyEntry]] = {
     "ppo": _ppo_entry,
+    "ppo-unsafe": _ppo_unsafe_entry,
     "ppo-sampled": _ppo_sampled_entry,
 }
 
@@ -293,11 +322,14 @@ def preset_options(n: int, preset: str) -> dict[str, Any]:
 
 
 def _toml_value(v: Any) -> str:
-    """``v`` as the TOML value ``--env KEY=VALUE`` parses back to it (strings double-quoted)."""
+    """``v`` as the TOML value ``--env KEY=VALUE`` parses back to it (strings double-quoted,
+    mappings as inline tables)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
         return json.dumps(v)  # a JSON string of printable text is a TOML basic string
+    if isinstance(v, Mapping):
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
     return repr(v)
 
 
@@ -564,9 +596,11 @@ def _setup(spec: EpisodeSpec) -> tuple[PolicyEntry, str, dict[str, Any], Target 
 
 
 def _check_requires(spec: EpisodeSpec, entry: PolicyEntry, config: Any) -> None:
-    wrong = {
-        k: (v, getattr(config, k)) for k, v in entry.requires.items() if getattr(config, k) != v
-    }
+    def value(k: str) -> Any:
+        v = getattr(config, k)
+        return dict(v) if isinstance(v, Mapping) else v
+
+    wrong = {k: (v, value(k)) for k, v in entry.requires.items() if value(k) != v}
     if wrong:
         detail = ", ".join(f"{k} = {v!r} (episode: {e!r})" for k, (v, e) in wrong.items())
         hint = " ".join(f"--env '{k}={_toml_value(v)}'" for k, (v, _) in wrong.items())

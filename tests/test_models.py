@@ -28,9 +28,17 @@ def _episode(name: str, **kw):
     ],
 )
 def test_shipped_topology_policies_reach_their_target(name: str, kind: str, requires) -> None:
+    from swarm_env.env.config import SwarmConfig
+    from training.policy import MATCH_OPTIONS
+
     entry, _ = runner.resolve_policy(f"ppo:{MODELS / name}")
     assert entry.target_kind({}) == kind
-    assert dict(entry.requires) == requires  # the observation options its training config set
+    # Every option that shapes observations, actions or dynamics, defaults included (r_sense
+    # only for coverage); n_robots never. Those its config set are the ones that differ.
+    assert set(entry.requires) == set(MATCH_OPTIONS) - {"r_sense"}
+    default = SwarmConfig(**runner.env_options_for(kind))
+    differs = {k: v for k, v in entry.requires.items() if getattr(default, k) != v}
+    assert differs == requires
     for seed in (10_000, 10_001):
         rec = _episode(name, seed=seed, max_steps=300, stop_at="topology",
                        env_options=tuple(requires.items()))  # fmt: skip
@@ -57,9 +65,11 @@ def test_shipped_coverage_policy_spreads_the_swarm_with_its_sensing_radius(name:
     # (coverage.zip: 28.9 -> 64.3 m2 on this seed when shipped) without losing a link. This
     # guards the models against env changes, not their quality against the rules
     # (docs/results.md).
+    from training.policy import MATCH_OPTIONS
+
     entry, _ = runner.resolve_policy(f"ppo:{MODELS / name}")
     assert entry.target_kind({}) is None
-    assert dict(entry.requires) == {"r_sense": 1.5}
+    assert set(entry.requires) == set(MATCH_OPTIONS) and entry.requires["r_sense"] == 1.5
     rec = _episode(name, seed=10_000, max_steps=100, stop_at="cap",
                    env_options=(("r_sense", 1.5),))  # fmt: skip
     m = rec.measures

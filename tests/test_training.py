@@ -545,8 +545,20 @@ def test_sampled_policy_draws_legal_actions_reproducibly(trained):
 
 
 def test_model_records_its_task(trained):
+    from swarm_env.env.config import SwarmConfig
+    from swarm_env.env.parallel_env import SwarmEnv
+    from training.policy import RECORD_OPTIONS
+
     policy = PPOPolicy.load(trained.model_path)
-    assert policy.env_kwargs == tiny_data(Path())["env"]
+    explicit = tiny_data(Path())["env"]
+    # Every recorded option, defaults included, as the env resolved them; the version too.
+    assert set(policy.env_kwargs) == set(RECORD_OPTIONS)
+    assert policy.env_kwargs == {
+        k: getattr(SwarmConfig(**explicit), k) for k in RECORD_OPTIONS if k != "world_options"
+    } | {"world_options": {}}
+    assert policy.record["env_version"] == SwarmEnv.metadata["name"] == "swarm_topology_v1"
+    assert policy.record["config"]["env"] == explicit  # the config as it was given
+    assert policy.record["policy"] == {"net_arch": [16], "activation": "tanh"}
     assert policy.target_kind is None and target_kind(trained.model_path) is None  # coverage
     ckpt = trained.run_dir / "checkpoints" / "model_1000_steps.zip"
     assert target_kind(ckpt) is None

@@ -14,21 +14,53 @@ Contract
   the observation or action vectors raises ``ValueError`` naming both sizes.
 * ``name`` is ``"ppo:<path>"`` -- the spec :func:`from_spec` (and the evaluation CLI) accepts.
   ``centralised`` is ``False``.
-* A model saved by ``python -m training.train`` carries the env fields it was trained with
-  (attribute ``swarmtopo_task`` in the zip's ``data``). :attr:`PPOPolicy.env_kwargs` exposes
-  them and :func:`target_kind` reads, without loading torch, the target the evaluation harness
-  should measure it against: ``"star"`` (λ2 max), ``"path"`` (λ2 min) or ``None`` (coverage).
+
+Safe loading (the default)
+--------------------------
+An SB3 zip's ``data`` holds cloudpickles (base64 under ``":serialized:"`` keys): unpickling
+them runs whatever code they name. :meth:`PPOPolicy.load` never unpickles. It reads ``data``
+as JSON, leaves every ``:serialized:`` entry undecoded as a pickle (it only lists the globals
+each would import, with :mod:`pickletools`, which executes nothing, and refuses a file whose
+pickles name anything beyond numpy, gymnasium spaces, torch activations and SB3 classes),
+rebuilds the ``MaskableActorCriticPolicy`` from the project's own record (:func:`model_record`:
+``net_arch``, ``activation``; the spaces from the recorded env) and loads ``policy.pth`` with
+``torch.load(..., weights_only=True)``. ``trust_pickles=True`` (spec ``ppo-unsafe:PATH``) is
+the opt-in for a trusted file: ``MaskablePPO.load``, which unpickles everything.
+
+Models carry their env
+----------------------
+A model saved by ``python -m training.train`` records (attribute ``swarmtopo_task`` in the
+zip's ``data``, format 2) the env version (``SwarmEnv.metadata["name"]``), every
+:data:`RECORD_OPTIONS` value it was trained with, defaults included, its network, and the
+training config and command. (Format 1 models, the shipped ones, recorded only the env options
+their config set; the rest is in their side file ``NAME_meta.json``, key ``"model_record"``.)
+:func:`env_mismatch` compares a record with an env's config on :data:`MATCH_OPTIONS`, those
+that change what a robot observes, what its actions do or how the world moves; a policy loaded
+for an env (``PPOPolicy.load(path, env=env)`` or :meth:`PPOPolicy.check_env`) raises
+``ValueError`` naming each differing option and the benchmark's ``--env`` flags that match.
+``n_robots`` is recorded but never compared (models run at any N); the reward's costs and
+scale, ``lambda2_tol``, ``max_steps``, ``illegal_action`` and ``physics`` are recorded only:
+they do not change what a trained policy does, and the harness measures its own metrics.
+
+* :attr:`PPOPolicy.env_kwargs` is the recorded env; :func:`target_kind` reads, without
+  torch, the target the evaluation harness should measure it against: ``"star"`` (λ2 max),
+  ``"path"`` (λ2 min) or ``None`` (coverage).
 * :meth:`PPOPolicy.load` raises ``FileNotFoundError`` for a missing file and ``ValueError``
-  naming the path for one that is not an intact model zip or that SB3 cannot load;
-  :func:`read_model_zip` makes the zip checks alone, without torch.
+  naming the path for one that is not an intact model zip, that lacks its record, whose
+  pickles name other code, or whose weights do not load; :func:`read_model_zip` makes the zip
+  checks alone, without torch.
 * :func:`load_cached` shares one loaded policy per file (stateless, so sharing is safe), for
   harnesses that build a policy per episode.
 """
 
 from __future__ import annotations
 
+import base64
+import binascii
 import functools
+import io
 import json
+import pickletools
 import zipfile
 import zlib
 from collections.abc import Mapping
@@ -38,38 +70,108 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "MATCH_OPTIONS",
     "PPOPolicy",
+    "RECORD_FORMAT",
+    "RECORD_OPTIONS",
     "SAMPLED_PREFIX",
     "SPEC_PREFIX",
     "SampledPPOPolicy",
     "TASK_ATTRIBUTE",
+    "UNSAFE_PREFIX",
+    "env_mismatch",
+    "env_record",
     "from_spec",
     "load_cached",
-    "OBSERVATION_OPTIONS",
+    "load_checkpoint_state",
+    "match_options",
+    "mismatch_message",
+    "model_record",
     "observation_options",
     "read_model_zip",
     "target_kind",
     "target_kind_of_env",
+    "task_record",
+    "toml_value",
     "training_env",
 ]
 
-#: Model attribute (saved in the zip's ``data``) holding ``{"format": 1, "env": {...}}``.
+#: Model attribute (saved in the zip's ``data``) holding the model's record (see module doc).
 TASK_ATTRIBUTE = "swarmtopo_task"
+#: Format of the record :func:`task_record` writes (1: the explicitly set env options only).
+RECORD_FORMAT = 2
 
 SPEC_PREFIX = "ppo:"
 SAMPLED_PREFIX = "ppo-sampled:"
+#: ``ppo-unsafe:PATH``: the opt-in that unpickles the whole zip (trusted files only).
+UNSAFE_PREFIX = "ppo-unsafe:"
+
+#: ``SwarmConfig`` options a model records, defaults included. Left out: ``initial_tree`` and
+#: ``positions`` (an episode's start, not the env), ``render_mode`` and ``info_metrics``
+#: (output only).
+RECORD_OPTIONS: tuple[str, ...] = (
+    "n_robots",
+    "R_range",
+    "R_mission",
+    "R_transfer",
+    "v_max",
+    "dt",
+    "ticks_per_step",
+    "max_neighbors",
+    "slot_visibility",
+    "degree_encoding",
+    "op_timeout",
+    "max_steps",
+    "objective",
+    "target",
+    "lambda2_tol",
+    "r_sense",
+    "illegal_action",
+    "op_cost",
+    "reject_cost",
+    "illegal_cost",
+    "abort_cost",
+    "potential_scale",
+    "physics",
+    "world_options",
+)
+#: The recorded options an env must match (see module doc). ``r_sense`` only for a coverage
+#: model: it is a coverage task feature and enters nothing else a λ2 robot sees.
+MATCH_OPTIONS: tuple[str, ...] = (
+    "R_range",
+    "R_mission",
+    "R_transfer",
+    "v_max",
+    "dt",
+    "ticks_per_step",
+    "max_neighbors",
+    "slot_visibility",
+    "degree_encoding",
+    "op_timeout",
+    "objective",
+    "target",
+    "r_sense",
+    "world_options",
+)
+#: Kept for callers of the format-1 API: the options that shape what a robot observes.
+OBSERVATION_OPTIONS = ("max_neighbors", "r_sense", "slot_visibility", "degree_encoding")
+
+_ACTIVATIONS = ("tanh", "relu")
 
 
 class PPOPolicy:
-    """Deterministic, decentralised policy from a MaskablePPO model.
+    """Deterministic, decentralised policy from a MaskablePPO network.
 
     Parameters
     ----------
-    model : sb3_contrib.MaskablePPO
-        A trained model whose observation space is the env's ``"observation"`` Box and whose
-        action space is the env's per-robot ``Discrete``.
+    model : sb3_contrib MaskableActorCriticPolicy, or a MaskablePPO model
+        The network (or a model holding it as ``.policy``) whose observation space is the
+        env's ``"observation"`` Box and whose action space is the env's per-robot
+        ``Discrete``.
     name : str, optional
         Display name (default ``"ppo"``; :meth:`load` uses ``"ppo:<path>"``).
+    record : mapping, optional
+        The model's record (:func:`model_record`); ``None`` if unknown.
 
     Examples
     --------
@@ -80,7 +182,9 @@ class PPOPolicy:
 
     centralised: bool = False
 
-    def __init__(self, model: Any, name: str = "ppo") -> None:
+    def __init__(
+        self, model: Any, name: str = "ppo", record: Mapping[str, Any] | None = None
+    ) -> None:
         from gymnasium import spaces
 
         obs_space, act_space = model.observation_space, model.action_space
@@ -89,13 +193,17 @@ class PPOPolicy:
         if not isinstance(act_space, spaces.Discrete):
             raise ValueError(f"model action space must be Discrete, got {act_space}")
         self.model = model
+        self.policy = getattr(model, "policy", model)
         self.name = name
         self.obs_dim = int(obs_space.shape[0])
         self.n_actions = int(act_space.n)
         self.seed: int | None = None
-        task = getattr(model, TASK_ATTRIBUTE, None)
+        if record is None:
+            task = getattr(model, TASK_ATTRIBUTE, None)
+            record = task if isinstance(task, Mapping) and "env" in task else None
+        self.record: dict[str, Any] | None = dict(record) if record is not None else None
         self.env_kwargs: dict[str, Any] | None = (
-            dict(task["env"]) if isinstance(task, Mapping) and "env" in task else None
+            dict(self.record["env"]) if self.record is not None else None
         )
 
     @property
@@ -107,22 +215,55 @@ class PPOPolicy:
         return target_kind_of_env(self.env_kwargs)
 
     @classmethod
-    def load(cls, path: str | Path, device: str = "cpu") -> PPOPolicy:
-        """Load a MaskablePPO ``.zip`` (as saved by ``python -m training.train``).
+    def load(
+        cls,
+        path: str | Path,
+        device: str = "cpu",
+        *,
+        env: Any = None,
+        trust_pickles: bool = False,
+    ) -> PPOPolicy:
+        """Load a model ``.zip`` saved by ``python -m training.train``, without unpickling.
+
+        ``env`` (a ``SwarmEnv``, optional): check that it is the env the model was trained in
+        (:meth:`check_env`). ``trust_pickles=True``: load with ``MaskablePPO.load``, which
+        unpickles the zip's ``data`` and so runs any code it carries -- for trusted files only.
 
         Raises ``FileNotFoundError`` if there is no such file and ``ValueError`` naming the
-        path if it cannot be loaded (see :func:`read_model_zip`)."""
-        from sb3_contrib import MaskablePPO
-
+        path if it cannot be loaded (see the module doc)."""
         p = Path(path)
-        read_model_zip(p)  # FileNotFoundError / ValueError naming the fault, before torch
-        try:
-            model = MaskablePPO.load(p, device=device)
-        except Exception as e:  # whatever torch or SB3 raise on a damaged member
-            raise ValueError(
-                f"cannot load the PPO model {str(p)!r}: {type(e).__name__}: {_first_line(e)}"
-            ) from None
-        return cls(model, name=f"{SPEC_PREFIX}{path}")
+        record = model_record(p)  # FileNotFoundError / ValueError naming the fault, no torch
+        if trust_pickles:
+            from sb3_contrib import MaskablePPO
+
+            try:
+                model: Any = MaskablePPO.load(p, device=device)
+            except Exception as e:  # whatever torch or SB3 raise on a damaged member
+                raise ValueError(
+                    f"cannot load the PPO model {str(p)!r}: {type(e).__name__}: {_first_line(e)}"
+                ) from None
+            name = f"{UNSAFE_PREFIX}{path}"
+        else:
+            check_pickles(p)
+            model = _build_policy(p, record, device)
+            name = f"{SPEC_PREFIX}{path}"
+        policy = cls(model, name=name, record=record)
+        if env is not None:
+            policy.check_env(env)
+        return policy
+
+    def check_env(self, env: Any) -> None:
+        """Raise ``ValueError`` unless ``env`` (a ``SwarmEnv``) is the model's env version
+        with the recorded :data:`MATCH_OPTIONS` (the message names each difference and the
+        ``--env`` flags that match)."""
+        if self.record is None:
+            raise ValueError(f"{self.name}: the model does not record its training env")
+        version = env.metadata.get("name")
+        if self.record["env_version"] != version:
+            raise ValueError(_version_message(self.name, self.record["env_version"], version))
+        wrong = env_mismatch(self.record["env"], env.config)
+        if wrong:
+            raise ValueError(mismatch_message(self.name, wrong))
 
     def reset(self, seed: int | None = None) -> None:
         """Start an episode (the policy is deterministic and stateless; the seed is kept)."""
@@ -133,7 +274,7 @@ class PPOPolicy:
         if not observations:
             return {}
         agents, obs, masks = self.batch(observations)
-        actions, _ = self.model.predict(obs, action_masks=masks, deterministic=True)
+        actions, _ = self.policy.predict(obs, action_masks=masks, deterministic=True)
         return dict(zip(agents, np.asarray(actions).reshape(-1).tolist(), strict=True))
 
     def batch(
@@ -183,7 +324,8 @@ class SampledPPOPolicy:
         import torch
 
         self.base = base
-        self.name = base.name.replace(SPEC_PREFIX, SAMPLED_PREFIX, 1)
+        prefix = UNSAFE_PREFIX if base.name.startswith(UNSAFE_PREFIX) else SPEC_PREFIX
+        self.name = base.name.replace(prefix, SAMPLED_PREFIX, 1)
         self._gen = torch.Generator()
         self.seed: int | None = None
 
@@ -202,7 +344,7 @@ class SampledPPOPolicy:
         if not observations:
             return {}
         agents, obs, masks = self.base.batch(observations)
-        policy = self.base.model.policy
+        policy = self.base.policy
         with torch.no_grad():
             dist = policy.get_distribution(
                 torch.as_tensor(obs, device=policy.device), action_masks=masks
@@ -235,22 +377,331 @@ def target_kind_of_env(env_kwargs: Mapping[str, Any]) -> str | None:
     )
 
 
-#: Training-env options that shape what a robot observes (``r_sense`` is a task feature): an
-#: evaluation env must match those a model recorded (:func:`observation_options`).
-OBSERVATION_OPTIONS = ("max_neighbors", "r_sense", "slot_visibility", "degree_encoding")
+# ---------------------------------------------------------------------- records
+def env_record(config: Any) -> dict[str, Any]:
+    """The :data:`RECORD_OPTIONS` of a ``SwarmConfig`` as plain JSON values."""
+    out = {k: getattr(config, k) for k in RECORD_OPTIONS}
+    out["world_options"] = dict(out["world_options"])
+    return out
+
+
+def task_record(cfg: Any, argv: Any = None) -> dict[str, Any]:
+    """The record ``training.train`` saves with a model of the ``TrainConfig`` ``cfg``: format,
+    env version, the full env (:func:`env_record`), the network, the config and the command."""
+    from swarm_env.env.config import SwarmConfig
+    from swarm_env.env.parallel_env import SwarmEnv
+
+    data = cfg.to_dict()
+    return {
+        "format": RECORD_FORMAT,
+        "env_version": SwarmEnv.metadata["name"],
+        "env": env_record(SwarmConfig(**cfg.env)),
+        "policy": {"net_arch": data["ppo"]["net_arch"], "activation": data["ppo"]["activation"]},
+        "config": data,
+        "command": list(argv) if argv is not None else None,
+    }
+
+
+def _side_file(p: Path) -> Path:
+    return p.with_name(f"{p.stem}_meta.json")
+
+
+def model_record(path: str | Path) -> dict[str, Any]:
+    """A model's record, from the zip's JSON (and, for a format-1 model, its side file
+    ``NAME_meta.json``), without torch and without unpickling anything.
+
+    Returns ``{"format", "env_version", "env": {every RECORD_OPTIONS value}, "policy":
+    {"net_arch", "activation"}, ...}``. Raises ``FileNotFoundError`` for a missing file and
+    ``ValueError`` naming the path and what is missing or contradictory."""
+    p = Path(path)
+    task = read_model_zip(p).get(TASK_ATTRIBUTE)
+    if not isinstance(task, Mapping) or not isinstance(task.get("env"), Mapping):
+        raise ValueError(
+            f"{str(p)!r} does not record its training env (not saved by training.train)"
+        )
+    if task.get("format", 1) >= RECORD_FORMAT:
+        record = dict(task)
+        where = "its record"
+    else:
+        side = _side_file(p)
+        try:
+            record = dict(json.loads(side.read_text())["model_record"])
+        except (OSError, KeyError, TypeError, ValueError):
+            raise ValueError(
+                f"{str(p)!r} records only the env options its config set (format 1), not its "
+                f'env version and defaults, and {str(side)!r} has no "model_record" '
+                "(docs/training.md, 'Loading models safely')"
+            ) from None
+        where = repr(str(side))
+        given = {k: v for k, v in task["env"].items() if k in RECORD_OPTIONS}
+        side_env = record.get("env") if isinstance(record.get("env"), Mapping) else {}
+        wrong = sorted(k for k, v in given.items() if side_env.get(k, object()) != v)
+        if wrong:
+            raise ValueError(f"{where} contradicts the options {str(p)!r} records: {wrong}")
+    env = record.get("env")
+    missing = [k for k in RECORD_OPTIONS if not isinstance(env, Mapping) or k not in env]
+    if not isinstance(record.get("env_version"), str):
+        missing.insert(0, "env_version")
+    if missing:
+        raise ValueError(f"{where} of {str(p)!r} lacks {missing}")
+    net = record.get("policy")
+    if (
+        not isinstance(net, Mapping)
+        or net.get("activation") not in _ACTIVATIONS
+        or not _is_net_arch(net.get("net_arch"))
+    ):
+        raise ValueError(
+            f"{where} of {str(p)!r} does not give the network: needs 'policy': "
+            f"{{'net_arch': [sizes] or {{'pi', 'vf'}}, 'activation': one of {_ACTIVATIONS}}}"
+        )
+    return record
+
+
+def _is_net_arch(arch: Any) -> bool:
+    def sizes(x: Any) -> bool:
+        return isinstance(x, list) and all(type(n) is int and n > 0 for n in x)
+
+    if isinstance(arch, Mapping):
+        return set(arch) == {"pi", "vf"} and sizes(arch["pi"]) and sizes(arch["vf"])
+    return sizes(arch)
+
+
+def match_options(env: Mapping[str, Any]) -> dict[str, Any]:
+    """The recorded options an evaluation env must match (:data:`MATCH_OPTIONS`; ``r_sense``
+    only for a coverage model)."""
+    keys = [k for k in MATCH_OPTIONS if k != "r_sense" or env.get("objective") == "coverage"]
+    return {k: env[k] for k in keys if k in env}
+
+
+def env_mismatch(env: Mapping[str, Any], config: Any) -> dict[str, tuple[Any, Any]]:
+    """``{option: (recorded, config's)}`` for each :func:`match_options` entry of a recorded
+    env that a ``SwarmConfig`` differs in."""
+    out = {}
+    for k, v in match_options(env).items():
+        got = getattr(config, k)
+        if isinstance(got, Mapping):
+            got = dict(got)
+        if got != v:
+            out[k] = (v, got)
+    return out
+
+
+def toml_value(v: Any) -> str:
+    """``v`` as the TOML value ``--env KEY=VALUE`` parses back to it (strings double-quoted,
+    mappings as inline tables)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string of printable text is a TOML basic string
+    if isinstance(v, Mapping):
+        return "{" + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + "}"
+    return repr(v)
+
+
+def mismatch_message(name: str, wrong: Mapping[str, tuple[Any, Any]]) -> str:
+    """``"policy NAME was trained with K = v (episode: e), ...; ... (benchmark: --env ...)"``."""
+    detail = ", ".join(f"{k} = {v!r} (episode: {e!r})" for k, (v, e) in wrong.items())
+    hint = " ".join(f"--env '{k}={toml_value(v)}'" for k, (v, _) in wrong.items())
+    return (
+        f"policy {name!r} was trained with {detail}; run the episode with the same "
+        f"options (benchmark: {hint})"
+    )
+
+
+def _version_message(name: str, trained: str, current: str | None) -> str:
+    return (
+        f"policy {name!r} was trained in env {trained!r}, not {current!r}: its spaces, "
+        "dynamics or rewards differ and no --env option restores them (retrain it, or run it "
+        "with the code of its version, e.g. git tag env-v0 for swarm_topology_v0)"
+    )
+
+
+def check_env_version(name: str, record: Mapping[str, Any]) -> None:
+    """Raise ``ValueError`` unless ``record`` was made in this ``SwarmEnv`` version."""
+    from swarm_env.env.parallel_env import SwarmEnv
+
+    current = SwarmEnv.metadata["name"]
+    if record["env_version"] != current:
+        raise ValueError(_version_message(name, record["env_version"], current))
 
 
 def observation_options(path: str | Path) -> dict[str, Any]:
-    """The :data:`OBSERVATION_OPTIONS` a saved model's training config set explicitly.
-
-    Options the config left at their default are not recorded, so they are not returned."""
-    env = training_env(path)
-    return {k: env[k] for k in OBSERVATION_OPTIONS if k in env}
+    """The :data:`OBSERVATION_OPTIONS` a saved model's record holds (defaults included)."""
+    env = model_record(path)["env"]
+    return {k: env[k] for k in OBSERVATION_OPTIONS}
 
 
 def target_kind(path: str | Path) -> str | None:
     """:func:`target_kind_of_env` of a saved model's training env, read from the zip alone."""
     return target_kind_of_env(training_env(path))
+
+
+# ---------------------------------------------------------------------- safe loading
+#: Globals a ``:serialized:`` entry of a shipped model imports (module -> names; ``None``:
+#: any name). A pickle naming anything else is refused unread (:func:`check_pickles`).
+_ALLOWED_GLOBALS: dict[str, frozenset[str] | None] = {
+    "collections": frozenset({"deque", "OrderedDict"}),
+    "numpy": frozenset({"dtype", "ndarray"}),
+    "numpy._core.multiarray": frozenset({"scalar", "_reconstruct"}),
+    "numpy.core.multiarray": frozenset({"scalar", "_reconstruct"}),
+    "numpy._core.numeric": frozenset({"_frombuffer"}),
+    "numpy.core.numeric": frozenset({"_frombuffer"}),
+    "numpy.random._pickle": frozenset({"__bit_generator_ctor", "__generator_ctor"}),
+    "numpy.random._pcg64": frozenset({"PCG64"}),
+    "numpy.random.bit_generator": frozenset({"SeedSequence", "__pyx_unpickle_SeedSequence"}),
+    "gymnasium.spaces.box": frozenset({"Box"}),
+    "gymnasium.spaces.discrete": frozenset({"Discrete"}),
+    "gymnasium.spaces.dict": frozenset({"Dict"}),
+    "torch.nn.modules.activation": frozenset({"Tanh", "ReLU"}),
+    "sb3_contrib.common.maskable.policies": frozenset({"MaskableActorCriticPolicy"}),
+    "sb3_contrib.common.maskable.buffers": frozenset({"MaskableRolloutBuffer"}),
+    "stable_baselines3.common.utils": frozenset(
+        {"ConstantSchedule", "FloatSchedule", "LinearSchedule"}
+    ),
+}
+_STRING_OPS = frozenset(
+    {"SHORT_BINUNICODE", "BINUNICODE", "BINUNICODE8", "UNICODE", "SHORT_BINSTRING",
+     "BINSTRING", "STRING"}
+)  # fmt: skip
+
+
+def pickle_globals(payload: bytes) -> list[str]:
+    """The ``module.name`` globals a pickle would import, read with :mod:`pickletools` (which
+    executes nothing). A ``STACK_GLOBAL`` whose operands are not plain strings yields
+    ``"<unknown>"``. Raises ``ValueError`` if ``payload`` is not a well-formed pickle."""
+    out: list[str] = []
+    pushed: list[Any] = []  # the last values pushed, strings or None (anything else)
+    memo: dict[int, Any] = {}
+    try:
+        for op, arg, _ in pickletools.genops(payload):
+            if op.name in _STRING_OPS:
+                pushed.append(arg)
+            elif op.name == "MEMOIZE":
+                memo[len(memo)] = pushed[-1] if pushed else None
+            elif op.name in ("BINPUT", "LONG_BINPUT", "PUT"):
+                memo[int(arg)] = pushed[-1] if pushed else None
+            elif op.name in ("BINGET", "LONG_BINGET", "GET"):
+                pushed.append(memo.get(int(arg)))
+            elif op.name == "GLOBAL" or op.name == "INST":
+                out.append(".".join(str(arg).split(" ", 1)))
+            elif op.name == "STACK_GLOBAL":
+                mod, name = (pushed[-2], pushed[-1]) if len(pushed) >= 2 else (None, None)
+                ok = isinstance(mod, str) and isinstance(name, str)
+                out.append(f"{mod}.{name}" if ok else "<unknown>")
+                pushed.append(None)
+            else:
+                pushed.append(None)
+    except Exception as e:  # pickletools raises ValueError, but also others on garbage
+        raise ValueError(f"not a well-formed pickle: {_first_line(e)}") from None
+    return out
+
+
+def _allowed(qualname: str) -> bool:
+    mod, _, name = qualname.rpartition(".")
+    names = _ALLOWED_GLOBALS.get(mod, frozenset())
+    return names is None or name in names
+
+
+def check_pickles(path: str | Path) -> None:
+    """Raise ``ValueError`` naming the entry and the global if any ``:serialized:`` entry of a
+    model zip's ``data`` would import something besides the numpy, gymnasium, torch and SB3
+    names a MaskablePPO zip holds. Nothing is unpickled: a file carrying other code is
+    refused, not loaded without it."""
+    p = Path(path)
+    for key, value in read_model_zip(p).items():
+        if not (isinstance(value, Mapping) and ":serialized:" in value):
+            continue
+        try:
+            payload = base64.b64decode(value[":serialized:"], validate=True)
+            names = pickle_globals(payload)
+        except (binascii.Error, ValueError, TypeError) as e:
+            raise ValueError(
+                f"{str(p)!r} is refused: data entry {key!r} is not a base64 pickle ({e})"
+            ) from None
+        bad = [g for g in names if not _allowed(g)]
+        if bad:
+            raise ValueError(
+                f"{str(p)!r} is refused: data entry {key!r} is a pickle that would import "
+                f"{bad[0]} (loading it would run that code); safe loading never unpickles. "
+                f"Only if you trust the file: '{UNSAFE_PREFIX}PATH' / trust_pickles=True"
+            )
+
+
+def _spaces(env_options: Mapping[str, Any]) -> tuple[Any, Any]:
+    """The per-robot observation Box and action space of the env a record describes."""
+    from swarm_env.env.parallel_env import parallel_env
+
+    opts = dict(env_options)
+    opts["n_robots"] = max(2, min(int(opts.get("n_robots", 15)), 15))  # spaces are N-free
+    env = parallel_env(**opts)
+    try:
+        agent = env.possible_agents[0]
+        return env.observation_space(agent)["observation"], env.action_space(agent)
+    finally:
+        env.close()
+
+
+def _policy_kwargs(net: Mapping[str, Any]) -> dict[str, Any]:
+    import torch.nn as nn
+
+    arch = net["net_arch"]
+    pi, vf = (arch["pi"], arch["vf"]) if isinstance(arch, Mapping) else (arch, arch)
+    act = {"tanh": nn.Tanh, "relu": nn.ReLU}[net["activation"]]
+    return {"net_arch": {"pi": list(pi), "vf": list(vf)}, "activation_fn": act}
+
+
+def _read_weights(p: Path, member: str, device: str) -> Any:
+    """``torch.load(member, weights_only=True)``: tensors and plain containers only."""
+    import torch
+
+    with zipfile.ZipFile(p) as z:
+        raw = z.read(member)
+    return torch.load(io.BytesIO(raw), map_location=device, weights_only=True)
+
+
+def _build_policy(p: Path, record: Mapping[str, Any], device: str) -> Any:
+    """The ``MaskableActorCriticPolicy`` of ``record``'s network and env, with the zip's
+    ``policy.pth`` weights (``ValueError`` naming the path if they do not load or fit)."""
+    from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
+
+    obs_space, act_space = _spaces(record["env"])
+    policy = MaskableActorCriticPolicy(
+        obs_space, act_space, lr_schedule=lambda _: 0.0, **_policy_kwargs(record["policy"])
+    )
+    try:
+        state = _read_weights(p, "policy.pth", device)
+        policy.load_state_dict(state)
+    except Exception as e:  # torch's UnpicklingError, a shape mismatch, a missing key
+        raise ValueError(
+            f"cannot load the PPO model {str(p)!r}: {type(e).__name__}: {_first_line(e)}"
+        ) from None
+    policy.to(device)
+    policy.set_training_mode(False)
+    return policy
+
+
+def load_checkpoint_state(model: Any, path: str | Path) -> None:
+    """Continue ``model`` (a MaskablePPO built from the run's config) from a checkpoint zip,
+    without unpickling: the weights (``policy.pth``) and, if present, the optimizer state
+    (``policy.optimizer.pth``) with ``weights_only=True``, and the counters ``num_timesteps``,
+    ``_n_updates`` and ``_episode_num`` from ``data``'s JSON. Left behind (pickled in the zip):
+    the last observations and the episode-info buffer, so a resume starts new rollouts and
+    fresh rolling means. Raises whatever torch raises on a damaged or mismatched member."""
+    p = Path(path)
+    check_pickles(p)
+    data = read_model_zip(p)
+    device = str(model.device)
+    model.policy.load_state_dict(_read_weights(p, "policy.pth", device))
+    with zipfile.ZipFile(p) as z:
+        has_optimizer = "policy.optimizer.pth" in z.namelist()
+    if has_optimizer:
+        model.policy.optimizer.load_state_dict(_read_weights(p, "policy.optimizer.pth", device))
+    for key in ("num_timesteps", "_n_updates", "_episode_num"):
+        value = data.get(key)
+        if value is not None:
+            if type(value) is not int or value < 0:
+                raise ValueError(f"{str(p)!r}: data[{key!r}] = {value!r} is not a count")
+            setattr(model, key, value)
 
 
 def _first_line(e: BaseException, limit: int = 160) -> str:
@@ -301,32 +752,28 @@ def read_model_zip(path: str | Path) -> dict[str, Any]:
 
 
 def training_env(path: str | Path) -> dict[str, Any]:
-    """The env options a model saved by ``training.train`` was trained with (from the zip
-    alone, without torch; the file is checked as :func:`read_model_zip` does)."""
-    p = Path(path)
-    task = read_model_zip(p).get(TASK_ATTRIBUTE)
-    if not isinstance(task, Mapping) or "env" not in task:
-        raise ValueError(
-            f"{str(p)!r} does not record its training env (not saved by training.train)"
-        )
-    return dict(task["env"])
+    """The env options a model saved by ``training.train`` was trained with, defaults
+    included (:func:`model_record`; from the zip and its side file, without torch)."""
+    return dict(model_record(path)["env"])
 
 
 @functools.lru_cache(maxsize=16)
-def _load_cached(path: str, mtime_ns: int, device: str) -> PPOPolicy:
-    return PPOPolicy.load(path, device=device)
+def _load_cached(path: str, mtime_ns: int, device: str, trust_pickles: bool) -> PPOPolicy:
+    return PPOPolicy.load(path, device=device, trust_pickles=trust_pickles)
 
 
-def load_cached(path: str | Path, device: str = "cpu") -> PPOPolicy:
-    """:meth:`PPOPolicy.load`, shared per (file, modification time, device)."""
+def load_cached(path: str | Path, device: str = "cpu", *, trust_pickles: bool = False) -> PPOPolicy:
+    """:meth:`PPOPolicy.load`, shared per (file, modification time, device, opt-in)."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"no PPO model at {str(p)!r}")
-    return _load_cached(str(path), p.stat().st_mtime_ns, device)
+    return _load_cached(str(path), p.stat().st_mtime_ns, device, bool(trust_pickles))
 
 
 def from_spec(spec: str, device: str = "cpu") -> PPOPolicy:
-    """``"ppo:PATH"`` -> ``PPOPolicy.load(PATH)``; any other spec raises ``ValueError``."""
-    if not spec.startswith(SPEC_PREFIX) or len(spec) == len(SPEC_PREFIX):
-        raise ValueError(f"policy spec {spec!r} is not of the form 'ppo:PATH'")
-    return PPOPolicy.load(spec[len(SPEC_PREFIX) :], device=device)
+    """``"ppo:PATH"`` -> ``PPOPolicy.load(PATH)``; ``"ppo-unsafe:PATH"`` -> the same with
+    ``trust_pickles=True``; any other spec raises ``ValueError``."""
+    for prefix, trust in ((SPEC_PREFIX, False), (UNSAFE_PREFIX, True)):
+        if spec.startswith(prefix) and len(spec) > len(prefix):
+            return PPOPolicy.load(spec[len(prefix) :], device=device, trust_pickles=trust)
+    raise ValueError(f"policy spec {spec!r} is not of the form 'ppo:PATH' (or 'ppo-unsafe:PATH')")

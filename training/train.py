@@ -36,16 +36,20 @@ Contract
   the curve are written, and the exit status is 0. While the model learns, SIGTERM takes the
   same path, and SIGINT does even if the process was started with it ignored (a background job
   of a shell script); stderr names the signal.
-* ``--resume CKPT`` loads the model and its frame count from a checkpoint and trains on to the
-  total in a **new** run folder; without ``--config`` the checkpoint's run folder's
-  ``config.json`` is used (``CKPT`` must then lie in ``RUN_DIR/checkpoints/``). The config's
-  hyper-parameters apply on resume (the network architecture must match the checkpoint's);
-  the copies are re-seeded with ``seed + frames`` so they do not replay the start. Episodes
-  of the source run up to the checkpoint are copied into the new ``episodes.csv``, so its
-  learning curve is continuous. The checkpoint is checked (:func:`check_checkpoint`) and loaded
-  before the run folder is made: a missing, truncated or damaged file, or one SB3 cannot load
-  for the config, is a :class:`~training.config.ConfigError` (exit status 2) that leaves no
-  run folder.
+* ``--resume CKPT`` rebuilds the model from the config and loads the checkpoint's weights,
+  optimizer state and frame count **without unpickling** (``torch.load(weights_only=True)``
+  and ``data``'s JSON: :func:`training.policy.load_checkpoint_state`; the pickled last
+  observations and episode buffer are not read, so rollouts and rolling means start afresh),
+  then trains on to the total in a **new** run folder; without ``--config`` the checkpoint's
+  run folder's ``config.json`` is used (``CKPT`` must then lie in ``RUN_DIR/checkpoints/``).
+  The config's hyper-parameters apply on resume (the network architecture must match the
+  checkpoint's); the copies are re-seeded with ``seed + frames`` so they do not replay the
+  start. Episodes of the source run up to the checkpoint are copied into the new
+  ``episodes.csv``, so its learning curve is continuous. The checkpoint is checked
+  (:func:`check_checkpoint`) and loaded before the run folder is made: a missing, truncated
+  or damaged file, one whose pickles name other code, one whose network does not fit the
+  config, or one that records another env version or other env options than the config's,
+  is a :class:`~training.config.ConfigError` (exit status 2) that leaves no run folder.
 * One torch thread by default (``run.torch_threads``): on this 2-core machine the env and the
   net share a core better than they fight over two.
 """
@@ -73,7 +77,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from training.config import ConfigError, TrainConfig, load_config, read_config_file
-from training.policy import _first_line
+from training.policy import _first_line, load_checkpoint_state, task_record
 
 __all__ = [
     "EpisodeLog",
@@ -361,6 +365,31 @@ def check_checkpoint(path: str | Path) -> None:
         raise ConfigError(f"--resume checkpoint: {e}") from None
 
 
+def _check_resumed_env(path: Path, cfg: TrainConfig) -> None:
+    """Raise :class:`ConfigError` if a checkpoint that records its env (format 2) was trained
+    in another env version or with other :data:`~training.policy.MATCH_OPTIONS` than the
+    config's env (one without a record is checked by its network's shapes alone)."""
+    from swarm_env.env.config import SwarmConfig
+    from training.policy import env_mismatch, mismatch_message, model_record, toml_value
+
+    try:
+        record = model_record(path)
+    except ValueError:
+        return
+    from swarm_env.env.parallel_env import SwarmEnv
+
+    if record["env_version"] != SwarmEnv.metadata["name"]:
+        raise ConfigError(
+            f"--resume checkpoint {str(path)!r} was trained in env {record['env_version']!r}, "
+            f"not {SwarmEnv.metadata['name']!r}"
+        )
+    wrong = env_mismatch(record["env"], SwarmConfig(**cfg.env))
+    if wrong:
+        msg = mismatch_message(str(path), wrong).split("; run the episode")[0]
+        fix = " ".join(f"--set 'env.{k}={toml_value(v)}'" for k, (v, _) in wrong.items())
+        raise ConfigError(f"--resume checkpoint: {msg}; the config differs (e.g. {fix})")
+
+
 def _copy_episodes(src: Path, dst: Path, upto: int) -> None:
     """Copy ``src`` episode rows with ``timesteps <= upto`` into a new ``dst``."""
     if not src.exists():
@@ -484,31 +513,27 @@ def train(
     progress: Any = None
     try:
         ppo = cfg.ppo
+        model = MaskablePPO(
+            "MlpPolicy",
+            venv,
+            policy_kwargs=ppo.policy_kwargs(),
+            seed=cfg.seed,
+            device=cfg.run.device,
+            verbose=0,
+            **ppo.algo_kwargs(),
+        )
         if resume is not None:
+            # The safe path: the model is rebuilt from the config and the checkpoint's weights,
+            # optimizer state and counters are read without unpickling anything.
             try:
-                model = MaskablePPO.load(
-                    resume,
-                    env=venv,
-                    device=cfg.run.device,
-                    policy_kwargs=ppo.policy_kwargs(),
-                    **ppo.algo_kwargs(),
-                )
+                load_checkpoint_state(model, resume)
             except Exception as e:  # a damaged member, or a net or spaces that do not match
                 raise ConfigError(
                     f"--resume checkpoint {str(resume)!r} cannot be loaded for this config: "
                     f"{type(e).__name__}: {_first_line(e)}"
                 ) from None
+            _check_resumed_env(resume, cfg)
             model.set_random_seed(cfg.seed + model.num_timesteps)
-        else:
-            model = MaskablePPO(
-                "MlpPolicy",
-                venv,
-                policy_kwargs=ppo.policy_kwargs(),
-                seed=cfg.seed,
-                device=cfg.run.device,
-                verbose=0,
-                **ppo.algo_kwargs(),
-            )
         # Only now, with the model built, is there a run to record.
         run_dir = make_run_dir(cfg.run.out, name)
         _write_json(run_dir / "config.json", cfg.to_dict())
@@ -528,8 +553,9 @@ def train(
             src_episodes = resume.parent.parent / "episodes.csv"
             _copy_episodes(src_episodes, run_dir / "episodes.csv", model.num_timesteps)
         # Saved with every checkpoint (SB3 stores JSON-able attributes in the zip's "data"):
-        # what the model was trained on, for training.policy.target_kind.
-        model.swarmtopo_task = {"format": 1, "env": cfg.to_dict()["env"]}
+        # the env version and options, network, config and command (training.policy loads
+        # and checks the model from this record, never from the zip's pickles).
+        model.swarmtopo_task = task_record(cfg, argv)
         if teacher is not None:  # set only for a new run
             imitation = _warm_start(model, teacher, cfg, run_dir)
         # TensorBoard events go to tb/, the CSV (progress.csv) into the run folder.
