@@ -18,8 +18,11 @@ first: if it has no hidden neighbour or lists a leaf, it sees all of its interna
 **Peeling** (the default with ``"internal_first"``). An idle end ``j`` requests, if the mask
 allows it, ``L(j, k)`` onto its internal neighbour ``k``, except on the last internal edge
 (``k`` lists no other internal neighbour, so ``k`` is an end too), where only the end that ``k``
-beats requests. Every other robot waits. The robots an end's leafization re-attaches are its
-leaves, so no moved robot has a link outside the operation.
+beats requests -- and after every two aborts there the roles swap, so that the other crowd
+moves. Both ends count those aborts alike: they enter the last-edge state in the same step
+(the commit that makes it is seen by both), and every operation there locks and frees both.
+Every other robot waits. The robots an end's leafization re-attaches are its leaves, so no moved
+robot has a link outside the operation.
 
 **Winner rules** (``peel=False``; the only rules with ``slot_visibility="nearest"``, env v0,
 where a robot with hidden neighbours cannot tell whether it is an end). An idle internal robot
@@ -87,7 +90,8 @@ Let ``I`` be the set of internal robots (``n >= 3``); the tree is a star iff ``|
   a tree leaves a tree, so ``I`` induces a subtree, which has at least two leaves -- ends --
   when ``|I| >= 2``. If ``|I| >= 3`` an end's neighbour ``k`` has another internal neighbour,
   which ``k`` lists (internal first), so the end requests. If ``|I| = 2`` the two internal
-  robots are ends of each other and exactly one of them is beaten, and requests. A request is
+  robots are ends of each other, exactly one of them is beaten, and since both hold the same
+  abort count exactly one of them requests (the beaten one, or the other after a swap). A request is
   refused only while robots are locked, and is delayed only by the back-off; locks end
   (commit or abort) within ``op_timeout``. So the star forms unless the requests keep aborting,
   and an abort of a peeling request is not the chain freeze above (previous section).
@@ -306,7 +310,7 @@ class StarPolicy(DecentralisedPolicy):
         if len(internal) == 0:
             return None
         if self.peel:
-            return self.peel_slot(v, internal, last_aborts)
+            return self.peel_slot(v, last_aborts)
         winners = [int(s) for s in internal if beats(int(v.nbr_degree[s]), v.rel[s], v.degree)]
         if winners:
             return self._best(v, winners)
@@ -348,12 +352,11 @@ class StarPolicy(DecentralisedPolicy):
         return s
 
     @classmethod
-    def peel_slot(cls, v: LocalView, internal: np.ndarray, last_aborts: int = 0) -> int | None:
+    def peel_slot(cls, v: LocalView, last_aborts: int = 0) -> int | None:
         """Slot of ``k`` if ``j`` is an end whose peeling ``L(j, k)`` is due, else ``None``.
 
-        ``internal``: the slots of ``j``'s visible internal neighbours. On the last internal
-        edge the end that the other beats leafizes, and the roles swap after every two aborts
-        there (``last_aborts``), so the other crowd moves instead.
+        On the last internal edge the end that the other beats leafizes, and the roles swap
+        after every two aborts there (``last_aborts``), so the other crowd moves instead.
         """
         s = cls.end_slot(v)
         if s is None:
