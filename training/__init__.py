@@ -9,7 +9,9 @@
 * :mod:`training.imitation` -- behaviour cloning of a teacher policy (e.g. a rule baseline,
   named ``"module:Class"``), the optional ``[imitation]`` warm start of a run.
 * :class:`training.policy.PPOPolicy` -- a trained model as a decentralised, deterministic
-  policy (``ppo:PATH``) for the evaluation harness.
+  policy (``ppo:PATH``) for the evaluation harness, loaded without unpickling (the network
+  from the model's record, the weights with ``weights_only=True``) and checked against the env
+  it records (``ppo-unsafe:PATH`` / ``trust_pickles=True``: the opt-in that unpickles).
 
 Names are imported lazily, so ``import training`` does not load torch. (The training
 function is :func:`training.train.train`; it is not re-exported, since ``training.train`` is
