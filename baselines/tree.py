@@ -102,9 +102,11 @@ waits a random ``1..backoff`` steps (its own seeded generator), which breaks loc
 (internal ones first); the unrestricted peel piles waiting robots on the settled part until
 the root hides the very robots it could route (seen at N = 60). The capacity rules trade the
 proof for that: P lowers the total distance to ``S`` but can raise ``M``; S raises ``M`` to
-lower a hub's degree; the restricted C keeps waiting leaves off the settled part. With them the
-target was reached on every pair tried (``docs/baselines.md``), without a proof that P and S
-cannot cycle.
+lower a hub's degree; the restricted C keeps waiting leaves off the settled part. They can
+cycle: S may stack a waiting *branch* on a neighbour that peels it straight back (stacking made
+room). That livelock ended 2 of 18 episodes from uniform initial trees at N = 120 (none of 170
+from disk-graph trees); stacking only leaves instead deadlocks full hubs whose waiting
+neighbours are all branches. Open: a stack that its receiver does not undo.
 """
 
 from __future__ import annotations
