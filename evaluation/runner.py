@@ -60,7 +60,6 @@ step, in commit order): replaying them on the tree before the step gives each op
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time as _time
 from collections.abc import Callable, Mapping
@@ -151,9 +150,10 @@ class PolicyEntry:
     make : callable
         ``PolicyContext -> Policy``, called after ``env.reset``.
     requires : mapping
-        Env config values the policy needs (a learned policy: the observation options it was
-        trained with); an episode whose env differs raises ``ValueError`` naming them, rather
-        than feeding the policy observations it never saw.
+        Env config values the policy needs (a learned policy: every recorded option that
+        changes its observations, actions or dynamics, :func:`training.policy.match_options`);
+        an episode whose env differs raises ``ValueError`` naming them and the ``--env`` flags
+        that match, rather than feeding the policy observations it never saw.
     """
 
     target_kind: Callable[[Mapping[str, Any]], str | None]
@@ -319,18 +319,6 @@ def preset_options(n: int, preset: str) -> dict[str, Any]:
         return {"op_timeout": p["op_timeout"], "world_options": p["world_options"]}
     distances_for(n, preset)  # validates the name
     return {}
-
-
-def _toml_value(v: Any) -> str:
-    """``v`` as the TOML value ``--env KEY=VALUE`` parses back to it (strings double-quoted,
-    mappings as inline tables)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return json.dumps(v)  # a JSON string of printable text is a TOML basic string
-    if isinstance(v, Mapping):
-        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    return repr(v)
 
 
 def env_options_for(target_kind: str | None) -> dict[str, Any]:
@@ -602,12 +590,9 @@ def _check_requires(spec: EpisodeSpec, entry: PolicyEntry, config: Any) -> None:
 
     wrong = {k: (v, value(k)) for k, v in entry.requires.items() if value(k) != v}
     if wrong:
-        detail = ", ".join(f"{k} = {v!r} (episode: {e!r})" for k, (v, e) in wrong.items())
-        hint = " ".join(f"--env '{k}={_toml_value(v)}'" for k, (v, _) in wrong.items())
-        raise ValueError(
-            f"policy {spec.policy!r} was trained with {detail}; run the episode with the same "
-            f"options (benchmark: {hint})"
-        )
+        from training.policy import mismatch_message  # only learned policies require options
+
+        raise ValueError(mismatch_message(spec.policy, wrong))
 
 
 def check_spec(spec: EpisodeSpec) -> None:

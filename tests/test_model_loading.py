@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from evaluation import runner
 from swarm_env.env.parallel_env import parallel_env
@@ -305,3 +307,33 @@ def test_safe_resume_state_equals_the_pickle_path(tmp_path):
     for i, s in want["state"].items():
         for k, v in s.items():
             assert torch.equal(got["state"][i][k], v), (i, k)
+
+
+_SCALARS = st.one_of(
+    st.booleans(),
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=False, allow_infinity=False),
+    st.text(alphabet="abcdefghijklmnopqrstuvwxyz_", min_size=1, max_size=12),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    value=st.one_of(
+        _SCALARS,
+        st.dictionaries(st.sampled_from(["r_collision", "r_repulsion", "k_repulsion"]),
+                        st.floats(allow_nan=False, allow_infinity=False)),  # fmt: skip
+    )
+)
+def test_the_hinted_flag_parses_back_to_the_recorded_value(value):
+    # The refusal's hint is a --env flag; the benchmark must read it as the recorded value.
+    import shlex
+
+    from evaluation.benchmark import _parse_env_option
+    from training.policy import mismatch_message
+
+    msg = mismatch_message("ppo:m.zip", {"opt": (value, object())})
+    words = shlex.split(msg.split("(benchmark: ")[1].rstrip(")"))
+    assert words[0] == "--env"
+    key, parsed = _parse_env_option(words[1])
+    assert key == "opt" and parsed == value and type(parsed) is type(value)

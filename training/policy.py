@@ -631,9 +631,7 @@ def _spaces(env_options: Mapping[str, Any]) -> tuple[Any, Any]:
     """The per-robot observation Box and action space of the env a record describes."""
     from swarm_env.env.parallel_env import parallel_env
 
-    opts = dict(env_options)
-    opts["n_robots"] = max(2, min(int(opts.get("n_robots", 15)), 15))  # spaces are N-free
-    env = parallel_env(**opts)
+    env = parallel_env(**env_options)
     try:
         agent = env.possible_agents[0]
         return env.observation_space(agent)["observation"], env.action_space(agent)
