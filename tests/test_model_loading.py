@@ -337,3 +337,19 @@ def test_the_hinted_flag_parses_back_to_the_recorded_value(value):
     assert words[0] == "--env"
     key, parsed = _parse_env_option(words[1])
     assert key == "opt" and parsed == value and type(parsed) is type(value)
+
+
+def test_resume_refuses_a_checkpoint_of_another_env(tmp_path, capsys):
+    from training import train as train_mod
+
+    out = tmp_path / "runs"
+    # star.zip (relative encoding, λ2 max) resumed under the line config (linear, λ2 min): the
+    # network fits, the env does not.
+    argv = ["--config", str(MODELS / "line_config.json"), "--resume", str(MODELS / "star.zip"),
+            "--out", str(out), "--set", "vec_env.n_copies=1",
+            "--set", "ppo.batch_size=120"]  # fmt: skip
+    assert train_mod.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "degree_encoding = 'relative' (episode: 'linear')" in err
+    assert "--set 'env.degree_encoding=\"relative\"'" in err and "target" in err
+    assert not out.exists()

@@ -79,6 +79,8 @@ __all__ = [
     "SampledPPOPolicy",
     "TASK_ATTRIBUTE",
     "UNSAFE_PREFIX",
+    "check_env_version",
+    "check_pickles",
     "env_mismatch",
     "env_record",
     "from_spec",
@@ -88,6 +90,7 @@ __all__ = [
     "mismatch_message",
     "model_record",
     "observation_options",
+    "pickle_globals",
     "read_model_zip",
     "target_kind",
     "target_kind_of_env",
@@ -259,8 +262,9 @@ class PPOPolicy:
         if self.record is None:
             raise ValueError(f"{self.name}: the model does not record its training env")
         version = env.metadata.get("name")
-        if self.record["env_version"] != version:
-            raise ValueError(_version_message(self.name, self.record["env_version"], version))
+        trained = self.record.get("env_version")
+        if trained != version:
+            raise ValueError(_version_message(self.name, trained, version))
         wrong = env_mismatch(self.record["env"], env.config)
         if wrong:
             raise ValueError(mismatch_message(self.name, wrong))
@@ -508,7 +512,7 @@ def mismatch_message(name: str, wrong: Mapping[str, tuple[Any, Any]]) -> str:
     )
 
 
-def _version_message(name: str, trained: str, current: str | None) -> str:
+def _version_message(name: str, trained: str | None, current: str | None) -> str:
     return (
         f"policy {name!r} was trained in env {trained!r}, not {current!r}: its spaces, "
         "dynamics or rewards differ and no --env option restores them (retrain it, or run it "

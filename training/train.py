@@ -370,19 +370,22 @@ def _check_resumed_env(path: Path, cfg: TrainConfig) -> None:
     in another env version or with other :data:`~training.policy.MATCH_OPTIONS` than the
     config's env (one without a record is checked by its network's shapes alone)."""
     from swarm_env.env.config import SwarmConfig
-    from training.policy import env_mismatch, mismatch_message, model_record, toml_value
+    from training.policy import (
+        check_env_version,
+        env_mismatch,
+        mismatch_message,
+        model_record,
+        toml_value,
+    )
 
     try:
         record = model_record(path)
     except ValueError:
         return
-    from swarm_env.env.parallel_env import SwarmEnv
-
-    if record["env_version"] != SwarmEnv.metadata["name"]:
-        raise ConfigError(
-            f"--resume checkpoint {str(path)!r} was trained in env {record['env_version']!r}, "
-            f"not {SwarmEnv.metadata['name']!r}"
-        )
+    try:
+        check_env_version(str(path), record)
+    except ValueError as e:
+        raise ConfigError(f"--resume checkpoint: {e}") from None
     wrong = env_mismatch(record["env"], SwarmConfig(**cfg.env))
     if wrong:
         msg = mismatch_message(str(path), wrong).split("; run the episode")[0]
