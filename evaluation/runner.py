@@ -191,12 +191,31 @@ def _make_planner(ctx: PolicyContext) -> Policy:
     return PlannerPolicy(ctx.env, goal)
 
 
+def _make_tree(ctx: PolicyContext) -> Policy:
+    from baselines.tree import TreePolicy
+
+    assert ctx.target is not None and ctx.target.tree is not None
+    # The same labelled goal as the planner's random target on this seed.
+    return TreePolicy.for_env(ctx.env, target=ctx.target.tree)
+
+
+def _make_star_winner(ctx: PolicyContext) -> Policy:
+    from baselines.star import StarPolicy
+
+    return StarPolicy.for_env(ctx.env, peel=False)
+
+
 #: When an episode may stop early (see :func:`run_policy`).
 STOP_AT = ("arrangement", "topology", "cap")
 
 #: Built-in policies by name (the baselines of ``baselines/``).
 POLICIES: dict[str, PolicyEntry] = {
     "star": PolicyEntry(lambda o: "star", _baseline("star", "StarPolicy")),
+    # The star rule before peeling (StarPolicy(peel=False)): what the learned star policies'
+    # published comparisons were measured against.
+    "star-winner": PolicyEntry(lambda o: "star", _make_star_winner),
+    # The decentralised executor, toward the planner's random target of the seed.
+    "tree": PolicyEntry(lambda o: "tree", _make_tree),
     "line": PolicyEntry(lambda o: "path", _baseline("line", "LinePolicy")),
     "planner": PolicyEntry(_planner_kind, _make_planner),
     "random": PolicyEntry(lambda o: None, _baseline("simple", "RandomPolicy")),

@@ -603,3 +603,26 @@ def test_benchmark_rejects_bad_env_options(tmp_path, opt, match, capsys) -> None
     else:
         assert benchmark_main(args) == 2
         assert match in capsys.readouterr().err
+
+
+def test_tree_policy_reaches_the_planners_random_target_by_name():
+    """'tree' (TreePolicy) pursues the same labelled goal as 'planner' on a random target."""
+    for policy in ("tree", "planner"):
+        rec = runner_mod.run_episode(
+            runner_mod.EpisodeSpec(
+                policy=policy, n=8, seed=5, max_steps=400, stop_at="topology",
+                planner_target="random",
+            )
+        )
+        assert rec.meta["target"] == "tree"
+        assert rec.measures["success"] == 1.0
+        assert Tree(8, rec.final_edges.tolist()) == runner_mod.random_target_tree(8, 5)
+        assert rec.meta["centralised"] is (policy == "planner")
+
+
+def test_star_winner_is_the_unpeeled_star_rule():
+    rec = runner_mod.run_episode(
+        runner_mod.EpisodeSpec(policy="star-winner", n=9, seed=2, max_steps=300, stop_at="topology")
+    )
+    assert rec.measures["success"] == 1.0
+    assert rec.measures["ops_committed"] == rec.measures["lower_bound"]
