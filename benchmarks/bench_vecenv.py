@@ -49,11 +49,14 @@ from training.vec_env import SwarmVecEnv  # noqa: E402
 def record(model_path: Path, env_kwargs: dict, n_copies: int, steps: int, seed: int) -> np.ndarray:
     """``(steps, n_copies * N)`` actions sampled from the model on a seeded VecEnv."""
     import torch
-    from sb3_contrib import MaskablePPO
+
+    from training.policy import PPOPolicy
 
     torch.set_num_threads(1)
+    model = PPOPolicy.load(model_path).policy  # weights only: nothing in the zip is unpickled
+    # Seeded after the load, so the sampled actions do not depend on how many random numbers
+    # building the network drew (recordings made before this loader differ for that reason).
     torch.manual_seed(seed)
-    model = MaskablePPO.load(model_path, device="cpu")
     venv = SwarmVecEnv(n_copies, env_kwargs, seed=seed)
     obs = venv.reset()
     acts = np.empty((steps, venv.num_envs), np.int64)
