@@ -24,10 +24,16 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
         "stable_baselines3", "sb3_contrib",
     ),
     "swarm_env": (
-        "baselines", "training", "evaluation", "torch", "stable_baselines3", "sb3_contrib",
+        "baselines", "training", "evaluation", "integrations", "torch", "stable_baselines3",
+        "sb3_contrib", "ray",
     ),
-    "baselines": ("training", "evaluation", "torch", "stable_baselines3", "sb3_contrib"),
-    "training": ("baselines", "evaluation"),
+    "baselines": (
+        "training", "evaluation", "integrations", "torch", "stable_baselines3", "sb3_contrib",
+    ),
+    "training": ("baselines", "evaluation", "integrations"),
+    "evaluation": ("integrations",),
+    # Adapters sit on the env's public API; none depends on the project's upper layers.
+    "integrations": ("baselines", "training", "evaluation"),
 }  # fmt: skip
 
 
