@@ -185,8 +185,8 @@ class SwarmConfig:
         How the world is computed. ``"reference"`` (default): the world's reference physics,
         the one every published figure uses.
         ``"fused"``: whole ticks in one compiled call (:mod:`swarm_env.world._fused`),
-        for training small swarms: a tick costs 2 µs instead of 17 at N = 15 and 7 instead of 24
-        at N = 60, but no less at N = 250 and more at N = 1000 (its scalar ``atan2`` and
+        for training small swarms: several times cheaper per tick than the reference at
+        N <= 60, no cheaper at N = 250 and dearer at N = 1000 (its scalar ``atan2`` and
         modulus lose to numpy's vectorised ones; ``benchmarks/bench_world.py``). The same
         dynamics and guarantees, but rounding differs in the last bits, so long episodes drift
         apart from the reference's, as they would on another CPU.

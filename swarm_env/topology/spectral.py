@@ -5,7 +5,7 @@ Contract
 * :func:`algebraic_connectivity` ``(tree)`` returns λ2 of the Laplacian ``L = D - A`` of a
   :class:`~swarm_env.topology.tree.Tree`; it reads only ``tree.n`` and ``tree.edge_array()``.
   O(n) per shift and about 15 shifts per call, so it can be refreshed after every topology
-  change (under 0.1 ms at ``n = 1000`` compiled); accurate to a few 1e-14 relative even where λ2
+  change; accurate to a few 1e-14 relative even where λ2
   is tiny (see Notes).
   ``n = 1`` raises ``ValueError`` (λ2 is undefined), ``n = 2`` gives ``2.0``, a star gives
   exactly ``1.0``.
@@ -80,9 +80,9 @@ few 1e-14 at ``n = 2000``. The computed count need not be monotone in ``x`` insi
 the search only ever moves an end of the bracket to a shift whose count puts it on that side,
 so it keeps a valid bracket regardless.
 
-*Costs (one thread).* About 0.004 / 0.006 / 0.015 / 0.06-0.09 ms for random trees with
-``n = 15 / 60 / 250 / 1000`` (~15 sweeps, ~50 when λ2 is multiple); the first call in a fresh
-environment compiles for 2-5 s, later processes load numba's on-disk cache.
+*Costs.* O(n) per sweep, about 15 sweeps per call (about 50 when λ2 is multiple);
+``benchmarks/bench_topology.py`` times it. The first call on a machine compiles (numba), later
+processes load numba's on-disk cache.
 
 References
 ----------
