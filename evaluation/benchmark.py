@@ -56,14 +56,13 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
-import contextlib
 import multiprocessing as mp
 import os
 import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -80,6 +79,7 @@ from evaluation.runner import (
 )
 from evaluation.summary import RowJournal, write_csv, write_summary
 from swarm_env.topology.shapes import SHAPES, make_shape
+from training.signals import Stop, stop_on_signals
 
 __all__ = [
     "EXIT_INTERRUPTED",
@@ -205,31 +205,9 @@ def _run_all(
     pool.shutdown()
 
 
-class _Stop(KeyboardInterrupt):
-    """Raised in the main thread by SIGTERM, so it takes the Ctrl-C path."""
-
-
-@contextlib.contextmanager
-def _stop_on_signals() -> Iterator[None]:
-    """While the block runs: SIGTERM raises :class:`_Stop` (a ``KeyboardInterrupt``), and
-    SIGINT raises ``KeyboardInterrupt`` even if the command was started with it ignored (a
-    background job of a shell script). The previous handlers are restored after."""
-
-    def stop(signum: int, frame: Any) -> None:
-        raise _Stop(signal.Signals(signum).name)
-
-    try:
-        old = {
-            signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
-            signal.SIGTERM: signal.signal(signal.SIGTERM, stop),
-        }
-    except ValueError:  # not the main thread: signals are not ours to take
-        old = {}
-    try:
-        yield
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
+# SIGTERM as Ctrl-C: one implementation for both commands.
+_Stop = Stop
+_stop_on_signals = stop_on_signals
 
 
 #: SwarmConfig fields the harness itself sets per episode (not settable with ``env_options``).

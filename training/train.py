@@ -57,7 +57,6 @@ Contract
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import dataclasses
 import datetime as _dt
@@ -65,11 +64,10 @@ import gc
 import json
 import os
 import platform
-import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +76,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from training.config import ConfigError, TrainConfig, load_config, read_config_file
 from training.policy import _first_line, load_checkpoint_state, task_record
+from training.signals import Stop, stop_on_signals
 
 __all__ = [
     "EpisodeLog",
@@ -322,32 +321,9 @@ def plot_learning_curve(run_dir: str | Path, path: str | Path | None = None) -> 
 
 
 # ---------------------------------------------------------------------- training
-class _Stop(KeyboardInterrupt):
-    """Raised in the main thread by SIGTERM, so that it takes the Ctrl-C path."""
-
-
-@contextlib.contextmanager
-def _stop_on_signals() -> Iterator[None]:
-    """While the block runs: SIGTERM raises :class:`_Stop` (a ``KeyboardInterrupt``), and
-    SIGINT raises ``KeyboardInterrupt`` even if the process was started with it ignored (a
-    background job of a shell script). The previous handlers are restored after, so a signal
-    during the final save does not cut the save short with an exception."""
-
-    def stop(signum: int, frame: Any) -> None:
-        raise _Stop(signal.Signals(signum).name)
-
-    try:
-        old = {
-            signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
-            signal.SIGTERM: signal.signal(signal.SIGTERM, stop),
-        }
-    except ValueError:  # not the main thread: signals are not ours to take
-        old = {}
-    try:
-        yield
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
+# SIGTERM as Ctrl-C: one implementation for both commands.
+_Stop = Stop
+_stop_on_signals = stop_on_signals
 
 
 def check_checkpoint(path: str | Path) -> None:
