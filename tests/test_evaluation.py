@@ -621,6 +621,11 @@ def test_tree_policy_reaches_the_planners_random_target_by_name():
 
 
 def test_star_winner_is_the_unpeeled_star_rule():
+    env = parallel_env(n_robots=9)
+    env.reset(seed=2)
+    ctx = runner_mod.PolicyContext(env, None, 2)
+    assert runner_mod.POLICIES["star-winner"].make(ctx).peel is False
+    assert runner_mod.POLICIES["star"].make(ctx).peel is True
     rec = runner_mod.run_episode(
         runner_mod.EpisodeSpec(policy="star-winner", n=9, seed=2, max_steps=300, stop_at="topology")
     )
