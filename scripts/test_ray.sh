@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Run tests/ray/ (the Ray backends: benchmark --ray, training.sweep, integrations/rllib.py) in
-# .venv-ray, with one BLAS/torch/numba thread. Creates .venv-ray (scripts/setup_ray.sh) when it
-# does not exist; fails, saying so, when Ray cannot be imported there. Extra arguments go to
-# pytest. Ray's state is under /tmp/ray; every test stops the Ray instance it started.
+# .venv-ray, with one BLAS/torch/numba thread. Runs scripts/setup_ray.sh first (idempotent: it
+# creates .venv-ray or brings it up to date); fails, saying so, when Ray cannot be imported
+# there. Extra arguments go to pytest. Ray's state is under /tmp/ray; every test stops the Ray instance it started.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-[ -x .venv-ray/bin/python ] || bash scripts/setup_ray.sh
+bash scripts/setup_ray.sh
 if ! .venv-ray/bin/python -c "import ray, ray.rllib, ray.tune" 2>/dev/null; then
   echo "test_ray: .venv-ray cannot import ray (ray.rllib, ray.tune); run" \
     "'bash scripts/setup_ray.sh' (or remove .venv-ray and rerun this script)" >&2
