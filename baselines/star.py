@@ -58,19 +58,18 @@ hubs of 50 leaves joined by a chain ``H1 - a - p - b - H2``: ``a`` leafizes onto
 ``p`` toward ``H1``), ``b`` onto ``H2`` (moving ``p`` toward ``H2``). Pending, ``p`` is drawn at
 ``v_max`` while its outside neighbour (``b``, resp. ``a``) follows more slowly, held by its hub;
 their link is at ``R_range``, so the safety filter, which shrinks both endpoints of a stretching
-link alike, halves and then zeroes the moves of ``p``, of that neighbour and of ``a`` (measured:
-all three commanded at 0.3-0.5 m/s, applied 0, for the whole 10 s timeout). The operation aborts,
-the other one starts and freezes the same way, and they alternate (up to 30 aborts of one
-operation; 30 of 40 trees had an operation abort 3 times or more; ``docs/baselines.md``). The
-hubs creep together only by the few centimetres the frozen chain drags them between aborts.
+link alike, halves and then zeroes the moves of ``p``, of that neighbour and of ``a`` for the
+whole timeout. The operation aborts, the other one starts and freezes the same way, and they
+alternate (``docs/baselines.md`` has the measurements); the hubs creep together only by what
+the frozen chain drags them between aborts.
 
 Peeling never moves a robot that has a link outside its operation: the moved robots are leaves
 of ``j``, attached to nothing else. ``j`` and ``k`` are drawn together; ``k`` may be held by its
 other links, and is then frozen, but the commit needs only the moved leaves within range of
 ``k``, and a leaf's straight path to ``k`` stays within ``R_range`` of ``j``'s start (both ends
 are within ``R_range`` of it, and the disk is convex). So the chain freeze cannot occur. Aborts
-that remain are crowding: the last merges of a large swarm at the default distances move 40-55
-leaves into the disk of ``k`` already full of ``k``'s own (``docs/baselines.md``).
+that remain are crowding: the last merges of a large swarm at the default distances move a crowd
+of leaves into the disk of ``k`` already full of ``k``'s own (``docs/baselines.md``).
 
 Why it forms a star, with ``internal_nodes - 1`` committed operations
 --------------------------------------------------------------------
@@ -105,13 +104,12 @@ Let ``I`` be the set of internal robots (``n >= 3``); the tree is a star iff ``|
   more than ``K`` neighbours sees only its ``K`` nearest. Two adjacent hubs of degree ``> K``,
   each with ``K`` leaves nearer than the other, cannot see their common edge, and no robot's
   observation shows it: such a hub is indistinguishable from the centre of a star with hidden
-  leaves. Rules 1-2 then stall; this is common from ``N = 30`` with ``K = 8`` (hubs grow in
-  parallel and meet). Rule 3 is the way out: a relocation drags every neighbour of ``j``, the
-  hidden hub included, toward ``j`` and hands them to a robot that sees them differently;
-  repeated, it often makes the edge visible, at one extra operation each, but it fails at
-  ``N = 120`` (``docs/baselines.md``). It never fires in an episode that terminates at the
-  star (the star is met the moment it forms); in an env that does not terminate there, the
-  centre relocates every ``probe_after`` quiet steps.
+  leaves. Rules 1-2 then stall (hubs grow in parallel and meet). Rule 3 is the way out: a
+  relocation drags every neighbour of ``j``, the hidden hub included, toward ``j`` and hands
+  them to a robot that sees them differently; repeated, it often makes the edge visible, at one
+  extra operation each, but not reliably in large swarms (``docs/baselines.md``). It never
+  fires in an episode that terminates at the star (the star is met the moment it forms); in an
+  env that does not terminate there, the centre relocates every ``probe_after`` quiet steps.
 * **It stops at the star.** The centre of a star has only leaves as neighbours and leaves never
   act, so nothing is pending and the ``lambda2``/``max`` objective terminates the episode.
 """
@@ -163,7 +161,7 @@ class StarPolicy(DecentralisedPolicy):
         own generator, seeded by :meth:`reset`) before requesting again; ``0`` retries at once.
         Parallel leafizations along a chain pull its robots apart in opposite directions until
         the links are taut and every one of them times out; retrying in lock-step repeats that
-        forever, random back-off breaks the tie (measured on brooms and spiders,
+        forever, random back-off breaks the tie (brooms and spiders,
         ``docs/structured_trees.md``). Default 10.
     calm : bool
         If true (default), a robot does not request a leafization that would move a robot with

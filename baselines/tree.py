@@ -100,13 +100,12 @@ waits a random ``1..backoff`` steps (its own seeded generator), which breaks loc
 
 *What is measured, not proved.* A hub with more than ``K`` neighbours sees only ``K``
 (internal ones first); the unrestricted peel piles waiting robots on the settled part until
-the root hides the very robots it could route (seen at N = 60). The capacity rules trade the
+the root hides the very robots it could route. The capacity rules trade the
 proof for that: P lowers the total distance to ``S`` but can raise ``M``; S raises ``M`` to
 lower a hub's degree; the restricted C keeps waiting leaves off the settled part. They can
 cycle: S may stack a waiting *branch* on a neighbour that peels it straight back (stacking made
-room). That livelock ended 2 of 18 episodes from uniform initial trees at N = 120 (none of 170
-from disk-graph trees); stacking only leaves instead deadlocks full hubs whose waiting
-neighbours are all branches. Open: a stack that its receiver does not undo.
+room); ``docs/baselines.md`` has how often. Stacking only leaves instead deadlocks full hubs
+whose waiting neighbours are all branches. Open: a stack that its receiver does not undo.
 """
 
 from __future__ import annotations
@@ -136,9 +135,7 @@ def resolve_rooted_target(target: Any, root: int | None) -> tuple[Tree, int]:
     elif isinstance(target, Sequence | np.ndarray) and not isinstance(target, str):
         tree = tree_from_prufer(list(target))
     else:
-        raise TypeError(
-            f"target must be a Tree or a Prüfer sequence, got {type(target).__name__}"
-        )
+        raise TypeError(f"target must be a Tree or a Prüfer sequence, got {type(target).__name__}")
     if root is None:
         return tree, centre(tree)
     if isinstance(root, bool) or not isinstance(root, int | np.integer) or not 0 <= root < tree.n:

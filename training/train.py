@@ -551,7 +551,7 @@ def train(
         remaining = cfg.timesteps - start_steps
         # torch, SB3 and the model leave ~230k tracked objects that live for the whole run;
         # frozen (before the clock starts), they are not traversed by every full collection,
-        # which otherwise costs 0.2-0.3 s in whichever env or gradient step it falls.
+        # which otherwise stalls whichever env or gradient step it falls in (docs/training.md).
         gc.collect()
         gc.freeze()
         t_start, cpu_start = time.perf_counter(), time.process_time()
