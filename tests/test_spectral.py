@@ -149,9 +149,7 @@ def test_relabelling_does_not_change_lambda2() -> None:
     t = random_tree(400, 11)
     perm = np.random.default_rng(5).permutation(t.n)
     u = Tree(t.n, [(int(perm[a]), int(perm[b])) for a, b in t.edges()])
-    assert algebraic_connectivity(u) == pytest.approx(
-        algebraic_connectivity(t), rel=1e-12
-    )
+    assert algebraic_connectivity(u) == pytest.approx(algebraic_connectivity(t), rel=1e-12)
 
 
 # ---------------------------------------------------------------------------- inertia
@@ -302,7 +300,7 @@ def random_weighted_graph(n: int, p: float, rng: np.random.Generator) -> np.ndar
 
 
 def connected(w: np.ndarray) -> bool:
-    return spectral._connected_dense(w > 0)
+    return nx.is_connected(nx.from_numpy_array(w > 0))
 
 
 @pytest.mark.parametrize("method", ["auto", "dense", "sparse"])

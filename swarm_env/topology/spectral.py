@@ -1,101 +1,23 @@
 """Algebraic connectivity (λ2, the Fiedler value) of trees and of general graphs.
 
-Contract
---------
-* :func:`algebraic_connectivity` ``(tree)`` returns λ2 of the Laplacian ``L = D - A`` of a
-  :class:`~swarm_env.topology.tree.Tree`; it reads only ``tree.n`` and ``tree.edge_array()``.
-  O(n) per shift and about 15 shifts per call, so it can be refreshed after every topology
-  change; accurate to a few 1e-14 relative even where λ2
-  is tiny (see Notes).
-  ``n = 1`` raises ``ValueError`` (λ2 is undefined), ``n = 2`` gives ``2.0``, a star gives
-  exactly ``1.0``.
-* :func:`tree_laplacian_inertia` ``(tree, x)`` is the eigenvalue count underneath: how many
-  Laplacian eigenvalues lie below, at and above ``x``.
-* :func:`algebraic_connectivity_of` ``(adjacency)`` returns λ2 of the Laplacian of any undirected
-  graph given as a dense array or a ``scipy.sparse`` matrix of non-negative, symmetric weights.
-  A disconnected graph gives exactly ``0.0``. Bad input raises ``ValueError`` naming the fault.
-* :func:`path_lambda2` ``(n)`` is the closed form ``2 (1 - cos(π/n))``, the smallest λ2 of any
-  connected graph on ``n`` nodes (the path's).
-* The tree kernel is compiled with numba (``cache=True``); the tests check it against a dense
-  ``numpy.linalg.eigvalsh`` of ``L`` and against closed forms.
+* :func:`algebraic_connectivity` ``(tree)``: λ2 of the Laplacian ``L = D - A`` of a tree; reads
+  only ``tree.n`` and ``tree.edge_array()``. O(n) per shift, about 15 shifts per call (about 50
+  when λ2 is multiple); accurate to a few 1e-14 relative even where λ2 is tiny. ``n = 1`` raises
+  ``ValueError``, ``n = 2`` gives ``2.0``, a star exactly ``1.0``.
+* :func:`tree_laplacian_inertia` ``(tree, x)``: how many Laplacian eigenvalues lie below, at and
+  above ``x`` (the count underneath).
+* :func:`algebraic_connectivity_of` ``(adjacency)``: λ2 of any undirected graph given as a dense
+  array or a ``scipy.sparse`` matrix of non-negative, symmetric weights; exactly ``0.0`` when it
+  is disconnected.
+* :func:`path_lambda2` ``(n)``: ``2 (1 - cos(π/n))``, the smallest λ2 of a connected graph on
+  ``n`` nodes (the path's).
 
-Method
-------
-*Counting eigenvalues on a tree.* Sylvester's law of inertia: the number of negative pivots of
-any congruence diagonalisation of ``M - σI`` is the number of eigenvalues of ``M`` below ``σ``.
-When the graph of ``M`` is a tree, Gaussian elimination that always removes a current leaf creates
-no fill-in (Jacobs & Trevisan 2011), so with the tree rooted and processed children first the
-pivots obey ``a(v) = m_vv - σ - Σ_children m_vc² / a(c)``: O(n) per shift. If a child has
-``a(c) = 0``, its row (zero except at ``v``) eliminates every other entry of row and column
-``v``, including the link to ``v``'s parent, and leaves the block ``[[0, m], [m, 0]]`` with one
-positive and one negative eigenvalue. Jacobs & Trevisan's rule: ``a(c) := 2``, ``a(v) := -1/2``,
-cut ``v`` from its parent; further zero children of ``v`` stay zero and its other children keep
-their pivots without feeding ``v``. Negative pivots count the eigenvalues ``< σ``, zero pivots
-their multiplicity at ``σ``.
-
-*Which matrix.* Applied to ``L - xI`` directly (Braga, Rodrigues & Trevisan 2013) the recursion
-forms ``deg(v) - x``, which keeps ``x`` only to absolute precision ε: λ2 of a path at
-``n = 2000`` (2.5e-6) would come out with ~1e-10 relative error, the same as a dense
-``eigvalsh``. Instead the count is taken on the adjacency matrix ``A(S)`` of the *subdivided*
-tree ``S`` (a new node on every edge; ``2n - 1`` nodes, zero diagonal, unit off-diagonals). With
-``B`` the ``n x (n-1)`` incidence matrix, ``A(S) = [[0, B], [Bᵀ, 0]]`` up to a ±1 diagonal
-similarity, so its eigenvalues are ``±sqrt(λ_i)`` for ``i = 2..n`` and one ``0``. Hence, for
-``x >= 0``::
-
-    #{eigenvalues of L below x} = #{eigenvalues of A(S) below sqrt(x)} - (n - 1)
-
-and the multiplicities at ``x`` and ``sqrt(x)`` agree. The recursion costs one division per
-tree node: with ``t = σ a(c) + 1`` the edge node above ``c`` has pivot ``a(e) = -t / a(c)`` and
-feeds ``-a(c) / t`` into ``a(v) = -σ - Σ_children 1/a(e)``.
-
-*Search.* λ2 is the smallest ``x`` with at least two Laplacian eigenvalues ``<= x``. For a tree
-with ``n >= 3``, ``path_lambda2(n) <= λ2 <= 1`` (Fiedler 1973; equality on the right only for
-the star), so the search starts from ``[path_lambda2(n) / 2, 1]``; both ends are re-verified by
-counts at run time, not assumed (a failing end is moved outwards). Bisection, geometric while
-``hi > 2 lo`` (the convergence must be relative: λ2 of a path at ``n = 2000`` is 2.5e-6), runs
-until the bracket is that narrow and holds λ2 alone (count 2 at ``hi``). Then Brent's method
-takes over on ``g(x) = Π_{i>=2} (λ_i - x)``, whose only root in the bracket is λ2 and whose
-magnitude is the product of the pivots (one multiplication per node); its *sign* is taken from
-the count, so the bracket is moved by counts only and the result is certified exactly as by
-bisection, while the interpolation cuts ~50 sweeps to ~15. The search stops at
-``hi - lo <= 2**-45 lo`` and returns the midpoint. A shift with ``neg <= 1 < neg + zero``
-(Laplacian counts) is λ2 exactly and is returned as is: this is how the star gives exactly
-``1.0``. If λ2 is multiple the count never isolates it and plain bisection finishes the job.
-
-Notes
------
-*Zero and tiny pivots.* A pivot with ``|a| < PIVMIN = 2**-960`` is treated as an exact zero by
-the Jacobs–Trevisan rule. Changing a pivot by ``δ`` is the same as changing that node's diagonal
-entry by ``δ`` (the pivot is the entry minus terms that do not depend on it), so the count is
-exact for a matrix within ``PIVMIN`` of the input (Weyl), and no ``1 / a`` can overflow or make
-``inf - inf``: every pivot stays below ``2 + n / PIVMIN`` in magnitude.
-
-*Rounding.* As in Kahan's analysis of the tridiagonal Sturm count, each rounding error of the
-recursion can be pushed into a relative perturbation of O(deg ε) of one off-diagonal entry, the
-zero diagonal and the shift staying exact. A matrix whose graph is acyclic absorbs such
-perturbations into a diagonal scaling ``D A(S) D`` with ``|log D| <= O(depth · deg · ε)``, which
-moves every eigenvalue by that *relative* amount (Demmel & Gragg 1993). So the count is exact
-for a ``σ`` within that relative distance, whatever the size of λ2; in practice the error is a
-few 1e-14 at ``n = 2000``. The computed count need not be monotone in ``x`` inside that window;
-the search only ever moves an end of the bracket to a shift whose count puts it on that side,
-so it keeps a valid bracket regardless.
-
-*Costs.* O(n) per sweep, about 15 sweeps per call (about 50 when λ2 is multiple);
-``benchmarks/bench_topology.py`` times it. The first call on a machine compiles (numba), later
-processes load numba's on-disk cache.
-
-References
-----------
-.. [1] D. P. Jacobs and V. Trevisan, "Locating the eigenvalues of trees", Linear Algebra Appl.
-   434 (2011) 81-88.
-.. [2] R. O. Braga, V. M. Rodrigues and V. Trevisan, "On the distribution of Laplacian
-   eigenvalues of trees", Discrete Math. 313 (2013) 2382-2389.
-.. [3] M. Fiedler, "Algebraic connectivity of graphs", Czech. Math. J. 23 (1973) 298-305.
-.. [4] J. Demmel and W. Gragg, "On computing accurate singular values and eigenvalues of
-   matrices with acyclic graphs", Linear Algebra Appl. 185 (1993) 203-217.
-.. [5] J. W. Demmel, Applied Numerical Linear Algebra, SIAM 1997, §5.3.4 and §5.4 (bisection,
-   inertia, the PIVMIN safeguard of LAPACK ``dstebz``).
-.. [6] R. P. Brent, Algorithms for Minimization without Derivatives, Prentice-Hall 1973, ch. 4.
+Bad input raises ``ValueError`` naming the fault. The tree kernel (numba, ``cache=True``) counts
+eigenvalues by Sylvester inertia with leaf-first elimination on the subdivided tree (Jacobs &
+Trevisan 2011; Demmel & Gragg 1993 for the relative accuracy) and searches λ2 by bisection and
+count-certified Brent steps; docs/topology.md gives the method, the zero-pivot rule, the error
+argument and references. Tests check it against ``tests/oracles/topology_spectral.py`` (dense
+``eigvalsh``) and closed forms.
 """
 
 from __future__ import annotations
@@ -136,27 +58,9 @@ class _TreeLike(Protocol):
 
 # ============================================================================ closed forms
 def path_lambda2(n: int) -> float:
-    """λ2 of the path on ``n`` nodes, ``2 (1 - cos(π/n))``.
-
-    It is the smallest algebraic connectivity of any connected graph on ``n`` nodes (Fiedler
-    1973), hence the λ2 target of a line formation.
-
-    Parameters
-    ----------
-    n : int
-        Number of nodes, ``n >= 2``.
-
-    Returns
-    -------
-    float
-        ``4 sin²(π / 2n)``: the same number without the cancellation of ``1 - cos`` (which would
-        cost 6 of 16 digits at ``n = 2000``); exactly ``2.0`` and ``1.0`` for ``n = 2, 3``.
-
-    Raises
-    ------
-    ValueError
-        If ``n`` is not an integer ``>= 2`` (λ2 is undefined on one node).
-    """
+    """λ2 of the path on ``n >= 2`` nodes, ``2 (1 - cos(π/n))``, computed as ``4 sin²(π / 2n)``
+    (no cancellation); exactly ``2.0`` and ``1.0`` for ``n = 2, 3``. ``ValueError`` if ``n`` is
+    not an integer ``>= 2``."""
     if isinstance(n, bool | np.bool_):
         raise ValueError(f"n must be an integer >= 2, got {n!r}")
     try:
@@ -230,24 +134,14 @@ def _tree_order(n: int, edges: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _sweep(par: np.ndarray, x: float, pivmin: float) -> tuple[int, int, float]:
-    """Inertia of ``A(S) - sqrt(x) I`` (``x >= 0``) and ``log |g(x)|``, ``g = Π_{i>=2} (λ_i - x)``.
+    """Inertia of ``A(S) - sqrt(x) I`` (``x >= 0``, ``S`` the subdivided tree) and ``log |g(x)|``,
+    ``g = Π_{i>=2} (λ_i - x)``: ``(neg, zer, logg)``, the numbers of negative and zero pivots and
+    ``log |g|`` (``nan`` once the Jacobs–Trevisan rule fired, ``-inf`` when ``g(x) = 0``).
 
-    Returns ``(neg, zer, logg)``: the numbers of negative and zero pivots, and ``log |g(x)|``
-    from the pivots (``nan`` when the Jacobs–Trevisan rule fired, since the pivots of that
-    congruence no longer multiply to the determinant; ``-inf`` when ``g(x) = 0``).
-
-    ``S`` is the subdivided tree (module Method). Node ``i`` (children first, ``par[i] > i``, root
-    ``n - 1``) is followed by its edge node ``e_i`` towards ``p = par[i]``. ``s[i]`` accumulates
-    ``Σ 1/a(e_c)`` over the child edges of ``i``, so ``a(i) = -σ - s[i]`` is final when ``i`` is
-    reached; ``s[i] = +inf`` marks a node cut by the Jacobs–Trevisan rule (pivot ``-1/2``, no
-    longer feeding ``e_i``; later children add finite numbers to it, so it stays ``inf``).
-
-    One division per node: with ``t = σ a(i) + 1`` the edge pivot is ``a(e_i) = -t / a(i)`` and
-    its contribution to ``p`` is ``1 / a(e_i) = -a(i) / t``. That is the exact recursion for edge
-    weights perturbed by the rounding of ``t`` (module Notes); ``|t| >= pivmin |a(i)|`` (else
-    ``a(e_i)`` counts as zero) bounds every contribution by ``1 / pivmin``. The two pivots of the
-    pair multiply to ``-t``, so ``|det(A(S) - σI)| = Π |t_i| · |a(root)|`` and
-    ``|g(x)| = |det| / σ`` (the eigenvalues of ``A(S)`` are ``0`` and ``±sqrt(λ_i)``, ``i >= 2``).
+    Node ``i`` (children first, ``par[i] > i``, root ``n - 1``) is followed by its edge node
+    ``e_i`` towards ``p = par[i]``. ``s[i]`` accumulates ``Σ 1/a(e_c)`` over the child edges of
+    ``i``, so ``a(i) = -σ - s[i]`` is final when ``i`` is reached; ``s[i] = +inf`` marks a node cut
+    by the Jacobs–Trevisan rule (pivot ``-1/2``). docs/topology.md derives the recursion.
     """
     n = par.shape[0] + 1
     s = np.zeros(n, np.float64)
@@ -319,8 +213,8 @@ def _sweep(par: np.ndarray, x: float, pivmin: float) -> tuple[int, int, float]:
 
 @njit(cache=True)
 def _lambda2_from_order(par: np.ndarray, rtol: float, pivmin: float) -> float:
-    """λ2 of the tree given children first (``par`` from :func:`_tree_order`), by the search
-    of the module Method: bracket, bisection until λ2 is isolated, then Brent on counts."""
+    """λ2 of the tree given children first (``par`` from :func:`_tree_order`): bracket,
+    bisection until λ2 is isolated, then Brent on counts (docs/topology.md, "Search")."""
     n = par.shape[0] + 1
     base = n - 1  # A(S) has n - 1 negative eigenvalues and one zero below every σ > 0
     # Lower end: λ2 >= path_lambda2(n) (Fiedler); half of it, verified by a count.
@@ -424,11 +318,8 @@ def _lambda2_from_order(par: np.ndarray, rtol: float, pivmin: float) -> float:
 
 @njit(cache=True)
 def _scaled(sign: float, logg: float, lref: float) -> tuple[float, bool]:
-    """``(sign · exp(logg - lref), True)`` clamped to the float range, or ``(sign, False)``.
-
-    The second item says whether the magnitude is known (``logg`` is ``nan`` when the
-    Jacobs–Trevisan rule fired); the sign is always known, from the count.
-    """
+    """``(sign · exp(logg - lref), True)`` clamped to the float range, or ``(sign, False)``
+    when the magnitude is unknown (``logg`` is ``nan``: the Jacobs–Trevisan rule fired)."""
     if logg != logg:
         return sign, False
     z = min(max(logg - lref, -700.0), 700.0)
@@ -453,9 +344,7 @@ def _tree_input(tree: _TreeLike, caller: str) -> tuple[int, np.ndarray]:
         raise ValueError(f"{caller}: a tree has n >= 1 nodes, got n = {n}")
     edges = np.ascontiguousarray(tree.edge_array(), dtype=np.int64).reshape(-1, 2)
     if edges.shape != (n - 1, 2):
-        raise ValueError(
-            f"{caller}: edge_array() must have shape ({n - 1}, 2), got {edges.shape}"
-        )
+        raise ValueError(f"{caller}: edge_array() must have shape ({n - 1}, 2), got {edges.shape}")
     if edges.size and (edges.min() < 0 or edges.max() >= n):
         row = int(np.flatnonzero(((edges < 0) | (edges >= n)).any(axis=1))[0])
         raise ValueError(
@@ -468,38 +357,12 @@ def _tree_input(tree: _TreeLike, caller: str) -> tuple[int, np.ndarray]:
 def algebraic_connectivity(tree: _TreeLike) -> float:
     """Algebraic connectivity λ2 of a tree's Laplacian ``L = D - A``.
 
-    Parameters
-    ----------
-    tree : Tree
-        Any object with ``.n`` and ``.edge_array()`` (an ``(n - 1, 2)`` int array of the edges of
-        a spanning tree on ``0..n-1``), normally a :class:`~swarm_env.topology.tree.Tree`.
+    ``tree`` is anything with ``.n`` and ``.edge_array()`` (an ``(n - 1, 2)`` int array of the
+    edges of a spanning tree on ``0..n-1``), normally a :class:`~swarm_env.topology.tree.Tree`.
+    Returns λ2 to a few 1e-14 relative; exactly ``2.0`` for ``n = 2`` and ``1.0`` for a star.
+    Raises ``ValueError`` if ``n < 2``, the edge array has the wrong shape or does not form a
+    spanning tree.
 
-    Returns
-    -------
-    float
-        λ2, to a few 1e-14 relative; exactly ``2.0`` for ``n = 2`` and ``1.0`` for a star.
-
-    Raises
-    ------
-    ValueError
-        If ``n < 2`` (λ2 is undefined on one node), the edge array has the wrong shape or does not
-        form a spanning tree.
-
-    Notes
-    -----
-    Method: Sylvester inertia by leaf-first elimination, O(n) per shift (Jacobs & Trevisan
-    2011; Braga, Rodrigues & Trevisan 2013 for Laplacians), taken on the subdivided tree for
-    relative accuracy (Demmel & Gragg 1993), with multisection on ``[path_lambda2(n)/2, 1]``.
-    The module docstring gives the zero-pivot rule and the error argument.
-
-    References
-    ----------
-    D. P. Jacobs and V. Trevisan, Linear Algebra Appl. 434 (2011) 81-88; R. O. Braga,
-    V. M. Rodrigues and V. Trevisan, Discrete Math. 313 (2013) 2382-2389; J. Demmel and
-    W. Gragg, Linear Algebra Appl. 185 (1993) 203-217.
-
-    Examples
-    --------
     >>> from swarm_env.topology.tree import Tree
     >>> algebraic_connectivity(Tree.star(6))
     1.0
@@ -509,9 +372,12 @@ def algebraic_connectivity(tree: _TreeLike) -> float:
     n, edges = _tree_input(tree, "algebraic_connectivity")
     if n == 1:
         raise ValueError("λ2 is undefined for a tree on n = 1 node; need n >= 2")
-    if n == 2:
-        return 2.0  # K2: eigenvalues 0 and 2
-    return float(_lambda2_tree(n, edges, _RTOL, PIVMIN))
+    return _tree_lambda2(n, edges)
+
+
+def _tree_lambda2(n: int, edges: np.ndarray) -> float:
+    """λ2 of a valid tree on ``n >= 2`` nodes given by its ``(n - 1, 2)`` int64 edges."""
+    return 2.0 if n == 2 else float(_lambda2_tree(n, edges, _RTOL, PIVMIN))  # K2: 0 and 2
 
 
 def tree_laplacian_inertia(
@@ -519,24 +385,11 @@ def tree_laplacian_inertia(
 ) -> tuple[int, int, int]:
     """Inertia of ``L - x I`` for a tree Laplacian ``L``: ``(#eig < x, #eig == x, #eig > x)``.
 
-    Counted by the Jacobs–Trevisan elimination on the subdivided tree (module Method): exact in
-    exact arithmetic, and in floating point exact for a shift within a relative O(depth · deg · ε)
-    of ``x`` and a diagonal perturbation below ``pivmin``.
-
-    Parameters
-    ----------
-    tree : Tree
-        As for :func:`algebraic_connectivity` (``n >= 1``).
-    x : float
-        The shift, finite. For ``x < 0`` the answer ``(0, 0, n)`` is that of any positive
-        semidefinite matrix and is not counted.
-    pivmin : float
-        Pivots with ``|a| < pivmin`` count as exact zeros; exposed to test that branch.
-
-    Raises
-    ------
-    ValueError
-        If ``x`` or ``pivmin`` is not finite, ``pivmin <= 0``, or the edges are not a tree.
+    Exact for a shift within a relative O(depth · deg · ε) of ``x`` and a diagonal perturbation
+    below ``pivmin`` (pivots with ``|a| < pivmin`` count as exact zeros; exposed to test that
+    branch). ``tree`` as for :func:`algebraic_connectivity` (``n >= 1``); for ``x < 0`` the answer
+    is ``(0, 0, n)``. Raises ``ValueError`` if ``x`` or ``pivmin`` is not finite, ``pivmin <= 0``,
+    or the edges are not a tree.
     """
     n, edges = _tree_input(tree, "tree_laplacian_inertia")
     x = float(x)
@@ -615,69 +468,26 @@ def _as_weights(adjacency: Any) -> tuple[np.ndarray | sp.csr_array, int]:
     return a, rows
 
 
-class _EdgeTree:
-    """Minimal tree view (``n``, ``edge_array``) to hand a recognised tree to the tree kernel."""
-
-    __slots__ = ("_e", "n")
-
-    def __init__(self, n: int, edges: np.ndarray) -> None:
-        self.n = n
-        self._e = np.ascontiguousarray(edges, dtype=np.int64)
-
-    def edge_array(self) -> np.ndarray:
-        return self._e
-
-
 def algebraic_connectivity_of(
     adjacency: Any, *, method: Literal["auto", "dense", "sparse"] = "auto"
 ) -> float:
     """Algebraic connectivity λ2 of a weighted undirected graph.
 
-    Parameters
-    ----------
-    adjacency : (n, n) array_like or scipy.sparse matrix
-        Symmetric (exactly, ``A[i, j] == A[j, i]``), finite, non-negative edge weights, ``n >= 2``;
-        zero means no edge (explicit zeros of a sparse matrix too). Diagonal entries (self-loops)
-        are allowed and have no effect: in ``L = D - A``, with ``D`` the weighted degrees, they
-        cancel (as in networkx).
-    method : {"auto", "dense", "sparse"}
-        ``"dense"``: ``eigh`` of the dense Laplacian, O(n³). ``"sparse"``: Lanczos (ARPACK) for the
-        largest eigenvalue ``1/λ2`` of the Laplacian pseudo-inverse, applied through a sparse LU
-        of the grounded Laplacian. ``"auto"``: a tree with unit weights (connected, ``n - 1``
-        edges of weight 1) goes to :func:`algebraic_connectivity`; otherwise sparse when
-        ``n > 300`` and at most 5 % of the entries are edges, dense else.
+    ``adjacency``: ``(n, n)`` array_like or scipy.sparse matrix, symmetric (exactly), finite,
+    non-negative weights, ``n >= 2``; zero means no edge (explicit sparse zeros too); diagonal
+    entries (self-loops) cancel in ``L = D - A`` and have no effect (as in networkx).
 
-    Returns
-    -------
-    float
-        λ2 >= 0; exactly ``0.0`` for a disconnected graph (decided by a graph search, not by an
-        eigenvalue close to zero).
+    ``method``: ``"dense"``, ``eigh`` of the dense Laplacian, O(n³); ``"sparse"``, Lanczos
+    (ARPACK) for the largest eigenvalue ``1/λ2`` of the Laplacian pseudo-inverse, applied through
+    a sparse LU of the grounded Laplacian (docs/topology.md); ``"auto"``, a tree with unit
+    weights goes to :func:`algebraic_connectivity`, otherwise sparse when ``n > 300`` and at most
+    5 % of the entries are edges, dense else.
 
-    Raises
-    ------
-    ValueError
-        If the input is not a real, numeric, 2-D square matrix with ``n >= 2``, has non-finite or
-        negative entries, or is not symmetric, or ``method`` is unknown. The message names the
-        fault and the offending entry.
+    Returns λ2 >= 0, exactly ``0.0`` for a disconnected graph (decided by a graph search). Raises
+    ``ValueError`` naming the fault and the offending entry if the input is not a real, numeric,
+    2-D square matrix with ``n >= 2``, has non-finite or negative entries, or is not symmetric,
+    or ``method`` is unknown.
 
-    Notes
-    -----
-    Method (sparse): asking an iterative solver for the *smallest* eigenvalues of the singular
-    ``L`` invites the zero eigenvalue or λ3 in place of λ2 (``eigsh(which="SM")`` and networkx's
-    Lanczos variants do this on some trees). Here the solver never sees the null vector: with
-    ``r`` a grounded node and ``L_r`` the Laplacian without row and column ``r`` (positive
-    definite on a connected graph), ``b -> P [L_r^{-1} (P b)_{-r}; 0]`` with ``P = I - 11ᵀ/n`` is
-    exactly ``L⁺`` (``L y = b`` holds in the rows ``!= r`` by construction and in row ``r`` because
-    the columns of ``L`` sum to zero). Its largest eigenvalue is ``1/λ2``; Lanczos converges to it
-    at the rate ``λ2/λ3``, to ARPACK's machine-precision tolerance. Accuracy is that of a
-    backward-stable solve, comparable to the dense ``eigh``.
-
-    References
-    ----------
-    M. Fiedler, "Algebraic connectivity of graphs", Czech. Math. J. 23 (1973) 298-305.
-
-    Examples
-    --------
     >>> import numpy as np
     >>> round(algebraic_connectivity_of(np.ones((4, 4)) - np.eye(4)), 12)  # K4: λ2 = 4
     4.0
@@ -690,26 +500,19 @@ def algebraic_connectivity_of(
     if sp.issparse(a):
         off = sp.csr_array(a - sp.diags_array(a.diagonal())) if a.diagonal().any() else a
         off.eliminate_zeros()
-        if csgraph.connected_components(off, directed=False, return_labels=False) > 1:
-            return 0.0
         m = off.nnz // 2
     else:
         off = a
         np.fill_diagonal(off, 0.0)
-        linked = off > 0.0
-        if not _connected_dense(linked):
-            return 0.0
-        m = int(np.count_nonzero(linked)) // 2
+        m = int(np.count_nonzero(off)) // 2
+    if csgraph.connected_components(off, directed=False, return_labels=False) > 1:
+        return 0.0
     if method == "auto":
         if m == n - 1:  # connected with n - 1 edges: a tree
-            up = sp.triu(off, k=1, format="coo") if sp.issparse(off) else None
-            if up is not None:
-                rows, cols, w = up.row, up.col, up.data
-            else:
-                rows, cols = np.nonzero(np.triu(linked, k=1))
-                w = off[rows, cols]
-            if np.all(w == 1.0):
-                return algebraic_connectivity(_EdgeTree(n, np.stack([rows, cols], axis=1)))
+            up = sp.triu(off, k=1, format="coo")
+            if np.all(up.data == 1.0):
+                edges = np.stack([up.row, up.col], axis=1).astype(np.int64)
+                return _tree_lambda2(n, edges)
         method = "sparse" if n > _DENSE_MAX_N and 2 * m <= 0.05 * n * n else "dense"
     if method == "dense" or n < 3:
         dense = off.toarray() if sp.issparse(off) else off
@@ -719,24 +522,8 @@ def algebraic_connectivity_of(
     return _lambda2_sparse(sp.csr_array(off), n)
 
 
-def _connected_dense(linked: np.ndarray) -> bool:
-    """Whether the graph of a boolean adjacency matrix is connected (BFS, O(n²) in total)."""
-    n = linked.shape[0]
-    reached = np.zeros(n, np.bool_)
-    reached[0] = True
-    frontier = reached.copy()
-    while frontier.any():
-        nxt = linked[frontier].any(axis=0) & ~reached
-        reached |= nxt
-        frontier = nxt
-    return bool(reached.all())
-
-
 def _lambda2_sparse(w: sp.csr_array, n: int) -> float:
-    """λ2 of a connected graph (``n >= 3``) as ``1 / λmax(L⁺)``.
-
-    See :func:`algebraic_connectivity_of` for why this is exactly the pseudo-inverse.
-    """
+    """λ2 of a connected graph (``n >= 3``) as ``1 / λmax(L⁺)`` (docs/topology.md)."""
     deg = np.asarray(w.sum(axis=1)).ravel()
     lap = (sp.diags_array(deg) - w).tocsc()
     r = int(np.argmax(deg))  # ground the best-connected node
