@@ -1,42 +1,31 @@
 """The paper's four local topology operations, as values.
 
 Each operation is a frozen, hashable dataclass subclassing :class:`Operation`. Its **initiator**
-is the middle node ``j``: the node whose neighbour set changes and whose own neighbours are all the
-other arguments, which is what makes the operation local (1- and 2-hop information only).
+is the middle node ``j``: the node whose neighbour set changes and whose own neighbours are all
+the other arguments, which is what makes the operation local. For every operation ``op`` and
+tree ``t``:
 
-Contract (shared by every operation ``op`` and tree ``t``)
-----------------------------------------------------------
 * ``op.check(t)`` returns ``None`` or raises
-  :class:`~swarm_env.topology.errors.InvalidOperationError` whose message names the failed
-  precondition (a node out of range, a non-neighbour, a non-leaf, ...).
-* ``op.apply(t)`` calls ``check`` and returns the new :class:`~swarm_env.topology.tree.Tree`; ``t``
-  is unchanged. Only the involved nodes are rewired, so the cost is O(degrees involved + one copy of
-  the adjacency tuple), with no O(n) re-validation.
+  :class:`~swarm_env.topology.errors.InvalidOperationError` naming the failed precondition.
+* ``op.apply(t)`` calls ``check`` and returns the new :class:`~swarm_env.topology.tree.Tree` (a
+  spanning tree on the same nodes); ``t`` is unchanged. Only the involved nodes are rewired:
+  O(degrees involved + one copy of the adjacency tuple), no O(n) re-validation.
 * ``op.removed_edges(t)`` / ``op.added_edges(t)`` (each calls ``check``) are frozensets of sorted
-  pairs ``(u, v)``, ``u < v``; they are exactly ``E(t) - E(op.apply(t))`` and
-  ``E(op.apply(t)) - E(t)``.
-* ``op.involved(t)`` is the frozenset of every node whose link set changes, i.e. every endpoint of
-  a removed or added edge (no edge is both removed and added).
+  pairs, exactly ``E(t) - E(op.apply(t))`` and ``E(op.apply(t)) - E(t)``.
+* ``op.involved(t)`` is the frozenset of every endpoint of a removed or added edge (no edge is
+  both), i.e. every node whose link set changes.
 * Constructor arguments must be integers (Python or numpy; ``bool`` refused) and are stored as
-  Python ints; ``SuperLeafization.keep`` is stored as a sorted tuple without duplicates. Range and
-  adjacency are tree-dependent and are checked by ``check``.
+  Python ints; ``SuperLeafization.keep`` is stored sorted without duplicates. Range and adjacency
+  are checked by ``check``.
 
-Every operation maps a spanning tree to a spanning tree on the same nodes: the edges removed all
-join ``j`` (or, for the transfers, the moved node) to a branch, and the added edges reconnect that
-branch to another node on the remaining side.
-
-Examples use the 5-node tree below::
-
-    0 - 1 - 3 - 4
-        |
-        2
+Examples use the 5-node tree ``0 - 1 - 3 - 4`` with ``2`` hanging off ``1``.
 """
 
 from __future__ import annotations
 
 import operator
 from abc import ABC, abstractmethod
-from bisect import bisect_left, insort
+from bisect import bisect_left
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -54,21 +43,26 @@ Edge = tuple[int, int]
 # ---------------------------------------------------------------------------- helpers
 def _label(op: Operation, x: Any, name: str) -> int:
     """``x`` as a Python int; ``op`` (being constructed) names the operation in the message."""
-    if isinstance(x, bool | np.bool_):
-        raise InvalidOperationError(f"{op}: {name} must be an integer node label, got {x!r}")
-    try:
-        return operator.index(x)
-    except TypeError:
-        raise InvalidOperationError(
-            f"{op}: {name} must be an integer node label, got {x!r}"
-        ) from None
+    if not isinstance(x, bool | np.bool_):
+        try:
+            return operator.index(x)
+        except TypeError:
+            pass
+    raise InvalidOperationError(f"{op}: {name} must be an integer node label, got {x!r}")
 
 
-def _in_range(op: Operation, tree: Tree, name: str, x: int) -> None:
-    if not 0 <= x < tree.n:
-        raise InvalidOperationError(
-            f"{op}: node out of range: {name} = {x} is not in 0..{tree.n - 1}"
-        )
+def _store_labels(op: Operation, *names: str) -> None:
+    for name in names:
+        object.__setattr__(op, name, _label(op, getattr(op, name), name))
+
+
+def _in_range(op: Operation, tree: Tree, *names: str) -> None:
+    for name in names:
+        x = getattr(op, name)
+        if not 0 <= x < tree.n:
+            raise InvalidOperationError(
+                f"{op}: node out of range: {name} = {x} is not in 0..{tree.n - 1}"
+            )
 
 
 def _adjacent(nbrs: tuple[int, ...], v: int) -> bool:
@@ -85,36 +79,30 @@ def _rewire(tree: Tree, removed: Iterable[Edge], added: Iterable[Edge]) -> Tree:
     """New tree with ``removed`` edges dropped and ``added`` edges inserted (no validation)."""
     adj = tree.adjacency
     touched: dict[int, set[int]] = {}
-    for u, v in removed:
-        for a, b in ((u, v), (v, u)):
-            s = touched.get(a)
-            if s is None:
-                s = touched[a] = set(adj[a])
-            s.remove(b)
-    for u, v in added:
-        for a, b in ((u, v), (v, u)):
-            s = touched.get(a)
-            if s is None:
-                s = touched[a] = set(adj[a])
-            s.add(b)
+    for edges, change in ((removed, set.remove), (added, set.add)):
+        for u, v in edges:
+            for a, b in ((u, v), (v, u)):
+                s = touched.get(a)
+                if s is None:
+                    s = touched[a] = set(adj[a])
+                change(s, b)
     new = list(adj)
     for a, s in touched.items():
         new[a] = tuple(sorted(s))
     return Tree._trusted(tree.n, tuple(new))
 
 
-def _move_edge(tree: Tree, l: int, j: int, k: int) -> Tree:
-    """New tree with edge ``(l, j)`` replaced by ``(l, k)`` (no validation)."""
-    adj = tree.adjacency
-    new = list(adj)
-    new[j] = tuple(x for x in adj[j] if x != l)
-    nk = list(adj[k])
-    insort(nk, l)
-    new[k] = tuple(nk)
-    nl = [x for x in adj[l] if x != j]
-    insort(nl, k)
-    new[l] = tuple(nl)
-    return Tree._trusted(tree.n, tuple(new))
+def _check_move(op: LeafTransfer | SuperLeafTransfer, tree: Tree, what: str) -> None:
+    """The transfers' shared preconditions: ``l`` adjacent to ``j``, ``k != l`` a neighbour of
+    ``j``; ``what`` ("leaf" or "branch") names what moves."""
+    l, j, k = op.l, op.j, op.k
+    nj = tree.adjacency[j]
+    if not _adjacent(nj, l):
+        raise InvalidOperationError(f"{op}: l = {l} is not adjacent to j = {j}")
+    if k == l:
+        raise InvalidOperationError(f"{op}: k == l = {l}; the {what} must move to another node")
+    if not _adjacent(nj, k):
+        raise InvalidOperationError(f"{op}: k = {k} is not a neighbour of j = {j}")
 
 
 # ---------------------------------------------------------------------------- base class
@@ -168,16 +156,12 @@ class Operation(ABC):
 # ---------------------------------------------------------------------------- the four ops
 @dataclass(frozen=True, slots=True)
 class Leafization(Operation):
-    """Leafization L(j, k): turn the non-leaf ``j`` into a leaf of its neighbour ``k``.
-
-    Paper: for a node ``j`` with ``|N_j| > 1`` and a neighbour ``k`` in ``N_j``, every edge
-    ``(j, p)``, ``p`` in ``N_j \\ {k}``, is disconnected and ``(k, p)`` established.
+    """Leafization L(j, k): every edge ``(j, p)``, ``p`` in ``N_j \\ {k}``, becomes ``(k, p)``,
+    turning the non-leaf ``j`` into a leaf of its neighbour ``k``.
 
     Preconditions: ``j`` and ``k`` are nodes of the tree, ``k`` is a neighbour of ``j``,
     ``deg(j) > 1``. Involved: ``{j, k} | (N_j \\ {k})``.
 
-    Examples
-    --------
     >>> t = Tree(5, [(0, 1), (1, 2), (1, 3), (3, 4)])
     >>> op = Leafization(j=1, k=3)
     >>> op.apply(t).edges()
@@ -190,13 +174,11 @@ class Leafization(Operation):
     k: int
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "j", _label(self, self.j, "j"))
-        object.__setattr__(self, "k", _label(self, self.k, "k"))
+        _store_labels(self, "j", "k")
 
     def check(self, tree: Tree) -> None:
         j, k = self.j, self.k
-        _in_range(self, tree, "j", j)
-        _in_range(self, tree, "k", k)
+        _in_range(self, tree, "j", "k")
         nj = tree.adjacency[j]
         if not _adjacent(nj, k):
             raise InvalidOperationError(f"{self}: k = {k} is not a neighbour of j = {j}")
@@ -213,16 +195,12 @@ class Leafization(Operation):
 
 @dataclass(frozen=True, slots=True)
 class LeafTransfer(Operation):
-    """Leaf transfer LT(l, j, k): move the leaf ``l`` of ``j`` to ``j``'s neighbour ``k``.
+    """Leaf transfer LT(l, j, k): the leaf ``l`` of ``j`` moves to ``j``'s neighbour ``k``
+    (edge ``(l, j)`` becomes ``(l, k)``).
 
-    Paper: with ``l`` a leaf connected to ``j`` and ``k`` a neighbour of ``j``, the edge
-    ``(l, j)`` is disconnected and ``(l, k)`` established.
+    Preconditions: ``l``, ``j``, ``k`` are nodes of the tree, ``l`` is a leaf adjacent to ``j``,
+    ``k != l`` is a neighbour of ``j``. Involved: ``{l, j, k}``.
 
-    Preconditions: ``l``, ``j``, ``k`` are nodes of the tree, ``l`` is a leaf, ``l`` is adjacent
-    to ``j``, ``k != l`` and ``k`` is a neighbour of ``j``. Involved: ``{l, j, k}``.
-
-    Examples
-    --------
     >>> t = Tree(5, [(0, 1), (1, 2), (1, 3), (3, 4)])
     >>> op = LeafTransfer(l=0, j=1, k=3)
     >>> op.apply(t).edges()
@@ -236,59 +214,36 @@ class LeafTransfer(Operation):
     k: int
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "l", _label(self, self.l, "l"))
-        object.__setattr__(self, "j", _label(self, self.j, "j"))
-        object.__setattr__(self, "k", _label(self, self.k, "k"))
+        _store_labels(self, "l", "j", "k")
 
     def check(self, tree: Tree) -> None:
-        l, j, k = self.l, self.j, self.k
-        _in_range(self, tree, "l", l)
-        _in_range(self, tree, "j", j)
-        _in_range(self, tree, "k", k)
-        adj = tree.adjacency
-        if len(adj[l]) != 1:
+        _in_range(self, tree, "l", "j", "k")
+        deg = len(tree.adjacency[self.l])
+        if deg != 1:
             raise InvalidOperationError(
-                f"{self}: l = {l} is not a leaf (degree {len(adj[l])}); "
+                f"{self}: l = {self.l} is not a leaf (degree {deg}); "
                 "use SuperLeafTransfer to move a branch"
             )
-        nj = adj[j]
-        if not _adjacent(nj, l):
-            raise InvalidOperationError(f"{self}: l = {l} is not adjacent to j = {j}")
-        if k == l:
-            raise InvalidOperationError(f"{self}: k == l = {l}; the leaf must move to another node")
-        if not _adjacent(nj, k):
-            raise InvalidOperationError(f"{self}: k = {k} is not a neighbour of j = {j}")
+        _check_move(self, tree, "leaf")
 
     def _rewiring(self, tree: Tree) -> tuple[list[Edge], list[Edge]]:
         return [(self.l, self.j)], [(self.l, self.k)]
 
-    def apply(self, tree: Tree) -> Tree:
-        self.check(tree)
-        return _move_edge(tree, self.l, self.j, self.k)
-
 
 @dataclass(frozen=True, slots=True)
 class SuperLeafization(Operation):
-    """Super leafization SL(S_j, k): hand all of j's neighbours outside S_j but ``k`` to ``k``.
-
-    Paper: S_j is a subtree rooted at ``j``; here S_j is ``j`` plus the branches (away from ``j``)
-    of the neighbours listed in ``keep``. For ``k`` in ``N_j \\ S_j`` with
-    ``|N_j \\ S_j| > 1``, every edge ``(j, p)``, ``p`` in ``N_j \\ (S_j | {k})``, is disconnected
-    and ``(k, p)`` established: S_j becomes a super-leaf hanging from ``k``.
+    """Super leafization SL(S_j, k): every edge ``(j, p)``, ``p`` in ``N_j \\ (S_j | {k})``,
+    becomes ``(k, p)``, so that S_j hangs from ``k`` as a super-leaf. S_j is ``j`` plus the
+    branches (away from ``j``) of the neighbours listed in ``keep``.
 
     Preconditions: all nodes in range, ``keep`` is a subset of ``N_j``, ``k`` is a neighbour of
-    ``j`` not in ``keep``, and ``j`` has at least 2 neighbours outside ``keep``.
-    Involved: ``{j, k}`` plus the moved neighbours. With ``keep = ()`` this is
-    :class:`Leafization`.
+    ``j`` not in ``keep``, and ``j`` has at least 2 neighbours outside ``keep``. Involved:
+    ``{j, k}`` plus the moved neighbours. With ``keep = ()`` this is :class:`Leafization`.
 
-    Examples
-    --------
     >>> t = Tree(5, [(0, 1), (1, 2), (1, 3), (3, 4)])
     >>> op = SuperLeafization(j=1, k=3, keep=[0])
-    >>> op.keep
-    (0,)
-    >>> op.apply(t).edges()
-    ((0, 1), (1, 3), (2, 3), (3, 4))
+    >>> op.keep, op.apply(t).edges()
+    ((0,), ((0, 1), (1, 3), (2, 3), (3, 4)))
     >>> SuperLeafization(1, 3).apply(t) == Leafization(1, 3).apply(t)
     True
     """
@@ -298,8 +253,7 @@ class SuperLeafization(Operation):
     keep: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "j", _label(self, self.j, "j"))
-        object.__setattr__(self, "k", _label(self, self.k, "k"))
+        _store_labels(self, "j", "k")
         if isinstance(self.keep, str | bytes) or not isinstance(self.keep, Iterable):
             raise InvalidOperationError(
                 f"{self}: keep must be an iterable of node labels, got {self.keep!r}"
@@ -313,10 +267,12 @@ class SuperLeafization(Operation):
 
     def check(self, tree: Tree) -> None:
         j, k, keep = self.j, self.k, self.keep
-        _in_range(self, tree, "j", j)
-        _in_range(self, tree, "k", k)
+        _in_range(self, tree, "j", "k")
         for x in keep:
-            _in_range(self, tree, "keep node", x)
+            if not 0 <= x < tree.n:
+                raise InvalidOperationError(
+                    f"{self}: node out of range: keep node = {x} is not in 0..{tree.n - 1}"
+                )
         nj = tree.adjacency[j]
         for x in keep:
             if not _adjacent(nj, x):
@@ -341,23 +297,16 @@ class SuperLeafization(Operation):
 
 @dataclass(frozen=True, slots=True)
 class SuperLeafTransfer(Operation):
-    """Super leaf transfer SLT(S_l, j, k): move the branch of ``l`` from ``j`` to ``k``.
+    """Super leaf transfer SLT(S_l, j, k): the branch ``S_l = tree.branch(l, j)`` moves from
+    ``j`` to ``j``'s neighbour ``k`` (edge ``(l, j)`` becomes ``(l, k)``; the rest of S_l comes
+    along unchanged, and since ``k`` is on ``j``'s side the result is a tree).
 
-    Paper: with S_l the super-leaf rooted at ``l`` connected to ``j`` (here
-    ``S_l = tree.branch(l, j)``) and ``k`` a neighbour of ``j``, the edge ``(l, j)`` is
-    disconnected and ``(l, k)`` established; the rest of S_l moves along unchanged.
+    Preconditions: all nodes in range, ``l`` is adjacent to ``j``, ``k != l`` is a neighbour of
+    ``j``. ``l`` need not be a leaf; on a leaf this is :class:`LeafTransfer`. Involved:
+    ``{l, j, k}``.
 
-    Preconditions: all nodes in range, ``l`` is adjacent to ``j``, ``k != l`` and ``k`` is a
-    neighbour of ``j``. ``l`` need not be a leaf; on a leaf this is :class:`LeafTransfer`.
-    Involved: ``{l, j, k}``.
-
-    Examples
-    --------
     >>> t = Tree(5, [(0, 1), (1, 2), (1, 3), (3, 4)])
-    >>> op = SuperLeafTransfer(l=3, j=1, k=0)
-    >>> sorted(t.branch(3, 1))
-    [3, 4]
-    >>> op.apply(t).edges()
+    >>> SuperLeafTransfer(l=3, j=1, k=0).apply(t).edges()
     ((0, 1), (0, 3), (1, 2), (3, 4))
     """
 
@@ -366,29 +315,11 @@ class SuperLeafTransfer(Operation):
     k: int
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "l", _label(self, self.l, "l"))
-        object.__setattr__(self, "j", _label(self, self.j, "j"))
-        object.__setattr__(self, "k", _label(self, self.k, "k"))
+        _store_labels(self, "l", "j", "k")
 
     def check(self, tree: Tree) -> None:
-        l, j, k = self.l, self.j, self.k
-        _in_range(self, tree, "l", l)
-        _in_range(self, tree, "j", j)
-        _in_range(self, tree, "k", k)
-        nj = tree.adjacency[j]
-        if not _adjacent(nj, l):
-            raise InvalidOperationError(f"{self}: l = {l} is not adjacent to j = {j}")
-        if k == l:
-            raise InvalidOperationError(
-                f"{self}: k == l = {l}; the branch must move to another node"
-            )
-        if not _adjacent(nj, k):
-            raise InvalidOperationError(f"{self}: k = {k} is not a neighbour of j = {j}")
+        _in_range(self, tree, "l", "j", "k")
+        _check_move(self, tree, "branch")
 
     def _rewiring(self, tree: Tree) -> tuple[list[Edge], list[Edge]]:
         return [(self.l, self.j)], [(self.l, self.k)]
-
-    def apply(self, tree: Tree) -> Tree:
-        self.check(tree)
-        # k is on j's side of (l, j), so re-hanging S_l from k keeps the graph a tree.
-        return _move_edge(tree, self.l, self.j, self.k)

@@ -1,17 +1,13 @@
 """Prüfer encoding/decoding and the constructive tree-to-tree planner.
 
-Contract
---------
-* :func:`prufer_sequence` maps a labelled tree on ``n >= 2`` nodes to its Prüfer sequence
-  (length ``n - 2``; the smallest-leaf convention, identical to
-  :func:`networkx.to_prufer_sequence`). O(n).
+* :func:`prufer_sequence` maps a labelled tree on ``n >= 2`` nodes to its Prüfer sequence (length
+  ``n - 2``, smallest-leaf convention, identical to :func:`networkx.to_prufer_sequence`). O(n).
 * :func:`tree_from_prufer` is its inverse (identical to :func:`networkx.from_prufer_sequence`).
-  Every entry must be an integer in ``0 .. len(seq) + 1``; anything else raises ``ValueError``
-  naming the offending position. O(n).
-* :func:`plan` turns the paper's proof of completeness (Lemma "transformation of all trees")
-  into an algorithm: it returns a list of local operations whose successive application to
-  ``source`` yields exactly ``target``, every operation passing its own ``check`` on the tree it
-  is applied to. See its docstring for the invariant that makes this true.
+  O(n).
+* :func:`plan` turns the paper's proof of completeness (Lemma "transformation of all trees") into
+  an algorithm: local operations whose successive application to ``source`` yields exactly
+  ``target``, each passing its own ``check`` on the tree it meets (invariant and cost:
+  docs/topology.md).
 """
 
 from __future__ import annotations
@@ -32,21 +28,9 @@ __all__ = ["plan", "prufer_sequence", "tree_from_prufer"]
 
 
 def _prufer_with_leaves(n: int, adj: Sequence[Collection[int]]) -> tuple[list[int], list[int]]:
-    """Prüfer sequence and the leaves removed at each step, in O(n).
-
-    Parameters
-    ----------
-    n : int
-        Number of nodes, ``n >= 2``.
-    adj : sequence of collections of int
-        Adjacency of a valid tree on ``0..n-1`` (not modified).
-
-    Returns
-    -------
-    seq, leaves : list of int
-        ``seq[m]`` is the neighbour of ``leaves[m]``, the smallest leaf of the tree left after
-        removing ``leaves[:m]``.
-    """
+    """Prüfer sequence of the tree with adjacency ``adj`` (not modified) and the leaves removed
+    at each step, in O(n): ``seq[m]`` is the neighbour of ``leaves[m]``, the smallest leaf of the
+    tree left after removing ``leaves[:m]``."""
     # Root at n-1: it is never removed (with >= 3 nodes left there are >= 2 leaves, so the
     # smallest one is not n-1), hence a removed leaf's only remaining neighbour is its parent.
     parent = [-1] * n
@@ -83,25 +67,9 @@ def _prufer_with_leaves(n: int, adj: Sequence[Collection[int]]) -> tuple[list[in
 
 
 def prufer_sequence(tree: Tree) -> list[int]:
-    """Prüfer sequence of a labelled tree.
+    """Prüfer sequence of a :class:`Tree` on ``n >= 2`` nodes (``[]`` for ``n = 2``).
 
-    Parameters
-    ----------
-    tree : Tree
-        A tree on ``n >= 2`` nodes.
-
-    Returns
-    -------
-    list of int
-        The ``n - 2`` labels of the neighbours of the successively removed smallest leaves
-        (``[]`` for ``n = 2``). Equal to :func:`networkx.to_prufer_sequence`.
-
-    Raises
-    ------
-    TypeError
-        If ``tree`` is not a :class:`Tree`.
-    ValueError
-        If ``tree.n < 2`` (the sequence is undefined for a single node).
+    Raises ``TypeError`` if ``tree`` is not a :class:`Tree`, ``ValueError`` if ``tree.n < 2``.
     """
     if not isinstance(tree, Tree):
         raise TypeError(f"prufer_sequence expects a Tree, got {type(tree).__name__}")
@@ -112,27 +80,11 @@ def prufer_sequence(tree: Tree) -> list[int]:
 
 
 def tree_from_prufer(seq: Sequence[int], n: int | None = None) -> Tree:
-    """Decode a Prüfer sequence into its labelled tree.
+    """The unique tree on ``len(seq) + 2`` nodes with Prüfer sequence ``seq``.
 
-    Parameters
-    ----------
-    seq : sequence of int
-        Prüfer sequence; every entry an integer in ``0 .. len(seq) + 1``.
-    n : int, optional
-        Expected number of nodes; if given it must equal ``len(seq) + 2`` (a consistency check,
-        not a way to pad or truncate).
-
-    Returns
-    -------
-    Tree
-        The unique tree on ``len(seq) + 2`` nodes with this sequence. Equal to
-        :func:`networkx.from_prufer_sequence`.
-
-    Raises
-    ------
-    ValueError
-        If an entry is not an integer, lies outside ``0 .. len(seq) + 1``, or ``n`` disagrees
-        with ``len(seq) + 2``.
+    ``n``, if given, must equal ``len(seq) + 2`` (a consistency check, not padding). Raises
+    ``ValueError`` naming the position if an entry is not an integer or lies outside
+    ``0 .. len(seq) + 1``, or if ``n`` disagrees.
     """
     entries: list[int] = []
     m = len(seq)
@@ -187,73 +139,17 @@ def tree_from_prufer(seq: Sequence[int], n: int | None = None) -> Tree:
 def plan(source: Tree, target: Tree) -> list[Operation]:
     """Local operations turning ``source`` into ``target`` (the paper's Prüfer construction).
 
-    Let ``p_1..p_{N-2}`` be the Prüfer sequence of ``target`` and ``l_1..l_{N-2}`` the leaves
-    removed at each step of its construction; call ``l_1..l_{m-1}`` *placed* before step m.
-    Step m moves ``S = l_m`` plus the branches of its placed neighbours until ``l_m`` hangs off
-    ``p_m``:
-
-    1. If ``l_m`` has two or more neighbours outside S, it is super-leafized onto ``k``, the next
-       node on the unique path from ``l_m`` toward ``p_m``, keeping its placed neighbours
-       (:class:`Leafization` when there are none, :class:`SuperLeafization` otherwise).
-    2. S is then moved hop by hop along that path to ``p_m``: from its one outside neighbour
-       ``j`` to the next path node ``k ∈ N_j`` (:class:`LeafTransfer` when ``S = {l_m}``,
-       :class:`SuperLeafTransfer` otherwise).
-
+    With ``p_m`` the target's Prüfer sequence and ``l_m`` the leaves removed in its construction,
+    step m moves ``l_m`` (with the branches of its already placed neighbours) until it hangs off
+    ``p_m``: a (super) leafization onto the next node of the path toward ``p_m`` if ``l_m`` has two
+    or more neighbours outside that set, then (super) leaf transfers hop by hop along the path.
     Operations that would do nothing are not emitted.
 
-    Invariant (holds before every step m): each placed node ``l_i`` is linked exactly to its
-    target neighbours among ``{p_i} ∪ {l_h : h < i, p_h = l_i}``, i.e. the current tree contains
-    the target edges ``(l_i, p_i)``, i < m, and no other edge at a placed node. Following
-    ``p_i`` from a placed node reaches an unplaced node (``p_i`` is still present when ``l_i``
-    is removed, so it is unplaced or removed later), hence the placed nodes form pendant
-    subtrees, each hanging by one edge off an unplaced node. Consequences:
-
-    * ``l_m`` is a leaf of the target minus ``l_1..l_{m-1}``, so its placed neighbours are
-      exactly the ``l_i`` with ``p_i = l_m`` and S is ``l_m`` plus their (all placed) pendant
-      subtrees; once ``l_m`` has a single outside neighbour ``j``, ``S = branch(l_m, j)``,
-      the super-leaf that the transfers move.
-    * The neighbours of ``l_m`` outside S are unplaced (there is at least one: at most
-      ``m - 1 < N - 2`` nodes are placed, so S is not the whole tree), and a path between
-      unplaced nodes never enters a pendant subtree; so every ``j``/``k`` above, every node
-      re-attached by the super-leafization and ``l_m`` itself are unplaced: no operation
-      touches a placed node's links. A super-leafization onto the path node ``k`` and a transfer
-      from ``v_i`` to ``v_{i+1}`` only change edges at ``l_m``, so the rest of the path,
-      ``k .. p_m``, stays intact and is found once per step.
-    * After step m, ``l_m``'s links are its kept placed children and ``p_m``: the invariant
-      holds for m + 1.
-
-    After N - 2 steps the placed nodes carry exactly the N - 2 distinct target edges
-    ``(l_i, p_i)``; the one remaining edge of the current tree joins the two unplaced nodes,
-    which is the last edge of the target. Hence the result equals ``target``. When
-    ``source == target`` every ``l_m`` already has ``p_m`` as its only outside neighbour, so the
-    construction emits nothing (an O(n) equality test short-cuts this case anyway).
-
-    Parameters
-    ----------
-    source, target : Tree
-        Trees on the same number of nodes.
-
-    Returns
-    -------
-    list of Operation
-        Apply them in order with ``op.apply(tree)``; each passes ``op.check`` on the tree it
-        meets. Empty when ``source == target`` or ``n <= 2``.
-
-    Raises
-    ------
-    TypeError
-        If either argument is not a :class:`Tree`.
-    ValueError
-        If the trees have different numbers of nodes.
-
-    Notes
-    -----
-    Works on a mutable adjacency (a list of sets) and emits operation values without
-    building or validating intermediate trees. Cost: O(n) for the target's Prüfer data, plus
-    per step one bidirectional breadth-first search over unplaced nodes (which stops when the
-    two searches meet), plus O(1) per edge change; the super-leafizations can re-attach
-    Θ(n²) edges in total on adversarial pairs (e.g. star to path), which is the size of the
-    change they describe.
+    ``source`` and ``target`` are Trees on the same number of nodes. Returns the operations, to
+    apply in order with ``op.apply(tree)``; empty when ``source == target`` or ``n <= 2``. Raises
+    ``TypeError`` if either argument is not a :class:`Tree`, ``ValueError`` if the node counts
+    differ. Works on a mutable adjacency without building intermediate trees: O(n) plus one
+    bidirectional search per step plus O(1) per edge change (docs/topology.md).
     """
     if not isinstance(source, Tree) or not isinstance(target, Tree):
         raise TypeError(

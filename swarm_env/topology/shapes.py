@@ -38,7 +38,6 @@ __all__ = ["SHAPES", "binary", "broom", "caterpillar", "make_shape", "spider"]
 
 
 def _int(name: str, value: Any, minimum: int) -> int:
-    """``value`` as an int ``>= minimum``; ``TypeError`` for a non-integer, ``ValueError`` below."""
     if isinstance(value, bool):
         raise TypeError(f"{name} must be an integer, got bool {value!r}")
     try:
@@ -96,15 +95,8 @@ SHAPES: dict[str, Callable[[int], Tree]] = {
 
 
 def make_shape(name: str, n: int) -> Tree:
-    """The tree of shape ``name`` on ``n`` nodes (see the module docstring).
-
-    Raises
-    ------
-    ValueError
-        If ``name`` is not in :data:`SHAPES` (the message lists the known names) or ``n < 2``.
-    TypeError
-        If ``n`` is not an integer.
-    """
+    """The tree of shape ``name`` on ``n`` nodes; ``ValueError`` for an unknown ``name`` (listing
+    the known ones) or ``n < 2``, ``TypeError`` for a non-integer ``n``."""
     if name not in SHAPES:
         raise ValueError(f"unknown shape {name!r}; known: {sorted(SHAPES)}")
     return SHAPES[name](n)
