@@ -1,24 +1,17 @@
 """The :class:`Tree` value type: an immutable labelled spanning tree on nodes ``0..n-1``.
 
-Contract
---------
-* A ``Tree`` is a value: equality and hash are by ``(n, edge set)``; it has no setters and every
-  derived array it hands out is read-only. Operations return new trees.
-* Storage is an adjacency tuple: ``adjacency[i]`` is the sorted tuple of ``i``'s neighbours. Two
-  trees are equal exactly when their adjacency tuples are, so ``==`` and ``hash`` never sort.
+* A ``Tree`` is a value: equality and hash by ``(n, edge set)``, no setters, every derived array
+  read-only; operations return new trees. Storage: ``adjacency[i]`` is the sorted tuple of
+  ``i``'s neighbours, a canonical form, so ``==`` and ``hash`` never sort.
 * ``Tree(n, edges)`` and ``Tree.from_networkx(g)`` validate their input and raise
   :class:`~swarm_env.topology.errors.InvalidTreeError` naming the fault (non-integer ``n`` or
-  ``n < 1``, an edge that is not a pair, a non-integer label, a label out of range, a self-loop, a
-  duplicate edge -- ``(u, v)`` and ``(v, u)`` count as the same --, a wrong edge count, a cycle, a
-  disconnected graph) and the offending edge or node.
-* Node arguments of the queries (``neighbors``, ``degree``, ``is_leaf``, ``branch``,
-  ``path_between``) must be integers ``0 <= i < n`` (Python or numpy integers; ``bool`` and
-  negative indices are refused, there is no wrap-around); otherwise they raise
-  :class:`~swarm_env.topology.errors.InvalidNodeError`, which is both an ``IndexError`` and a
-  ``ValueError``.
-* ``Tree._trusted(n, adjacency)`` builds a tree without validation. It is for the operations in
-  :mod:`swarm_env.topology.operations`, which only rewire the few nodes they involve, so applying
-  an operation costs O(degree + one copy of the adjacency tuple) rather than O(n) validation.
+  ``n < 1``, an edge that is not a pair, a non-integer or out-of-range label, a self-loop, a
+  duplicate edge in either orientation, a wrong edge count, a cycle, a disconnected graph) and
+  the offending edge or node.
+* Node arguments of the queries must be integers ``0 <= i < n`` (Python or numpy; ``bool`` and
+  negative indices refused); otherwise :class:`~swarm_env.topology.errors.InvalidNodeError`.
+* ``Tree._trusted(n, adjacency)`` skips validation, for callers that construct a tree by a
+  rewiring known to preserve it (the operations, Prüfer decoding, Wilson's algorithm).
 """
 
 from __future__ import annotations
@@ -52,24 +45,10 @@ def _rebuild(n: int, adjacency: Adjacency) -> Tree:
 
 
 class Tree:
-    """Immutable labelled spanning tree on nodes ``0..n-1``.
+    """Immutable labelled spanning tree on ``n >= 1`` nodes ``0..n-1``, from its ``n - 1``
+    undirected ``edges`` (pairs in any order and orientation, or an ``(n - 1, 2)`` int array).
+    Raises :class:`InvalidTreeError` naming the fault and the offending edge or node.
 
-    Parameters
-    ----------
-    n : int
-        Number of nodes, ``n >= 1``.
-    edges : iterable of pairs of int
-        The ``n - 1`` undirected edges, in any order and orientation; a ``(n - 1, 2)`` integer
-        array is accepted too.
-
-    Raises
-    ------
-    InvalidTreeError
-        If ``n`` or ``edges`` do not describe a spanning tree; the message names the fault and the
-        offending edge or node.
-
-    Examples
-    --------
     >>> t = Tree(5, [(1, 0), (1, 2), (2, 3), (2, 4)])
     >>> t.edges()
     ((0, 1), (1, 2), (2, 3), (2, 4))
@@ -125,12 +104,11 @@ class Tree:
             nbrs[v].append(u)
 
         m = len(pairs)
-        cycle_edge = self._find_cycle_edge(n, pairs)
+        cycle_edge, lost = self._cycle_and_lost(n, pairs)
         if m != n - 1:
             if cycle_edge is not None:
                 detail = f"; edge {cycle_edge} closes a cycle"
             else:
-                lost = self._unreached_node(n, nbrs)
                 detail = f"; disconnected: node {lost} is not connected to node 0"
             raise InvalidTreeError(
                 f"wrong edge count: got {m} edges for {n} nodes, a tree needs {n - 1}{detail}"
@@ -139,7 +117,7 @@ class Tree:
             # n - 1 edges with a cycle leave at least two components.
             raise InvalidTreeError(
                 f"cycle: edge {cycle_edge} closes a cycle, so the graph is disconnected "
-                f"(node {self._unreached_node(n, nbrs)} is not connected to node 0)"
+                f"(node {lost} is not connected to node 0)"
             )
         self._init(n, tuple(tuple(sorted(x)) for x in nbrs))
 
@@ -154,8 +132,11 @@ class Tree:
         return n
 
     @staticmethod
-    def _find_cycle_edge(n: int, pairs: list[tuple[int, int]]) -> tuple[int, int] | None:
-        """Return the first edge (in input order) that closes a cycle, or None (union-find)."""
+    def _cycle_and_lost(
+        n: int, pairs: list[tuple[int, int]]
+    ) -> tuple[tuple[int, int] | None, int | None]:
+        """The first edge (in input order) that closes a cycle and, unless the edges form a
+        tree, the smallest node not connected to node 0 (``None`` if none), by union-find."""
         parent = list(range(n))
 
         def find(x: int) -> int:
@@ -164,25 +145,18 @@ class Tree:
                 x = parent[x]
             return x
 
+        cycle_edge = None
         for u, v in pairs:
             ru, rv = find(u), find(v)
-            if ru == rv:
-                return (u, v)
-            parent[ru] = rv
-        return None
-
-    @staticmethod
-    def _unreached_node(n: int, nbrs: list[list[int]]) -> int:
-        """Smallest node not reachable from node 0 (caller guarantees one exists)."""
-        seen = [False] * n
-        seen[0] = True
-        stack = [0]
-        while stack:
-            for y in nbrs[stack.pop()]:
-                if not seen[y]:
-                    seen[y] = True
-                    stack.append(y)
-        return seen.index(False)
+            if ru != rv:
+                parent[ru] = rv
+            elif cycle_edge is None:
+                cycle_edge = (u, v)
+        if cycle_edge is None and len(pairs) == n - 1:
+            return None, None
+        r0 = find(0)
+        lost = next((x for x in range(n) if find(x) != r0), None)
+        return cycle_edge, lost
 
     def _init(self, n: int, adjacency: Adjacency) -> None:
         setattr_ = object.__setattr__
@@ -195,24 +169,16 @@ class Tree:
 
     @classmethod
     def _trusted(cls, n: int, adjacency: Adjacency) -> Tree:
-        """Build a tree from an adjacency tuple without validation (internal).
-
-        The caller guarantees that ``adjacency`` has ``n`` entries, that each is a sorted tuple of
-        Python ints, and that together they describe a spanning tree (symmetric, no loops).
-        """
+        """Build a tree without validation (internal): ``adjacency`` has ``n`` entries, each a
+        sorted tuple of Python ints, together a spanning tree (symmetric, no loops)."""
         self = object.__new__(cls)
         self._init(n, adjacency)
         return self
 
     @classmethod
     def from_networkx(cls, g: nx.Graph) -> Tree:
-        """Build a tree from an undirected networkx graph whose nodes are exactly ``0..n-1``.
-
-        Raises
-        ------
-        InvalidTreeError
-            If ``g`` is directed, has no nodes, has nodes other than ``0..n-1``, or is not a tree.
-        """
+        """Tree of an undirected networkx graph whose nodes are exactly ``0..n-1``;
+        :class:`InvalidTreeError` if ``g`` is directed, empty, has other nodes or is no tree."""
         if g.is_directed():
             raise InvalidTreeError("graph is directed: a Tree needs an undirected graph")
         n = g.number_of_nodes()
@@ -355,18 +321,9 @@ class Tree:
         return v in self._adj[u]
 
     def branch(self, root: int, away_from: int) -> frozenset[int]:
-        """Nodes on ``root``'s side of the edge ``root - away_from`` (``root`` included).
-
-        This is the branch S_root of the paper: the component containing ``root`` once the edge is
-        removed. Costs O(size of the branch).
-
-        Raises
-        ------
-        InvalidNodeError
-            If either node is not a label of the tree.
-        InvalidTreeError
-            If ``root - away_from`` is not an edge of the tree.
-        """
+        """Nodes on ``root``'s side of the edge ``root - away_from`` (``root`` included): the
+        branch S_root of the paper, in O(size of the branch). :class:`InvalidNodeError` for a bad
+        node, :class:`InvalidTreeError` if ``root - away_from`` is not an edge."""
         root = self._node(root, "branch", "root")
         away_from = self._node(away_from, "branch", "away_from")
         adj = self._adj
