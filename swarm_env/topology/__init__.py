@@ -1,16 +1,6 @@
 """Pure tree algebra: labelled spanning trees, the paper's four local operations, Prüfer
-planning and algebraic connectivity.
-
-No positions and no time live here; :mod:`swarm_env.world` and :mod:`swarm_env.env` build on it.
-
->>> from swarm_env.topology import Tree, Leafization, algebraic_connectivity
->>> t = Tree(4, [(0, 1), (1, 2), (2, 3)])
->>> star = Leafization(1, 2).apply(t)
->>> star.edges()
-((0, 2), (1, 2), (2, 3))
->>> round(algebraic_connectivity(star), 12)
-1.0
-"""
+planning, operation-count bounds, named shapes and algebraic connectivity. No positions and no
+time live here; :mod:`swarm_env.world` and :mod:`swarm_env.env` build on it."""
 
 from swarm_env.topology.bounds import excess_degree, internal_nodes, peel_bound
 from swarm_env.topology.errors import InvalidNodeError, InvalidOperationError, InvalidTreeError

@@ -40,7 +40,6 @@ __all__ = ["Leafization", "LeafTransfer", "Operation", "SuperLeafTransfer", "Sup
 Edge = tuple[int, int]
 
 
-# ---------------------------------------------------------------------------- helpers
 def _label(op: Operation, x: Any, name: str) -> int:
     """``x`` as a Python int; ``op`` (being constructed) names the operation in the message."""
     if not isinstance(x, bool | np.bool_):
@@ -105,13 +104,9 @@ def _check_move(op: LeafTransfer | SuperLeafTransfer, tree: Tree, what: str) -> 
         raise InvalidOperationError(f"{op}: k = {k} is not a neighbour of j = {j}")
 
 
-# ---------------------------------------------------------------------------- base class
 class Operation(ABC):
-    """A local topology operation: a value that knows its preconditions and its effect.
-
-    Subclasses implement :meth:`check` and :meth:`_rewiring`; the base class derives
-    :meth:`apply`, :meth:`removed_edges`, :meth:`added_edges` and :meth:`involved` from them.
-    """
+    """A local topology operation: subclasses implement :meth:`check` and :meth:`_rewiring`,
+    from which the base class derives the rest of the contract (module docstring)."""
 
     __slots__ = ()
 
@@ -153,7 +148,6 @@ class Operation(ABC):
         return frozenset(x for e in (*removed, *added) for x in e)
 
 
-# ---------------------------------------------------------------------------- the four ops
 @dataclass(frozen=True, slots=True)
 class Leafization(Operation):
     """Leafization L(j, k): every edge ``(j, p)``, ``p`` in ``N_j \\ {k}``, becomes ``(k, p)``,

@@ -131,8 +131,7 @@ def tree_from_prufer(seq: Sequence[int], n: int | None = None) -> Tree:
     # Exactly two nodes of degree one remain: `leaf` and n-1 (n-1 is never removed).
     nbrs[leaf].append(size - 1)
     nbrs[size - 1].append(leaf)
-    # The construction yields a tree by Prüfer's bijection, so validation would be wasted work
-    # (the tests compare every decoded tree against networkx).
+    # A tree by Prüfer's bijection (the tests compare every decoded tree with networkx).
     return Tree._trusted(size, tuple(tuple(sorted(x)) for x in nbrs))
 
 

@@ -1,24 +1,9 @@
 """Named structured trees on nodes ``0..n-1``, as initial trees that are not random ones.
 
-Shapes
-------
-* :func:`caterpillar` ``(n)``: a spine path ``0 .. s-1`` with ``s = n // 2`` and the legs
-  ``(i % s, s + i)`` for ``i < n - s``. Every spine node carries one leaf (node 0 two when ``n``
-  is odd); the leaves are exactly ``s .. n-1``.
-* :func:`broom` ``(n)``: a handle path ``0 .. h-1`` with ``h = n // 2`` and the bristles
-  ``(h-1, j)`` for ``h <= j < n``; node ``h - 1`` has degree ``n - h + 1`` (``n - 1`` for
-  ``h = 1``).
-* :func:`binary` ``(n)``: the complete-ish binary tree in heap order, edges ``((i-1)//2, i)``
-  for ``1 <= i < n``; maximum degree 3 (for ``n >= 5``).
-* :func:`spider` ``(n, legs=3)``: ``legs`` paths from centre 0 whose lengths differ by at most
-  one (the first ``(n-1) % legs`` legs are one longer); leg ``k`` uses consecutive labels, after
-  leg ``k - 1``'s. The centre has degree ``min(legs, n - 1)``; ``legs`` of 1 or 2 give a path.
-
-:data:`SHAPES` maps each name to its function; :func:`make_shape` ``(name, n)`` looks one up
-(defaults only). Every function returns a validated :class:`~swarm_env.topology.tree.Tree`;
-``n`` (and ``legs``) must be integers (``TypeError`` otherwise, ``bool`` refused), ``n >= 2``
-and ``legs >= 1`` (``ValueError`` otherwise), and an unknown name raises ``ValueError`` listing
-the known ones.
+Every function returns a validated :class:`~swarm_env.topology.tree.Tree`; ``n`` (and ``legs``)
+must be integers (``TypeError`` otherwise, ``bool`` refused), ``n >= 2`` and ``legs >= 1``
+(``ValueError`` otherwise). :data:`SHAPES` maps each name to its function; :func:`make_shape`
+``(name, n)`` looks one up (defaults only).
 
 >>> broom(6).edges()
 ((0, 1), (1, 2), (2, 3), (2, 4), (2, 5))
@@ -50,7 +35,8 @@ def _int(name: str, value: Any, minimum: int) -> int:
 
 
 def caterpillar(n: int) -> Tree:
-    """Spine ``0 .. n//2 - 1`` with one leaf on every spine node (two on node 0 for odd ``n``)."""
+    """Spine path ``0 .. s-1``, ``s = n // 2``, with legs ``(i % s, s + i)`` for ``i < n - s``:
+    one leaf on every spine node (two on node 0 for odd ``n``); the leaves are ``s .. n-1``."""
     n = _int("n", n, 2)
     spine = n // 2
     legs = [(i % spine, spine + i) for i in range(n - spine)]
@@ -58,20 +44,23 @@ def caterpillar(n: int) -> Tree:
 
 
 def broom(n: int) -> Tree:
-    """Handle path ``0 .. n//2 - 1`` whose last node holds the remaining nodes as leaves."""
+    """Handle path ``0 .. h-1``, ``h = n // 2``, with bristles ``(h-1, j)`` for ``h <= j < n``."""
     n = _int("n", n, 2)
     h = n // 2
     return Tree(n, [(i, i + 1) for i in range(h - 1)] + [(h - 1, j) for j in range(h, n)])
 
 
 def binary(n: int) -> Tree:
-    """Complete-ish binary tree in heap order: node ``i``'s parent is ``(i - 1) // 2``."""
+    """Complete-ish binary tree in heap order: node ``i``'s parent is ``(i - 1) // 2`` (maximum
+    degree 3)."""
     n = _int("n", n, 2)
     return Tree(n, [((i - 1) // 2, i) for i in range(1, n)])
 
 
 def spider(n: int, legs: int = 3) -> Tree:
-    """``legs`` paths of near-equal length (differing by at most one) from centre 0."""
+    """``legs`` paths from centre 0 whose lengths differ by at most one (the first
+    ``(n-1) % legs`` are one longer), each on consecutive labels after the previous one's; the
+    centre has degree ``min(legs, n - 1)``."""
     n = _int("n", n, 2)
     legs = _int("legs", legs, 1)
     base, extra = divmod(n - 1, legs)

@@ -12,12 +12,10 @@
 * :func:`path_lambda2` ``(n)``: ``2 (1 - cos(π/n))``, the smallest λ2 of a connected graph on
   ``n`` nodes (the path's).
 
-Bad input raises ``ValueError`` naming the fault. The tree kernel (numba, ``cache=True``) counts
-eigenvalues by Sylvester inertia with leaf-first elimination on the subdivided tree (Jacobs &
-Trevisan 2011; Demmel & Gragg 1993 for the relative accuracy) and searches λ2 by bisection and
-count-certified Brent steps; docs/topology.md gives the method, the zero-pivot rule, the error
-argument and references. Tests check it against ``tests/oracles/topology_spectral.py`` (dense
-``eigvalsh``) and closed forms.
+Bad input raises ``ValueError`` naming the fault. The tree kernel (numba) counts eigenvalues by
+Sylvester inertia with leaf-first elimination on the subdivided tree (Jacobs & Trevisan 2011;
+Demmel & Gragg 1993) and searches λ2 by bisection and count-certified Brent steps: method, error
+argument and references in docs/topology.md; oracle in ``tests/oracles/topology_spectral.py``.
 """
 
 from __future__ import annotations
@@ -41,7 +39,7 @@ __all__ = [
     "tree_laplacian_inertia",
 ]
 
-#: Pivots smaller than this in magnitude are treated as exact zeros (see module Notes).
+#: Pivots smaller than this in magnitude are treated as exact zeros (docs/topology.md).
 PIVMIN = 2.0**-960
 #: Relative width of the final bracket around λ2.
 _RTOL = 2.0**-45
@@ -56,7 +54,6 @@ class _TreeLike(Protocol):
     def edge_array(self) -> np.ndarray: ...
 
 
-# ============================================================================ closed forms
 def path_lambda2(n: int) -> float:
     """λ2 of the path on ``n >= 2`` nodes, ``2 (1 - cos(π/n))``, computed as ``4 sin²(π / 2n)``
     (no cancellation); exactly ``2.0`` and ``1.0`` for ``n = 2, 3``. ``ValueError`` if ``n`` is
@@ -75,25 +72,18 @@ def path_lambda2(n: int) -> float:
     return 4.0 * s * s
 
 
-# ============================================================================ compiled kernel
 @njit(cache=True)
 def _tree_order(n: int, edges: np.ndarray) -> np.ndarray:
-    """Relabel a tree children first: ``par[i] > i`` is the parent of ``i``; the root is ``n - 1``.
-
-    Raises ``ValueError`` if a label is out of range or the edges do not connect all ``n`` nodes.
-    """
+    """Relabel a tree (labels in range, checked by the caller) children first: ``par[i] > i``
+    is the parent of ``i``, the root is ``n - 1``. ``ValueError`` if the edges do not connect
+    all ``n`` nodes."""
     m = edges.shape[0]
-    deg = np.zeros(n, np.int64)
-    for e in range(m):
-        u = edges[e, 0]
-        v = edges[e, 1]
-        if u < 0 or u >= n or v < 0 or v >= n:
-            raise ValueError("edge label out of range 0..n-1")
-        deg[u] += 1
-        deg[v] += 1
     ptr = np.zeros(n + 1, np.int64)
+    for e in range(m):
+        ptr[edges[e, 0] + 1] += 1
+        ptr[edges[e, 1] + 1] += 1
     for i in range(n):
-        ptr[i + 1] = ptr[i] + deg[i]
+        ptr[i + 1] += ptr[i]
     fill = ptr[:n].copy()
     adj = np.empty(2 * m, np.int64)
     for e in range(m):
@@ -337,7 +327,6 @@ def _inertia_tree(n: int, edges: np.ndarray, x: float, pivmin: float) -> tuple[i
     return neg, zer
 
 
-# ============================================================================ public, trees
 def _tree_input(tree: _TreeLike, caller: str) -> tuple[int, np.ndarray]:
     n = int(tree.n)
     if n < 1:
@@ -407,32 +396,28 @@ def tree_laplacian_inertia(
     return neg, zer, n - neg - zer
 
 
-# ============================================================================ general graphs
 #: ``method="auto"``: at most this many nodes go to the dense solver.
 _DENSE_MAX_N = 300
 
 
 def _as_weights(adjacency: Any) -> tuple[np.ndarray | sp.csr_array, int]:
     """Validate an adjacency matrix; return a float64 copy (dense, or CSR without zeros)."""
-    if sp.issparse(adjacency):
-        if adjacency.ndim != 2:
-            raise ValueError(f"adjacency must be 2-D, got {adjacency.ndim}-D")
-        if not (np.issubdtype(adjacency.dtype, np.number) or adjacency.dtype == np.bool_):
-            raise ValueError(f"adjacency must be numeric, got dtype {adjacency.dtype}")
-        if np.issubdtype(adjacency.dtype, np.complexfloating):
-            raise ValueError("adjacency must be real, got a complex matrix")
-        a: np.ndarray | sp.csr_array = sp.csr_array(adjacency, dtype=np.float64, copy=True)
+    sparse = sp.issparse(adjacency)
+    if sparse and adjacency.ndim != 2:
+        raise ValueError(f"adjacency must be 2-D, got {adjacency.ndim}-D")
+    arr = adjacency if sparse else np.asarray(adjacency)
+    if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
+        what = "numeric" if sparse else "a numeric array"
+        raise ValueError(f"adjacency must be {what}, got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.complexfloating):
+        raise ValueError(f"adjacency must be real, got a complex {'matrix' if sparse else 'array'}")
+    if not sparse and arr.ndim != 2:
+        raise ValueError(f"adjacency must be 2-D, got shape {arr.shape}")
+    if sparse:
+        a: np.ndarray | sp.csr_array = sp.csr_array(arr, dtype=np.float64, copy=True)
         data = a.data
     else:
-        arr = np.asarray(adjacency)
-        if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
-            raise ValueError(f"adjacency must be a numeric array, got dtype {arr.dtype}")
-        if np.issubdtype(arr.dtype, np.complexfloating):
-            raise ValueError("adjacency must be real, got a complex array")
-        if arr.ndim != 2:
-            raise ValueError(f"adjacency must be 2-D, got shape {arr.shape}")
-        a = arr.astype(np.float64, copy=True)
-        data = a
+        a = data = arr.astype(np.float64, copy=True)
     rows, cols = a.shape
     if rows != cols:
         raise ValueError(f"adjacency must be square, got shape {a.shape}")
@@ -441,7 +426,7 @@ def _as_weights(adjacency: Any) -> tuple[np.ndarray | sp.csr_array, int]:
     if not np.all(np.isfinite(data)):
         raise ValueError("adjacency has non-finite entries (nan or inf)")
     if data.size and data.min() < 0.0:
-        if sp.issparse(a):
+        if sparse:
             coo = a.tocoo()
             k = int(np.argmin(coo.data))
             i, j, w = int(coo.row[k]), int(coo.col[k]), float(coo.data[k])
@@ -449,22 +434,18 @@ def _as_weights(adjacency: Any) -> tuple[np.ndarray | sp.csr_array, int]:
             i, j = (int(t) for t in np.unravel_index(int(np.argmin(a)), a.shape))
             w = float(a[i, j])
         raise ValueError(f"negative weight {w} at ({i}, {j}): weights must be >= 0")
-    if sp.issparse(a):
+    if sparse:
         a.eliminate_zeros()  # csgraph would count explicit zeros as edges
         diff = (a - a.T).tocoo()
         diff.eliminate_zeros()
-        if diff.nnz:
-            i, j = int(diff.row[0]), int(diff.col[0])
-            raise ValueError(
-                f"adjacency is not symmetric: A[{i}, {j}] = {a[i, j]} but A[{j}, {i}] = {a[j, i]}"
-            )
+        bad = np.stack([diff.row, diff.col], axis=1)
     else:
-        bad = a != a.T
-        if bad.any():
-            i, j = (int(t) for t in np.argwhere(bad)[0])
-            raise ValueError(
-                f"adjacency is not symmetric: A[{i}, {j}] = {a[i, j]} but A[{j}, {i}] = {a[j, i]}"
-            )
+        bad = np.argwhere(a != a.T)
+    if len(bad):
+        i, j = (int(t) for t in bad[0])
+        raise ValueError(
+            f"adjacency is not symmetric: A[{i}, {j}] = {a[i, j]} but A[{j}, {i}] = {a[j, i]}"
+        )
     return a, rows
 
 

@@ -69,7 +69,6 @@ class Tree:
     _degrees: np.ndarray | None
     _hash: int | None
 
-    # ------------------------------------------------------------------ construction
     def __init__(self, n: int, edges: Iterable[Any]) -> None:
         n = self._validate_n(n)
         nbrs: list[list[int]] = [[] for _ in range(n)]
@@ -220,7 +219,6 @@ class Tree:
         leaf = (c,)
         return cls._trusted(n, tuple(hub if i == c else leaf for i in range(n)))
 
-    # ------------------------------------------------------------------ value semantics
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError("Tree is immutable")
 
@@ -252,7 +250,6 @@ class Tree:
     def __repr__(self) -> str:
         return f"Tree({self._n}, {list(self.edges())})"
 
-    # ------------------------------------------------------------------ queries
     def _node(self, i: Any, query: str, what: str = "node") -> int:
         """Validate the node argument ``what`` of the query ``query`` and return it as an int."""
         if type(i) is not int:
