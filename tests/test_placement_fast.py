@@ -190,6 +190,7 @@ def _reference_random_spanning_tree(
 
 # ---------------------------------------------------------------- helpers
 
+
 def _twin_rngs(seed: int, kind: str = "pcg64", odd: bool = False):
     """Two generators in the same state; ``odd`` leaves half a 64-bit draw buffered (the
     ``has_uint32`` part of the state that bounded integer draws use)."""
@@ -295,35 +296,24 @@ def test_positions_failures_identical(max_tries: int) -> None:
     assert failures > 0  # the test does exercise the failure path
 
 
-def test_positions_exact_disk_fallback(monkeypatch) -> None:
-    # The squared-offset shortcut never meets the band around R**2 in practice (the sampled
-    # radius keeps a 1e-9 margin), so widen the band until nearly every candidate is decided by
-    # the batch's exact numpy test, and check that path gives the same bits.
-    calls = []
-    real = placement._disk_mask
-
-    def spy(*args):
-        out = real(*args)
-        calls.append(out)
-        return out
-
-    monkeypatch.setattr(placement, "_HYPOT_BAND", 0.99)
-    monkeypatch.setattr(placement, "_disk_mask", spy)
-    for seed in range(20):
-        for n in (2, 15, 80):
-            r1, r2 = _twin_rngs(seed)
-            got, want = _run_both(_rcp, _ref_rcp, r1, r2, n, min_separation=0.5)
-            assert np.array_equal(got, want) and _same_state(r1, r2)
-    assert len(calls) > 100 and all(all(m) for m in calls)
-
-
-def test_disk_mask_rejects_outside_disk() -> None:
-    # _disk_mask is the reference's test: a candidate beyond R is rejected.
-    xs, ys = [0.0, 1.0], [0.0, -2.0]
-    R = 1.5
-    got = placement._disk_mask([0, 1, 0], [1.0, 0.25, 1.0], [1.0, 1.0, 0.0], [0.0, 0.0, 1.0],
-                               xs, ys, R * 1.01, R)  # fmt: skip
-    assert got == [False, True, False]
+def test_positions_disk_test_agrees_with_the_references_hypot() -> None:
+    # The placement keeps the reference's margin (radius <= R (1 - 1e-9)) and decides the in-disk
+    # test by the squared offset; the reference used np.hypot of the same offsets. Far from the
+    # origin (where the offset's rounding is largest) both accept every candidate.
+    rng = np.random.default_rng(3)
+    R = P.R_mission
+    r_max = R * (1 - 1e-9)
+    m = 200_000
+    base = rng.uniform(-1e4, 1e4, (m, 2))
+    r = r_max * np.sqrt(np.concatenate((rng.random(m - 1000), np.ones(1000))))
+    phi = rng.random(m) * 2 * np.pi
+    cand = base + np.stack((r * np.cos(phi), r * np.sin(phi)), axis=1)
+    dp = cand - base
+    assert (dp[:, 0] * dp[:, 0] + dp[:, 1] * dp[:, 1] <= R * R).all()
+    assert (np.hypot(dp[:, 0], dp[:, 1]) <= R).all()
+    # and the squared test does reject what lies beyond R
+    out = np.array([[R * (1 + 1e-12), 0.0], [R, 1e-6]])
+    assert not (out[:, 0] * out[:, 0] + out[:, 1] * out[:, 1] <= R * R).any()
 
 
 # ---------------------------------------------------------------- random_spanning_tree

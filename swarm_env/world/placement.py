@@ -1,7 +1,5 @@
 """Seeded initial states: connected random placements, random spanning trees, realised trees.
 
-Contract
---------
 Every function takes a ``numpy.random.Generator`` and draws from it only, so the same generator
 state gives bit-identical results. Bad arguments raise ``ValueError`` naming the fault; a
 placement that cannot be found within its bounded tries raises ``ValueError`` saying what failed
@@ -9,19 +7,14 @@ and what to change. Results are ``(N, 2)`` float64 arrays (m) or :class:`Tree` v
 
 * :func:`random_connected_positions` -- robot ``i`` lands uniformly in the disk of radius
   ``R_mission`` around a uniformly chosen earlier robot, at least ``min_separation`` (default
-  ``r_repulsion``, so that no robot starts inside another's repulsion) from all
-  others; rejection sampling with a bounded number of candidates per robot.
+  ``r_repulsion``) from all others; rejection sampling, bounded candidates per robot.
 * :func:`random_spanning_tree` -- a uniformly random spanning tree of the disk graph of a radius
-  (Wilson's algorithm: loop-erased random walks, compiled).
+  (Wilson's algorithm, compiled).
 * :func:`realise_tree` -- positions realising a given tree: every tree edge ``<= R_mission``, no
-  two robots closer than ``min_separation`` (default ``r_collision``).
+  two robots closer than ``min_separation`` (default ``r_collision``); a node of degree above
+  ``4 R (R + s) / s**2`` (``R = R_mission``, ``s = min_separation``) is refused at once.
 
-Capacity rule of :func:`realise_tree`: the neighbours of a node lie within ``R = R_mission`` of it,
-at least ``s = min_separation`` from it and from each other, so disks of radius ``s / 2`` around
-the node and its ``k`` neighbours are disjoint and inside the disk of radius ``R + s / 2``:
-``k <= 4 R (R + s) / s**2`` (168 with the defaults). A tree with a node of higher degree is
-rejected at once; below the bound the sampler may still fail for very crowded hubs (random
-sequential packing fills about half the area), which raises after its retries.
+The sampling details and the capacity argument are in docs/topology.md.
 """
 
 from __future__ import annotations
@@ -44,8 +37,7 @@ from swarm_env.world.safety import _as_points, pair_lengths
 
 __all__ = ["random_connected_positions", "random_spanning_tree", "realise_tree"]
 
-_BATCH = 8  # candidates drawn and tested together (vectorised rejection sampling)
-_HYPOT_BAND = 1e-7  # relative band around R**2 where _disk_mask decides (see its caller)
+_BATCH = 8  # candidates drawn and tested together
 
 
 def _check_common(n: object, rng: object, params: object) -> int:
@@ -80,12 +72,8 @@ def _separation(
 
 
 class _Grid:
-    """Placed points hashed into square cells of side ``s`` (the separation).
-
-    Any point closer than ``s`` to ``(x, y)`` lies in the 3 x 3 cells around it. Each point is
-    filed under all 9 cells around its own, so a separation test reads one cell: the points of
-    the 3 x 3 block around the candidate's cell, a handful instead of all of them.
-    """
+    """Placed points hashed into square cells of side ``s`` (the separation); each point is filed
+    under the 3 x 3 cells around its own, so a separation test reads one cell."""
 
     def __init__(self, s: float) -> None:
         self.s = s
@@ -116,13 +104,6 @@ class _Grid:
                     return False
         return True
 
-    def first_free(self, cand: NDArray[np.float64]) -> int:
-        """Index of the first free row of ``cand`` (shape ``(b, 2)``), or -1."""
-        for k, (x, y) in enumerate(cand.tolist()):
-            if self.free(x, y):
-                return k
-        return -1
-
 
 def random_connected_positions(
     n: int,
@@ -132,43 +113,20 @@ def random_connected_positions(
     min_separation: float | None = None,
     max_tries: int = 2000,
 ) -> NDArray[np.float64]:
-    """Random connected placement: each robot within ``R_mission`` of an earlier one.
-
-    Parameters
-    ----------
-    n : int
-        Number of robots, ``>= 1``. Robot 0 is at the origin.
-    rng : numpy.random.Generator
-        Source of randomness (the only one).
-    params : WorldParams
-        ``R_mission`` and the collision distances.
-    min_separation : float, optional
-        Minimum distance (m) between any two robots, in ``[r_collision, R_mission)``; default
-        ``params.r_repulsion``.
-    max_tries : int, optional
-        Candidates drawn per robot before giving up.
-
-    Returns
-    -------
-    numpy.ndarray, shape (n, 2)
-        Positions whose disk graph of radius ``R_mission`` is connected, pairwise distances
-        ``>= min_separation``.
-
-    Raises
-    ------
-    ValueError
-        On bad arguments, or if a robot cannot be placed within ``max_tries`` candidates.
+    """Random connected placement of ``n >= 1`` robots (robot 0 at the origin), each within
+    ``params.R_mission`` of an earlier one and at least ``min_separation`` (in
+    ``[r_collision, R_mission)``, default ``params.r_repulsion``) from all others: the disk graph
+    of radius ``R_mission`` is connected. ``ValueError`` on bad arguments or if a robot cannot be
+    placed within ``max_tries`` candidates.
     """
     n = _check_common(n, rng, params)
     s = _separation(min_separation, params.r_repulsion, params, "r_repulsion")
     if isinstance(max_tries, bool) or not isinstance(max_tries, int) or max_tries < 1:
         raise ValueError(f"max_tries must be an integer >= 1, got {max_tries!r}")
     R = params.R_mission
-    r_max = R * (1 - 1e-9)  # margin: any distance formula agrees with the exact check below
+    RR = R * R
+    r_max = R * (1 - 1e-9)  # margin: the squared test below agrees with any distance formula
     two_pi = 2 * np.pi
-    # Squared offsets outside this band decide ``hypot(dx, dy) <= R`` on their own (their error is
-    # a few ulps); inside it the batch's exact numpy test is recomputed (see _disk_mask).
-    q_in, q_out = R * R * (1 - _HYPOT_BAND), R * R * (1 + _HYPOT_BAND)
     xs = [0.0] * n
     ys = [0.0] * n
     grid = _Grid(s)
@@ -186,17 +144,13 @@ def random_connected_positions(
                 )
             b = min(_BATCH, max_tries - tries)
             tries += b
-            # The same draws as ``integers``, ``random(b)`` (radii), ``random(b)`` (angles): one
-            # ``random(2 b)`` call returns the two ``random(b)`` blocks back to back. Scalar
-            # float arithmetic gives the IEEE results of the elementwise array operations; only
-            # the trigonometry stays in numpy (its SIMD cos/sin may differ from libm's).
+            # Parents, then one random(2 b): radii from the first b, angles from the last b.
             parent = integers(0, i, size=b).tolist()
             u = random(2 * b)
             phi = u[b:] * two_pi
             ur = u.tolist()  # radii from the first b
-            c = cos(phi).tolist()
+            c = cos(phi).tolist()  # numpy's trigonometry, which may differ from libm's
             sn = sin(phi).tolist()
-            mask = None
             for k in range(b):
                 p = parent[k]
                 bx = xs[p]
@@ -206,15 +160,7 @@ def random_connected_positions(
                 y = by + r * sn[k]
                 dx = x - bx
                 dy = y - by
-                q = dx * dx + dy * dy
-                if q > q_in:
-                    if q > q_out:
-                        continue
-                    if mask is None:
-                        mask = _disk_mask(parent, ur, c, sn, xs, ys, r_max, R)
-                    if not mask[k]:
-                        continue
-                if grid.free(x, y):
+                if dx * dx + dy * dy <= RR and grid.free(x, y):
                     xs[i] = x
                     ys[i] = y
                     grid.add(x, y)
@@ -228,59 +174,12 @@ def random_connected_positions(
     return pos
 
 
-def _disk_mask(
-    parent: list[int],
-    ur: list[float],  # its first len(parent) entries are the radii's uniforms
-    c: list[float],
-    sn: list[float],
-    xs: list[float],
-    ys: list[float],
-    r_max: float,
-    R: float,
-) -> list[bool]:
-    """The batch's exact in-disk test as the array code computed it: ``np.hypot`` of the
-    offsets' columns ``<= R`` (for the rare candidate whose squared offset is too close to
-    ``R**2`` to decide alone; with the radius margin it should never be needed)."""
-    b = len(parent)
-    base = np.array([(xs[p], ys[p]) for p in parent])
-    r = r_max * np.sqrt(np.array(ur[:b]))
-    off = np.empty((b, 2))
-    np.multiply(r, np.array(c), out=off[:, 0])
-    np.multiply(r, np.array(sn), out=off[:, 1])
-    dp = (base + off) - base
-    return (np.hypot(dp[:, 0], dp[:, 1]) <= R).tolist()
-
-
 def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Generator) -> Tree:
-    """Uniformly random spanning tree of the disk graph of ``positions`` (Wilson's algorithm).
-
-    Parameters
-    ----------
-    positions : array_like, shape (N, 2)
-        Robot positions (m), ``N >= 1``.
-    radius : float
-        Two robots are adjacent in the disk graph when their distance is ``<= radius``.
-    rng : numpy.random.Generator
-        Source of randomness (the only one).
-
-    Returns
-    -------
-    Tree
-        Every spanning tree of the disk graph is returned with equal probability; every edge is
-        ``<= radius`` long in the world's metric (:func:`swarm_env.world.safety.edge_lengths`).
-
-    Raises
-    ------
-    ValueError
-        On bad arguments or if the disk graph is disconnected (the message counts components and
-        names a robot unreachable from robot 0).
-
-    Notes
-    -----
-    Wilson (1996): starting from a random root, each robot not yet in the tree starts a random
-    walk that stops on hitting the tree; the walk's loop erasure joins the tree. Keeping only the
-    last exit from each vertex (``nxt``) performs the loop erasure implicitly. Expected cost: the
-    mean hitting time of the walk, about ``N log N`` steps on well-connected disk graphs.
+    """Uniformly random spanning tree of the disk graph of ``positions`` (``(N, 2)``, ``N >= 1``;
+    robots at distance ``<= radius`` are adjacent), by Wilson's algorithm: every spanning tree is
+    equally likely, and every edge is ``<= radius`` in the world's metric
+    (:func:`swarm_env.world.safety.edge_lengths`). ``ValueError`` on bad arguments or if the disk
+    graph is disconnected (the message counts components and names a robot unreachable from 0).
     """
     pos = _as_points("positions", positions)
     n = pos.shape[0]
@@ -312,7 +211,8 @@ def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Gen
             break
         buf = rng.random(_WALK_BLOCK)
         k = 0
-    ptr, ind = _tree_adjacency(nxt, root)
+    child = np.flatnonzero(np.arange(n) != root)
+    ptr, ind, _ = _graph(np.stack((child, nxt[child]), axis=1), n)
     p = ptr.tolist()
     v = ind.tolist()
     # A spanning tree by construction: Tree's validation would only repeat what Wilson proves.
@@ -401,13 +301,10 @@ def _walk(
     u: int,
     k: int,
 ) -> tuple[int, int, int]:
-    """Wilson's walks from ``start`` on (the current one at ``u``), reading ``buf[k:]``.
-
-    Returns ``(n, 0, k)`` when every robot is in the tree, or ``(start, u, k)`` with
-    ``k == buf.size`` when the next step needs a number: the caller draws a new block and calls
-    again. The neighbour index is ``int(r * deg)``, the float product truncated:
-    ``r <= 1 - 2**-53`` keeps it below ``deg``.
-    """
+    """Wilson's walks from ``start`` on (the current one at ``u``), reading ``buf[k:]``:
+    ``(n, 0, k)`` when every robot is in the tree, else ``(start, u, k)`` with ``k == buf.size``
+    (the caller draws a new block and calls again). The neighbour index ``int(r * deg)`` stays
+    below ``deg`` because ``r <= 1 - 2**-53``."""
     n = in_tree.shape[0]
     nb = buf.shape[0]
     while start < n:
@@ -428,33 +325,6 @@ def _walk(
     return n, 0, k
 
 
-@njit(cache=True)
-def _tree_adjacency(
-    nxt: NDArray[np.int64], root: int
-) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """CSR adjacency, rows sorted, of the tree with edges ``(i, nxt[i])`` for ``i != root``."""
-    n = nxt.shape[0]
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    for i in range(n):
-        if i != root:
-            ptr[i + 1] += 1
-            ptr[nxt[i] + 1] += 1
-    for i in range(n):
-        ptr[i + 1] += ptr[i]
-    fill = ptr[:n].copy()
-    ind = np.empty(2 * (n - 1), dtype=np.int64)
-    for i in range(n):
-        if i != root:
-            j = nxt[i]
-            ind[fill[i]] = j
-            fill[i] += 1
-            ind[fill[j]] = i
-            fill[j] += 1
-    _sort_rows(ptr, ind)
-    return ptr, ind
-
-
-
 def realise_tree(
     tree: Tree,
     rng: np.random.Generator,
@@ -464,41 +334,18 @@ def realise_tree(
     max_restarts: int = 20,
     tries_per_robot: int = 256,
 ) -> NDArray[np.float64]:
-    """Seeded positions realising ``tree``: tree edges ``<= R_mission``, robots kept apart.
+    """Seeded positions (``(n, 2)``) realising ``tree``: tree edges ``<= params.R_mission``, robots
+    at least ``min_separation`` apart (in ``[r_collision, R_mission)``, default
+    ``params.r_collision``).
 
-    Breadth-first from a node of maximum degree (placed at the origin): a node's unplaced
-    neighbours are spread evenly with the node's parent around it (the even star the controller
-    holds), at radius ``0.8..0.97 * R_mission`` with random jitter of angle and radius, or, for a
-    hub too crowded for one ring, on concentric rings ``1.05 * min_separation`` apart. A candidate
-    too close to a placed robot is redrawn, first near its nominal slot, then anywhere in the
-    annulus ``[min_separation, 0.97 * R_mission]`` around the node. If a robot cannot be placed
-    the whole placement restarts (same generator, so still seeded).
-
-    Parameters
-    ----------
-    tree : Tree
-        The tree to realise (``Tree(n, edges)``; any shape: path, star, caterpillar, broom, ...).
-    rng : numpy.random.Generator
-        Source of randomness (the only one).
-    params : WorldParams
-        ``R_mission`` and the collision distance.
-    min_separation : float, optional
-        Minimum distance (m) between any two robots, in ``[r_collision, R_mission)``; default
-        ``params.r_collision``.
-    max_restarts : int, optional
-        Whole-placement restarts before giving up.
-    tries_per_robot : int, optional
-        Candidates per robot per attempt.
-
-    Returns
-    -------
-    numpy.ndarray, shape (n, 2)
-
-    Raises
-    ------
-    ValueError
-        On bad arguments; at once if a node's degree exceeds the capacity bound of the module
-        docstring; or if the placement fails ``max_restarts`` times.
+    Breadth-first from a node of maximum degree (at the origin): a node's unplaced neighbours are
+    spread evenly with its parent around it (the even star the controller holds), at radius
+    ``0.8..0.97 * R_mission`` with random jitter, or, for a hub too crowded for one ring, on
+    concentric rings ``1.05 * min_separation`` apart. A candidate too close to a placed robot is
+    redrawn, first near its slot, then anywhere in the annulus ``[min_separation, 0.97 R_mission]``
+    (``tries_per_robot`` candidates); if a robot cannot be placed the whole placement restarts,
+    at most ``max_restarts`` times. ``ValueError`` on bad arguments, at once if a node's degree
+    exceeds the capacity bound (module docstring), or when the restarts run out.
     """
     if not isinstance(tree, Tree):
         raise ValueError(f"tree must be a Tree, got {type(tree).__name__}")
@@ -510,15 +357,14 @@ def realise_tree(
     R = params.R_mission
     degrees = tree.degrees()
     kmax = int(degrees.max()) if n > 1 else 0
+    root = int(np.argmax(degrees))
     cap = 4 * R * (R + s) / (s * s)
     if kmax > cap:
-        hub = int(np.argmax(degrees))
         raise ValueError(
-            f"tree cannot be realised: node {hub} has degree {kmax}, but at most "
+            f"tree cannot be realised: node {root} has degree {kmax}, but at most "
             f"4 R (R + s) / s^2 = {cap:.1f} robots fit within R_mission = {R} of one robot at "
             f"pairwise distance >= min_separation = {s}"
         )
-    root = int(np.argmax(degrees))
     for _ in range(max_restarts):
         pos = _try_realise(tree, root, rng, R, s, tries_per_robot)
         if pos is not None:
@@ -532,13 +378,10 @@ def realise_tree(
 
 
 def _ring_slots(k_needed: int, R: float, s: float) -> NDArray[np.float64]:
-    """Polar slots ``(radius, angle)`` on concentric rings inside ``0.97 R``, outermost first.
-
-    Ring radii step inward by ``1.05 s`` down to ``s``; a ring of radius ``r`` holds
-    ``floor(2 pi r / (1.05 s))`` evenly spaced slots, alternate rings staggered by half a slot.
-    Slots on one ring are ``>= 1.05 s`` apart along the arc, slightly less along the chord, so
-    the caller still checks every distance exactly.
-    """
+    """Polar slots ``(radius, angle)`` on concentric rings inside ``0.97 R``, outermost first,
+    stepping inward by ``1.05 s`` down to ``s``; ``floor(2 pi r / (1.05 s))`` slots per ring,
+    alternate rings staggered by half a slot (chords are slightly shorter than ``1.05 s``, so the
+    caller checks every distance)."""
     out = []
     r = 0.97 * R
     j = 0
@@ -596,7 +439,6 @@ def _try_realise(
             phi0 = ring[:k, 1] + rot
             jit_phi = 0.02 * s / R
         for idx, q in enumerate(children):
-            got = False
             for attempt in range(0, tries, _BATCH):
                 b = min(_BATCH, tries - attempt)
                 if attempt < tries // 2:
@@ -612,13 +454,12 @@ def _try_realise(
                 cand = pc + np.stack((r * np.cos(phi), r * np.sin(phi)), axis=1)
                 dc = cand - pc
                 cand = cand[np.hypot(dc[:, 0], dc[:, 1]) <= R]
-                j = grid.first_free(cand)
-                if j >= 0:
-                    pos[q] = cand[j]
-                    grid.add(*cand[j].tolist())
-                    got = True
+                xy = next((xy for xy in cand.tolist() if grid.free(*xy)), None)
+                if xy is not None:
+                    pos[q] = xy
+                    grid.add(*xy)
                     break
-            if not got:
+            else:
                 return None
             placed[q] = True
             parent[q] = c
@@ -628,10 +469,8 @@ def _try_realise(
 
 def _verify(tree: Tree, pos: NDArray[np.float64], R: float, s: float) -> None:
     """Final exact check of the two placement guarantees (a failure would be a bug here)."""
-    e = tree.edge_array()
-    if e.shape[0]:
-        d = pos[e[:, 0]] - pos[e[:, 1]]
-        if not (np.hypot(d[:, 0], d[:, 1]) <= R).all():
-            raise AssertionError("realise_tree produced a tree edge longer than R_mission")
-    if tree.n > 1 and not (pdist(pos) >= s).all():
+    d = pos[tree.edge_array()[:, 0]] - pos[tree.edge_array()[:, 1]]
+    if not (np.hypot(d[:, 0], d[:, 1]) <= R).all():
+        raise AssertionError("realise_tree produced a tree edge longer than R_mission")
+    if not (pdist(pos) >= s).all():
         raise AssertionError("realise_tree produced two robots closer than min_separation")
