@@ -70,10 +70,6 @@ def _adjacent(nbrs: tuple[int, ...], v: int) -> bool:
     return i < len(nbrs) and nbrs[i] == v
 
 
-def _sorted(u: int, v: int) -> Edge:
-    return (u, v) if u < v else (v, u)
-
-
 def _rewire(tree: Tree, removed: Iterable[Edge], added: Iterable[Edge]) -> Tree:
     """New tree with ``removed`` edges dropped and ``added`` edges inserted (no validation)."""
     adj = tree.adjacency
@@ -134,12 +130,12 @@ class Operation(ABC):
     def removed_edges(self, tree: Tree) -> frozenset[Edge]:
         """Edges of ``tree`` that the operation deletes, as sorted pairs."""
         self.check(tree)
-        return frozenset(_sorted(u, v) for u, v in self._rewiring(tree)[0])
+        return frozenset((u, v) if u < v else (v, u) for u, v in self._rewiring(tree)[0])
 
     def added_edges(self, tree: Tree) -> frozenset[Edge]:
         """Edges the operation creates, as sorted pairs."""
         self.check(tree)
-        return frozenset(_sorted(u, v) for u, v in self._rewiring(tree)[1])
+        return frozenset((u, v) if u < v else (v, u) for u, v in self._rewiring(tree)[1])
 
     def involved(self, tree: Tree) -> frozenset[int]:
         """Every node whose link set changes (the endpoints of removed and added edges)."""

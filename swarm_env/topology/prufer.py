@@ -171,10 +171,7 @@ def _construct(source: Tree, target: Tree) -> list[Operation]:
     adj = [set(a) for a in source.adjacency]
     placed = bytearray(n)
     # Per-step stamps let the two searches reuse their arrays without an O(n) reset.
-    seen_a = [-1] * n
-    seen_b = [-1] * n
-    par_a = [0] * n
-    par_b = [0] * n
+    search = ([-1] * n, [0] * n, [-1] * n, [0] * n)  # seen_a, par_a, seen_b, par_b
     ops: list[Operation] = []
 
     for step, (lm, pm) in enumerate(zip(leaves, seq, strict=True)):
@@ -182,7 +179,7 @@ def _construct(source: Tree, target: Tree) -> list[Operation]:
         if pm in nbrs:
             path = [lm, pm]
         else:
-            path = _path(adj, placed, lm, pm, step, seen_a, par_a, seen_b, par_b)
+            path = _path(adj, placed, lm, pm, step, search)
         keep = tuple(sorted(q for q in nbrs if placed[q]))
         k = path[1]
         if len(nbrs) - len(keep) >= 2:
@@ -209,22 +206,16 @@ def _construct(source: Tree, target: Tree) -> list[Operation]:
 
 
 def _path(
-    adj: Sequence[set[int]],
-    placed: bytearray,
-    a: int,
-    b: int,
-    stamp: int,
-    seen_a: list[int],
-    par_a: list[int],
-    seen_b: list[int],
-    par_b: list[int],
+    adj: Sequence[set[int]], placed: bytearray, a: int, b: int, stamp: int, search: tuple
 ) -> list[int]:
     """Unique path ``a .. b`` through unplaced nodes, by bidirectional breadth-first search.
 
     The side with the smaller frontier grows one level at a time; in a tree the first edge
     joining the two searched regions lies on the path. ``a`` and ``b`` are unplaced and the
-    unplaced nodes induce a connected subtree, so the search always succeeds.
+    unplaced nodes induce a connected subtree, so the search always succeeds. ``search`` holds
+    the reused arrays ``(seen_a, par_a, seen_b, par_b)``; ``seen == stamp`` marks this search.
     """
+    seen_a, par_a, seen_b, par_b = search
     seen_a[a] = stamp
     seen_b[b] = stamp
     front_a = [a]
