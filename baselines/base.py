@@ -36,8 +36,8 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from swarm_env.env.actions import ActionCodec
-from swarm_env.env.objectives import TASK_DIM
 from swarm_env.env.observations import ObservationLayout
+from swarm_env.tasks import TASK_DIM
 
 __all__ = ["DecentralisedPolicy", "LocalView", "Observation", "Policy", "robot_seed_sequence"]
 

@@ -60,12 +60,14 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from swarm_env.env.coverage import convex_hull_area, coverage_area
-from swarm_env.topology.bounds import excess_degree, internal_nodes
+from swarm_env.tasks import Goal, goals
+from swarm_env.tasks.coverage import convex_hull_area, coverage_area
+from swarm_env.tasks.lambda2 import path_lower_bound, star_lower_bound
 from swarm_env.topology.spectral import algebraic_connectivity, algebraic_connectivity_of
 from swarm_env.topology.tree import Tree
 
 __all__ = [
+    "ARRANGEMENTS",
     "SERIES",
     "TARGET_KINDS",
     "ArrangementCriteria",
@@ -87,7 +89,8 @@ __all__ = [
     "straightness_error",
 ]
 
-TARGET_KINDS: tuple[str, ...] = ("star", "path", "tree")
+#: The tasks' goal kinds (:func:`swarm_env.tasks.goals`: ``"star"``, ``"path"``) and ``"tree"``.
+TARGET_KINDS: tuple[str, ...] = (*goals(), "tree")
 _TWO_PI = 2.0 * math.pi
 
 #: Per-step series of an :class:`EpisodeRecord`, in column order (one sample per env step,
@@ -299,6 +302,15 @@ class ArrangementCriteria:
         )
 
 
+#: Formation criteria by name (``Goal.arrangement``): the error and the
+#: :class:`ArrangementCriteria` field that bounds it.
+ARRANGEMENTS: dict[str, tuple[Any, str]] = {
+    "straightness": (straightness_error, "straight_tol_deg"),
+    "evenness": (evenness_error, "even_tol_rel"),
+    "spread": (spread_error, "even_tol_rel"),
+}
+
+
 @dataclass(frozen=True)
 class Target:
     """The topology a policy pursues.
@@ -306,11 +318,13 @@ class Target:
     Parameters
     ----------
     kind : {"star", "path", "tree"}
-        ``"star"`` / ``"path"``: any star / path counts (the rules do not choose labels);
-        ``"tree"``: exactly ``tree`` (labelled).
+        A task's goal kind (``"star"`` / ``"path"``: any star / path counts, the rules do not
+        choose labels; its formation criterion and lower bound come from the
+        :class:`~swarm_env.tasks.Goal`), or ``"tree"``: exactly ``tree`` (labelled), measured
+        by :func:`spread_error`, no lower bound.
     tree : Tree or None
-        Required for ``"tree"``; for ``"star"`` / ``"path"`` an optional labelled instance
-        (e.g. the planner's goal), in which case only that one counts.
+        Required for ``"tree"``; for a goal kind an optional labelled instance (e.g. the
+        planner's goal), in which case only that one counts.
     """
 
     kind: str
@@ -323,12 +337,14 @@ class Target:
             raise TypeError(f"target tree must be a Tree, got {type(self.tree).__name__}")
         if self.kind == "tree" and self.tree is None:
             raise ValueError("target kind 'tree' needs the target tree")
-        if self.tree is not None and self.tree.n >= 3:
-            deg = self.tree.degrees()
-            if self.kind == "star" and deg.max() != self.tree.n - 1:
-                raise ValueError("target kind 'star' was given a tree that is not a star")
-            if self.kind == "path" and deg.max() > 2:
-                raise ValueError("target kind 'path' was given a tree that is not a path")
+        if self.tree is not None and self.goal is not None and not self.goal.reached(self.tree):
+            kind = self.kind
+            raise ValueError(f"target kind {kind!r} was given a tree that is not a {kind}")
+
+    @property
+    def goal(self) -> Goal | None:
+        """The task goal of this kind; ``None`` for ``"tree"``."""
+        return goals().get(self.kind)
 
     @property
     def label(self) -> str:
@@ -339,43 +355,25 @@ class Target:
         """Whether ``tree`` is the target topology."""
         if self.tree is not None:
             return tree == self.tree
-        if tree.n <= 3:  # every tree on <= 3 nodes is both a star and a path
-            return True
-        m = int(tree.degrees().max())
-        return m == tree.n - 1 if self.kind == "star" else m <= 2
+        assert self.goal is not None  # "tree" always has its tree
+        return self.goal.reached(tree)
+
+    def _arrangement(self) -> tuple[Any, str]:
+        return ARRANGEMENTS[self.goal.arrangement if self.goal is not None else "spread"]
 
     def formation_error(self, tree: Tree, positions: Any) -> float:
-        """Straightness (degrees, path), evenness (relative, star) or spread (relative, tree)."""
-        if self.kind == "path":
-            return straightness_error(tree, positions)
-        if self.kind == "star":
-            return evenness_error(tree, positions)
-        return spread_error(tree, positions)
+        """The goal's formation error (straightness in degrees for a path, evenness for a
+        star, both relative), or the spread for a given tree."""
+        return self._arrangement()[0](tree, positions)
 
     def tolerance(self, criteria: ArrangementCriteria) -> float:
         """The bound on :meth:`formation_error` for this kind."""
-        return criteria.straight_tol_deg if self.kind == "path" else criteria.even_tol_rel
+        return getattr(criteria, self._arrangement()[1])
 
     def lower_bound(self, initial: Tree) -> int | None:
         """Operations any sequence needs from ``initial``: star ``internal_nodes - 1``, path
         ``excess_degree``; ``None`` for a given tree (no bound is known)."""
-        if self.kind == "star":
-            return star_lower_bound(initial)
-        if self.kind == "path":
-            return path_lower_bound(initial)
-        return None
-
-
-def star_lower_bound(tree: Tree) -> int:
-    """``max(internal_nodes(tree) - 1, 0)``: one leafization turns at most one internal robot
-    into a leaf, and a star keeps one internal robot (none for ``N = 2``, hence the 0)."""
-    return max(internal_nodes(tree) - 1, 0)
-
-
-def path_lower_bound(tree: Tree) -> int:
-    """``excess_degree(tree)`` = ``sum_i max(deg(i) - 2, 0)``: a (super) leaf transfer lowers
-    one robot's degree by one."""
-    return int(excess_degree(tree))
+        return self.goal.lower_bound(initial) if self.goal is not None else None
 
 
 # ---------------------------------------------------------------------------- time series

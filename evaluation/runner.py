@@ -35,9 +35,10 @@ The env terminates when its objective's target is met and nothing is pending (af
 ``env.step`` may not be called). "Arrangement finished" comes *after* the topology, once the
 robots have moved into formation, so the episode must outlive that termination:
 
-* The env is built with the objective of the policy's target -- ``lambda2``/``"max"`` for a
-  star, ``lambda2``/``"min"`` (``lambda2_tol = 1e-9``, as ``SwarmTopo/Line-v1``) for a path --
-  so a policy (a learned one included) sees the task features it was trained on. A given tree
+* The env is built with the options of the target's task goal (``Goal.options``,
+  :func:`swarm_env.tasks.goals`) -- ``lambda2``/``"max"`` for a star, ``lambda2``/``"min"``
+  (``lambda2_tol = 1e-9``, as the shipped line model) for a path -- so a policy (a learned one
+  included) sees the task features it was trained on. A given tree
   or no target uses ``coverage``, which never terminates, so those episodes run to
   ``max_steps`` unless the arrangement completes first.
 * After the env terminates, stepping continues as **no-op steps on the env's world**: with no
@@ -70,6 +71,7 @@ import numpy as np
 
 from evaluation.metrics import ArrangementCriteria, EpisodeRecord, EpisodeRecorder, Target
 from swarm_env.env.parallel_env import SwarmEnv, parallel_env
+from swarm_env.tasks import goals
 from swarm_env.topology.prufer import tree_from_prufer
 from swarm_env.topology.tree import Tree
 from swarm_env.world.safety import ConnectivityViolation
@@ -341,14 +343,14 @@ def preset_options(n: int, preset: str) -> dict[str, Any]:
 
 
 def env_options_for(target_kind: str | None) -> dict[str, Any]:
-    """The env objective for a target kind (see the module docstring)."""
-    if target_kind == "star":
-        return {"objective": "lambda2", "target": "max"}
-    if target_kind == "path":
-        return {"objective": "lambda2", "target": "min", "lambda2_tol": 1e-9}
+    """The env objective for a target kind (see the module docstring): a goal kind's
+    ``Goal.options`` (:func:`swarm_env.tasks.goals`), else (``"tree"``, ``None``) coverage."""
     if target_kind in ("tree", None):
         return {"objective": "coverage", "target": "max"}
-    raise ValueError(f"unknown target kind {target_kind!r}")
+    try:
+        return dict(goals()[target_kind].options)
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown target kind {target_kind!r}") from None
 
 
 def default_max_steps(n: int) -> int:

@@ -8,7 +8,8 @@ Contract
   (``pettingzoo.make("aec", id, **kwargs)`` gives :func:`swarm_env.topology_v1.env`). It runs
   when this module is imported and is idempotent: an id already registered with the same
   entry point and preset is left alone, so re-importing or reloading never warns.
-* Entry points are ``"module:function"`` strings, so registering imports nothing of the env.
+* Entry points are ``"module:function"`` strings, so registering imports nothing of the env
+  (only the task classes, for their presets).
 * Keyword arguments given to ``make`` set any other :class:`~swarm_env.env.config.SwarmConfig`
   field: ``pettingzoo.make("parallel", "SwarmTopo/Star-v1", n_robots=30)`` is the star task
   with 30 robots. A preset's defining options (the table below) cannot be overridden:
@@ -23,18 +24,22 @@ Contract
 
 Ids
 ---
+``SwarmTopo/Topology-v1`` leaves every option at its default, all configurable; every other id
+is a preset of a task (``Task.presets`` in :mod:`swarm_env.tasks`), named
+``SwarmTopo/<preset>-<VERSION>`` (:data:`VERSION` = ``"v1"``), fixing its options on top of
+the :class:`SwarmConfig` defaults:
+
 ================================  ===============================================================
-id                                preset, fixed (on top of the :class:`SwarmConfig` defaults)
+id                                preset, fixed
 ================================  ===============================================================
-``SwarmTopo/Topology-v1``         none: every option at its default, all configurable
 ``SwarmTopo/Star-v1``             ``objective="lambda2", target="max"``
 ``SwarmTopo/Line-v1``             ``objective="lambda2", target="min"``
-``SwarmTopo/Coverage-v1``         ``objective="coverage", target="max"``
 ``SwarmTopo/StarScaled-v1``       Star-v1 with :func:`paper_preset` ``(n_robots)``
+``SwarmTopo/Coverage-v1``         ``objective="coverage", target="max"``
 ================================  ===============================================================
 
 ``Line-v1`` and ``Star-v1`` terminate exactly on the path / the star (decided by degrees, see
-:mod:`swarm_env.env.objectives`); ``lambda2_tol`` matters only for float targets.
+:mod:`swarm_env.tasks.lambda2`); ``lambda2_tol`` matters only for float targets.
 
 ``StarScaled-v1`` is the paper's star setting for larger swarms: every distance grows with
 ``N / 15`` (from ``N = 15`` up) so that the hub's ``N - 1`` leaves fit around it at
@@ -57,7 +62,9 @@ episode limit stays the env's own ``max_steps`` (no ``TimeLimit``).
 
 from __future__ import annotations
 
+import importlib
 import operator
+import re
 from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
@@ -65,63 +72,50 @@ from typing import Any
 import gymnasium
 import pettingzoo
 
+from swarm_env.tasks import Preset, get_task, task_names
+
 __all__ = [
     "ENV_IDS",
     "PRESETS",
-    "coverage_env",
-    "coverage_gym_env",
-    "coverage_parallel_env",
-    "line_env",
-    "line_gym_env",
-    "line_parallel_env",
+    "VERSION",
     "paper_distances",
     "paper_preset",
     "preset_kwargs",
     "register_envs",
-    "star_env",
-    "star_gym_env",
-    "star_parallel_env",
-    "star_scaled_env",
-    "star_scaled_gym_env",
-    "star_scaled_parallel_env",
 ]
 
-_PARALLEL_ENTRY = "swarm_env.topology_v1:parallel_env"
-_AEC_ENTRY = "swarm_env.topology_v1:env"
+#: The env version: the ids' suffix and the versioned module ``swarm_env.topology_<VERSION>``.
+VERSION = "v1"
+_MODULE = f"swarm_env.topology_{VERSION}"
 _GYM_ENTRY = "swarm_env.env.gym_view:SwarmGymEnv"
+_FORMS = ("parallel_env", "env", "gym_env")
 
+# Topology has no preset and goes straight to the versioned module; every other id goes through
+# its _PresetFactory, which alone can tell a preset's value from an override (pettingzoo merges
+# make's kwargs over the registered ones before calling the entry point).
+_TOPOLOGY = f"SwarmTopo/Topology-{VERSION}"
+# id -> (factory attribute prefix, preset): a preset "StarScaled" is SwarmTopo/StarScaled-v1,
+# its factories the module attributes star_scaled_parallel_env, star_scaled_env, ...
+_TASK_PRESETS: dict[str, tuple[str, Preset]] = {
+    f"SwarmTopo/{name}-{VERSION}": (re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower(), p)
+    for t in task_names()
+    for name, p in get_task(t).presets.items()
+}
 #: Preset keyword arguments of every id (read-only).
 PRESETS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
     {
-        "SwarmTopo/Topology-v1": MappingProxyType({}),
-        "SwarmTopo/Star-v1": MappingProxyType({"objective": "lambda2", "target": "max"}),
-        "SwarmTopo/Line-v1": MappingProxyType({"objective": "lambda2", "target": "min"}),
-        "SwarmTopo/Coverage-v1": MappingProxyType({"objective": "coverage", "target": "max"}),
-        "SwarmTopo/StarScaled-v1": MappingProxyType({"objective": "lambda2", "target": "max"}),
+        _TOPOLOGY: MappingProxyType({}),
+        **{i: MappingProxyType(dict(p.options)) for i, (_, p) in _TASK_PRESETS.items()},
     }
 )
-
 #: Every id this package registers.
 ENV_IDS: tuple[str, ...] = tuple(PRESETS)
-
-# Topology-v1 has no preset and goes straight to the versioned module; every other id goes
-# through its _PresetFactory, which alone can tell a preset's value from an override (pettingzoo
-# merges make's kwargs over the registered ones before calling the entry point).
-_ENTRY_POINTS: Mapping[str, tuple[str, str, str]] = MappingProxyType(
+_ENTRY_POINTS: Mapping[str, tuple[str, ...]] = MappingProxyType(
     {
-        "SwarmTopo/Topology-v1": (_PARALLEL_ENTRY, _AEC_ENTRY, _GYM_ENTRY),
+        _TOPOLOGY: (f"{_MODULE}:parallel_env", f"{_MODULE}:env", _GYM_ENTRY),
         **{
-            i: (
-                f"swarm_env.registry:{name}_parallel_env",
-                f"swarm_env.registry:{name}_env",
-                f"swarm_env.registry:{name}_gym_env",
-            )
-            for i, name in (
-                ("SwarmTopo/Star-v1", "star"),
-                ("SwarmTopo/Line-v1", "line"),
-                ("SwarmTopo/Coverage-v1", "coverage"),
-                ("SwarmTopo/StarScaled-v1", "star_scaled"),
-            )
+            i: tuple(f"swarm_env.registry:{a}_{f}" for f in _FORMS)
+            for i, (a, _) in _TASK_PRESETS.items()
         },
     }
 )
@@ -222,7 +216,7 @@ def preset_kwargs(env_id: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
     """
     fixed: dict[str, Any] = dict(PRESETS[env_id])
     source = ""
-    if env_id == "SwarmTopo/StarScaled-v1":
+    if env_id in _TASK_PRESETS and _TASK_PRESETS[env_id][1].paper_scaled:
         n = kwargs.get("n_robots", _BASE_N)
         try:
             fixed.update(paper_preset(n))
@@ -238,7 +232,7 @@ def preset_kwargs(env_id: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
         if key in kwargs and not _same(kwargs[key], value):
             raise ValueError(
                 f"{env_id} fixes {key} = {value!r}{source}; got {key} = {kwargs[key]!r} "
-                "(SwarmTopo/Topology-v1 leaves every option free)"
+                f"({_TOPOLOGY} leaves every option free)"
             )
     if "world_options" in fixed:
         given = kwargs.get("world_options") or {}
@@ -248,7 +242,7 @@ def preset_kwargs(env_id: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
             if key in given and not _same(given[key], value):
                 raise ValueError(
                     f"{env_id} fixes world_options[{key!r}] = {value!r}{source}; got "
-                    f"{given[key]!r} (SwarmTopo/Topology-v1 leaves every option free)"
+                    f"{given[key]!r} ({_TOPOLOGY} leaves every option free)"
                 )
         out["world_options"] = {**fixed["world_options"], **given}
     return out
@@ -277,27 +271,15 @@ class _PresetFactory:
             from swarm_env.env.gym_view import SwarmGymEnv
 
             return SwarmGymEnv(**options)
-        from swarm_env import topology_v1
-
-        return getattr(topology_v1, self.form)(**options)
+        return getattr(importlib.import_module(_MODULE), self.form)(**options)
 
     def __repr__(self) -> str:
         return f"<{self.env_id} {self.form} factory>"
 
 
-star_parallel_env = _PresetFactory("SwarmTopo/Star-v1", "parallel_env")
-star_env = _PresetFactory("SwarmTopo/Star-v1", "env")
-star_gym_env = _PresetFactory("SwarmTopo/Star-v1", "gym_env")
-line_parallel_env = _PresetFactory("SwarmTopo/Line-v1", "parallel_env")
-line_env = _PresetFactory("SwarmTopo/Line-v1", "env")
-line_gym_env = _PresetFactory("SwarmTopo/Line-v1", "gym_env")
-coverage_parallel_env = _PresetFactory("SwarmTopo/Coverage-v1", "parallel_env")
-coverage_env = _PresetFactory("SwarmTopo/Coverage-v1", "env")
-coverage_gym_env = _PresetFactory("SwarmTopo/Coverage-v1", "gym_env")
-#: ``SwarmTopo/StarScaled-v1``: the star task with distances scaled by ``n_robots / 15``.
-star_scaled_parallel_env = _PresetFactory("SwarmTopo/StarScaled-v1", "parallel_env")
-star_scaled_env = _PresetFactory("SwarmTopo/StarScaled-v1", "env")
-star_scaled_gym_env = _PresetFactory("SwarmTopo/StarScaled-v1", "gym_env")
+for _id, (_attr, _) in _TASK_PRESETS.items():
+    for _form in _FORMS:
+        globals()[f"{_attr}_{_form}"] = _PresetFactory(_id, _form)
 
 
 def _register(env_type: str, env_id: str, entry_point: str, kwargs: Mapping[str, Any]) -> None:
@@ -316,8 +298,10 @@ def _register(env_type: str, env_id: str, entry_point: str, kwargs: Mapping[str,
 
 def _register_gym(env_id: str, entry_point: str, kwargs: Mapping[str, Any]) -> None:
     existing = gymnasium.registry.get(env_id)
-    if existing is not None and existing.entry_point == entry_point and existing.kwargs == dict(
-        kwargs
+    if (
+        existing is not None
+        and existing.entry_point == entry_point
+        and existing.kwargs == dict(kwargs)
     ):
         return
     gymnasium.register(env_id, entry_point=entry_point, kwargs=dict(kwargs))

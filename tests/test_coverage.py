@@ -28,7 +28,7 @@ from shapely import affinity
 from shapely.geometry import Point
 from shapely.ops import unary_union
 
-from swarm_env.env.coverage import convex_hull_area, coverage_area
+from swarm_env.tasks.coverage import convex_hull_area, coverage_area
 
 QUAD_SEGS = 256
 M = 4 * QUAD_SEGS

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from swarm_env.env.actions import sample_masked
-from swarm_env.env.objectives import TASK_DIM
 from swarm_env.env.observations import TreeArrays
 from swarm_env.env.parallel_env import (
     ResetArrays,
@@ -21,6 +20,7 @@ from swarm_env.env.parallel_env import (
     observe_swarm,
     parallel_env,
 )
+from swarm_env.tasks import TASK_DIM
 from swarm_env.topology.operations import LeafTransfer, SuperLeafTransfer
 from swarm_env.topology.tree import Tree
 

@@ -10,8 +10,9 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from swarm_env.env.config import SwarmConfig, star_lambda2
+from swarm_env.env.config import SwarmConfig
 from swarm_env.env.parallel_env import SwarmEnv, parallel_env
+from swarm_env.tasks.lambda2 import star_lambda2
 from swarm_env.topology.spectral import path_lambda2
 from swarm_env.topology.tree import Tree
 

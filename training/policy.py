@@ -365,20 +365,15 @@ def target_kind_of_env(env_kwargs: Mapping[str, Any]) -> str | None:
     """The evaluation target of a training env: ``"star"`` for ``lambda2``/``"max"``,
     ``"path"`` for ``lambda2``/``"min"``, ``None`` for ``coverage`` (no topology target).
 
-    Raises ``ValueError`` for a float λ2 target (no benchmark target matches it).
+    The kind of the task's goal for the target (``Task.goal_for``), ``None`` for a task without
+    goals. Raises ``ValueError`` for a float λ2 target (no benchmark target matches it).
     """
-    objective = env_kwargs.get("objective", "lambda2")
-    target = env_kwargs.get("target", "max")
-    if objective == "coverage":
-        return None
-    if objective == "lambda2" and target == "max":
-        return "star"
-    if objective == "lambda2" and target == "min":
-        return "path"
-    raise ValueError(
-        f"no evaluation target for objective {objective!r} with target {target!r} "
-        "(only λ2 'max' / 'min' and coverage)"
-    )
+    from swarm_env.env.config import SwarmConfig
+    from swarm_env.tasks import get_task
+
+    task = get_task(env_kwargs.get("objective", SwarmConfig.objective))
+    goal = task.goal_for(env_kwargs.get("target", SwarmConfig.target))
+    return None if goal is None else goal.kind
 
 
 # ---------------------------------------------------------------------- records

@@ -28,21 +28,13 @@ from typing import Any
 import numpy as np
 
 from swarm_env.env.observations import DEGREE_ENCODINGS
+from swarm_env.tasks import get_task, task_names
 from swarm_env.topology.errors import InvalidTreeError
-from swarm_env.topology.spectral import path_lambda2
 from swarm_env.topology.tree import Tree
 from swarm_env.world.params import COORDINATE_RESOLUTION, DERIVED_LENGTHS, WorldParams
 
-__all__ = [
-    "MAX_SUPPORTED_ROBOTS",
-    "OBJECTIVES",
-    "PHYSICS",
-    "SLOT_VISIBILITY",
-    "SwarmConfig",
-    "star_lambda2",
-]
+__all__ = ["MAX_SUPPORTED_ROBOTS", "PHYSICS", "SLOT_VISIBILITY", "SwarmConfig"]
 
-OBJECTIVES: tuple[str, ...] = ("lambda2", "coverage")
 #: Rules choosing the ``K`` visible neighbours of a robot with more than ``K`` (see
 #: :mod:`swarm_env.env.observations`); the first is the default (``topology_v1``).
 SLOT_VISIBILITY: tuple[str, ...] = ("internal_first", "nearest")
@@ -53,11 +45,6 @@ PHYSICS: tuple[str, ...] = ("reference", "fused")
 MAX_SUPPORTED_ROBOTS = 1000
 _TREE_NAMES = ("random", "path", "star")
 _RENDER_MODES = (None, "human", "rgb_array")
-
-
-def star_lambda2(n: int) -> float:
-    """λ2 of the star on ``n >= 2`` nodes: 1, except the single edge (``n = 2``), where it is 2."""
-    return 2.0 if n == 2 else 1.0
 
 
 def _int(name: str, value: Any, minimum: int) -> int:
@@ -140,12 +127,13 @@ class SwarmConfig:
         A pending operation that has not committed after this long aborts, ``>= dt`` (10 s).
     max_steps : int
         Truncation horizon in environment steps, ``>= 1`` (500).
-    objective : {"lambda2", "coverage"}
-        Team task: reach a target λ2 of the tree, or maximise the union-of-disks coverage.
+    objective : {"lambda2", "coverage"} or another registered task name
+        Team task (:mod:`swarm_env.tasks`): reach a target λ2 of the tree, or maximise the
+        union-of-disks coverage.
     target : {"max", "min"} or float
-        For ``"lambda2"``: ``"max"`` (star, λ2 = 1), ``"min"`` (path, λ2 = 2(1 - cos(π/N))) or a
-        value in that closed interval. For ``"coverage"`` only ``"max"``. (For ``N = 2`` the only
-        tree has λ2 = 2, so the interval is ``[2, 2]``.)
+        Checked by the task (``Task.check_target``). ``"lambda2"``: ``"max"`` (star, λ2 = 1),
+        ``"min"`` (path, λ2 = 2(1 - cos(π/N))) or a value in that closed interval (``[2, 2]`` for
+        ``N = 2``). ``"coverage"``: only ``"max"``.
     lambda2_tol : float
         Relative tolerance of the λ2 target test used by the ``"lambda2"`` objective's
         termination, ``0 < lambda2_tol < 1``: the target counts as met when
@@ -330,8 +318,9 @@ class SwarmConfig:
         put(self, "world_options", MappingProxyType(dict(opts)))
         params = self.world_params()
 
-        put(self, "objective", _choice("objective", self.objective, OBJECTIVES))
-        self._check_target()
+        put(self, "objective", _choice("objective", self.objective, task_names()))
+        t = self.target if isinstance(self.target, str) else _real("target", self.target)
+        put(self, "target", get_task(self.objective).check_target(t, self.n_robots))
         tol = _real("lambda2_tol", self.lambda2_tol, positive=True)
         if tol >= 1:
             raise ValueError(f"lambda2_tol = {tol!r} is invalid: lambda2_tol must be < 1")
@@ -358,31 +347,6 @@ class SwarmConfig:
         put(self, "potential_scale", _real("potential_scale", self.potential_scale, positive=True))
         put(self, "info_metrics", _choice("info_metrics", self.info_metrics, ("basic", "full")))
         put(self, "physics", _choice("physics", self.physics, PHYSICS))
-
-    def _check_target(self) -> None:
-        t = self.target
-        if isinstance(t, str):
-            allowed = ("max", "min") if self.objective == "lambda2" else ("max",)
-            if t not in allowed:
-                raise ValueError(
-                    f"target = {t!r} is invalid: for objective {self.objective!r} target must be "
-                    f"one of {allowed}" + (" or a float" if self.objective == "lambda2" else "")
-                )
-            return
-        if self.objective != "lambda2":
-            raise ValueError(
-                f"target = {t!r} is invalid: objective {self.objective!r} only takes target 'max'"
-            )
-        v = _real("target", t)
-        lo, hi = path_lambda2(self.n_robots), star_lambda2(self.n_robots)
-        # The interval ends are themselves computed, so admit them up to rounding.
-        eps = 1e-12 * hi
-        if not lo - eps <= v <= hi + eps:
-            raise ValueError(
-                f"target = {v!r} is invalid: a λ2 target for N = {self.n_robots} must lie in "
-                f"[2(1 - cos(pi/N)), {hi:g}] = [{lo:.6g}, {hi:g}] (path .. star)"
-            )
-        object.__setattr__(self, "target", v)
 
     def _check_tree(self, t: Any) -> str | Tree:
         n = self.n_robots

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import operator
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -16,10 +16,10 @@ from pettingzoo import ParallelEnv
 
 from swarm_env.env.actions import ActionCodec
 from swarm_env.env.config import SwarmConfig
-from swarm_env.env.coverage import convex_hull_area, coverage_area
-from swarm_env.env.objectives import TASK_DIM, TaskState, make_objective
 from swarm_env.env.observations import ObservationLayout, TreeArrays, neighbor_slots
 from swarm_env.env.scheduler import Scheduler
+from swarm_env.tasks import TASK_DIM, TaskState, make_task
+from swarm_env.tasks.coverage import convex_hull_area, coverage_area
 from swarm_env.topology.operations import Operation
 from swarm_env.topology.spectral import algebraic_connectivity, algebraic_connectivity_of
 from swarm_env.topology.tree import Tree
@@ -36,6 +36,12 @@ __all__ = ["ResetArrays", "StepArrays", "SwarmEnv", "observe_swarm", "parallel_e
 _RESET_OPTIONS = ("initial_tree", "positions")
 _INT_TYPES = (int, np.integer)  # the types an action dict's values take the fast path with
 _COUNTERS = ("started", "committed", "aborted", "rejected", "illegal")
+#: Info metrics beyond ``lambda2_tree`` (``info_metrics="full"``, or a task's ``metrics``).
+_METRICS: dict[str, Callable[[np.ndarray, SwarmConfig], float]] = {
+    "lambda2_graph": lambda pos, cfg: _disk_graph_lambda2(pos, cfg.R_range),
+    "coverage": lambda pos, cfg: coverage_area(pos, cfg.r_sense),
+    "hull_area": lambda pos, cfg: convex_hull_area(pos),
+}
 
 
 class StepArrays(NamedTuple):
@@ -125,7 +131,7 @@ class SwarmEnv(ParallelEnv):
         potential_scale * (Φ_after - Φ_before)
         - op_cost * started - reject_cost * rejected - illegal_cost * illegal - abort_cost * aborted
 
-    where Φ is the objective's potential (:mod:`swarm_env.env.objectives`) and the counts are
+    where Φ is the task's potential (:mod:`swarm_env.tasks`) and the counts are
     team totals for the step. Shaping by a potential difference leaves the optimum unchanged.
 
     ## Starting State
@@ -146,7 +152,7 @@ class SwarmEnv(ParallelEnv):
 
     ## Episode End
 
-    1. Termination: the objective's target is met (``objective.done``) and no operation is
+    1. Termination: the task's target is met (``task.done``) and no operation is
        pending. All robots terminate together.
     2. Truncation: ``max_steps`` (alias ``max_cycles``) steps have passed without termination.
 
@@ -170,8 +176,8 @@ class SwarmEnv(ParallelEnv):
     the action dict do nothing.
 
     ``infos[agent]``: ``lambda2_tree``, ``lambda2_graph``, ``coverage``, ``hull_area`` (the
-    latter three present only with ``info_metrics="full"``, and ``coverage`` also under the
-    coverage objective; a metric not computed is absent, never NaN), ``potential``, ``ops_<c>``
+    latter three present only with ``info_metrics="full"``, or when the task needs them,
+    ``Task.metrics``; a metric not computed is absent, never NaN), ``potential``, ``ops_<c>``
     and ``ops_<c>_total`` for ``c`` in started, committed, aborted, rejected, illegal (this
     step / cumulative), ``n_pending``,
     ``degree_histogram`` (``h[d]`` robots of degree ``d``, length ``N``, read-only), ``time``
@@ -231,11 +237,13 @@ class SwarmEnv(ParallelEnv):
 
         self.codec = ActionCodec(K)
         self.layout = ObservationLayout(K, TASK_DIM, config.degree_encoding)
-        self.objective = make_objective(config)
-        task = np.asarray(self.objective.task_features(), dtype=np.float32)
-        if task.shape != (TASK_DIM,):
-            raise ValueError(f"objective task features have shape {task.shape}, not ({TASK_DIM},)")
-        self._task = task
+        self.task = make_task(config)
+        self._task = task = np.asarray(self.task.task_features(), dtype=np.float32)
+        if task.shape != (TASK_DIM,) or not set(self.task.metrics) <= _METRICS.keys():
+            raise ValueError(
+                f"task {self.task.name!r} has features of shape {task.shape} (must be "
+                f"({TASK_DIM},)) or metrics {self.task.metrics} not among {tuple(_METRICS)}"
+            )
         task_low = np.minimum(task, 0).astype(np.float32)
         task_high = np.maximum(task, 1).astype(np.float32)
         low, high = self.layout.bounds(N, task_low, task_high)
@@ -375,7 +383,7 @@ class SwarmEnv(ParallelEnv):
         self._accepted = np.zeros(self.n, bool)
         self._set_tree(tree)
         self._observe()
-        self._potential = self.objective.potential(self._task_state())
+        self._potential = self.task.potential(self._task_state())
 
     def step(
         self, actions: Mapping[str, Any]
@@ -540,7 +548,7 @@ class SwarmEnv(ParallelEnv):
 
         self._observe()
         state = self._task_state()
-        phi = self.objective.potential(state)
+        phi = self.task.potential(state)
         reward = cfg.potential_scale * (phi - self._potential) - (
             cfg.op_cost * n_started
             + cfg.reject_cost * counts["rejected"]
@@ -548,7 +556,7 @@ class SwarmEnv(ParallelEnv):
             + cfg.abort_cost * len(aborts)
         )
         self._potential = phi
-        terminated = bool(self.objective.done(state)) and not sched.pending
+        terminated = bool(self.task.done(state)) and not sched.pending
         truncated = not terminated and self._steps >= cfg.max_steps
         if terminated or truncated:
             self.agents = []
@@ -734,7 +742,7 @@ class SwarmEnv(ParallelEnv):
     def _observe(self) -> None:
         """Recompute the positions snapshot, slots, masks and observations after a change."""
         self._positions = np.array(self._world.positions)
-        self._covered: float | None = None  # coverage_area of these positions, once computed
+        self._metrics: dict[str, float] = {}  # metrics of these positions, once computed
         self._slots, self._mask, self._obs = observe_swarm(
             self.codec,
             self.layout,
@@ -761,15 +769,14 @@ class SwarmEnv(ParallelEnv):
             lambda2=self._lambda2,
             n_pending=len(self._scheduler.pending),
             n=self.n,
-            coverage=self._coverage() if self.config.objective == "coverage" else None,
+            metrics={k: self._metric(k) for k in self.task.metrics},
         )
 
-    def _coverage(self) -> float:
-        """:func:`coverage_area` of the current positions at ``r_sense`` (the objective's
-        too), computed once per observation: the reward and the infos both read it."""
-        if self._covered is None:
-            self._covered = coverage_area(self._positions, self.config.r_sense)
-        return self._covered
+    def _metric(self, name: str) -> float:
+        """Info metric ``name`` of these positions, once per observation (reward and infos)."""
+        if name not in self._metrics:
+            self._metrics[name] = _METRICS[name](self._positions, self.config)
+        return self._metrics[name]
 
     def _infos(self) -> dict[str, dict[str, Any]]:
         infos = self.robot_infos(self._shared_info(), self._accepted)
@@ -777,17 +784,11 @@ class SwarmEnv(ParallelEnv):
 
     def _shared_info(self) -> dict[str, Any]:
         """The infos every robot shares (all keys but ``accepted``), fresh each call."""
-        cfg = self.config
-        pos = self._positions
         shared: dict[str, Any] = {"lambda2_tree": self._lambda2}
         # Metrics not computed are left out, not NaN: NaN != NaN breaks every equality check
         # on infos (PettingZoo's seed tests among them).
-        if cfg.info_metrics == "full":
-            shared["lambda2_graph"] = _disk_graph_lambda2(pos, cfg.R_range)
-            shared["coverage"] = self._coverage()
-            shared["hull_area"] = convex_hull_area(pos)
-        elif cfg.objective == "coverage":
-            shared["coverage"] = self._coverage()
+        full = self.config.info_metrics == "full"
+        shared.update((k, self._metric(k)) for k in _METRICS if full or k in self.task.metrics)
         shared["potential"] = self._potential
         for k in _COUNTERS:
             shared[f"ops_{k}"] = self._counts[k]
@@ -915,7 +916,6 @@ def _request_args(
         s2 = second[a]
         y[t] = slots[r, s2] if s2 >= 0 else n
     return codes, x, y
-
 
 
 def _disk_graph_lambda2(positions: np.ndarray, radius: float) -> float:

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from swarm_env.env.coverage import coverage_area
+from swarm_env.tasks.coverage import coverage_area
 from swarm_env.topology.spectral import algebraic_connectivity
 
 __all__ = ["FRAME_SIZE", "HumanViewer", "render_frame"]

@@ -1,4 +1,4 @@
-"""Oracle for :func:`swarm_env.env.coverage.coverage_area`: the union-of-disks area, plainly.
+"""Oracle for :func:`swarm_env.tasks.coverage.coverage_area`: the union-of-disks area, plainly.
 
 Every pair of centres is examined (no cell list), each circle's covered arcs are collected as
 angle intervals, sorted and merged by Python's ``sorted``, and Green's theorem is summed over

@@ -1,52 +1,48 @@
-"""Coverage geometry: the exact area of a union of equal disks, and the convex-hull area.
+"""``coverage``: maximise the area covered by the robots' sensing disks; its geometry.
 
 Contract
 --------
-* :func:`coverage_area` returns the area of the union of the disks of radius ``r``
-  centred at ``positions`` -- exactly, up to floating-point rounding (no raster, no
-  polygon approximation). It is what the ``coverage`` objective rewards.
+* :class:`CoverageTask`: ``Φ = A / (N π r²)``, the area ``A`` of the union of the robots' disks
+  of radius ``r = r_sense`` (``SwarmConfig.r_sense``, default ``R_mission / 2``) as a fraction of
+  its upper bound, ``N`` disjoint disks, so ``Φ`` lies in ``[1/N, 1]``. No target: it never
+  terminates an episode (only truncation does). Target ``"max"`` only. Task features
+  ``[0, 1, 1, r_sense / R_range]``. It needs the env metric ``"coverage"``
+  (= :func:`coverage_area` of the positions at ``r_sense``). Preset ``Coverage``; no goal.
+* :func:`coverage_area` returns the area of the union of the disks of radius ``r`` centred at
+  ``positions`` -- exactly, up to floating-point rounding (no raster, no polygon approximation).
 * :func:`convex_hull_area` returns the area of the convex hull of ``positions``; 0 for
   fewer than three distinct points or for collinear points.
 
-Both are pure functions of their arguments, raise :class:`ValueError` on malformed input
-(wrong shape, non-finite values, a non-positive radius) and never modify their inputs.
+Both functions are pure, raise :class:`ValueError` on malformed input (wrong shape, non-finite
+values, a non-positive radius) and never modify their inputs.
 
 Method (``coverage_area``)
 --------------------------
-Green's theorem turns the area of a region into a line integral over its boundary,
-``A = 1/2 \\oint (x dy - y dx)``. The boundary of a union of disks is made of the arcs of
-the circles that no other disk covers, each traversed counter-clockwise around its own
-circle (which is clockwise around a hole, as Green's theorem needs). For an arc of the
-circle with centre ``(cx, cy)`` and radius ``r`` from angle ``t1`` to ``t2``::
-
-    1/2 * [ r^2 (t2 - t1) + r cx (sin t2 - sin t1) - r cy (cos t2 - cos t1) ]
-
-Disk ``j`` at distance ``0 < d < 2r`` from disk ``i`` covers the arc of circle ``i``
-centred on the bearing of ``j`` with half-width ``arccos(d / 2r)``. The covered intervals of
-each circle are sorted and merged (a running maximum of their ends); the gaps between them
-are the boundary arcs. The sweep is compiled (numba): one circle at a time, its overlapping
-neighbours found in a cell list of side ``2r`` (wider for swarms spanning more than ``1e9``
-disk diameters, so that the int64 cell keys cannot overflow), its covered intervals sorted in
-place. Cost: ``O(N + P log P)`` for ``P`` overlapping pairs. The tests check it against shapely,
-a grid bracket and a vectorised numpy oracle.
-
-Degenerate cases: all disks share one radius, so one disk contains another only when the
-two coincide; coincident centres (found as zero-length pairs) are merged before the
-sweep, since a union counts a disk once. Tangent disks (``d == 2r``) touch in a point
-and do not overlap. Centres are shifted to their mean before summing, so the terms of
-Green's sum stay of the size of the swarm rather than of its absolute coordinates.
+Green's theorem, ``A = 1/2 \\oint (x dy - y dx)``, over the boundary of the union: the arcs of
+each circle that no other disk covers, counter-clockwise around their own circle. An arc of the
+circle with centre ``(cx, cy)`` from angle ``t1`` to ``t2`` contributes
+``1/2 [r^2 (t2 - t1) + r cx (sin t2 - sin t1) - r cy (cos t2 - cos t1)]``. Disk ``j`` at
+distance ``0 < d < 2r`` covers the arc of circle ``i`` centred on the bearing of ``j`` with
+half-width ``arccos(d / 2r)``; each circle's covered intervals are sorted and merged, and the
+gaps are the boundary arcs. The compiled sweep (numba) finds overlapping neighbours in a cell
+list of side ``2r`` (wider beyond ``1e9`` cells per axis, so int64 cell keys cannot overflow):
+``O(N + P log P)`` for ``P`` overlapping pairs. Coincident centres count once; tangent disks do
+not overlap; centres are shifted to their mean so Green's terms stay of the swarm's size.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull, QhullError
 
-__all__ = ["convex_hull_area", "coverage_area"]
+from swarm_env.tasks.base import Preset, Task, TaskState, features, register
+
+__all__ = ["CoverageTask", "convex_hull_area", "coverage_area"]
 
 # At most this many cells per axis: keeps the int64 cell keys far from overflow.
 _MAX_CELLS = 1e9
@@ -185,33 +181,12 @@ def _union_area(pts: np.ndarray, radius: float) -> float:
 
 
 def coverage_area(positions: ArrayLike, r: float) -> float:
-    """Area of the union of the disks of radius ``r`` centred at ``positions``.
+    """Area (m²) of the union of the disks of radius ``r > 0`` centred at the ``(N, 2)``
+    ``positions`` (``N = 0`` gives 0), exact up to rounding (method: module docstring).
 
-    Parameters
-    ----------
-    positions : array_like, shape (N, 2)
-        Disk centres (metres). ``N = 0`` is allowed and gives 0.
-    r : float
-        Common disk radius, > 0 (metres).
+    Coincident centres count once; the result lies between ``pi r^2`` (all centres equal) and
+    ``N pi r^2`` (pairwise at least ``2r`` apart). ``ValueError`` for a malformed argument.
 
-    Returns
-    -------
-    float
-        The exact area of the union (square metres), up to floating-point rounding.
-
-    Raises
-    ------
-    ValueError
-        If ``positions`` is not an ``(N, 2)`` finite array or ``r`` is not positive and finite.
-
-    Notes
-    -----
-    See the module docstring for the method (Green's theorem over the uncovered arcs).
-    Coincident centres count once. The result lies between ``pi r^2`` (all centres equal)
-    and ``N pi r^2`` (pairwise at least ``2r`` apart).
-
-    Examples
-    --------
     >>> round(coverage_area([[0.0, 0.0], [1.0, 0.0]], 1.0), 6)  # two unit disks, 1 apart
     5.054816
     """
@@ -228,31 +203,13 @@ def coverage_area(positions: ArrayLike, r: float) -> float:
 
 
 def convex_hull_area(positions: ArrayLike) -> float:
-    """Area of the convex hull of ``positions``.
+    """Area (m²) of the convex hull of the ``(N, 2)`` ``positions``; 0 for fewer than three
+    distinct points and for collinear ones. ``ValueError`` for a malformed argument.
 
-    Parameters
-    ----------
-    positions : array_like, shape (N, 2)
-        Planar points (metres).
-
-    Returns
-    -------
-    float
-        The hull's area (square metres); 0 for fewer than three distinct points and for
-        collinear points.
-
-    Raises
-    ------
-    ValueError
-        If ``positions`` is not an ``(N, 2)`` finite array.
-
-    Notes
-    -----
-    Uses :class:`scipy.spatial.ConvexHull` (Qhull; in 2-D its ``volume`` is the area).
-    Qhull refuses flat input; the points are then tested for collinearity (second singular
-    value of the centred points below ``1e-9`` times the first, i.e. the hull is thinner than
-    a billionth of its length) and give 0, otherwise Qhull is re-run with joggled input
-    (``QJ``), whose relative error is about ``1e-11``.
+    Qhull (:class:`scipy.spatial.ConvexHull`; in 2-D its ``volume`` is the area) refuses flat
+    input; the points are then tested for collinearity (second singular value of the centred
+    points below ``1e-9`` times the first) and give 0, else Qhull is re-run with joggled input
+    (``QJ``, relative error about ``1e-11``).
     """
     pts = _as_points(positions)
     if len(pts) < 3:
@@ -268,3 +225,30 @@ def convex_hull_area(positions: ArrayLike) -> float:
         if sv[1] <= 1e-9 * sv[0]:
             return 0.0
         return float(ConvexHull(pts, qhull_options="QJ").volume)
+
+
+@register
+class CoverageTask(Task):
+    """The coverage task of a ``SwarmConfig`` (reads ``r_sense``, ``n_robots``, ``R_range``)."""
+
+    name = "coverage"
+    metrics = ("coverage",)
+    presets = {"Coverage": Preset({"objective": "coverage", "target": "max"})}
+
+    def __init__(self, config: Any) -> None:
+        self.r_sense = float(config.r_sense)
+        self.n = config.n_robots
+        self._norm = self.n * math.pi * self.r_sense * self.r_sense
+        self._features = features(0.0, 1.0, 1.0, self.r_sense / config.R_range)
+
+    def potential(self, state: TaskState) -> float:
+        """Covered area / ``(N π r_sense²)``, in ``[1/N, 1]``."""
+        return state.metrics["coverage"] / self._norm
+
+    def target_met(self, state: TaskState) -> bool:
+        """Never: coverage has no target; episodes end by truncation."""
+        return False
+
+    def task_features(self) -> np.ndarray:
+        """``[0, 1, 1, r_sense / R_range]``."""
+        return self._features

@@ -1,0 +1,187 @@
+"""The task interface (:class:`Task`), what a task sees (:class:`TaskState`), and the registry.
+
+Contract
+--------
+A task is one class that holds everything defining it; the world and the scheduler never import
+it, and the env asks it rather than testing its name:
+
+* :attr:`Task.name` -- the value of ``SwarmConfig.objective`` that selects it;
+  :meth:`Task.check_target` validates (and normalises) ``SwarmConfig.target`` for it.
+* ``Task(config)`` -- built by the env from a validated ``SwarmConfig``.
+* ``potential(state) -> float`` -- the env rewards ``potential_scale * (Φ(s') - Φ(s))`` minus the
+  operation costs, a potential difference (it leaves the optimal policies unchanged).
+* ``target_met(state)``; ``done(state)`` = ``target_met(state)`` and ``state.n_pending == 0``.
+* ``task_features() -> (TASK_DIM,) float32``, read-only: the task part of every robot's
+  observation, laid out as :data:`TASK_FEATURES` for every task; no global quantity and nothing
+  that depends on ``N``. The observation bounds of each feature are ``[min(f, 0), max(f, 1)]``.
+* :attr:`Task.metrics` -- env metrics the potential reads from ``state.metrics`` (names of the
+  ``info_metrics="full"`` infos, e.g. ``"coverage"``); the env computes them every step and
+  also reports them in the infos under ``info_metrics="basic"``.
+* :attr:`Task.presets` -- registered ids (``SwarmTopo/<name>-<version>``, built by
+  :mod:`swarm_env.registry`) and the options each fixes; :attr:`Task.goals` -- the topologies it
+  pursues as evaluation measures them (:class:`Goal`, :meth:`Task.goal_for`).
+
+:func:`register` adds a task class (usable as a decorator); :func:`get_task` and
+:func:`task_names` read the registry, :func:`goals` every registered task's goals by kind.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+#: Names of the task features, in order (the same layout for every task).
+TASK_FEATURES = ("objective_lambda2", "objective_coverage", "target", "r_sense_over_R_range")
+#: Length of :meth:`Task.task_features`.
+TASK_DIM: int = len(TASK_FEATURES)
+
+
+@dataclass(frozen=True)
+class TaskState:
+    """The state after a reset or step, as a task sees it (built by the env, not validated).
+
+    ``tree`` the communication tree; ``positions`` ``(N, 2)`` metres; ``lambda2`` λ2 of the
+    tree (> 0); ``n_pending`` operations accepted and neither committed nor aborted; ``n`` the
+    number of robots; ``metrics`` the task's :attr:`Task.metrics` of these positions.
+    """
+
+    tree: Any
+    positions: np.ndarray
+    lambda2: float
+    n_pending: int
+    n: int
+    metrics: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A registered id's fixed options; ``paper_scaled``: also fix
+    :func:`swarm_env.registry.paper_preset` ``(n_robots)`` (distances, timeout, robot size)."""
+
+    options: Mapping[str, Any]
+    paper_scaled: bool = False
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A topology a task pursues, as ``evaluation.metrics.Target`` measures it.
+
+    ``kind`` the target kind (``"star"``); ``options`` the env options evaluation runs it under;
+    ``reached(tree)`` the topology test; ``lower_bound(tree)`` operations any sequence needs from
+    ``tree``; ``arrangement`` the name of the formation criterion (``evaluation.metrics``);
+    ``baseline`` the name of the rule policy that builds it (``baselines``).
+    """
+
+    kind: str
+    options: Mapping[str, Any]
+    reached: Callable[[Any], bool]
+    lower_bound: Callable[[Any], int]
+    arrangement: str
+    baseline: str
+
+
+class Task(ABC):
+    """A team task; see the module docstring for the contract of each member."""
+
+    name: ClassVar[str]
+    #: The string targets the task accepts (the first is the default's, ``"max"``).
+    targets: ClassVar[tuple[str, ...]] = ("max",)
+    metrics: ClassVar[tuple[str, ...]] = ()
+    presets: ClassVar[Mapping[str, Preset]] = {}
+    goals: ClassVar[tuple[Goal, ...]] = ()
+
+    @classmethod
+    def check_target(cls, target: str | float, n: int) -> str | float:
+        """``target`` if the task accepts it for ``n`` robots, else ``ValueError`` naming it.
+        The env's configuration has already checked that a non-string is a finite real."""
+        if isinstance(target, str) and target in cls.targets:
+            return target
+        if isinstance(target, str):
+            raise ValueError(
+                f"target = {target!r} is invalid: for objective {cls.name!r} target must be one "
+                f"of {cls.targets}"
+            )
+        raise ValueError(
+            f"target = {target!r} is invalid: objective {cls.name!r} only takes target "
+            + " or ".join(map(repr, cls.targets))
+        )
+
+    @classmethod
+    def goal_for(cls, target: str | float) -> Goal | None:
+        """The goal whose options have ``target``; ``None`` for a task without goals.
+
+        Raises ``ValueError`` if the task has goals but none for ``target``."""
+        for g in cls.goals:
+            if g.options.get("target") == target:
+                return g
+        if cls.goals:
+            raise ValueError(
+                f"no evaluation target for objective {cls.name!r} with target {target!r} "
+                f"(only {[g.options.get('target') for g in cls.goals]})"
+            )
+        return None
+
+    @abstractmethod
+    def potential(self, state: TaskState) -> float:
+        """Shaping potential Φ; larger is better, maximal where the target is met."""
+
+    @abstractmethod
+    def target_met(self, state: TaskState) -> bool:
+        """Whether the task's target holds in ``state``."""
+
+    def done(self, state: TaskState) -> bool:
+        """Terminate: the target is met and no operation is pending."""
+        return state.n_pending == 0 and self.target_met(state)
+
+    @abstractmethod
+    def task_features(self) -> np.ndarray:
+        """The task as every robot sees it: ``(TASK_DIM,)`` float32, read-only."""
+
+
+_TASKS: dict[str, type[Task]] = {}
+
+
+def features(*values: float) -> np.ndarray:
+    """A read-only float32 task-feature vector of :data:`TASK_DIM` values."""
+    out = np.array(values, dtype=np.float32)
+    if out.shape != (TASK_DIM,):
+        raise ValueError(f"task features need {TASK_DIM} values, got {len(values)}")
+    out.setflags(write=False)
+    return out
+
+
+def register(cls: type[Task]) -> type[Task]:
+    """Add a task class under its ``name``; ``ValueError`` if another class has that name."""
+    other = _TASKS.setdefault(cls.name, cls)
+    if other is not cls:
+        raise ValueError(f"task {cls.name!r} is already registered ({other.__qualname__})")
+    return cls
+
+
+def get_task(name: str) -> type[Task]:
+    """The task class registered as ``name``; ``ValueError`` naming the known ones."""
+    try:
+        return _TASKS[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"objective = {name!r} is invalid: objective must be one of {task_names()}"
+        ) from None
+
+
+def task_names() -> tuple[str, ...]:
+    """The registered task names, in registration order."""
+    return tuple(_TASKS)
+
+
+def goals() -> dict[str, Goal]:
+    """Every registered task's goals, by kind."""
+    return {g.kind: g for cls in _TASKS.values() for g in cls.goals}
+
+
+def make_task(config: Any) -> Task:
+    """The task ``config.objective`` names, built from ``config``."""
+    return get_task(config.objective)(config)
