@@ -88,7 +88,7 @@ class Task(ABC):
     """A team task; see the module docstring for the contract of each member."""
 
     name: ClassVar[str]
-    #: The string targets the task accepts (the first is the default's, ``"max"``).
+    #: The string targets it accepts (``SwarmConfig.target`` defaults to ``"max"``).
     targets: ClassVar[tuple[str, ...]] = ("max",)
     metrics: ClassVar[tuple[str, ...]] = ()
     presets: ClassVar[Mapping[str, Preset]] = {}
