@@ -35,10 +35,9 @@ The env terminates when its objective's target is met and nothing is pending (af
 ``env.step`` may not be called). "Arrangement finished" comes *after* the topology, once the
 robots have moved into formation, so the episode must outlive that termination:
 
-* The env is built with the options of the target's task goal (``Goal.options``,
-  :func:`swarm_env.tasks.goals`) -- ``lambda2``/``"max"`` for a star, ``lambda2``/``"min"``
-  (``lambda2_tol = 1e-9``, as the shipped line model) for a path -- so a policy (a learned one
-  included) sees the task features it was trained on. A given tree
+* The env is built with the options of the target's task goal (``Goal.options``) --
+  ``lambda2``/``"max"`` for a star, ``lambda2``/``"min"`` (``lambda2_tol = 1e-9``) for a path --
+  so a policy (a learned one included) sees the task features it was trained on. A given tree
   or no target uses ``coverage``, which never terminates, so those episodes run to
   ``max_steps`` unless the arrangement completes first.
 * After the env terminates, stepping continues as **no-op steps on the env's world**: with no
@@ -343,8 +342,7 @@ def preset_options(n: int, preset: str) -> dict[str, Any]:
 
 
 def env_options_for(target_kind: str | None) -> dict[str, Any]:
-    """The env objective for a target kind (see the module docstring): a goal kind's
-    ``Goal.options`` (:func:`swarm_env.tasks.goals`), else (``"tree"``, ``None``) coverage."""
+    """The env options of a target kind: its task goal's (module docstring), else coverage."""
     if target_kind in ("tree", None):
         return {"objective": "coverage", "target": "max"}
     try:
