@@ -65,7 +65,7 @@ def test_max_potential_increases_and_min_decreases_with_lambda2(a: float, b: flo
     lo, hi = sorted((a, b))
     t = Tree.path(5)
     mx, mn = lam_task("max", n=5), lam_task("min", n=5)
-    if lo < hi:
+    if math.log(lo) < math.log(hi):  # adjacent floats can share a logarithm
         assert mx.potential(state(t, lam=lo)) < mx.potential(state(t, lam=hi))
         assert mn.potential(state(t, lam=lo)) > mn.potential(state(t, lam=hi))
 
