@@ -107,10 +107,10 @@ def run_floor(n: int, steps: int, seed: int) -> float:
 
 
 def run_once(
-    n: int, mode: str, steps: int, seed: int, play: str = "random"
+    n: int, mode: str, steps: int, seed: int, play: str = "random", physics: str = "reference"
 ) -> tuple[float, float, float, float]:
     """``(wall s in env.step, CPU s in env.step, wall s of the whole loop, ops per step)``."""
-    env = parallel_env(n_robots=n, info_metrics=mode)
+    env = parallel_env(n_robots=n, info_metrics=mode, physics=physics)
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
     for _ in range(3):  # warm-up (numba compilation, caches)
@@ -137,7 +137,7 @@ def run_once(
     return in_step, cpu, total, started / steps
 
 
-def bench(sizes, modes, steps_for, runs: int, plays=("random",)) -> None:
+def bench(sizes, modes, steps_for, runs: int, plays=("random",), physics="reference") -> None:
     load = os.getloadavg()[0]
     print(
         f"# {runs} runs per row, median; one thread; load average {load:.2f} on "
@@ -152,7 +152,7 @@ def bench(sizes, modes, steps_for, runs: int, plays=("random",)) -> None:
         steps = steps_for(n, mode)
         res, floors = [], []
         for seed in range(runs):  # interleaved: env run, floor run, env run, ...
-            res.append(run_once(n, mode, steps, seed, play))
+            res.append(run_once(n, mode, steps, seed, play, physics))
             floors.append(run_floor(n, steps, seed))
         env_rate = statistics.median(steps / r[0] for r in res)
         floor_rate = statistics.median(steps / f for f in floors)
@@ -168,14 +168,14 @@ def bench(sizes, modes, steps_for, runs: int, plays=("random",)) -> None:
         )
 
 
-def profile(n: int, mode: str, steps: int) -> None:
-    env = parallel_env(n_robots=n, info_metrics=mode)
+def profile(n: int, mode: str, steps: int, play: str, physics: str) -> None:
+    env = parallel_env(n_robots=n, info_metrics=mode, physics=physics)
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
     acts = []
     prof = cProfile.Profile()
     for _ in range(steps):
-        act = _actions(env, obs, rng)
+        act = _actions(env, obs, rng, play)
         acts.append(act)
         prof.enable()
         obs, *_ = env.step(act)
@@ -194,6 +194,7 @@ def main() -> None:
         "--play", nargs="+", default=["random"], choices=["random", "noop"],
         help="random masked actions and/or every robot idle",
     )
+    ap.add_argument("--physics", default="reference", choices=["reference", "fused"])
     ap.add_argument("--steps", type=int, default=0, help="steps per run (0: by size)")
     ap.add_argument("--profile", type=int, default=0, metavar="N")
     args = ap.parse_args()
@@ -205,9 +206,10 @@ def main() -> None:
         return base if mode == "basic" else max(20, base // 4)
 
     if args.profile:
-        profile(args.profile, args.modes[0], steps_for(args.profile, args.modes[0]))
+        n, mode = args.profile, args.modes[0]
+        profile(n, mode, steps_for(n, mode), args.play[0], args.physics)
     else:
-        bench(args.sizes, args.modes, steps_for, args.runs, args.play)
+        bench(args.sizes, args.modes, steps_for, args.runs, args.play, args.physics)
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ from strategies import trees
 from swarm_env.env.actions import KIND_NAMES, ActionCodec, sample_masked
 from swarm_env.env.observations import TreeArrays, neighbor_slots
 from swarm_env.env.parallel_env import parallel_env
-from swarm_env.env.scheduler import request_footprint
+from swarm_env.env.scheduler import _footprint
 from swarm_env.topology.operations import (
     Leafization,
     LeafTransfer,
@@ -169,10 +169,27 @@ def test_refusal_reason_and_footprint_agree_with_mask(data: st.DataObject) -> No
             if a and mask[j, a]:
                 op = codec.to_operation(j, a, slots[j], tree.n)
                 f, s = codec.first[a], codec.second[a]
-                inv, removed, added = request_footprint(
-                    tree.adjacency, int(codec.kind[a]), j, int(slots[j, f]), int(slots[j, s])
+                arrays = TreeArrays.from_tree(tree)
+                inv, rem, add = (
+                    np.empty(tree.n, np.int64),
+                    np.empty((tree.n, 2), np.int64),
+                    np.empty((tree.n, 2), np.int64),
                 )
-                assert inv[0] == j
+                c = _footprint(
+                    arrays.indptr,
+                    arrays.nbrs,
+                    int(codec.kind[a]),
+                    j,
+                    int(slots[j, f]),
+                    int(slots[j, s]),
+                    inv,
+                    rem,
+                    add,
+                )
+                inv = inv[:c].tolist()
+                removed = list(map(tuple, rem[: c - 2].tolist()))
+                added = list(map(tuple, add[: c - 2].tolist()))
+                assert inv[0] == j and inv[1] == op.k
                 assert frozenset(inv) == op.involved(tree) and len(set(inv)) == len(inv)
                 assert frozenset(added) == op.added_edges(tree) and len(added) == len(set(added))
                 assert frozenset(removed) == op.removed_edges(tree)

@@ -26,25 +26,27 @@ from swarm_env.world.world import World
 
 @pytest.fixture
 def tick_log(monkeypatch):
-    """Check every tree edge after every world tick and edge switch; count both."""
+    """Check every tree edge after every world advance (which checks each of its ticks
+    itself) and edge switch; count ticks and switches."""
     log = {"ticks": 0, "switches": 0}
-    tick, set_edges = World.tick, World.set_edges
+    advance, set_edges = World.advance, World.set_edges
 
     def lengths(w: World) -> np.ndarray:
         e = w.edges
         return np.linalg.norm(w.positions[e[:, 0]] - w.positions[e[:, 1]], axis=1)
 
-    def checked_tick(self, attract_pairs=None):
-        tick(self, attract_pairs)
+    def checked_advance(self, *args):
+        k = advance(self, *args)
         assert lengths(self).max() <= self.params.R_range, "a tree edge exceeds R_range"
-        log["ticks"] += 1
+        log["ticks"] += k
+        return k
 
     def checked_set_edges(self, edges):
         set_edges(self, edges)
         assert lengths(self).max() <= self.params.R_range, "a new link is out of range"
         log["switches"] += 1
 
-    monkeypatch.setattr(World, "tick", checked_tick)
+    monkeypatch.setattr(World, "advance", checked_advance)
     monkeypatch.setattr(World, "set_edges", checked_set_edges)
     return log
 
@@ -60,17 +62,17 @@ def check_step_invariants(env, tree_before: Tree) -> None:
     # The commits of the step, applied in order, explain the new tree.
     assert reduce(lambda t, op: op.apply(t), env.last_commits, tree_before) == tree
     # Locks are exactly the union of the pending operations' (disjoint) involved sets.
-    pend = env._scheduler.pending
+    sched = env._scheduler
     union: set[int] = set()
-    for p in pend:
-        inv = set(p.involved)
-        assert not inv & union, "two pending operations share a robot"
-        union |= inv
-        # Still valid on the current tree, with the same robots involved.
-        assert p.op.involved(tree) == frozenset(p.involved)
-        assert p.op.added_edges(tree) == frozenset(p.added)
+    for op, (inv, removed, added) in zip(sched.pending, sched.footprints(), strict=True):
+        assert not set(inv) & union, "two pending operations share a robot"
+        union |= set(inv)
+        # Still valid on the current tree, with the same robots and edges as at acceptance.
+        assert op.involved(tree) == frozenset(inv) and len(inv) == len(set(inv))
+        assert op.added_edges(tree) == frozenset(added)
+        assert op.removed_edges(tree) == frozenset(removed)
     assert set(np.flatnonzero(env.locked).tolist()) == union
-    assert tuple(p.op for p in pend) == env.pending
+    assert tuple(sched.pending) == env.pending
 
 
 def play(env, steps: int, seed: int, log) -> dict[str, int]:

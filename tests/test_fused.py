@@ -13,11 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarm_env.env.actions import LT
 from swarm_env.env.config import SwarmConfig
 from swarm_env.env.parallel_env import parallel_env
-from swarm_env.env.scheduler import Scheduler
-from swarm_env.topology.tree import Tree
 from swarm_env.world.params import WorldParams
 from swarm_env.world.placement import random_connected_positions, random_spanning_tree
 from swarm_env.world.safety import edge_lengths
@@ -189,19 +186,6 @@ def test_physics_option_is_validated() -> None:
         SwarmConfig(physics="fast")
 
 
-def test_scheduler_timeout_and_skip() -> None:
-    tree = Tree(4, [(0, 1), (1, 2), (0, 3)])
-    s = Scheduler(4, timeout_ticks=7, commit_length=1.0)
-    assert s.ticks_to_timeout() is None
-    ok = s.submit(tree, np.array([1]), np.array([LT]), np.array([2]), np.array([0]))
-    assert ok.tolist() == [True]
-    assert s.ticks_to_timeout() == 7
-    s.skip_ticks(3)
-    assert s.ticks_to_timeout() == 4
-    with pytest.raises(ValueError, match="k must be >= 0"):
-        s.skip_ticks(-1)
-
-
 def _replay(physics: str, seed: int, actions: list[np.ndarray] | None, steps: int):
     env = parallel_env(n_robots=15, max_steps=steps, physics=physics)
     obs, _ = env.reset(seed=seed)
@@ -216,7 +200,7 @@ def _replay(physics: str, seed: int, actions: list[np.ndarray] | None, steps: in
         taken.append(act)
         obs, *_ = env.step(dict(zip(env.possible_agents, act.tolist(), strict=True)))
         positions.append(env.unwrapped._world.positions.copy())
-        edges.append(sorted(map(tuple, env.unwrapped._tree.edge_array().tolist())))
+        edges.append(sorted(map(tuple, env.unwrapped.tree.edge_array().tolist())))
         counts.append(dict(env.unwrapped._counts))
         if not env.agents:
             break

@@ -146,6 +146,10 @@ def test_tree_arrays_equal_the_oracle(n: int, seed: int) -> None:
     np.testing.assert_array_equal(got.edges, edges)
     for g, w in ((got.src, src), (got.dst, dst), (got.degrees, deg)):
         assert g.dtype == np.int64 and np.array_equal(g, w)
+    # The CSR adjacency lists each robot's neighbours as Tree.adjacency does (ascending).
+    adj = Tree(n, edges.tolist()).adjacency if n > 1 else ((),)
+    rows = [got.nbrs[got.indptr[i] : got.indptr[i + 1]].tolist() for i in range(n)]
+    assert rows == [list(a) for a in adj] and got.indptr[-1] == 2 * (n - 1)
 
 
 def test_tree_arrays_keep_a_contiguous_edge_array_and_copy_others() -> None:

@@ -433,7 +433,7 @@ def test_env_reset_observations_identical(monkeypatch) -> None:
         out = []
         for s in seeds:
             obs, infos = env.reset(seed=s)
-            out.append((obs, env._world.positions.copy(), env._tree))
+            out.append((obs, env._world.positions.copy(), env.tree))
         return out
 
     seeds = range(12)

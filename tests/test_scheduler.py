@@ -36,7 +36,8 @@ def test_movers_are_drawn_to_their_new_partner_and_j_k_to_each_other(data) -> No
     op = ActionCodec.make_operation(code, j, x, y)
     op.check(tree)
     sched = Scheduler(tree.n, timeout_ticks=5, commit_length=1.0)
-    ok = sched.submit(tree, *(np.array([v]) for v in (j, code, x, max(y, 0))))
+    sched.reset(tree)
+    ok = sched.submit(*(np.array([v]) for v in (j, code, x, max(y, 0))))
     assert ok.tolist() == [True]
     k = op.k
     movers = sorted({a if b == k else b for a, b in op.added_edges(tree)})
@@ -50,10 +51,59 @@ def test_disjoint_operations_each_contribute_their_own_rows() -> None:
     # Two leafizations on a path 0-1-2-3-4-5-6: L(1, 0) and L(5, 6) lock disjoint robots.
     tree = Tree.path(7)
     sched = Scheduler(7, timeout_ticks=1, commit_length=10.0)
-    ok = sched.submit(tree, np.array([1, 5]), np.array([L, L]), np.array([0, 6]), np.array([0, 0]))
+    sched.reset(tree)
+    ok = sched.submit(np.array([1, 5]), np.array([L, L]), np.array([0, 6]), np.array([0, 0]))
     assert ok.tolist() == [True, True]
     rows = sorted(map(tuple, sched.attract_pairs().tolist()))
     assert rows == sorted([(2, 0), (0, 1), (1, 0), (4, 6), (6, 5), (5, 6)])
+
+
+class _StillWorld:
+    """A world whose robots never move (``advance`` runs every tick it may), for the
+    scheduler's timing: ``stops`` records each call's ``max_ticks``."""
+
+    def __init__(self, positions: np.ndarray) -> None:
+        self.positions = positions
+        self.stops: list[int] = []
+        self.edges: list[np.ndarray] = []
+
+    def advance(self, max_ticks, attract, watch, owner, n_groups, limit2) -> int:
+        self.stops.append(max_ticks)
+        return max_ticks
+
+    def set_edges(self, edges: np.ndarray) -> None:
+        self.edges.append(edges.copy())
+
+
+def test_run_stops_where_an_operation_is_due_and_aborts_it() -> None:
+    tree = Tree(4, [(0, 1), (1, 2), (0, 3)])
+    s = Scheduler(4, timeout_ticks=7, commit_length=1.0)
+    s.reset(tree)
+    assert s.submit(np.array([1]), np.array([LT]), np.array([2]), np.array([0])).tolist() == [True]
+    assert s.locked.tolist() == [True, True, True, False]
+    far = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.0]])  # (2, 0) stays 2 m long
+    world = _StillWorld(far)
+    assert s.run(world, 5) == ([], []) and world.stops == [5] and s.pending
+    commits, aborts = s.run(world, 5)
+    assert world.stops == [5, 2, 3]  # stopped at the timeout tick, 7 ticks after acceptance
+    assert commits == [] and aborts == [ActionCodec.make_operation(LT, 1, 2, 0)]
+    assert not s.locked.any() and s.pending == [] and s.attract_pairs().shape == (0, 2)
+    assert s.tree == tree and world.edges == []
+
+
+def test_run_commits_ready_operations_as_operation_apply_does() -> None:
+    tree = Tree.path(7)
+    s = Scheduler(7, timeout_ticks=50, commit_length=10.0)  # every edge is short enough
+    s.reset(tree)
+    reqs = ([1, 5], [L, LT], [0, 6], [0, 4])  # L(1, 0) and LT(6, 5, 4) on disjoint robots
+    assert s.submit(*map(np.array, reqs)).all()
+    world = _StillWorld(np.c_[np.arange(7.0), np.zeros(7)])
+    commits, aborts = s.run(world, 5)
+    want = [ActionCodec.make_operation(c, j, x, y) for j, c, x, y in zip(*reqs, strict=True)]
+    assert commits == want and aborts == [] and world.stops == [5]
+    assert s.tree == want[1].apply(want[0].apply(tree))
+    assert Tree(7, world.edges[-1].tolist()) == s.tree and np.array_equal(world.edges[-1], s.edges)
+    assert Tree(7, s.arrays.edges.tolist()) == s.tree and not s.locked.any()
 
 
 def test_commit_check_kernel_matches_the_oracle() -> None:

@@ -35,7 +35,8 @@ Each rule is exactly ``Operation.check`` plus "every robot in ``Operation.involv
 (and, for SLT, ``deg(s[l]) >= 2``), read from 2-hop knowledge only (the degrees and locks of the
 neighbours, the number of locked neighbours). :meth:`ActionCodec.masks` computes it for all
 robots at once, by a compiled loop, from a padded ``(N, K)`` slot array whose empty slots hold
-the sentinel ``N``; the tests check it against ``Operation.check`` by brute force.
+the sentinel ``N``; its lock part is :func:`locks_free`, which the scheduler's acceptance uses
+too. The tests check both against ``Operation.check`` and ``Operation.involved`` by brute force.
 :meth:`ActionCodec.refusal_reason` says why an action is masked out by asking the operation
 itself (``Operation.check``'s message, else the locked robots of ``Operation.involved``).
 """
@@ -66,6 +67,7 @@ __all__ = [
     "SL",
     "SLT",
     "ActionCodec",
+    "locks_free",
     "sample_masked",
 ]
 
@@ -318,6 +320,22 @@ class ActionCodec:
 
 
 @njit(cache=True)
+def locks_free(code: int, j: int, x: int, y: int, locked: np.ndarray, n_locked: np.ndarray) -> bool:
+    """Whether every robot of ``Operation.involved`` of the legal request ``(code, j, x, y)``
+    is free (``x``, ``y``: the robots in its first / second slot argument; ``n_locked[j]``:
+    ``j``'s locked neighbours). L involves ``j`` and all of ``N_j``; SL all of them but the kept
+    ``x``; LT and SLT ``j``, ``x``, ``y``. The one lock rule of the mask and of
+    :meth:`~swarm_env.env.scheduler.Scheduler.submit`."""
+    if locked[j]:
+        return False
+    if code == L:
+        return n_locked[j] == 0
+    if code == SL:
+        return n_locked[j] == (1 if locked[x] else 0)
+    return not locked[x] and not locked[y]
+
+
+@njit(cache=True)
 def _masks(
     slots: np.ndarray,
     degrees: np.ndarray,
@@ -327,40 +345,30 @@ def _masks(
     pair_second: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """The mask rules one robot at a time, written into ``out`` (see :meth:`ActionCodec.masks`)."""
+    """The mask rules one robot at a time, written into ``out`` (see :meth:`ActionCodec.masks`):
+    the slots hold neighbours (so adjacency and ``l != k`` hold), the degree condition of each
+    kind, and :func:`locks_free`."""
     N, K = slots.shape
     P = len(pair_first)
-    free = np.zeros(K, np.bool_)
-    present = np.zeros(K, np.bool_)
-    nlock = np.zeros(K, np.bool_)
-    ndeg = np.zeros(K, np.int64)
     for j in range(N):
         out[j, :] = 0
         out[j, 0] = 1
-        if locked[j]:
-            continue
-        for k in range(K):
-            n = slots[j, k]
-            present[k] = n < N
-            nlock[k] = present[k] and locked[n]
-            free[k] = present[k] and not locked[n]
-            ndeg[k] = degrees[n] if present[k] else 0
         dj = degrees[j]
-        nl = n_locked[j]
-        if dj > 1 and nl == 0:
-            for k in range(K):
-                if free[k]:
-                    out[j, 1 + k] = 1
+        for k in range(K):
+            x = slots[j, k]
+            if x < N and dj > 1 and locks_free(L, j, x, x, locked, n_locked):
+                out[j, 1 + k] = 1
         for p in range(P):
-            a = pair_first[p]
-            b = pair_second[p]
-            if not free[b]:
+            x = slots[j, pair_first[p]]
+            y = slots[j, pair_second[p]]
+            if x >= N or y >= N:
                 continue
-            if free[a] and ndeg[a] == 1:
+            dx = degrees[x]
+            if dx == 1 and locks_free(LT, j, x, y, locked, n_locked):
                 out[j, 1 + K + p] = 1
-            if present[a] and dj >= 3 and nl == (1 if nlock[a] else 0):
+            if dj >= 3 and locks_free(SL, j, x, y, locked, n_locked):
                 out[j, 1 + K + P + p] = 1
-            if free[a] and ndeg[a] >= 2:
+            if dx >= 2 and locks_free(SLT, j, x, y, locked, n_locked):
                 out[j, 1 + K + 2 * P + p] = 1
 
 

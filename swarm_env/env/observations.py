@@ -116,6 +116,9 @@ class TreeArrays:
         ``src[e]`` and directed edge ``e``'s reverse is ``(e + N - 1) % (2 (N - 1))``.
     degrees : (N,) int64
     max_degree : int
+    indptr, nbrs : (N + 1,) and (2(N-1),) int64
+        Adjacency in CSR form: the neighbours of ``i`` are ``nbrs[indptr[i]:indptr[i + 1]]``,
+        ascending (the order of ``Tree.adjacency``).
     """
 
     n: int
@@ -124,6 +127,8 @@ class TreeArrays:
     dst: np.ndarray
     degrees: np.ndarray
     max_degree: int
+    indptr: np.ndarray
+    nbrs: np.ndarray
 
     @classmethod
     def from_edges(cls, n: int, edges: np.ndarray) -> TreeArrays:
@@ -133,13 +138,13 @@ class TreeArrays:
         Raises ``ValueError`` naming the first edge with a node outside ``0..n-1``.
         """
         e = np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2)
-        src, dst, deg, top = _directed(e, n)
+        src, dst, deg, top, indptr, nbrs = _directed(e, n)
         if top < 0:
             bad = int(np.flatnonzero(((e < 0) | (e >= n)).any(axis=1))[0])
             raise ValueError(
                 f"edge {tuple(e[bad].tolist())} has a node outside 0..{n - 1} (n = {n})"
             )
-        return cls(n, e, src, dst, deg, int(top))
+        return cls(n, e, src, dst, deg, int(top), indptr, nbrs)
 
     @classmethod
     def from_tree(cls, tree: Tree) -> TreeArrays:
@@ -224,18 +229,20 @@ def _wrap_angles(ang: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _directed(e: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """``(src, dst, degrees, max_degree)`` of :meth:`TreeArrays.from_edges` in one pass;
+def _directed(e: np.ndarray, n: int) -> tuple:  # type: ignore[type-arg]
+    """``(src, dst, degrees, max_degree, indptr, nbrs)`` of :meth:`TreeArrays.from_edges`;
     ``max_degree = -1`` if an index is outside ``0..n-1``."""
     m = e.shape[0]
     src = np.empty(2 * m, np.int64)
     dst = np.empty(2 * m, np.int64)
     deg = np.zeros(n, np.int64)
+    indptr = np.zeros(n + 1, np.int64)
+    nbrs = np.empty(2 * m, np.int64)
     for i in range(m):
         u = e[i, 0]
         v = e[i, 1]
         if u < 0 or u >= n or v < 0 or v >= n:
-            return src, dst, deg, -1
+            return src, dst, deg, -1, indptr, nbrs
         src[i] = u
         dst[i] = v
         src[m + i] = v
@@ -244,9 +251,15 @@ def _directed(e: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
         deg[v] += 1
     top = 0
     for i in range(n):
-        if deg[i] > top:
-            top = deg[i]
-    return src, dst, deg, top
+        top = max(top, deg[i])
+        indptr[i + 1] = indptr[i] + deg[i]
+    fill = indptr[:n].copy()
+    for i in range(2 * m):
+        nbrs[fill[src[i]]] = dst[i]
+        fill[src[i]] += 1
+    for i in range(n):
+        nbrs[indptr[i] : indptr[i + 1]].sort()
+    return src, dst, deg, top, indptr, nbrs
 
 
 @njit(cache=True)

@@ -361,19 +361,17 @@ class SwarmEnv(ParallelEnv):
         rng = self.np_random
         tree, positions = self._initial_state(cfg, rng, self.world_params)
 
-        self._edges = np.array(tree.edge_array(), dtype=np.int64)
-        self._edge_rows = {(u, v): i for i, (u, v) in enumerate(self._edges.tolist())}
+        self._scheduler.reset(tree)
         self._world = World(
-            self.world_params, positions, self._edges, physics=self.config.physics
+            self.world_params, positions, self._scheduler.edges, physics=self.config.physics
         )
-        self._scheduler.reset()
         self._steps = 0
         self._totals = dict.fromkeys(_COUNTERS, 0)
         self._counts = dict.fromkeys(_COUNTERS, 0)
         self._last_commits: tuple[Operation, ...] = ()
         self._last_aborts: tuple[Operation, ...] = ()
         self._accepted = np.zeros(self.n, bool)
-        self._set_tree(tree)
+        self._set_tree()
         self._observe()
         self._potential = self.objective.potential(self._task_state())
 
@@ -487,44 +485,15 @@ class SwarmEnv(ParallelEnv):
         req = np.flatnonzero(act)
         req = req[self.np_random.permutation(len(req))]
         codes, x, y = _request_args(req, act, self._slots, codec.kind, codec.first, codec.second)
-        accepted = self._scheduler.submit(self._tree, req, codes, x, y)
+        sched = self._scheduler
+        accepted = sched.submit(req, codes, x, y)
         n_started = int(np.count_nonzero(accepted))
         self._accepted = np.zeros(self.n, bool)
         self._accepted[req[accepted]] = True
 
-        tree = self._tree
-        commits: list[Operation] = []
-        aborts: list[Operation] = []
-        world, sched = self._world, self._scheduler
-        edges, rows = self._edges, self._edge_rows
-        fused = cfg.physics == "fused"
-        ticks = 0
-        while ticks < cfg.ticks_per_step:
-            if fused:
-                # Several ticks in one call, stopping where an operation is ready or due.
-                lim = cfg.ticks_per_step - ticks
-                due = sched.ticks_to_timeout()
-                if due is not None:
-                    lim = min(lim, due)
-                k = world.advance(lim, sched.attract_pairs(), *sched.watch())
-                sched.skip_ticks(k - 1)
-            else:
-                k = 1
-                world.tick(sched.attract_pairs())
-            ticks += k
-            tree, com, ab = sched.after_tick(tree, world.positions)
-            if com:
-                # The edge list is updated row by row (O(involved)), not rebuilt from the tree.
-                for p in com:
-                    for old, new in zip(p.removed, p.added, strict=True):
-                        r = rows.pop(old)
-                        edges[r] = new
-                        rows[new] = r
-                    commits.append(p.op)
-                world.set_edges(edges)
-            aborts.extend(p.op for p in ab)
+        commits, aborts = sched.run(self._world, cfg.ticks_per_step)
         if commits:
-            self._set_tree(tree)
+            self._set_tree()
         self._last_commits = tuple(commits)
         self._last_aborts = tuple(aborts)
         self._steps += 1
@@ -567,9 +536,9 @@ class SwarmEnv(ParallelEnv):
         pos = self._positions
         parts = [
             ((pos - pos.mean(axis=0)) / self.config.R_range).ravel(),
-            self._arrays.degrees / self.K,
+            self._scheduler.arrays.degrees / self.K,
             self._scheduler.locked,
-            self._tree.edge_array().ravel() / (self.n - 1),
+            self._scheduler.tree.edge_array().ravel() / (self.n - 1),
             [self._lambda2, self._steps / self.config.max_steps],
             self._task,
         ]
@@ -627,7 +596,7 @@ class SwarmEnv(ParallelEnv):
     def tree(self) -> Tree:
         """The current communication tree."""
         self._require_reset()
-        return self._tree
+        return self._scheduler.tree
 
     @property
     def positions(self) -> np.ndarray:
@@ -645,7 +614,7 @@ class SwarmEnv(ParallelEnv):
     def pending(self) -> tuple[Operation, ...]:
         """The pending operations, oldest first."""
         self._require_reset()
-        return tuple(p.op for p in self._scheduler.pending)
+        return tuple(self._scheduler.pending)
 
     @property
     def slots(self) -> np.ndarray:
@@ -722,12 +691,11 @@ class SwarmEnv(ParallelEnv):
             tree = random_spanning_tree(pos, cfg.R_range, rng)
         return tree, np.array(pos, dtype=np.float64)
 
-    def _set_tree(self, tree: Tree) -> None:
-        """Refresh everything that changes only with the tree (whose edges are the edge list)."""
-        self._tree = tree
-        self._arrays = TreeArrays.from_edges(self.n, self._edges.copy())
-        self._lambda2 = float(algebraic_connectivity(self._arrays))
-        hist = np.bincount(self._arrays.degrees, minlength=self.n)
+    def _set_tree(self) -> None:
+        """Refresh what the env derives from the scheduler's tree alone."""
+        arrays = self._scheduler.arrays
+        self._lambda2 = float(algebraic_connectivity(arrays))
+        hist = np.bincount(arrays.degrees, minlength=self.n)
         hist.setflags(write=False)
         self._degree_hist = hist
 
@@ -738,7 +706,7 @@ class SwarmEnv(ParallelEnv):
         self._slots, self._mask, self._obs = observe_swarm(
             self.codec,
             self.layout,
-            self._arrays,
+            self._scheduler.arrays,
             self._positions,
             self._scheduler.locked,
             self._task,
@@ -756,7 +724,7 @@ class SwarmEnv(ParallelEnv):
 
     def _task_state(self) -> TaskState:
         return TaskState(
-            tree=self._tree,
+            tree=self._scheduler.tree,
             positions=self._positions,
             lambda2=self._lambda2,
             n_pending=len(self._scheduler.pending),
@@ -846,7 +814,7 @@ class SwarmEnv(ParallelEnv):
 
     def _illegal_message(self, j: int, action: int) -> str:
         reason = self.codec.refusal_reason(
-            action, j, self._slots[j], self._tree, self._scheduler.locked
+            action, j, self._slots[j], self._scheduler.tree, self._scheduler.locked
         )
         return (
             f"robot_{j}: illegal action {action} = {self.codec.describe(action)}: "
@@ -915,7 +883,6 @@ def _request_args(
         s2 = second[a]
         y[t] = slots[r, s2] if s2 >= 0 else n
     return codes, x, y
-
 
 
 def _disk_graph_lambda2(positions: np.ndarray, radius: float) -> float:

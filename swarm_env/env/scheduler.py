@@ -1,107 +1,64 @@
-"""Operation scheduling: locks, pending operations, acceptance, commit and abort (DESIGN §4).
+"""Operation scheduling and the episode's tree: locks, pending operations, commit and abort
+(DESIGN §4).
 
 Contract
 --------
+* The scheduler holds the tree in one place: :attr:`Scheduler.tree` (the
+  :class:`~swarm_env.topology.tree.Tree`), :attr:`Scheduler.edges` (``(N-1, 2)`` int64, the
+  world's edge list: a commit replaces each removed edge's row by the edge that takes its
+  place) and :attr:`Scheduler.arrays` (the :class:`~swarm_env.env.observations.TreeArrays` of
+  ``edges``, rebuilt on first use after a commit). :meth:`Scheduler.reset` starts an episode.
 * :meth:`Scheduler.submit` resolves one step's requests **in the order given** (the env passes
   them in a seeded random order). A request is accepted when every robot its operation involves
-  (``Operation.involved``: the initiator ``j``, ``k`` and every re-attached robot) is free; it
-  then becomes a :class:`PendingOperation` and its robots are locked. Otherwise it is rejected.
-  The caller guarantees each request is legal on the current tree (the action mask), so the
-  only reason to reject is a robot locked earlier in the same step.
-* Each world tick, :meth:`Scheduler.after_tick` commits every pending operation whose added
-  edges are all at most ``commit_length`` long -- through ``Operation.apply`` on the current
-  tree, so the edges switch in that one tick -- and aborts every other one that has been pending
-  for ``timeout_ticks`` ticks. Both release the operation's locks.
+  (``Operation.involved``: the initiator ``j``, ``k`` and every re-attached robot) is free
+  (:func:`~swarm_env.env.actions.locks_free`); it then becomes pending and its robots are
+  locked. The caller guarantees each request is legal on the current tree (the action mask), so
+  the only reason to reject is a robot locked earlier in the same step.
+* :meth:`Scheduler.run` advances the world some ticks. After every tick it commits each pending
+  operation whose added edges are all at most ``commit_length`` long -- checked by
+  ``Operation.check`` on the current tree, so the edges switch in that one tick and the world
+  gets them through ``World.set_edges`` -- and aborts every other one that has been pending for
+  ``timeout_ticks`` ticks. Both release the operation's locks.
 * Invariants (tested): the locked set is exactly the union of the pending operations' involved
   sets; pending operations lock disjoint robot sets, and since every robot whose link set an
   operation changes is locked, a pending operation stays valid while others commit -- the commit
-  re-checks it (``apply`` calls ``check``) and a failure is reported as a scheduler bug.
+  re-checks it and a failure is reported as a scheduler bug.
 * ``attract_pairs()``: ``(M, 2)`` int64 rows ``(robot, anchor)``; the world draws each robot
   toward its anchor. Every pending operation with initiator ``j`` and new partner ``k`` (the
   robot every added edge ends at: ``k`` of L, LT, SL and SLT) contributes, in this order, one
   row ``(p, k)`` per re-attached robot ``p`` (L and SL: ``N_j`` minus ``k`` and the kept
-  branch; LT and SLT: ``l``), then ``(k, j)`` and ``(j, k)``. (The v0 env drew everyone
-  to ``j``; drawing each robot to the robot it will link to is what lets a large group join a
+  branch, ascending; LT and SLT: ``l``), then ``(k, j)`` and ``(j, k)``: one row per involved
+  robot. (Drawing each robot to the robot it will link to is what lets a large group join a
   hub that is already crowded with leaves -- measured, ``docs/baselines.md``.)
 
-The acceptance loop is plain Python over the requests (it is inherently sequential: a request's
-fate depends on the ones before it) but touches only O(involved) entries per request; the
-per-tick commit test and the compression of the flat arrays are compiled loops over the pending
-operations.
+The footprint of a request (involved robots, removed and added edges) is computed by a compiled
+loop from the tree's CSR adjacency (:func:`_footprint`); the tests check it against the
+operation's own ``involved``, ``removed_edges`` and ``added_edges``. The acceptance, the per-tick
+commit test and the compression of the flat arrays over the pending operations are compiled
+loops too; Python builds one ``Operation`` per accepted request and rewires the ``Tree`` per
+commit.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
 
-from swarm_env.env.actions import LT, SL, SLT, ActionCodec
+from swarm_env.env.actions import LT, SL, SLT, ActionCodec, locks_free
+from swarm_env.env.observations import TreeArrays
 from swarm_env.topology.errors import InvalidOperationError
 from swarm_env.topology.operations import Operation
 from swarm_env.topology.tree import Tree
 
-__all__ = ["PendingOperation", "Scheduler", "request_footprint"]
+__all__ = ["Scheduler"]
 
-Edge = tuple[int, int]
-
-
-@dataclass(frozen=True, slots=True)
-class PendingOperation:
-    """An accepted operation waiting for its robots to close in.
-
-    Attributes
-    ----------
-    op : Operation
-    involved : tuple of int
-        ``op.involved(tree)`` at acceptance, initiator first.
-    removed, added : tuple of (int, int)
-        ``op.removed_edges(tree)`` / ``op.added_edges(tree)`` at acceptance, sorted pairs, in
-        matching order (an operation removes as many edges as it adds; ``removed[i]`` is the
-        edge that ``added[i]`` replaces, so an edge list can be updated row by row). The added
-        ones are the links that must come within range.
-    start_tick : int
-        The scheduler's tick count when it was accepted.
-    """
-
-    op: Operation
-    involved: tuple[int, ...]
-    removed: tuple[Edge, ...]
-    added: tuple[Edge, ...]
-    start_tick: int
-
-
-def _pair(u: int, v: int) -> Edge:
-    return (u, v) if u < v else (v, u)
-
-
-def request_footprint(
-    adjacency: tuple[tuple[int, ...], ...], code: int, j: int, x: int, y: int
-) -> tuple[tuple[int, ...], tuple[Edge, ...], tuple[Edge, ...]]:
-    """``(involved, removed, added)`` of the request ``(code, j, x, y)`` on a tree.
-
-    ``x``/``y`` are the robots in the first/second slot argument (see
-    :meth:`ActionCodec.make_operation`); ``involved`` starts with the initiator ``j``.
-    Equal to ``op.involved(tree)``, ``op.removed_edges(tree)``, ``op.added_edges(tree)`` for a
-    legal request (tested), computed in O(deg(j)) without building the operation.
-    """
-    if code == LT or code == SLT:  # (x, j) -> (x, y)
-        return (j, x, y), (_pair(x, j),), (_pair(x, y),)
-    nj = adjacency[j]
-    if code == SL:  # keep x, hand the rest but y to y
-        moved = tuple(p for p in nj if p != x and p != y)
-        k = y
-    else:  # L: hand everyone but x to x
-        moved = tuple(p for p in nj if p != x)
-        k = x
-    removed = tuple(_pair(p, j) for p in moved)
-    added = tuple(_pair(p, k) for p in moved)
-    return (j, k, *moved), removed, added
+_I64 = np.int64
 
 
 class Scheduler:
-    """Locks and pending operations of one swarm.
+    """Locks, pending operations and the tree of one swarm.
 
     Parameters
     ----------
@@ -113,18 +70,28 @@ class Scheduler:
         An operation commits when all its added edges are at most this long
         (``R_range - commit_margin``).
 
+    Attributes
+    ----------
+    pending : list of Operation
+        The pending operations, oldest first.
+    locked : (N,) bool array
+    tick_count : int
+        Ticks since :meth:`reset`.
+
     Notes
     -----
-    Besides the list :attr:`pending`, the scheduler keeps flat arrays over all pending
-    operations -- attraction rows, added edges (each with the index of its operation) and start
-    ticks -- appended to on acceptance and compressed on commit/abort, so a tick costs two
-    compiled loops over them and no Python loop over the pending operations.
+    Besides :attr:`pending`, the scheduler keeps flat arrays over all pending operations --
+    attraction rows (one per involved robot, so their first column is the locked set), added
+    and removed edges (row ``i`` of one replaces row ``i`` of the other), each row with the
+    index of its operation, and start ticks -- appended to on acceptance and compressed on
+    commit/abort, so a tick costs compiled loops over them and no Python loop over the pending
+    operations.
 
     The operations that commit in the same tick are applied together: their involved sets are
     disjoint and every robot whose links an operation changes is involved, so each one's
     ``check`` on the tree before the tick is its check on the tree just before it in commit
     order, and the rewired tree equals applying them one by one with ``Operation.apply``
-    (tested). This keeps a tick with many commits at O(n + changes) instead of O(n) per commit.
+    (tested).
     """
 
     def __init__(self, n: int, timeout_ticks: int, commit_length: float) -> None:
@@ -135,124 +102,117 @@ class Scheduler:
         self.n = n
         self.timeout_ticks = int(timeout_ticks)
         self.commit_length = float(commit_length)
-        self.reset()
+        self.reset(Tree.path(n))
 
-    def reset(self) -> None:
-        """Release every lock and drop every pending operation."""
-        self.locked = np.zeros(self.n, bool)
-        self.pending: list[PendingOperation] = []
+    def reset(self, tree: Tree) -> None:
+        """Start from ``tree``: release every lock and drop every pending operation."""
+        if tree.n != self.n:
+            raise ValueError(f"the tree has {tree.n} nodes, the scheduler {self.n}")
+        self.tree = tree
+        self.edges = np.array(tree.edge_array(), _I64).reshape(-1, 2)
+        n = self.n
+        self._rows = {u * n + v: i for i, (u, v) in enumerate(self.edges.tolist())}
+        self._arrays: TreeArrays | None = None
+        self.locked = np.zeros(n, bool)
+        self.pending: list[Operation] = []
         self.tick_count = 0
-        self._attract = np.empty((0, 2), np.int64)
-        self._attract_owner = np.empty(0, np.int64)
-        self._added = np.empty((0, 2), np.int64)
-        self._added_owner = np.empty(0, np.int64)
-        self._start = np.empty(0, np.int64)
+        self._attract = np.empty((0, 2), _I64)
+        self._attract_owner = np.empty(0, _I64)
+        self._added = np.empty((0, 2), _I64)
+        self._removed = np.empty((0, 2), _I64)
+        self._added_owner = np.empty(0, _I64)
+        self._start = np.empty(0, _I64)
+
+    @property
+    def arrays(self) -> TreeArrays:
+        """The :class:`TreeArrays` of :attr:`edges` (of :attr:`tree`)."""
+        if self._arrays is None:
+            self._arrays = TreeArrays.from_edges(self.n, self.edges.copy())
+        return self._arrays
 
     # ------------------------------------------------------------------ acceptance
     def submit(
-        self,
-        tree: Tree,
-        robots: np.ndarray,
-        codes: np.ndarray,
-        first: np.ndarray,
-        second: np.ndarray,
+        self, robots: np.ndarray, codes: np.ndarray, first: np.ndarray, second: np.ndarray
     ) -> np.ndarray:
         """Resolve requests in the given order; return a bool array, ``True`` where accepted.
 
         ``robots[i]`` requests operation kind ``codes[i]`` on robots ``first[i]`` and
-        ``second[i]`` (``second`` unused by L). Every request must be legal on ``tree`` with the
-        locks as they were at the start of the step.
+        ``second[i]`` (``second`` unused by L). Every request must be legal on :attr:`tree`
+        with the locks as they were at the start of the step.
         """
-        accepted = np.zeros(len(robots), bool)
         if len(robots) == 0:
-            return accepted
-        adj = tree.adjacency
-        busy = self.locked.tolist()
-        newly: list[int] = []
-        # Rows appended to the flat arrays: (robot, anchor) rows and added edges, each with its
-        # operation's index in ``pending`` (``owner``).
-        att_rows: list[tuple[int, int]] = []
-        att_owner: list[int] = []
-        add_rows: list[Edge] = []
-        add_owner: list[int] = []
-        make = ActionCodec.make_operation
-        tick = self.tick_count
-        pending = self.pending
-        owner = len(pending)
-        for i, (j, code, x, y) in enumerate(
-            zip(robots.tolist(), codes.tolist(), first.tolist(), second.tolist(), strict=True)
-        ):
-            inv, removed, added = request_footprint(adj, code, j, x, y)
-            if any(busy[r] for r in inv):
-                continue
-            for r in inv:
-                busy[r] = True
-            newly.extend(inv)
-            # Anchors: every re-attached robot is drawn to k, the robot it will link to (in a
-            # crowd around a hub only k's neighbourhood has room for it); j and k to each other.
-            # One row per involved robot: the movers, then k and j.
-            if code == LT or code == SLT:
-                k, movers = inv[2], inv[1:2]
-            else:
-                k, movers = inv[1], inv[2:]
-            att_rows.extend([(m, k) for m in movers])
-            att_rows.append((k, j))
-            att_rows.append((j, k))
-            att_owner.extend([owner] * len(inv))
-            add_rows.extend(added)
-            add_owner.extend([owner] * len(added))
-            pending.append(PendingOperation(make(code, j, x, y), inv, removed, added, tick))
-            owner += 1
-            accepted[i] = True
-        if newly:
-            self.locked[newly] = True
-            i64 = np.int64
-            self._attract = np.concatenate((self._attract, np.array(att_rows, i64)))
-            self._attract_owner = np.concatenate((self._attract_owner, np.array(att_owner, i64)))
-            self._added = np.concatenate((self._added, np.array(add_rows, i64).reshape(-1, 2)))
-            self._added_owner = np.concatenate((self._added_owner, np.array(add_owner, i64)))
-            n_new = owner - len(self._start)
-            self._start = np.concatenate((self._start, np.full(n_new, tick, i64)))
+            return np.zeros(0, bool)
+        a = self.arrays
+        arg = [np.ascontiguousarray(v, _I64) for v in (robots, codes, first, second)]
+        accepted, att, att_owner, added, removed, add_owner = _accept(
+            a.indptr, a.nbrs, self.locked, *arg, len(self.pending)
+        )
+        if att.shape[0]:
+            make = ActionCodec.make_operation
+            acc = [v[accepted].tolist() for v in arg]
+            self.pending.extend(make(c, j, x, y) for j, c, x, y in zip(*acc, strict=True))
+            cat = np.concatenate
+            self._attract = cat((self._attract, att))
+            self._attract_owner = cat((self._attract_owner, att_owner))
+            self._added = cat((self._added, added))
+            self._removed = cat((self._removed, removed))
+            self._added_owner = cat((self._added_owner, add_owner))
+            self._start = cat((self._start, np.full(len(acc[0]), self.tick_count, _I64)))
         return accepted
 
-    # ------------------------------------------------------------------ per tick
+    # ------------------------------------------------------------------ ticks
     def attract_pairs(self) -> np.ndarray:
         """``(M, 2)`` int64 ``(robot, anchor)`` rows of the pending operations (module contract)."""
         return self._attract
 
-    def watch(self) -> tuple[np.ndarray, np.ndarray, int, float]:
-        """``(added, owner, n_pending, commit_length**2)``: the commit test's inputs, for a world
-        that advances several ticks at once and stops where an operation becomes ready
-        (:meth:`swarm_env.world.world.World.advance`)."""
-        return self._added, self._added_owner, len(self.pending), self.commit_length**2
+    def footprints(self) -> list[tuple[list[int], list[Any], list[Any]]]:
+        """``(involved, removed, added)`` of each pending operation as the scheduler holds them
+        (for tests: they equal the operation's own on the current tree)."""
+        out: list[tuple[list[int], list[Any], list[Any]]] = []
+        for p in range(len(self.pending)):
+            on, oe = self._attract_owner == p, self._added_owner == p
+            out.append(
+                (
+                    self._attract[on, 0].tolist(),
+                    list(map(tuple, self._removed[oe].tolist())),
+                    list(map(tuple, self._added[oe].tolist())),
+                )
+            )
+        return out
 
-    def ticks_to_timeout(self) -> int | None:
-        """Ticks until the earliest pending operation aborts (its tick included), or ``None``."""
-        if not self.pending:
-            return None
-        return int(self._start.min()) + self.timeout_ticks - self.tick_count
+    def run(self, world: Any, ticks: int) -> tuple[list[Operation], list[Operation]]:
+        """Advance ``world`` by ``ticks`` ticks with the pending operations' attraction,
+        committing and aborting after every tick (module contract).
 
-    def skip_ticks(self, k: int) -> None:
-        """Count ``k`` ticks in which no operation became ready or due (``k`` after_tick calls
-        that would have changed nothing else); the caller guarantees it."""
-        if k < 0:
-            raise ValueError(f"k must be >= 0, got {k}")
-        self.tick_count += k
-
-    def after_tick(
-        self, tree: Tree, positions: np.ndarray
-    ) -> tuple[Tree, list[PendingOperation], list[PendingOperation]]:
-        """Count one tick; commit the ready operations, abort the expired ones.
-
-        Returns ``(new tree, committed operations in commit order, aborted operations)``.
+        ``world`` is a :class:`~swarm_env.world.world.World`: its ``advance`` runs several
+        ticks in one call and stops after a tick in which an operation became ready; the
+        calls stop where the earliest pending operation is due, too. Returns ``(committed
+        operations in commit order, aborted operations)``.
         """
-        self.tick_count += 1
+        commits: list[Operation] = []
+        aborts: list[Operation] = []
+        limit2 = self.commit_length**2
+        done = 0
+        while done < ticks:
+            lim = ticks - done
+            n_pend = len(self.pending)
+            if n_pend:
+                lim = min(lim, int(self._start.min()) + self.timeout_ticks - self.tick_count)
+            k = world.advance(
+                lim, self._attract, self._added, self._added_owner, n_pend, limit2
+            )  # fmt: skip
+            done += k
+            self.tick_count += k
+            if n_pend:
+                self._settle(world, commits, aborts)
+        return commits, aborts
+
+    def _settle(self, world: Any, commits: list[Operation], aborts: list[Operation]) -> None:
+        """Commit the ready operations and abort the expired ones, after a tick."""
         pend = self.pending
-        if not pend:
-            return tree, [], []
         ready = np.empty(len(pend), np.bool_)
-        any_done = _check(
-            positions,
+        if not _check(
+            world.positions,
             self._added,
             self._added_owner,
             self._start,
@@ -260,24 +220,152 @@ class Scheduler:
             self.timeout_ticks,
             self.commit_length**2,
             ready,
-        )
-        if not any_done:
-            return tree, [], []
+        ):
+            return
         keep = ~ready & ((self.tick_count - self._start) < self.timeout_ticks)
-        flags = zip(pend, ready.tolist(), keep.tolist(), strict=True)
-        committed, aborted, kept = [], [], []
-        for p, is_ready, is_kept in flags:
-            (kept if is_kept else committed if is_ready else aborted).append(p)
-        if committed:
-            tree = _commit_all(tree, committed)
-        released = [r for p in committed for r in p.involved]
-        released += [r for p in aborted for r in p.involved]
-        self.locked[released] = False
+        kept: list[Operation] = []
+        done: list[Operation] = []
+        for p, is_ready, is_kept in zip(pend, ready.tolist(), keep.tolist(), strict=True):
+            if is_kept:
+                kept.append(p)
+            else:
+                (done if is_ready else aborts).append(p)
+        if done:
+            self._commit(done, ready[self._added_owner])
+            world.set_edges(self.edges)
+            commits.extend(done)
+        self.locked[self._attract[~keep[self._attract_owner], 0]] = False
         self.pending = kept
         self._attract, self._attract_owner = _drop(keep, self._attract, self._attract_owner)
+        self._removed, _ = _drop(keep, self._removed, self._added_owner)
         self._added, self._added_owner = _drop(keep, self._added, self._added_owner)
         self._start = self._start[keep]
-        return tree, committed, aborted
+
+    def _commit(self, ops: list[Operation], rows: np.ndarray) -> None:
+        """Apply the (pairwise disjoint) operations ``ops``, each checked first; ``rows`` marks
+        their rows of the flat edge arrays."""
+        tree = self.tree
+        for op in ops:
+            try:
+                op.check(tree)
+            except InvalidOperationError as e:  # pragma: no cover - would be a scheduler bug
+                raise RuntimeError(
+                    f"scheduler invariant broken: pending {op} became invalid: {e}"
+                ) from e
+        removed, added = self._removed[rows], self._added[rows]
+        adj = tree.adjacency
+        touched: dict[int, set[int]] = {}
+        for u, v in removed.tolist():
+            touched.setdefault(u, set(adj[u])).remove(v)
+            touched.setdefault(v, set(adj[v])).remove(u)
+        for u, v in added.tolist():
+            touched.setdefault(u, set(adj[u])).add(v)
+            touched.setdefault(v, set(adj[v])).add(u)
+        new = list(adj)
+        for x, nbrs in touched.items():
+            new[x] = tuple(sorted(nbrs))
+        self.tree = Tree._trusted(tree.n, tuple(new))
+        n, index = self.n, self._rows
+        at = [index.pop(k) for k in (removed[:, 0] * n + removed[:, 1]).tolist()]
+        index.update(zip((added[:, 0] * n + added[:, 1]).tolist(), at, strict=True))
+        self.edges[at] = added
+        self._arrays = None
+
+
+@njit(cache=True)
+def _footprint(
+    indptr: np.ndarray,
+    nbrs: np.ndarray,
+    code: int,
+    j: int,
+    x: int,
+    y: int,
+    inv: np.ndarray,
+    removed: np.ndarray,
+    added: np.ndarray,
+) -> int:
+    """``Operation.involved``, ``removed_edges`` and ``added_edges`` of the legal request
+    ``(code, j, x, y)`` (``x``, ``y``: its first / second slot robots) on the tree with CSR
+    adjacency ``indptr``, ``nbrs``, written into ``inv`` (``j``, ``k``, then the re-attached
+    robots) and, as sorted pairs, ``removed[i]`` / ``added[i]`` (the edge of re-attached robot
+    ``inv[2 + i]``: ``removed[i]`` is the one ``added[i]`` replaces). Returns ``len(inv)``; it
+    has ``len(inv) - 2`` edges."""
+    inv[0] = j
+    if code == LT or code == SLT:
+        k, c = y, 1
+        inv[2] = x
+    else:
+        k = y if code == SL else x
+        c = 0
+        for e in range(indptr[j], indptr[j + 1]):
+            p = nbrs[e]
+            if p != k and not (code == SL and p == x):
+                inv[2 + c] = p
+                c += 1
+    inv[1] = k
+    for i in range(c):
+        p = inv[2 + i]
+        removed[i, 0], removed[i, 1] = min(p, j), max(p, j)
+        added[i, 0], added[i, 1] = min(p, k), max(p, k)
+    return c + 2
+
+
+@njit(cache=True)
+def _accept(
+    indptr: np.ndarray,
+    nbrs: np.ndarray,
+    locked: np.ndarray,
+    robots: np.ndarray,
+    codes: np.ndarray,
+    xs: np.ndarray,
+    ys: np.ndarray,
+    owner: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`Scheduler.submit`'s loop: lock (in ``locked``) the robots of each request in turn
+    whose robots are all free. Returns ``(accepted, attract rows, their owners, added edges,
+    removed edges, their owners)`` of the accepted requests, owners numbered from ``owner``.
+
+    Each robot is locked at most once, so the involved sets, edges and rows of the accepted
+    requests total at most ``n`` each."""
+    n = locked.size
+    n_locked = np.zeros(n, np.int64)
+    for u in range(n):
+        if locked[u]:
+            for e in range(indptr[u], indptr[u + 1]):
+                n_locked[nbrs[e]] += 1
+    m = robots.size
+    accepted = np.zeros(m, np.bool_)
+    att = np.empty((n, 2), np.int64)
+    att_owner = np.empty(n, np.int64)
+    added = np.empty((n, 2), np.int64)
+    removed = np.empty((n, 2), np.int64)
+    add_owner = np.empty(n, np.int64)
+    inv = np.empty(n, np.int64)
+    na = 0
+    ne = 0
+    for q in range(m):
+        j, code, x = robots[q], codes[q], xs[q]
+        if not locks_free(code, j, x, ys[q], locked, n_locked):
+            continue
+        c = _footprint(indptr, nbrs, code, j, x, ys[q], inv, removed[ne:], added[ne:])
+        for i in range(c):
+            r = inv[i]
+            locked[r] = True
+            for e in range(indptr[r], indptr[r + 1]):
+                n_locked[nbrs[e]] += 1
+        k = inv[1]
+        for i in range(2, c):
+            att[na, 0], att[na, 1] = inv[i], k
+            na += 1
+        att[na, 0], att[na, 1] = k, j
+        att[na + 1, 0], att[na + 1, 1] = j, k
+        na += 2
+        att_owner[na - c : na] = owner
+        add_owner[ne : ne + c - 2] = owner
+        ne += c - 2
+        owner += 1
+        accepted[q] = True
+    return accepted, att[:na], att_owner[:na], added[:ne], removed[:ne], add_owner[:ne]
 
 
 @njit(cache=True)
@@ -307,30 +395,6 @@ def _drop(keep: np.ndarray, rows: np.ndarray, owner: np.ndarray) -> tuple[np.nda
     return out, out_owner
 
 
-def _commit_all(tree: Tree, ops: list[PendingOperation]) -> Tree:
-    """The tree after the (pairwise disjoint) pending operations ``ops``, each checked first."""
-    for p in ops:
-        try:
-            p.op.check(tree)
-        except InvalidOperationError as e:  # pragma: no cover - would be a scheduler bug
-            raise RuntimeError(
-                f"scheduler invariant broken: pending {p.op} became invalid: {e}"
-            ) from e
-    adj = tree.adjacency
-    touched: dict[int, set[int]] = {}
-    for p in ops:
-        for u, v in p.removed:
-            touched.setdefault(u, set(adj[u])).remove(v)
-            touched.setdefault(v, set(adj[v])).remove(u)
-        for u, v in p.added:
-            touched.setdefault(u, set(adj[u])).add(v)
-            touched.setdefault(v, set(adj[v])).add(u)
-    new = list(adj)
-    for x, nbrs in touched.items():
-        new[x] = tuple(sorted(nbrs))
-    return Tree._trusted(tree.n, tuple(new))
-
-
 @njit(cache=True)
 def _check(
     positions: np.ndarray,
@@ -356,4 +420,3 @@ def _check(
         if ready[p] or tick - start[p] >= timeout:
             return True
     return False
-
