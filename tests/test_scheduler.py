@@ -113,7 +113,7 @@ def test_commit_check_kernel_matches_the_oracle() -> None:
     from swarm_env.env.scheduler import _check
 
     rng = np.random.default_rng(0)
-    decided = 0
+    seen = np.zeros(3, int)
     for _ in range(200):
         n = int(rng.integers(3, 40))
         pos = rng.uniform(-3, 3, (n, 2))
@@ -126,19 +126,19 @@ def test_commit_check_kernel_matches_the_oracle() -> None:
         d = pos[added[:, 0]] - pos[added[:, 1]]
         # Limits exactly at some edge's squared length test the <= boundary.
         limit2 = float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])[rng.integers(q)])
-        ready = np.empty(p, bool)
-        got = _check(pos, added, owner, start, tick, 12, limit2, ready)
-        want, want_ready = commit_check(pos, added, owner, start, tick, 12, limit2)
+        state = np.empty(p, np.int64)
+        got = _check(pos, added, owner, start, tick, 12, limit2, state)
+        want, want_state = commit_check(pos, added, owner, start, tick, 12, limit2)
         assert got == want
-        np.testing.assert_array_equal(ready, want_ready)
-        decided += int(want_ready.sum())
-    assert decided > 50  # ready operations occur, so the comparison is not vacuous
+        np.testing.assert_array_equal(state, want_state)
+        seen += np.bincount(want_state, minlength=3)
+    assert (seen > 50).all()  # kept, ready and due operations occur: the comparison bites
 
 
-def test_pending_row_drop_kernel_matches_the_oracle() -> None:
-    from oracles.env_scheduler import drop_rows
+def test_row_keeping_kernel_matches_the_oracle() -> None:
+    from oracles.env_scheduler import keep_rows
 
-    from swarm_env.env.scheduler import _drop
+    from swarm_env.env.scheduler import _keep_rows
 
     rng = np.random.default_rng(1)
     for _ in range(300):
@@ -146,9 +146,9 @@ def test_pending_row_drop_kernel_matches_the_oracle() -> None:
         r = int(rng.integers(0, 40))
         owner = np.sort(rng.integers(0, p, r)).astype(np.int64)
         rows = rng.integers(0, 50, (r, 2)).astype(np.int64)
-        keep = rng.random(p) < 0.5
-        got, want = _drop(keep, rows, owner), drop_rows(keep, rows, owner)
+        state = rng.integers(0, 3, p).astype(np.int64)
+        got, want = _keep_rows(state, rows, owner), keep_rows(state, rows, owner)
         for x, y in zip(got, want, strict=True):
             assert x.dtype == np.int64
             np.testing.assert_array_equal(x, y)
-        assert got[0].shape == (int(keep[owner].sum()), 2)
+        assert got[0].shape == (int((state[owner] == 0).sum()), 2)

@@ -454,7 +454,9 @@ class SwarmEnv(ParallelEnv):
         each robot gets its own dict (the values shared, as ``degree_histogram``, are not
         copied).
         """
-        return [dict(info, accepted=acc) for acc in accepted.tolist()]
+        # Copies of two templates: cheaper than building each robot's dict from ``info``.
+        yes, no = dict(info, accepted=True), dict(info, accepted=False)
+        return [(yes if acc else no).copy() for acc in accepted.tolist()]
 
     def _check_running(self, name: str) -> None:
         self._check_world(name)

@@ -110,10 +110,8 @@ class Scheduler:
             raise ValueError(f"the tree has {tree.n} nodes, the scheduler {self.n}")
         self.tree = tree
         self.edges = np.array(tree.edge_array(), _I64).reshape(-1, 2)
-        n = self.n
-        self._rows = {u * n + v: i for i, (u, v) in enumerate(self.edges.tolist())}
         self._arrays: TreeArrays | None = None
-        self.locked = np.zeros(n, bool)
+        self.locked = np.zeros(self.n, bool)
         self.pending: list[Operation] = []
         self.tick_count = 0
         self._attract = np.empty((0, 2), _I64)
@@ -210,7 +208,7 @@ class Scheduler:
     def _settle(self, world: Any, commits: list[Operation], aborts: list[Operation]) -> None:
         """Commit the ready operations and abort the expired ones, after a tick."""
         pend = self.pending
-        ready = np.empty(len(pend), np.bool_)
+        state = np.empty(len(pend), np.int64)
         if not _check(
             world.positions,
             self._added,
@@ -219,31 +217,42 @@ class Scheduler:
             self.tick_count,
             self.timeout_ticks,
             self.commit_length**2,
-            ready,
+            state,
         ):
             return
-        keep = ~ready & ((self.tick_count - self._start) < self.timeout_ticks)
         kept: list[Operation] = []
         done: list[Operation] = []
-        for p, is_ready, is_kept in zip(pend, ready.tolist(), keep.tolist(), strict=True):
-            if is_kept:
-                kept.append(p)
-            else:
-                (done if is_ready else aborts).append(p)
+        for p, st in zip(pend, state.tolist(), strict=True):
+            (kept, done, aborts)[st].append(p)
+        self.pending = kept
+        (
+            removed,
+            added,
+            self._attract,
+            self._attract_owner,
+            self._removed,
+            self._added,
+            self._added_owner,
+            self._start,
+        ) = _release(
+            state,
+            self.locked,
+            self.edges,
+            self._attract,
+            self._attract_owner,
+            self._removed,
+            self._added,
+            self._added_owner,
+            self._start,
+        )
         if done:
-            self._commit(done, ready[self._added_owner])
+            self._commit(done, removed.tolist(), added.tolist())
             world.set_edges(self.edges)
             commits.extend(done)
-        self.locked[self._attract[~keep[self._attract_owner], 0]] = False
-        self.pending = kept
-        self._attract, self._attract_owner = _drop(keep, self._attract, self._attract_owner)
-        self._removed, _ = _drop(keep, self._removed, self._added_owner)
-        self._added, self._added_owner = _drop(keep, self._added, self._added_owner)
-        self._start = self._start[keep]
 
-    def _commit(self, ops: list[Operation], rows: np.ndarray) -> None:
-        """Apply the (pairwise disjoint) operations ``ops``, each checked first; ``rows`` marks
-        their rows of the flat edge arrays."""
+    def _commit(self, ops: list[Operation], removed: list[Any], added: list[Any]) -> None:
+        """Rewire :attr:`tree` by the (pairwise disjoint) operations ``ops``, each checked
+        first, whose removed and added edges are ``removed`` and ``added``."""
         tree = self.tree
         for op in ops:
             try:
@@ -252,23 +261,18 @@ class Scheduler:
                 raise RuntimeError(
                     f"scheduler invariant broken: pending {op} became invalid: {e}"
                 ) from e
-        removed, added = self._removed[rows], self._added[rows]
         adj = tree.adjacency
         touched: dict[int, set[int]] = {}
-        for u, v in removed.tolist():
+        for u, v in removed:
             touched.setdefault(u, set(adj[u])).remove(v)
             touched.setdefault(v, set(adj[v])).remove(u)
-        for u, v in added.tolist():
+        for u, v in added:
             touched.setdefault(u, set(adj[u])).add(v)
             touched.setdefault(v, set(adj[v])).add(u)
         new = list(adj)
         for x, nbrs in touched.items():
             new[x] = tuple(sorted(nbrs))
         self.tree = Tree._trusted(tree.n, tuple(new))
-        n, index = self.n, self._rows
-        at = [index.pop(k) for k in (removed[:, 0] * n + removed[:, 1]).tolist()]
-        index.update(zip((added[:, 0] * n + added[:, 1]).tolist(), at, strict=True))
-        self.edges[at] = added
         self._arrays = None
 
 
@@ -369,30 +373,105 @@ def _accept(
 
 
 @njit(cache=True)
-def _drop(keep: np.ndarray, rows: np.ndarray, owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The ``rows`` (``(R, 2)``) whose operation ``owner[r]`` is kept, with the owners
-    renumbered over the kept operations (``keep`` is one bool per operation)."""
-    new_index = np.empty(keep.size, np.int64)
+def _keep_rows(
+    state: np.ndarray, rows: np.ndarray, owner: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(kept rows, their owners renumbered over the kept operations, rows of the committed
+    operations)``; ``state[p]`` is 0 (kept), 1 (committed) or 2 (aborted) per operation."""
+    new_index = np.empty(state.size, np.int64)
     c = 0
-    for p in range(keep.size):
+    for p in range(state.size):
         new_index[p] = c
-        if keep[p]:
+        if state[p] == 0:
             c += 1
     m = 0
+    d = 0
     for r in range(owner.size):
-        if keep[owner[r]]:
+        if state[owner[r]] == 0:
             m += 1
+        elif state[owner[r]] == 1:
+            d += 1
     out = np.empty((m, 2), np.int64)
     out_owner = np.empty(m, np.int64)
+    done = np.empty((d, 2), np.int64)
     m = 0
+    d = 0
     for r in range(owner.size):
         q = owner[r]
-        if keep[q]:
+        if state[q] == 0:
             out[m, 0] = rows[r, 0]
             out[m, 1] = rows[r, 1]
             out_owner[m] = new_index[q]
             m += 1
-    return out, out_owner
+        elif state[q] == 1:
+            done[d, 0] = rows[r, 0]
+            done[d, 1] = rows[r, 1]
+            d += 1
+    return out, out_owner, done
+
+
+@njit(cache=True)
+def _release(
+    state: np.ndarray,
+    locked: np.ndarray,
+    edges: np.ndarray,
+    attract: np.ndarray,
+    att_owner: np.ndarray,
+    removed: np.ndarray,
+    added: np.ndarray,
+    add_owner: np.ndarray,
+    start: np.ndarray,
+) -> tuple:  # type: ignore[type-arg]
+    """Unlock the robots of the operations that end (``state`` 1 or 2, see :func:`_keep_rows`;
+    the attraction rows' first column is each operation's involved set), replace the committed
+    ones' removed edges by their added ones in the edge list ``edges``, and drop their rows.
+    Returns ``(removed, added)`` edges of the committed operations, in row order, then the kept
+    ``attract, att_owner, removed, added, add_owner, start``."""
+    for r in range(att_owner.size):
+        if state[att_owner[r]] != 0:
+            locked[attract[r, 0]] = False
+    attract, att_owner, _ = _keep_rows(state, attract, att_owner)
+    removed_kept, _, removed_done = _keep_rows(state, removed, add_owner)
+    added_kept, add_owner, added_done = _keep_rows(state, added, add_owner)
+    _replace_rows(edges, removed_done, added_done, locked.size)
+    m = 0
+    for p in range(state.size):
+        if state[p] == 0:
+            m += 1
+    start_kept = np.empty(m, np.int64)
+    m = 0
+    for p in range(state.size):
+        if state[p] == 0:
+            start_kept[m] = start[p]
+            m += 1
+    return (
+        removed_done,
+        added_done,
+        attract,
+        att_owner,
+        removed_kept,
+        added_kept,
+        add_owner,
+        start_kept,
+    )
+
+
+@njit(cache=True)
+def _replace_rows(edges: np.ndarray, removed: np.ndarray, added: np.ndarray, n: int) -> None:
+    """Replace the row of ``edges`` that holds ``removed[i]`` by ``added[i]``, for every ``i``
+    (rows and pairs sorted; only rows whose first robot starts a removed edge are compared)."""
+    starts = np.zeros(n, np.bool_)
+    for i in range(removed.shape[0]):
+        starts[removed[i, 0]] = True
+    for r in range(edges.shape[0]):
+        u = edges[r, 0]
+        if not starts[u]:
+            continue
+        for i in range(removed.shape[0]):
+            if removed[i, 0] == u and removed[i, 1] == edges[r, 1]:
+                edges[r, 0] = added[i, 0]
+                edges[r, 1] = added[i, 1]
+                break
 
 
 @njit(cache=True)
@@ -404,19 +483,22 @@ def _check(
     tick: int,
     timeout: int,
     limit2: float,
-    ready: np.ndarray,
+    state: np.ndarray,
 ) -> bool:
-    """Fill ``ready`` (every added edge of the operation within ``sqrt(limit2)``); return
-    whether any operation is ready or has timed out."""
-    ready[:] = True
+    """Fill ``state``: 1 where every added edge of the operation is within ``sqrt(limit2)``
+    (ready), else 2 where it has been pending ``timeout`` ticks (due), else 0; return whether
+    any operation is ready or due."""
+    state[:] = 1
     for e in range(added.shape[0]):
         u = added[e, 0]
         v = added[e, 1]
         dx = positions[u, 0] - positions[v, 0]
         dy = positions[u, 1] - positions[v, 1]
         if dx * dx + dy * dy > limit2:
-            ready[owner[e]] = False
-    for p in range(len(ready)):
-        if ready[p] or tick - start[p] >= timeout:
-            return True
-    return False
+            state[owner[e]] = 0
+    any_done = False
+    for p in range(len(state)):
+        if state[p] == 0 and tick - start[p] >= timeout:
+            state[p] = 2
+        any_done = any_done or state[p] != 0
+    return any_done
