@@ -15,10 +15,12 @@ Contract
   locked. The caller guarantees each request is legal on the current tree (the action mask), so
   the only reason to reject is a robot locked earlier in the same step.
 * :meth:`Scheduler.run` advances the world some ticks. After every tick it commits each pending
-  operation whose added edges are all at most ``commit_length`` long -- checked by
-  ``Operation.check`` on the current tree, so the edges switch in that one tick and the world
-  gets them through ``World.set_edges`` -- and aborts every other one that has been pending for
-  ``timeout_ticks`` ticks. Both release the operation's locks.
+  operation whose added edges are all at most ``commit_length`` long -- its edges switch in
+  that one tick, in :attr:`Scheduler.edges` and in the world (``World.set_edges``) -- and
+  aborts every other one that has been pending for ``timeout_ticks`` ticks. Both release the
+  operation's locks. :attr:`Scheduler.tree` is rewired once at the end of the run, every
+  commit checked by ``Operation.check`` first (see the class notes for why the tree before the
+  run is the one to check it on).
 * Invariants (tested): the locked set is exactly the union of the pending operations' involved
   sets; pending operations lock disjoint robot sets, and since every robot whose link set an
   operation changes is locked, a pending operation stays valid while others commit -- the commit
@@ -87,11 +89,12 @@ class Scheduler:
     commit/abort, so a tick costs compiled loops over them and no Python loop over the pending
     operations.
 
-    The operations that commit in the same tick are applied together: their involved sets are
-    disjoint and every robot whose links an operation changes is involved, so each one's
-    ``check`` on the tree before the tick is its check on the tree just before it in commit
-    order, and the rewired tree equals applying them one by one with ``Operation.apply``
-    (tested).
+    The operations that commit in one run are applied to :attr:`tree` together: no request is
+    accepted during a run, so they are pending together, their involved sets are disjoint and
+    every robot whose links an operation changes (and whose adjacency its ``check`` reads) is
+    involved. Each one's ``check`` on the tree before the run is therefore its check on the
+    tree just before it in commit order, and the rewired tree equals applying them one by one
+    with ``Operation.apply`` (tested).
     """
 
     def __init__(self, n: int, timeout_ticks: int, commit_length: float) -> None:
@@ -189,6 +192,7 @@ class Scheduler:
         """
         commits: list[Operation] = []
         aborts: list[Operation] = []
+        switched: list[list[Any]] = [[], []]  # the commits' removed and added edges
         limit2 = self.commit_length**2
         done = 0
         while done < ticks:
@@ -202,11 +206,21 @@ class Scheduler:
             done += k
             self.tick_count += k
             if n_pend:
-                self._settle(world, commits, aborts)
+                self._settle(world, commits, aborts, switched)
+        if commits:
+            self._commit(commits, *switched)
         return commits, aborts
 
-    def _settle(self, world: Any, commits: list[Operation], aborts: list[Operation]) -> None:
-        """Commit the ready operations and abort the expired ones, after a tick."""
+    def _settle(
+        self,
+        world: Any,
+        commits: list[Operation],
+        aborts: list[Operation],
+        switched: list[list[Any]],
+    ) -> None:
+        """Commit the ready operations in the world's edges and abort the expired ones, after
+        a tick; append the committed ones and their removed and added edges to ``commits`` and
+        ``switched``."""
         pend = self.pending
         state = np.empty(len(pend), np.int64)
         if not _check(
@@ -246,13 +260,14 @@ class Scheduler:
             self._start,
         )
         if done:
-            self._commit(done, removed.tolist(), added.tolist())
             world.set_edges(self.edges)
             commits.extend(done)
+            switched[0] += removed.tolist()
+            switched[1] += added.tolist()
 
     def _commit(self, ops: list[Operation], removed: list[Any], added: list[Any]) -> None:
-        """Rewire :attr:`tree` by the (pairwise disjoint) operations ``ops``, each checked
-        first, whose removed and added edges are ``removed`` and ``added``."""
+        """Rewire :attr:`tree` by the (pairwise disjoint) operations ``ops`` of a run, each
+        checked first, whose removed and added edges are ``removed`` and ``added``."""
         tree = self.tree
         for op in ops:
             try:
