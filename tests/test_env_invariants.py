@@ -64,7 +64,12 @@ def check_step_invariants(env, tree_before: Tree) -> None:
     # Locks are exactly the union of the pending operations' (disjoint) involved sets.
     sched = env._scheduler
     union: set[int] = set()
-    for op, (inv, removed, added) in zip(sched.pending, sched.footprints(), strict=True):
+    for p, op in enumerate(sched.pending):
+        # The scheduler's rows of operation p: one attraction row per involved robot, and its
+        # removed and added edges.
+        inv = sched._attract[sched._attract_owner == p, 0].tolist()
+        removed = set(map(tuple, sched._removed[sched._added_owner == p].tolist()))
+        added = set(map(tuple, sched._added[sched._added_owner == p].tolist()))
         assert not set(inv) & union, "two pending operations share a robot"
         union |= set(inv)
         # Still valid on the current tree, with the same robots and edges as at acceptance.

@@ -166,21 +166,6 @@ class Scheduler:
         """``(M, 2)`` int64 ``(robot, anchor)`` rows of the pending operations (module contract)."""
         return self._attract
 
-    def footprints(self) -> list[tuple[list[int], list[Any], list[Any]]]:
-        """``(involved, removed, added)`` of each pending operation as the scheduler holds them
-        (for tests: they equal the operation's own on the current tree)."""
-        out: list[tuple[list[int], list[Any], list[Any]]] = []
-        for p in range(len(self.pending)):
-            on, oe = self._attract_owner == p, self._added_owner == p
-            out.append(
-                (
-                    self._attract[on, 0].tolist(),
-                    list(map(tuple, self._removed[oe].tolist())),
-                    list(map(tuple, self._added[oe].tolist())),
-                )
-            )
-        return out
-
     def run(self, world: Any, ticks: int) -> tuple[list[Operation], list[Operation]]:
         """Advance ``world`` by ``ticks`` ticks with the pending operations' attraction,
         committing and aborting after every tick (module contract).
@@ -221,25 +206,8 @@ class Scheduler:
         """Commit the ready operations in the world's edges and abort the expired ones, after
         a tick; append the committed ones and their removed and added edges to ``commits`` and
         ``switched``."""
-        pend = self.pending
-        state = np.empty(len(pend), np.int64)
-        if not _check(
-            world.positions,
-            self._added,
-            self._added_owner,
-            self._start,
-            self.tick_count,
-            self.timeout_ticks,
-            self.commit_length**2,
-            state,
-        ):
-            return
-        kept: list[Operation] = []
-        done: list[Operation] = []
-        for p, st in zip(pend, state.tolist(), strict=True):
-            (kept, done, aborts)[st].append(p)
-        self.pending = kept
         (
+            state,
             removed,
             added,
             self._attract,
@@ -248,8 +216,11 @@ class Scheduler:
             self._added,
             self._added_owner,
             self._start,
-        ) = _release(
-            state,
+        ) = _settle(
+            world.positions,
+            self.tick_count,
+            self.timeout_ticks,
+            self.commit_length**2,
             self.locked,
             self.edges,
             self._attract,
@@ -259,6 +230,13 @@ class Scheduler:
             self._added_owner,
             self._start,
         )
+        if not state.size:
+            return
+        kept: list[Operation] = []
+        done: list[Operation] = []
+        for p, st in zip(self.pending, state.tolist(), strict=True):
+            (kept, done, aborts)[st].append(p)
+        self.pending = kept
         if done:
             world.set_edges(self.edges)
             commits.extend(done)
@@ -426,8 +404,11 @@ def _keep_rows(
 
 
 @njit(cache=True)
-def _release(
-    state: np.ndarray,
+def _settle(
+    positions: np.ndarray,
+    tick: int,
+    timeout: int,
+    limit2: float,
     locked: np.ndarray,
     edges: np.ndarray,
     attract: np.ndarray,
@@ -437,11 +418,16 @@ def _release(
     add_owner: np.ndarray,
     start: np.ndarray,
 ) -> tuple:  # type: ignore[type-arg]
-    """Unlock the robots of the operations that end (``state`` 1 or 2, see :func:`_keep_rows`;
-    the attraction rows' first column is each operation's involved set), replace the committed
-    ones' removed edges by their added ones in the edge list ``edges``, and drop their rows.
-    Returns ``(removed, added)`` edges of the committed operations, in row order, then the kept
+    """After a tick: the operations' state (:func:`_check`; empty, and nothing else changed,
+    when none is ready or due); the robots of those that end unlocked (the attraction rows'
+    first column is each operation's involved set), the committed ones' removed edges replaced
+    by their added ones in the edge list ``edges``, the ended ones' rows dropped. Returns
+    ``(state, removed, added)`` (the committed operations' edges, in row order), then the kept
     ``attract, att_owner, removed, added, add_owner, start``."""
+    state = np.empty(start.size, np.int64)
+    if not _check(positions, added, add_owner, start, tick, timeout, limit2, state):
+        none = np.empty((0, 2), np.int64)
+        return state[:0].copy(), none, none, attract, att_owner, removed, added, add_owner, start
     for r in range(att_owner.size):
         if state[att_owner[r]] != 0:
             locked[attract[r, 0]] = False
@@ -460,6 +446,7 @@ def _release(
             start_kept[m] = start[p]
             m += 1
     return (
+        state,
         removed_done,
         added_done,
         attract,
