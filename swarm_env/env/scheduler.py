@@ -34,11 +34,9 @@ Contract
   hub that is already crowded with leaves -- measured, ``docs/baselines.md``.)
 
 The footprint of a request (involved robots, removed and added edges) is computed by a compiled
-loop from the tree's CSR adjacency (:func:`_footprint`); the tests check it against the
-operation's own ``involved``, ``removed_edges`` and ``added_edges``. The acceptance, the per-tick
-commit test and the compression of the flat arrays over the pending operations are compiled
-loops too; Python builds one ``Operation`` per accepted request and rewires the ``Tree`` per
-commit.
+loop from the tree's CSR adjacency (:func:`_footprint`), tested against the operation's own
+``involved``, ``removed_edges`` and ``added_edges``; acceptance, the per-tick commit test and the
+bookkeeping of the pending operations' flat arrays are compiled loops too.
 """
 
 from __future__ import annotations
