@@ -253,12 +253,16 @@ def _directed(e: np.ndarray, n: int) -> tuple:  # type: ignore[type-arg]
     for i in range(n):
         top = max(top, deg[i])
         indptr[i + 1] = indptr[i] + deg[i]
+    # Two counting sorts (by dst, then stably by src: each robot's neighbours ascending).
+    by_dst = np.empty(2 * m, np.int64)
     fill = indptr[:n].copy()
     for i in range(2 * m):
+        by_dst[fill[dst[i]]] = i
+        fill[dst[i]] += 1
+    fill[:] = indptr[:n]
+    for i in by_dst:
         nbrs[fill[src[i]]] = dst[i]
         fill[src[i]] += 1
-    for i in range(n):
-        nbrs[indptr[i] : indptr[i + 1]].sort()
     return src, dst, deg, top, indptr, nbrs
 
 
