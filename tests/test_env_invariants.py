@@ -67,9 +67,10 @@ def check_step_invariants(env, tree_before: Tree) -> None:
     for p, op in enumerate(sched.pending):
         # The scheduler's rows of operation p: one attraction row per involved robot, and its
         # removed and added edges.
-        inv = sched._attract[sched._attract_owner == p, 0].tolist()
-        removed = set(map(tuple, sched._removed[sched._added_owner == p].tolist()))
-        added = set(map(tuple, sched._added[sched._added_owner == p].tolist()))
+        rows = sched._rows
+        inv = rows.attract[rows.att_owner == p, 0].tolist()
+        removed = set(map(tuple, rows.removed[rows.add_owner == p].tolist()))
+        added = set(map(tuple, rows.added[rows.add_owner == p].tolist()))
         assert not set(inv) & union, "two pending operations share a robot"
         union |= set(inv)
         # Still valid on the current tree, with the same robots and edges as at acceptance.

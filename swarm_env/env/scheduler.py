@@ -41,7 +41,7 @@ bookkeeping of the pending operations' flat arrays are compiled loops too.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -55,6 +55,22 @@ from swarm_env.topology.tree import Tree
 __all__ = ["Scheduler"]
 
 _I64 = np.int64
+
+
+class _Rows(NamedTuple):
+    """The pending operations' flat arrays (class notes); ``*_owner`` index :attr:`pending`."""
+
+    attract: np.ndarray  # (M, 2) (robot, anchor), one row per involved robot
+    att_owner: np.ndarray
+    removed: np.ndarray  # (R, 2): row i is the edge that added[i] replaces
+    added: np.ndarray
+    add_owner: np.ndarray
+    start: np.ndarray  # (P,) tick of acceptance
+
+
+def _no_rows() -> _Rows:
+    pairs, ints = np.empty((0, 2), _I64), np.empty(0, _I64)
+    return _Rows(pairs, ints, pairs, pairs, ints, ints)
 
 
 class Scheduler:
@@ -115,12 +131,7 @@ class Scheduler:
         self.locked = np.zeros(self.n, bool)
         self.pending: list[Operation] = []
         self.tick_count = 0
-        self._attract = np.empty((0, 2), _I64)
-        self._attract_owner = np.empty(0, _I64)
-        self._added = np.empty((0, 2), _I64)
-        self._removed = np.empty((0, 2), _I64)
-        self._added_owner = np.empty(0, _I64)
-        self._start = np.empty(0, _I64)
+        self._rows = _no_rows()
 
     @property
     def arrays(self) -> TreeArrays:
@@ -143,26 +154,19 @@ class Scheduler:
             return np.zeros(0, bool)
         a = self.arrays
         arg = [np.ascontiguousarray(v, _I64) for v in (robots, codes, first, second)]
-        accepted, att, att_owner, added, removed, add_owner = _accept(
-            a.indptr, a.nbrs, self.locked, *arg, len(self.pending)
-        )
-        if att.shape[0]:
+        accepted, *new = _accept(a.indptr, a.nbrs, self.locked, *arg, len(self.pending))
+        if new[0].shape[0]:
             make = ActionCodec.make_operation
             acc = [v[accepted].tolist() for v in arg]
             self.pending.extend(make(c, j, x, y) for j, c, x, y in zip(*acc, strict=True))
-            cat = np.concatenate
-            self._attract = cat((self._attract, att))
-            self._attract_owner = cat((self._attract_owner, att_owner))
-            self._added = cat((self._added, added))
-            self._removed = cat((self._removed, removed))
-            self._added_owner = cat((self._added_owner, add_owner))
-            self._start = cat((self._start, np.full(len(acc[0]), self.tick_count, _I64)))
+            new.append(np.full(len(acc[0]), self.tick_count, _I64))
+            self._rows = _Rows._make(map(np.concatenate, zip(self._rows, new, strict=True)))
         return accepted
 
     # ------------------------------------------------------------------ ticks
     def attract_pairs(self) -> np.ndarray:
         """``(M, 2)`` int64 ``(robot, anchor)`` rows of the pending operations (module contract)."""
-        return self._attract
+        return self._rows.attract
 
     def run(self, world: Any, ticks: int) -> tuple[list[Operation], list[Operation]]:
         """Advance ``world`` by ``ticks`` ticks with the pending operations' attraction,
@@ -180,66 +184,34 @@ class Scheduler:
         done = 0
         while done < ticks:
             lim = ticks - done
-            n_pend = len(self.pending)
+            rows, n_pend = self._rows, len(self.pending)
             if n_pend:
-                lim = min(lim, int(self._start.min()) + self.timeout_ticks - self.tick_count)
-            k = world.advance(
-                lim, self._attract, self._added, self._added_owner, n_pend, limit2
-            )  # fmt: skip
+                lim = min(lim, int(rows.start.min()) + self.timeout_ticks - self.tick_count)
+            k = world.advance(lim, rows.attract, rows.added, rows.add_owner, n_pend, limit2)
             done += k
             self.tick_count += k
-            if n_pend:
-                self._settle(world, commits, aborts, switched)
+            if not n_pend:
+                continue
+            state, removed, added, rows = _settle(
+                world.positions, self.tick_count, self.timeout_ticks, limit2, self.locked,
+                self.edges, rows,
+            )  # fmt: skip
+            if not state.size:  # none ready or due
+                continue
+            self._rows = _Rows._make(rows)
+            kept: list[Operation] = []
+            ended: list[Operation] = []
+            for p, st in zip(self.pending, state.tolist(), strict=True):
+                (kept, ended, aborts)[st].append(p)
+            self.pending = kept
+            if ended:
+                world.set_edges(self.edges)
+                commits.extend(ended)
+                switched[0] += removed.tolist()
+                switched[1] += added.tolist()
         if commits:
             self._commit(commits, *switched)
         return commits, aborts
-
-    def _settle(
-        self,
-        world: Any,
-        commits: list[Operation],
-        aborts: list[Operation],
-        switched: list[list[Any]],
-    ) -> None:
-        """Commit the ready operations in the world's edges and abort the expired ones, after
-        a tick; append the committed ones and their removed and added edges to ``commits`` and
-        ``switched``."""
-        (
-            state,
-            removed,
-            added,
-            self._attract,
-            self._attract_owner,
-            self._removed,
-            self._added,
-            self._added_owner,
-            self._start,
-        ) = _settle(
-            world.positions,
-            self.tick_count,
-            self.timeout_ticks,
-            self.commit_length**2,
-            self.locked,
-            self.edges,
-            self._attract,
-            self._attract_owner,
-            self._removed,
-            self._added,
-            self._added_owner,
-            self._start,
-        )
-        if not state.size:
-            return
-        kept: list[Operation] = []
-        done: list[Operation] = []
-        for p, st in zip(self.pending, state.tolist(), strict=True):
-            (kept, done, aborts)[st].append(p)
-        self.pending = kept
-        if done:
-            world.set_edges(self.edges)
-            commits.extend(done)
-            switched[0] += removed.tolist()
-            switched[1] += added.tolist()
 
     def _commit(self, ops: list[Operation], removed: list[Any], added: list[Any]) -> None:
         """Rewire :attr:`tree` by the (pairwise disjoint) operations ``ops`` of a run, each
@@ -317,8 +289,8 @@ def _accept(
     owner: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`Scheduler.submit`'s loop: lock (in ``locked``) the robots of each request in turn
-    whose robots are all free. Returns ``(accepted, attract rows, their owners, added edges,
-    removed edges, their owners)`` of the accepted requests, owners numbered from ``owner``.
+    whose robots are all free. Returns ``(accepted, attract rows, their owners, removed edges,
+    added edges, their owners)`` of the accepted requests, owners numbered from ``owner``.
 
     Each robot is locked at most once, so the involved sets, edges and rows of the accepted
     requests total at most ``n`` each."""
@@ -360,7 +332,7 @@ def _accept(
         ne += c - 2
         owner += 1
         accepted[q] = True
-    return accepted, att[:na], att_owner[:na], added[:ne], removed[:ne], add_owner[:ne]
+    return accepted, att[:na], att_owner[:na], removed[:ne], added[:ne], add_owner[:ne]
 
 
 @njit(cache=True)
@@ -409,23 +381,19 @@ def _settle(
     limit2: float,
     locked: np.ndarray,
     edges: np.ndarray,
-    attract: np.ndarray,
-    att_owner: np.ndarray,
-    removed: np.ndarray,
-    added: np.ndarray,
-    add_owner: np.ndarray,
-    start: np.ndarray,
+    rows: tuple,  # type: ignore[type-arg]
 ) -> tuple:  # type: ignore[type-arg]
     """After a tick: the operations' state (:func:`_check`; empty, and nothing else changed,
     when none is ready or due); the robots of those that end unlocked (the attraction rows'
     first column is each operation's involved set), the committed ones' removed edges replaced
     by their added ones in the edge list ``edges``, the ended ones' rows dropped. Returns
-    ``(state, removed, added)`` (the committed operations' edges, in row order), then the kept
-    ``attract, att_owner, removed, added, add_owner, start``."""
+    ``(state, removed, added, rows)``: the committed operations' edges, in row order, and the
+    kept rows (the fields of :class:`_Rows`)."""
+    attract, att_owner, removed, added, add_owner, start = rows
     state = np.empty(start.size, np.int64)
+    none = np.empty((0, 2), np.int64)
     if not _check(positions, added, add_owner, start, tick, timeout, limit2, state):
-        none = np.empty((0, 2), np.int64)
-        return state[:0].copy(), none, none, attract, att_owner, removed, added, add_owner, start
+        return state[:0].copy(), none, none, (attract, att_owner, removed, added, add_owner, start)
     for r in range(att_owner.size):
         if state[att_owner[r]] != 0:
             locked[attract[r, 0]] = False
@@ -433,27 +401,9 @@ def _settle(
     removed_kept, _, removed_done = _keep_rows(state, removed, add_owner)
     added_kept, add_owner, added_done = _keep_rows(state, added, add_owner)
     _replace_rows(edges, removed_done, added_done, locked.size)
-    m = 0
-    for p in range(state.size):
-        if state[p] == 0:
-            m += 1
-    start_kept = np.empty(m, np.int64)
-    m = 0
-    for p in range(state.size):
-        if state[p] == 0:
-            start_kept[m] = start[p]
-            m += 1
-    return (
-        state,
-        removed_done,
-        added_done,
-        attract,
-        att_owner,
-        removed_kept,
-        added_kept,
-        add_owner,
-        start_kept,
-    )
+    start = start[state == 0]
+    kept = (attract, att_owner, removed_kept, added_kept, add_owner, start)
+    return state, removed_done, added_done, kept
 
 
 @njit(cache=True)
