@@ -18,7 +18,8 @@ process, interleaved run by run (:class:`NumpyFloor`: single-integrator robots, 
 attraction to their K nearest robots, one kNN query and a 2-hop observation of the same slot
 count per step, no tree and no operations). Absolute figures differ between machines by 2-3x;
 the ratio is the figure that travels. ``--profile N`` prints a cProfile of ``env.step`` for
-one size instead.
+one size instead. ``--physics fused`` runs the env with ``physics="fused"`` (default: the
+config's default).
 
 Run with one thread, e.g.::
 
@@ -90,9 +91,7 @@ class NumpyFloor:
         one = self.pos[nbr] - self.pos[:, None, :]
         two = self.pos[nbr[nbr]] - self.pos[nbr][:, :, None, :]
         n = len(self.pos)
-        return np.concatenate([one.reshape(n, -1), two.reshape(n, -1)], axis=1).astype(
-            np.float32
-        )
+        return np.concatenate([one.reshape(n, -1), two.reshape(n, -1)], axis=1).astype(np.float32)
 
 
 def run_floor(n: int, steps: int, seed: int) -> float:
@@ -191,7 +190,10 @@ def main() -> None:
     ap.add_argument("--modes", nargs="+", default=["basic", "full"], choices=["basic", "full"])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument(
-        "--play", nargs="+", default=["random"], choices=["random", "noop"],
+        "--play",
+        nargs="+",
+        default=["random"],
+        choices=["random", "noop"],
         help="random masked actions and/or every robot idle",
     )
     ap.add_argument("--physics", default="reference", choices=["reference", "fused"])

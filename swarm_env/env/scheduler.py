@@ -341,36 +341,10 @@ def _keep_rows(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(kept rows, their owners renumbered over the kept operations, rows of the committed
     operations)``; ``state[p]`` is 0 (kept), 1 (committed) or 2 (aborted) per operation."""
-    new_index = np.empty(state.size, np.int64)
-    c = 0
-    for p in range(state.size):
-        new_index[p] = c
-        if state[p] == 0:
-            c += 1
-    m = 0
-    d = 0
-    for r in range(owner.size):
-        if state[owner[r]] == 0:
-            m += 1
-        elif state[owner[r]] == 1:
-            d += 1
-    out = np.empty((m, 2), np.int64)
-    out_owner = np.empty(m, np.int64)
-    done = np.empty((d, 2), np.int64)
-    m = 0
-    d = 0
-    for r in range(owner.size):
-        q = owner[r]
-        if state[q] == 0:
-            out[m, 0] = rows[r, 0]
-            out[m, 1] = rows[r, 1]
-            out_owner[m] = new_index[q]
-            m += 1
-        elif state[q] == 1:
-            done[d, 0] = rows[r, 0]
-            done[d, 1] = rows[r, 1]
-            d += 1
-    return out, out_owner, done
+    kept = state == 0
+    sel = kept[owner]
+    new_index = np.cumsum(kept) - 1
+    return rows[sel], new_index[owner[sel]], rows[state[owner] == 1]
 
 
 @njit(cache=True)
