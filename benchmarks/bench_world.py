@@ -3,10 +3,9 @@
 Usage::
 
     python benchmarks/bench_world.py [--sizes 15 60 250 1000] [--ticks 2000] [--runs 5]
-                                     [--physics reference fused]
     python benchmarks/bench_world.py --pairs   # brute-force vs k-d tree pair search crossover
 
-Ticks: for each N and physics, a random connected placement, a uniformly random spanning tree of
+Ticks: for each N, a random connected placement, a uniformly random spanning tree of
 its ``R_mission`` disk graph, a warm-up of 50 ticks, then ``--runs`` timed runs of ``--ticks``
 ticks with attraction on a tenth of the robots (as pending operations would), switched to a new
 random set every 50 ticks. The table shows the median µs/tick over the runs by the wall clock and
@@ -19,9 +18,9 @@ tree swapped for another within range at the current positions, the edge array m
 place), and of the tick after it, which re-derives the attraction tables for a new attraction
 set; median over ``--runs`` runs of 200 changes, wall and CPU.
 
-``fused`` (``tests/test_fused.py``: the same dynamics as ``reference``, not bit-identical) is
-timed as the env uses it, ``World.advance`` over each attraction period (its filter share is not
-counted, ``-``).
+Each N is timed twice: ``tick`` calls ``World.tick`` once per tick, ``advance`` runs each
+attraction period in one ``World.advance`` call, as the env advances a step's ticks (the same
+trajectory; its filter share is not counted, ``-``).
 """
 
 from __future__ import annotations
@@ -43,18 +42,18 @@ from swarm_env.world.placement import (  # noqa: E402
     random_connected_positions,
     random_spanning_tree,
 )
-from swarm_env.world.world import PHYSICS, World  # noqa: E402
+from swarm_env.world.world import World  # noqa: E402
 
 HOLD = 50  # ticks (5 s) per attraction set
 
 
-def _world(n: int, seed: int, physics: str) -> tuple[World, np.ndarray, list[np.ndarray]]:
+def _world(n: int, seed: int) -> tuple[World, np.ndarray, list[np.ndarray]]:
     p = WorldParams()
     rng = np.random.default_rng(seed)
     pos = random_connected_positions(n, rng, p)
     tree = random_spanning_tree(pos, p.R_mission, rng)
     e = np.array(tree.edge_array())
-    w = World(p, pos, e, physics=physics)
+    w = World(p, pos, e)
     # Attraction sets on ~10% of the robots, each toward one of its tree neighbours, as pending
     # operations would; the benchmark switches set every HOLD ticks (operations commit or abort).
     sets = []
@@ -65,14 +64,14 @@ def _world(n: int, seed: int, physics: str) -> tuple[World, np.ndarray, list[np.
     return w, e, sets
 
 
-def bench_ticks(sizes: list[int], physics_list: list[str], ticks: int, runs: int) -> None:
+def bench_ticks(sizes: list[int], ticks: int, runs: int) -> None:
     print(
-        f"{'N':>6} {'physics':>9} {'us/tick':>9} {'CPU us':>9} {'min us':>9} {'filter%':>8} "
+        f"{'N':>6} {'calls':>8} {'us/tick':>9} {'CPU us':>9} {'min us':>9} {'filter%':>8} "
         f"{'builds%':>8}"
     )
     for n in sizes:
-        for physics in physics_list:
-            w, _, sets = _world(n, n, physics)
+        for calls in ("tick", "advance"):
+            w, _, sets = _world(n, n)
             for _ in range(50):
                 w.tick(sets[0])
             wall, cpu = [], []
@@ -82,7 +81,7 @@ def bench_ticks(sizes: list[int], physics_list: list[str], ticks: int, runs: int
             for _ in range(runs):
                 t0 = time.perf_counter()
                 c0 = time.process_time()
-                if physics == "fused":
+                if calls == "advance":
                     # Whole attraction periods per call, as the env advances a step's ticks.
                     done = 0
                     while done < ticks:
@@ -90,16 +89,16 @@ def bench_ticks(sizes: list[int], physics_list: list[str], ticks: int, runs: int
                         w.advance(k, sets[(t_global // HOLD) % len(sets)])
                         done += k
                         t_global += k
-                for _ in range(ticks if physics != "fused" else 0):
+                for _ in range(ticks if calls == "tick" else 0):
                     w.tick(sets[(t_global // HOLD) % len(sets)])
                     t_global += 1
                     slowed += w.last_slowed > 0
                 cpu.append((time.process_time() - c0) / ticks)
                 wall.append((time.perf_counter() - t0) / ticks)
             total = runs * ticks
-            filt = "-" if physics == "fused" else f"{100 * slowed / total:.1f}%"
+            filt = "-" if calls == "advance" else f"{100 * slowed / total:.1f}%"
             print(
-                f"{n:>6} {physics:>9} {statistics.median(wall) * 1e6:>9.1f} "
+                f"{n:>6} {calls:>8} {statistics.median(wall) * 1e6:>9.1f} "
                 f"{statistics.median(cpu) * 1e6:>9.1f} {min(wall) * 1e6:>9.1f} "
                 f"{filt:>8} {100 * (w._pairs.builds - builds) / total:>7.1f}%",
                 flush=True,
@@ -133,47 +132,42 @@ def _swap(w: World, e: np.ndarray, rng: np.random.Generator, radius: float) -> b
     return True
 
 
-def bench_set_edges(
-    sizes: list[int], physics_list: list[str], runs: int, changes: int = 200
-) -> None:
-    print(
-        f"{'N':>6} {'physics':>9} {'set_edges us':>13} {'CPU us':>9} {'+tick us':>9} {'CPU us':>9}"
-    )
+def bench_set_edges(sizes: list[int], runs: int, changes: int = 200) -> None:
+    print(f"{'N':>6} {'set_edges us':>13} {'CPU us':>9} {'+tick us':>9} {'CPU us':>9}")
     p = WorldParams()
     for n in sizes:
-        for physics in physics_list:
-            w, e, sets = _world(n, n, physics)
-            rng = np.random.default_rng(n)
-            se_w, se_c, tk_w, tk_c = [], [], [], []
-            for run in range(runs):
-                t_se = c_se = t_tk = c_tk = 0.0
-                m = 0
-                for k in range(changes):
-                    # The change is chosen at the current positions, outside the timing.
-                    if not _swap(w, e, rng, p.R_range - p.commit_margin):
-                        w.tick(sets[(run + k) % len(sets)])
-                        continue
-                    t = time.perf_counter()
-                    c = time.process_time()
-                    w.set_edges(e)
-                    t2 = time.perf_counter()
-                    c2 = time.process_time()
-                    w.tick(sets[(run + k) % len(sets)])  # new attraction: tables re-derived
-                    t_se += t2 - t
-                    c_se += c2 - c
-                    t_tk += time.perf_counter() - t2
-                    c_tk += time.process_time() - c2
-                    m += 1
-                se_w.append(t_se / m)
-                se_c.append(c_se / m)
-                tk_w.append(t_tk / m)
-                tk_c.append(c_tk / m)
-            print(
-                f"{n:>6} {physics:>9} {statistics.median(se_w) * 1e6:>13.1f} "
-                f"{statistics.median(se_c) * 1e6:>9.1f} {statistics.median(tk_w) * 1e6:>9.1f} "
-                f"{statistics.median(tk_c) * 1e6:>9.1f}",
-                flush=True,
-            )
+        w, e, sets = _world(n, n)
+        rng = np.random.default_rng(n)
+        se_w, se_c, tk_w, tk_c = [], [], [], []
+        for run in range(runs):
+            t_se = c_se = t_tk = c_tk = 0.0
+            m = 0
+            for k in range(changes):
+                # The change is chosen at the current positions, outside the timing.
+                if not _swap(w, e, rng, p.R_range - p.commit_margin):
+                    w.tick(sets[(run + k) % len(sets)])
+                    continue
+                t = time.perf_counter()
+                c = time.process_time()
+                w.set_edges(e)
+                t2 = time.perf_counter()
+                c2 = time.process_time()
+                w.tick(sets[(run + k) % len(sets)])  # new attraction: tables re-derived
+                t_se += t2 - t
+                c_se += c2 - c
+                t_tk += time.perf_counter() - t2
+                c_tk += time.process_time() - c2
+                m += 1
+            se_w.append(t_se / m)
+            se_c.append(c_se / m)
+            tk_w.append(t_tk / m)
+            tk_c.append(c_tk / m)
+        print(
+            f"{n:>6} {statistics.median(se_w) * 1e6:>13.1f} "
+            f"{statistics.median(se_c) * 1e6:>9.1f} {statistics.median(tk_w) * 1e6:>9.1f} "
+            f"{statistics.median(tk_c) * 1e6:>9.1f}",
+            flush=True,
+        )
 
 
 def bench_pairs(sizes: list[int]) -> None:
@@ -208,15 +202,14 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[15, 60, 250, 1000])
     ap.add_argument("--ticks", type=int, default=2000)
     ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--physics", nargs="+", default=["reference", "fused"], choices=PHYSICS)
     ap.add_argument("--pairs", action="store_true", help="pair-search crossover instead")
     args = ap.parse_args()
     if args.pairs:
         bench_pairs([15, 30, 60, 100, 150, 200, 250, 400, 1000])
     else:
-        bench_ticks(args.sizes, args.physics, args.ticks, args.runs)
+        bench_ticks(args.sizes, args.ticks, args.runs)
         print()
-        bench_set_edges(args.sizes, args.physics, args.runs)
+        bench_set_edges(args.sizes, args.runs)
 
 
 if __name__ == "__main__":

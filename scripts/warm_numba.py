@@ -3,7 +3,7 @@
 numba compiles a kernel on its first call (``cache=True`` keeps the result under
 ``__pycache__``), which on a fresh clone costs about half a minute the first time an env
 steps. This script takes that cost at set-up, with a message on screen, by playing a few
-random masked steps of every task at a small size on both physics and both ``info_metrics``
+random masked steps of every task at a small size in both ``info_metrics``
 modes, one star-rule and one line-rule episode at N = 15, and one engaged pass of the
 compiled safety filter (which random play rarely reaches in a few steps).
 Re-running it on a warm cache takes a second or two.
@@ -32,17 +32,16 @@ def main() -> None:
         {"objective": "lambda2", "target": "min"},
         {"objective": "coverage"},
     ):
-        for physics in ("reference", "fused"):
-            for metrics in ("basic", "full"):
-                env = parallel_env(n_robots=8, physics=physics, info_metrics=metrics, **options)
-                obs, _ = env.reset(seed=0)
-                for _ in range(6):
-                    masks = np.stack([obs[a]["action_mask"] for a in env.agents])
-                    acts = dict(zip(env.agents, sample_masked(rng, masks).tolist(), strict=True))
-                    obs, *_ = env.step(acts)
-                    if not env.agents:
-                        obs, _ = env.reset()
-                env.close()
+        for metrics in ("basic", "full"):
+            env = parallel_env(n_robots=8, info_metrics=metrics, **options)
+            obs, _ = env.reset(seed=0)
+            for _ in range(6):
+                masks = np.stack([obs[a]["action_mask"] for a in env.agents])
+                acts = dict(zip(env.agents, sample_masked(rng, masks).tolist(), strict=True))
+                obs, *_ = env.step(acts)
+                if not env.agents:
+                    obs, _ = env.reset()
+            env.close()
     from baselines import LinePolicy, StarPolicy
 
     for policy_cls, target in ((StarPolicy, "max"), (LinePolicy, "min")):
@@ -53,12 +52,10 @@ def main() -> None:
         while env.agents:
             obs, *_ = env.step(policy.act(obs))
         env.close()
-    from swarm_env.world.safety import filter_inplace
+    from swarm_env.world.safety import safety_filter
 
-    z = np.array([0.0, 2.0, 4.0], dtype=np.complex128)
-    v = np.array([-10.0, 0.0, 0.1], dtype=np.complex128)
-    ecat = np.array([0, 1, 1, 2], dtype=np.intp)
-    filter_inplace(z, v, ecat, 2.5, 0.1, np.empty_like(z))
+    x = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]])
+    safety_filter(x, np.array([[-10.0, 0.0], [0.0, 0.0], [0.1, 0.0]]), [[0, 1], [1, 2]], 2.5, 0.1)
     print(f"swarmtopo: numba kernels ready ({time.perf_counter() - t0:.1f} s)", flush=True)
 
 

@@ -1,7 +1,7 @@
 """Invariants of the environment under random masked play, checked at every step and tick.
 
 * the tree is a spanning tree at every step, and the world's links are exactly its edges;
-* every tree edge is within ``R_range`` after every tick and after every edge switch;
+* every tree edge is within ``R_range`` after every world call and after every edge switch;
 * the locked set is exactly the union of the pending operations' involved sets, which are
   disjoint, and every pending operation is still valid (its involved set unchanged);
 * every committed operation is ``Operation.apply`` on the tree before it (the step's commits,
@@ -26,25 +26,27 @@ from swarm_env.world.world import World
 
 @pytest.fixture
 def tick_log(monkeypatch):
-    """Check every tree edge after every world tick and edge switch; count both."""
+    """Check every tree edge after every ``World.advance`` call (the env's ticks; inside a call
+    the world checks every tick itself, tests/test_world.py) and edge switch; count both."""
     log = {"ticks": 0, "switches": 0}
-    tick, set_edges = World.tick, World.set_edges
+    advance, set_edges = World.advance, World.set_edges
 
     def lengths(w: World) -> np.ndarray:
         e = w.edges
         return np.linalg.norm(w.positions[e[:, 0]] - w.positions[e[:, 1]], axis=1)
 
-    def checked_tick(self, attract_pairs=None):
-        tick(self, attract_pairs)
+    def checked_advance(self, *args):
+        k = advance(self, *args)
         assert lengths(self).max() <= self.params.R_range, "a tree edge exceeds R_range"
-        log["ticks"] += 1
+        log["ticks"] += k
+        return k
 
     def checked_set_edges(self, edges):
         set_edges(self, edges)
         assert lengths(self).max() <= self.params.R_range, "a new link is out of range"
         log["switches"] += 1
 
-    monkeypatch.setattr(World, "tick", checked_tick)
+    monkeypatch.setattr(World, "advance", checked_advance)
     monkeypatch.setattr(World, "set_edges", checked_set_edges)
     return log
 

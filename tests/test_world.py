@@ -1,7 +1,12 @@
 """Tests of the kinematic world: parameters, controller, safety filter, World, placement.
 
-Distances are measured as the world measures them (:func:`swarm_env.world.safety.edge_lengths`,
-numpy's complex modulus); where a test uses another formula it says so.
+The world has one physics, the compiled tick; the tests hold it to the invariants (every tree
+edge within ``R_range``, the speed limit, the collision guard, determinism) at every tick, and
+to the slow oracles of ``tests/oracles/world_control.py``: the command to ``CMD_ATOL`` (another
+order of sums, other roundings), the tables and the safety filter exactly (integer work,
+constants and halvings decided by the same metric). Distances are measured as the world
+measures them (:func:`swarm_env.world.safety.edge_lengths`, ``np.hypot``); where a test uses
+another formula it says so.
 """
 
 from __future__ import annotations
@@ -24,7 +29,6 @@ from strategies import trees
 
 from swarm_env.topology.tree import Tree
 from swarm_env.world import _kernels
-from swarm_env.world import world as world_module
 from swarm_env.world.controller import DENSE_PAIRS_MAX_N, close_pairs
 from swarm_env.world.params import WorldParams
 from swarm_env.world.placement import (
@@ -32,13 +36,7 @@ from swarm_env.world.placement import (
     random_spanning_tree,
     realise_tree,
 )
-from swarm_env.world.safety import (
-    MAX_HALVINGS,
-    ConnectivityViolation,
-    edge_lengths,
-    filter_inplace,
-    safety_filter,
-)
+from swarm_env.world.safety import MAX_HALVINGS, ConnectivityViolation, edge_lengths, safety_filter
 from swarm_env.world.world import World
 
 P = WorldParams()
@@ -183,12 +181,13 @@ def test_safety_filter_keeps_edges_and_is_local(state) -> None:
         with pytest.raises(ValueError, match="precondition"):
             safety_filter(pos, vel, e, R, dt)
         return
-    out = safety_filter(pos, vel, e, R, dt)
+    out, slowed = safety_filter(pos, vel, e, R, dt)
     after = pos + out * dt  # the test's own integration, same IEEE operations as the world's
     assert (edge_lengths(after, e) <= R).all()
     # Robots whose move changed were halved (at most MAX_HALVINGS times) or stopped. Compared
     # with repeated halving, not a ratio: a subnormal component may round to zero on the way.
     changed = np.flatnonzero((out != vel).any(axis=1))
+    assert changed.size <= slowed
     for i in changed:
         if (out[i] == 0).all():
             continue
@@ -215,7 +214,8 @@ def test_safety_filter_one_stretched_edge_does_not_freeze_the_swarm() -> None:
     e = np.array([(i, i + 1) for i in range(n - 1)])
     vel = np.tile([0.0, 0.3], (n, 1))  # everyone drifts sideways ...
     vel[0] = [-10.0, 0.0]  # ... and robot 0 bolts away from robot 1
-    out = safety_filter(pos, vel, e, P.R_range, P.dt)
+    out, slowed = safety_filter(pos, vel, e, P.R_range, P.dt)
+    assert slowed == 2  # robots 0 and 1
     assert (edge_lengths(pos + out * P.dt, e) <= P.R_range).all()
     assert np.array_equal(out[2:], vel[2:])  # nobody beyond the stretched edge is touched
     assert out[0, 0] < 0  # robot 0 still moves away, just less
@@ -224,7 +224,7 @@ def test_safety_filter_one_stretched_edge_does_not_freeze_the_swarm() -> None:
 def test_safety_filter_zeroes_after_bounded_halvings_and_validates() -> None:
     pos = np.array([[0.0, 0.0], [2.5, 0.0]])  # edge exactly at R_range
     vel = np.array([[-1e300, 0.0], [1e300, 0.0]])
-    out = safety_filter(pos, vel, [[0, 1]], 2.5, 0.1)
+    out, _ = safety_filter(pos, vel, [[0, 1]], 2.5, 0.1)
     assert np.array_equal(out, np.zeros((2, 2)))
     with pytest.raises(ValueError, match="precondition"):
         safety_filter(np.array([[0.0, 0], [3.0, 0]]), np.zeros((2, 2)), [[0, 1]], 2.5, 0.1)
@@ -240,33 +240,43 @@ def test_safety_filter_zeroes_after_bounded_halvings_and_validates() -> None:
         safety_filter(pos, vel, [[0, 1]], 2.5, 0.0)
 
 
-def test_world_metric_is_the_complex_modulus_and_agrees_with_hypot() -> None:
+def test_world_metric_is_hypot_in_numpy_and_in_the_kernels() -> None:
     rng = np.random.default_rng(3)
     pos = rng.normal(size=(200, 2)) * 3
     e = np.stack((np.arange(199), np.arange(1, 200)), axis=1)
     d = pos[e[:, 0]] - pos[e[:, 1]]
     ours = edge_lengths(pos, e)
-    assert np.array_equal(ours, np.abs(d[:, 0] + 1j * d[:, 1]))
-    np.testing.assert_allclose(ours, np.hypot(d[:, 0], d[:, 1]), rtol=4e-16, atol=0)
+    assert same_bits(ours, np.hypot(d[:, 0], d[:, 1]))
+    np.testing.assert_allclose(ours, np.sqrt((d * d).sum(axis=1)), rtol=4e-16, atol=0)
+    # The kernels decide on exactly these numbers (their squared pre-test is widened by a
+    # margin): each edge is within a bound equal to its length, and not within one ulp less.
+    z = pos.view(np.complex128)[:, 0]
+    for k in range(0, 199, 7):
+        cat = np.array([e[k, 0], e[k, 1]], dtype=np.intp)
+        assert _kernels.edges_within(z, cat, float(ours[k]))
+        assert not _kernels.edges_within(z, cat, float(np.nextafter(ours[k], 0)))
+        vel = np.zeros((200, 2))
+        out, slowed = safety_filter(pos, vel, e[k : k + 1], float(ours[k]), 0.1)
+        assert slowed == 0
+        vel[e[k, 0]] = d[k] * 1e-12  # the smallest stretch: the filter must act
+        out, slowed = safety_filter(pos, vel, e[k : k + 1], float(ours[k]), 0.1)
+        assert slowed > 0 and edge_lengths(pos + out * 0.1, e[k : k + 1])[0] <= ours[k]
 
 
 def test_collision_guard_stops_a_head_on_approach() -> None:
-    z = np.array([0.0 + 0j, 1.0 + 0j])
-    v = np.array([5.0 + 0j, -5.0 + 0j])  # would cross
-    new = np.empty(2, dtype=complex)
-    pcat = np.array([0, 1])
-    slowed = filter_inplace(z, v, np.zeros(0, dtype=np.intp), 2.5, 0.1, new, pcat=pcat, r_min=0.25)
+    pos = np.array([[0.0, 0.0], [1.0, 0.0]])
+    v = np.array([[5.0, 0.0], [-5.0, 0.0]])  # would cross
+    none = np.zeros((0, 2), dtype=np.intp)
+    out, slowed = safety_filter(pos, v, none, 2.5, 0.1, pairs=[[0, 1]], r_min=0.25)
     assert slowed == 2
-    assert abs(new[1] - new[0]) >= 0.25
+    assert edge_lengths(pos + out * 0.1, [[0, 1]])[0] >= 0.25
     # A pair already closer than the floor may not get closer, but may separate.
-    z = np.array([0.0 + 0j, 0.1 + 0j])
-    v = np.array([1.0 + 0j, -1.0 + 0j])
-    filter_inplace(z, v, np.zeros(0, dtype=np.intp), 2.5, 0.1, new, pcat=pcat, r_min=0.25)
-    assert abs(new[1] - new[0]) >= 0.1
-    v = np.array([-1.0 + 0j, 1.0 + 0j])
-    assert (
-        filter_inplace(z, v, np.zeros(0, dtype=np.intp), 2.5, 0.1, new, pcat=pcat, r_min=0.25) == 0
-    )
+    pos = np.array([[0.0, 0.0], [0.1, 0.0]])
+    v = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    out, _ = safety_filter(pos, v, none, 2.5, 0.1, pairs=[[0, 1]], r_min=0.25)
+    assert edge_lengths(pos + out * 0.1, [[0, 1]])[0] >= 0.1
+    out, slowed = safety_filter(pos, -v, none, 2.5, 0.1, pairs=[[0, 1]], r_min=0.25)
+    assert slowed == 0 and np.array_equal(out, -v)
 
 
 # ---------------------------------------------------------------------------- controller
@@ -511,21 +521,6 @@ def test_world_with_one_robot_and_with_isolated_robots() -> None:
 
 
 # ---------------------------------------------------------------------------- violations, input
-def test_connectivity_violation_when_the_filter_is_broken(monkeypatch) -> None:
-    w = World(P, np.array([[0.0, 0.0], [1.5, 0.0], [3.0, 0.0]]), [[0, 1], [1, 2]])
-    runaway = np.array([-100.0 + 0j, 0j, 100.0 + 0j])  # the ends bolt apart
-
-    def no_filter(z, v, ecat, R, dt, new, **kw):  # a "filter" that lets anything through
-        v[:] = runaway
-        new[:] = z + v * dt
-        return 0
-
-    monkeypatch.setattr(world_module, "filter_inplace", no_filter)
-    with pytest.raises(ConnectivityViolation, match="R_range"):
-        w.tick()
-    assert isinstance(ConnectivityViolation("x"), AssertionError)
-
-
 def test_connectivity_violation_on_forced_bad_state_and_bad_set_edges() -> None:
     w = World(P, np.array([[0.0, 0.0], [1.5, 0.0], [3.0, 0.0]]), [[0, 1], [1, 2]])
     with pytest.raises(ConnectivityViolation, match="edge"):
@@ -536,8 +531,13 @@ def test_connectivity_violation_on_forced_bad_state_and_bad_set_edges() -> None:
     w._pos[2, 0] = 9.0  # someone forces a broken state behind the world's back
     with pytest.raises(ConnectivityViolation, match="check"):
         w.check()
-    with pytest.raises(ConnectivityViolation):
-        w.tick(np.array([[2, 0]]))  # the broken edge cannot be repaired by standing still
+    assert isinstance(ConnectivityViolation("x"), AssertionError)
+    broken = w.positions.copy()
+    # The filter's precondition fails: the broken edge cannot be repaired by standing still.
+    with pytest.raises(ConnectivityViolation, match=re.escape("precondition failed")) as err:
+        w.tick(np.array([[2, 0]]))
+    assert "robots [1, 2]" in str(err.value)
+    assert same_bits(w.positions, broken) and w.ticks == 0  # the failing tick moved nothing
 
 
 def test_world_input_validation() -> None:
@@ -869,6 +869,10 @@ def test_copies_keep_moving_like_the_original(how: str) -> None:
     before = w2.positions.copy()
     run_lockstep([w, w2], edges, rng, 120)
     assert not np.array_equal(w2.positions, before)
+    att = attraction_set(40, edges, rng)
+    w3 = dup(w2)
+    assert w.advance(80, att) == w3.advance(80, att) == 80  # and as many ticks in one call
+    assert same_bits(w3.positions, w.positions) and w3.ticks == w.ticks
     with pytest.raises(ValueError, match="read-only"):
         w2.positions[0, 0] = 1.0
     with pytest.raises(ValueError, match="read-only"):
@@ -957,34 +961,30 @@ def test_controller_tables_match_the_oracle(case, seed: int) -> None:
     w = World(P, pos, np.zeros((0, 2), dtype=np.int64))
     w.set_edges(edges)
     want = oracle.half_edge_tables(n, edges, -0.5 * P.k_bearing * P.R_mission)
-    c = w._ctrl
-    assert c.h == want["hkey"].size
-    for name in ("hkey", "hc", "hcat", "twin", "prevnext"):
-        assert np.array_equal(getattr(c, name), want[name]), name
-    for name in ("shift2", "key_off", "kw"):
-        assert same_bits(getattr(c, name), want[name]), name
-    assert np.array_equal(c._gbounds, want["gbounds"])
-    assert c.all_have_edges == (c.h > 0 and len(set(want["hc"].tolist())) == n)
+    t = w._tables
+    assert np.array_equal(t.ecat, np.ascontiguousarray(edges.T).reshape(-1))
+    for name in ("hkey", "hc", "hcat", "twin", "prevnext", "gbounds"):
+        assert np.array_equal(getattr(t, name), want[name]), name
+    for name in ("shift2", "kw"):
+        assert same_bits(getattr(t, name), want[name]), name
     # Attraction tables: tether gains and floors, and the pairs off the tree.
     if n >= 2:
         att = rng.integers(0, n, size=(int(rng.integers(1, 8)), 2))
         att = att[att[:, 0] != att[:, 1]]
         if edges.shape[0]:
             att = np.concatenate((att, edges[: int(rng.integers(0, edges.shape[0] + 1))]))
-        w.command(att)
+        a = w._set_attraction(att)
         want = oracle.attraction_tables(P, n, edges, att)
-        assert np.array_equal(c._ha, want["ha"])
-        assert same_bits(c._kt, want["kt"])
-        assert (c._floor is None) == (want["floor"] is None)
-        if c._floor is not None:
-            assert same_bits(c._floor, want["floor"])
-        assert np.array_equal(c._acat, want["acat"]) and np.array_equal(c._au_off, want["au_off"])
+        for name in ("ha", "pull"):
+            assert np.array_equal(getattr(a, name), want[name]), name
+        for name in ("kt", "floor"):
+            assert same_bits(getattr(a, name), want[name]), name
 
 
 @FAST
 @given(stretched_states(), st.integers(0, 2**32 - 1), st.integers(0, MAX_HALVINGS))
 def test_filter_matches_the_plain_oracle(state, seed: int, max_halvings: int) -> None:
-    # Exact: the filter's decisions are comparisons of the same moduli, its changes halvings.
+    # Exact: the filter's decisions are comparisons of the same lengths, its changes halvings.
     tree, pos, vel, dt = state
     e = tree.edge_array()
     if not (edge_lengths(pos, e) <= P.R_range).all():
@@ -998,53 +998,43 @@ def test_filter_matches_the_plain_oracle(state, seed: int, max_halvings: int) ->
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
     pcat = np.ascontiguousarray(pairs.T).reshape(-1)
     r_min = float(rng.choice([0.0, 0.25, 1.0]))
-    v = vel.copy().view(np.complex128)[:, 0]
-    new = np.empty_like(z)
-    s = filter_inplace(
-        z, v, ecat, P.R_range, dt, new, pcat=pcat, r_min=r_min, max_halvings=max_halvings
+    v, s = safety_filter(
+        pos, vel, e, P.R_range, dt, pairs=pairs, r_min=r_min, max_halvings=max_halvings
     )
     want_v, want_new, want_s = oracle.safety_filter(
         z, vel.copy().view(np.complex128)[:, 0], ecat, P.R_range, dt, pcat, r_min, max_halvings
     )
     assert s == want_s
-    assert same_bits(v.view(np.float64), want_v.view(np.float64))
-    assert same_bits(new.view(np.float64), want_new.view(np.float64))
+    assert same_bits(v, want_v.view(np.float64).reshape(n, 2))
+    assert same_bits(pos + v * dt, want_new.view(np.float64).reshape(n, 2))
 
 
-def test_a_bearing_tie_takes_numpys_order_and_matches_the_oracle(monkeypatch) -> None:
-    # Robots 1 and 2 on one ray from hub 0: equal bearings, so their order is numpy's argsort's;
-    # the law leaves it open, so the oracle is asked for both orders.
+@pytest.mark.parametrize("attract", [None, [[3, 2]], [[1, 0], [3, 2]]])
+def test_a_bearing_tie_is_ordered_by_index_and_matches_the_oracle(attract) -> None:
+    # Robots 1 and 2 on one ray from hub 0: equal bearings. The law leaves their order open; the
+    # kernel's stable sort keeps index order, the oracle's tie_break=1 (the other order differs).
+    # With a tether 1 -> 0 and a pull 3 -> 2 too, where given.
     pos = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.5], [-1.2, -0.4]])
     edges = np.array([[0, 1], [0, 2], [0, 3], [0, 4]])
-    seen: list[int] = []
-    real = _kernels.tree_terms
-
-    def spy(*args):
-        seen.append(int(real(*args)))
-        return seen[-1]
-
-    monkeypatch.setattr(_kernels, "tree_terms", spy)
+    att = None if attract is None else np.array(attract)
     w = World(P, pos, edges)
-    got = w.command()
-    assert seen[0] == _kernels.TIE and seen[1] != _kernels.TIE  # then given numpy's order
-    gaps = [np.abs(got - oracle.command(P, pos, edges, None, tie_break=t)).max() for t in (1, -1)]
-    assert min(gaps) <= CMD_ATOL < max(gaps)  # one order exactly, and the two do differ
+    got = w.command(att)
+    gaps = [np.abs(got - oracle.command(P, pos, edges, att, tie_break=t)).max() for t in (1, -1)]
+    assert gaps[0] <= CMD_ATOL < gaps[1]
     twin = World(P, pos, edges)
     for _ in range(30):
-        w.tick()
-        twin.tick()
+        w.tick(att)
+        twin.tick(att)
         assert same_bits(w.positions, twin.positions)  # deterministic through the tie
-    assert seen[-1] != _kernels.TIE  # the spread broke the tie
+    d = w.positions[[1, 2]] - w.positions[0]
+    assert np.arctan2(d[0, 1], d[0, 0]) != np.arctan2(d[1, 1], d[1, 0])  # the spread broke it
 
 
-def test_physics_validation() -> None:
+def test_world_has_one_physics() -> None:
     two = np.array([[0.0, 0.0], [1.0, 0.0]])
-    with pytest.raises(ValueError, match="physics must be one of"):
-        World(P, two, [[0, 1]], physics="numba")
-    with pytest.raises(TypeError, match="backend"):
-        World(P, two, [[0, 1]], backend="auto")  # type: ignore[call-arg]
-    assert World(P, two, [[0, 1]]).physics == "reference"
-    assert World(P, two, [[0, 1]], physics="fused").physics == "fused"
+    for option in ("physics", "backend"):
+        with pytest.raises(TypeError, match=option):
+            World(P, two, [[0, 1]], **{option: "fused"})  # type: ignore[arg-type]
 
 
 def test_trajectory_does_not_depend_on_edge_order_or_orientation() -> None:
@@ -1100,3 +1090,136 @@ def test_distinct_positions_check_agrees_with_numpy_unique(n: int, seed: int, gr
             _require_distinct(pos)
     else:
         _require_distinct(pos)
+
+
+# ---------------------------------------------------------------------------- advance
+@pytest.mark.parametrize("seed", range(4))
+def test_guarantees_hold_at_every_tick(seed: int) -> None:
+    """Edges within R_range, speeds within v_max, no pair closer than min(r_collision, start),
+    with random attraction changing every tick (robots driven together and edges long)."""
+    n = 15
+    rng = np.random.default_rng(100 + seed)
+    pos = random_connected_positions(n, rng, P)
+    w = World(P, pos, random_spanning_tree(pos, P.R_range, rng).edge_array())
+    # pdist's sqrt(dx^2 + dy^2) may differ from the world's hypot in the last bit.
+    floor = min(P.r_collision, pdist(w.positions).min()) * (1 - 1e-12)
+    close = 0
+    for _ in range(300):
+        m = int(rng.integers(0, 4))
+        att = np.array([rng.choice(n, 2, replace=False) for _ in range(m)]).reshape(-1, 2)
+        w.tick(att if m else None)
+        assert edge_lengths(w.positions, w.edges).max() <= P.R_range
+        assert np.hypot(*w.velocities.T).max() <= P.v_max * (1 + 1e-12)
+        assert pdist(w.positions).min() >= floor
+        close += pdist(w.positions).min() < P.r_repulsion
+    assert close > 0  # robots were driven inside each other's repulsion radius
+
+
+def test_a_stretched_edge_is_filtered_inside_the_tick() -> None:
+    # Robot 1 sits at R_range from robot 0 and is pulled away by an attraction to robot 2.
+    r = P.R_range * (1 - 1e-12)
+    pos = np.array([[0.0, 0.0], [r, 0.0], [r + 1.8, 0.0], [-1.4, 0.0], [r + 1.0, 1.2]])
+    edges = np.array([[0, 1], [1, 4], [4, 2], [0, 3]])
+    att = np.array([[1, 2], [0, 3]])  # 1 pulled away from 0 (no tree edge); 0 tethered to 3
+    w = World(P, pos, edges)
+    v, new, slowed = check_against_oracles(w, att, edges, True)
+    w.tick(att)
+    assert w.last_slowed == slowed > 0
+    assert same_bits(w.velocities, v.view(np.float64).reshape(-1, 2))
+    assert same_bits(w.positions, new.view(np.float64).reshape(-1, 2))
+    assert edge_lengths(w.positions, edges).max() <= P.R_range
+
+
+@pytest.mark.parametrize("n", [5, 60, 300])
+def test_one_advance_is_its_ticks_one_by_one(n: int) -> None:
+    # However the ticks are split into calls: pair rebuilds happen between calls, the filter
+    # and the collision guard inside, and the trajectory is the same bit for bit.
+    rng = np.random.default_rng(n)
+    pos, edges = scenario_start("random", n, rng)
+    att = attraction_set(n, edges, rng)
+    worlds = [World(P, pos, edges) for _ in range(3)]
+    for _ in range(150):
+        worlds[0].tick(att)
+    assert worlds[1].advance(150, att) == 150
+    ran = 0
+    while ran < 150:
+        ran += worlds[2].advance(min(int(rng.integers(1, 40)), 150 - ran), att)
+    for w in worlds[1:]:
+        assert same_bits(w.positions, worlds[0].positions) and w.ticks == 150
+        assert same_bits(w.velocities, worlds[0].velocities)
+        assert w.last_slowed == worlds[0].last_slowed
+        assert w._pairs.builds == worlds[0]._pairs.builds > 1
+
+
+def test_advance_stops_after_the_tick_a_watched_group_becomes_ready() -> None:
+    """A leaf transfer's pull: robot 3 is drawn to robot 2; the group is ready once the new link
+    3-2 is within the limit. advance stops at the first tick where the scheduler's test holds."""
+    pos = np.array([[0.0, 0.0], [1.5, 0.0], [3.0, 0.0], [0.0, 1.5]])
+    edges = np.array([[0, 1], [1, 2], [0, 3]])
+    att = np.array([[3, 2], [2, 0]])
+    watch = np.array([[3, 2]], dtype=np.int64)
+    owner = np.zeros(1, dtype=np.int64)
+    limit2 = 1.2**2
+    w = World(P, pos, edges)
+    k = w.advance(10_000, att, watch, owner, 1, limit2)
+    probe = World(P, pos, edges)
+    first = 0
+    while True:
+        probe.tick(att)
+        first += 1
+        d = probe.positions[3] - probe.positions[2]
+        if d @ d <= limit2:
+            break
+    assert k == first == w.ticks and 1 < first < 10_000
+    assert same_bits(w.positions, probe.positions)
+    assert w.advance(5, att, watch, owner, 1, limit2) == 1  # still ready: one tick, then stop
+
+
+def test_advance_validates_its_arguments() -> None:
+    w, _ = random_world(5, 0)
+    with pytest.raises(ValueError, match="max_ticks must be >= 0"):
+        w.advance(-1)
+    with pytest.raises(ValueError, match="watch must be"):
+        w.advance(1, None, np.zeros((2, 3), np.int64), np.zeros(2, np.int64), 1, 1.0)
+    assert w.advance(0) == 0 and w.ticks == 0
+
+
+def test_scheduler_timeout_and_skip() -> None:
+    # What the env's advance loop relies on: the ticks to the next timeout, and skipping ticks.
+    from swarm_env.env.actions import LT
+    from swarm_env.env.scheduler import Scheduler
+
+    tree = Tree(4, [(0, 1), (1, 2), (0, 3)])
+    s = Scheduler(4, timeout_ticks=7, commit_length=1.0)
+    assert s.ticks_to_timeout() is None
+    ok = s.submit(tree, np.array([1]), np.array([LT]), np.array([2]), np.array([0]))
+    assert ok.tolist() == [True]
+    assert s.ticks_to_timeout() == 7
+    s.skip_ticks(3)
+    assert s.ticks_to_timeout() == 4
+    with pytest.raises(ValueError, match="k must be >= 0"):
+        s.skip_ticks(-1)
+
+
+def test_env_runs_a_steps_ticks_in_few_world_calls(monkeypatch) -> None:
+    from swarm_env.env.parallel_env import parallel_env
+
+    calls, ticks = [0], [0]
+    advance = World.advance
+
+    def counted(self, *args):
+        k = advance(self, *args)
+        calls[0] += 1
+        ticks[0] += k
+        return k
+
+    monkeypatch.setattr(World, "advance", counted)
+    env = parallel_env(n_robots=15, max_steps=40)
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        masks = np.stack([obs[a]["action_mask"] for a in env.agents])
+        act = [int(rng.choice(np.flatnonzero(m))) for m in masks]
+        obs, *_ = env.step(dict(zip(env.agents, act, strict=True)))
+    assert ticks[0] == 40 * env.config.ticks_per_step
+    assert calls[0] < ticks[0]  # several ticks per call on average

@@ -39,7 +39,7 @@ that change what a robot observes, what its actions do or how the world moves; a
 for an env (``PPOPolicy.load(path, env=env)`` or :meth:`PPOPolicy.check_env`) raises
 ``ValueError`` naming each differing option and the benchmark's ``--env`` flags that match.
 ``n_robots`` is recorded but never compared (models run at any N); the reward's costs and
-scale, ``lambda2_tol``, ``max_steps``, ``illegal_action`` and ``physics`` are recorded only:
+scale, ``lambda2_tol``, ``max_steps`` and ``illegal_action`` are recorded only:
 they do not change what a trained policy does, and the harness measures its own metrics.
 
 * :attr:`PPOPolicy.env_kwargs` is the recorded env; :func:`target_kind` reads, without
@@ -135,7 +135,6 @@ RECORD_OPTIONS: tuple[str, ...] = (
     "illegal_cost",
     "abort_cost",
     "potential_scale",
-    "physics",
     "world_options",
 )
 #: The recorded options an env must match (see module doc). ``r_sense`` only for a coverage
@@ -443,6 +442,8 @@ def model_record(path: str | Path) -> dict[str, Any]:
         if wrong:
             raise ValueError(f"{where} contradicts the options {str(p)!r} records: {wrong}")
     env = record.get("env")
+    if isinstance(env, Mapping):  # options an older env version had (e.g. "physics") are dropped
+        record["env"] = env = {k: v for k, v in env.items() if k in RECORD_OPTIONS}
     missing = [k for k in RECORD_OPTIONS if not isinstance(env, Mapping) or k not in env]
     if not isinstance(record.get("env_version"), str):
         missing.insert(0, "env_version")

@@ -36,7 +36,6 @@ from swarm_env.world.params import COORDINATE_RESOLUTION, DERIVED_LENGTHS, World
 __all__ = [
     "MAX_SUPPORTED_ROBOTS",
     "OBJECTIVES",
-    "PHYSICS",
     "SLOT_VISIBILITY",
     "SwarmConfig",
     "star_lambda2",
@@ -46,8 +45,6 @@ OBJECTIVES: tuple[str, ...] = ("lambda2", "coverage")
 #: Rules choosing the ``K`` visible neighbours of a robot with more than ``K`` (see
 #: :mod:`swarm_env.env.observations`); the first is the default (``topology_v1``).
 SLOT_VISIBILITY: tuple[str, ...] = ("internal_first", "nearest")
-#: How the world is computed (see ``SwarmConfig.physics``).
-PHYSICS: tuple[str, ...] = ("reference", "fused")
 #: Largest ``n_robots`` the project supports: the rules, the benchmarks and the tests run up to
 #: it. Above it :class:`SwarmConfig` warns (``UserWarning``) before anything is built.
 MAX_SUPPORTED_ROBOTS = 1000
@@ -181,15 +178,6 @@ class SwarmConfig:
         out of the infos, ``coverage`` too unless it is the objective (no NaN in the infos).
         ``"full"`` computes them every step (disk-graph λ2 is O(N^3), coverage O(P log P));
         use it for evaluation.
-    physics : {"reference", "fused"}
-        How the world is computed. ``"reference"`` (default): the world's reference physics,
-        the one every published figure uses.
-        ``"fused"``: whole ticks in one compiled call (:mod:`swarm_env.world._fused`),
-        for training small swarms: several times cheaper per tick than the reference at
-        N <= 60, no cheaper at N = 250 and dearer at N = 1000 (its scalar ``atan2`` and
-        modulus lose to numpy's vectorised ones; ``benchmarks/bench_world.py``). The same
-        dynamics and guarantees, but rounding differs in the last bits, so long episodes drift
-        apart from the reference's, as they would on another CPU.
     world_options : mapping or None
         Overrides for the other :class:`~swarm_env.world.params.WorldParams` fields
         (``r_collision``, ``commit_margin``, gains, ...); unset ones are scaled from the ranges
@@ -269,7 +257,6 @@ class SwarmConfig:
     abort_cost: float = 0.05
     potential_scale: float = 1.0
     info_metrics: str = "basic"
-    physics: str = "reference"
     world_options: Mapping[str, float] | None = field(default=None)
 
     # ------------------------------------------------------------------ validation
@@ -357,7 +344,6 @@ class SwarmConfig:
             put(self, name, _real(name, getattr(self, name), nonneg=True))
         put(self, "potential_scale", _real("potential_scale", self.potential_scale, positive=True))
         put(self, "info_metrics", _choice("info_metrics", self.info_metrics, ("basic", "full")))
-        put(self, "physics", _choice("physics", self.physics, PHYSICS))
 
     def _check_target(self) -> None:
         t = self.target

@@ -363,9 +363,7 @@ class SwarmEnv(ParallelEnv):
 
         self._edges = np.array(tree.edge_array(), dtype=np.int64)
         self._edge_rows = {(u, v): i for i, (u, v) in enumerate(self._edges.tolist())}
-        self._world = World(
-            self.world_params, positions, self._edges, physics=self.config.physics
-        )
+        self._world = World(self.world_params, positions, self._edges)
         self._scheduler.reset()
         self._steps = 0
         self._totals = dict.fromkeys(_COUNTERS, 0)
@@ -497,20 +495,15 @@ class SwarmEnv(ParallelEnv):
         aborts: list[Operation] = []
         world, sched = self._world, self._scheduler
         edges, rows = self._edges, self._edge_rows
-        fused = cfg.physics == "fused"
         ticks = 0
         while ticks < cfg.ticks_per_step:
-            if fused:
-                # Several ticks in one call, stopping where an operation is ready or due.
-                lim = cfg.ticks_per_step - ticks
-                due = sched.ticks_to_timeout()
-                if due is not None:
-                    lim = min(lim, due)
-                k = world.advance(lim, sched.attract_pairs(), *sched.watch())
-                sched.skip_ticks(k - 1)
-            else:
-                k = 1
-                world.tick(sched.attract_pairs())
+            # Several ticks in one call, stopping where an operation is ready or due.
+            lim = cfg.ticks_per_step - ticks
+            due = sched.ticks_to_timeout()
+            if due is not None:
+                lim = min(lim, due)
+            k = world.advance(lim, sched.attract_pairs(), *sched.watch())
+            sched.skip_ticks(k - 1)
             ticks += k
             tree, com, ab = sched.after_tick(tree, world.positions)
             if com:

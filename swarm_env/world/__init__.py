@@ -1,8 +1,8 @@
 """Kinematics and the low-level controller of the swarm; knows nothing of RL.
 
 * :class:`WorldParams` -- distances, speeds, gains (validated).
-* :class:`World` -- positions and tree edges; ``tick(attract_pairs)`` advances one ``dt``
-  (controller -> safety filter -> integrate -> check).
+* :class:`World` -- positions and tree edges; ``advance`` runs ticks (controller -> safety
+  filter -> integrate -> check) in one compiled call, ``tick(attract_pairs)`` one ``dt``.
 * :func:`safety_filter` -- the local velocity filter that keeps every tree edge within range.
 * :class:`ConnectivityViolation` -- raised if a tree edge ever exceeds ``R_range`` (a bug).
 * Placement: :func:`random_connected_positions`, :func:`random_spanning_tree`,

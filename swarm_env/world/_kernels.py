@@ -1,338 +1,447 @@
-"""Compiled (numba) parts of the controller's command and of the safety filter.
+"""The world's compiled (numba) kernels: the tick, the control law, the safety filter, tables.
 
 Contract
 --------
-Each kernel performs a stretch of :meth:`swarm_env.world.controller.TreeController.command`
-or of the safety filter's passes (:func:`swarm_env.world.safety.filter_inplace`) made of real
-IEEE operations only -- ``+ - * /``, comparisons, gathers, scatters and sums taken in a fixed
-order. The operations whose numpy implementation is dispatched to CPU-specific SIMD code stay in
-numpy between the kernels, so that the reference physics computes them as numpy does on every
-call: the complex modulus (a scaled ``sqrt`` with a fused multiply-add), ``arctan2``, complex
-products (this includes the filter's halving ``v *= 0.5``, a complex-by-real product) and
-``add.reduceat`` (pairwise summation).
-
-The bearing sort of :func:`tree_terms` sorts each robot's half-edges by bearing; when two keys of
-one robot are equal (or NaN) the order is not the kernel's to choose: it reports ``TIE`` and the
-caller passes numpy's ``argsort`` of the keys back in (``given_order``).
+* :func:`run_ticks` is the world's physics: up to ``max_ticks`` whole ticks in one call, each
+  the command (:func:`command`: the law of :mod:`swarm_env.world.controller`), the safety
+  filter with collision guard (:func:`safety_filter`: the algorithm and proof of
+  :mod:`swarm_env.world.safety`), then the move. It stops early only before a tick when the
+  Verlet pair list must be rebuilt (``REBUILD``: the caller rebuilds it and calls again), after
+  a tick in which a watched group became ready (``READY``), or, having moved nothing in that
+  tick, when the filter's precondition fails (``VIOLATION``: a bug upstream).
+* The world's lengths are ``math.hypot(dx, dy)`` of the coordinate differences -- libm's
+  ``hypot``, the function ``np.hypot`` calls (tested bit for bit), so
+  :func:`swarm_env.world.safety.edge_lengths` measures exactly what the filter and the check
+  decide on. Those decisions first compare the squared length ``dx * dx + dy * dy`` with the
+  squared bound widened by the relative margin ``_SQ_MARGIN`` (far above the few ulps between
+  the two) and take ``hypot`` only within it, so they are exactly ``hypot``'s. The control law
+  itself uses ``sqrt(dx * dx + dy * dy)`` and ``math.atan2``; a half-edge's twin takes the
+  bearing ``+- pi`` (within rounding of its own ``atan2``).
+* Every other operation is ``+ - * /`` and comparisons in a fixed order, with no fast-math: the
+  same inputs give the same bits on a given machine.
+* The bearing sort around a robot is stable: neighbours at exactly the same bearing keep their
+  index order (ascending far end), so no tie needs outside help.
 
 Every kernel is compiled with ``cache=True`` (once per machine, then loaded).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
 __all__ = [
-    "REPULSION",
-    "TIE",
-    "advance_offsets",
+    "DONE",
+    "MAX_HALVINGS",
+    "READY",
+    "REBUILD",
+    "VIOLATION",
     "attraction_tables",
-    "clip_scale",
+    "command",
     "dense_pairs",
     "edge_tables",
-    "incidence",
-    "mark_violations",
+    "edges_within",
     "pairs_valid",
-    "remeasure",
-    "scatter_pairs",
-    "tree_terms",
-    "within_bounds",
+    "run_ticks",
+    "safety_filter",
 ]
 
-#: :func:`tree_terms` return value when two half-edges of one centre have equal sort keys.
-TIE = 0
-#: Bit set in the return value of :func:`tree_terms` when some pair is within ``r_repulsion``.
-REPULSION = 2
-#: Groups up to this size are sorted by insertion; larger ones with ``np.argsort`` (any correct
-#: sort gives the same order, keys being distinct within a group).
+#: :func:`run_ticks`: every ``max_ticks`` tick ran.
+DONE = 0
+#: :func:`run_ticks`: stopped after a tick in which some watched group became ready.
+READY = 1
+#: :func:`run_ticks`: stopped before a tick: the pair list must be rebuilt first.
+REBUILD = 2
+#: :func:`run_ticks`: stopped before moving: the safety filter's precondition failed.
+VIOLATION = 3
+#: Halvings of the moves of robots on violating constraints before they are set to zero.
+MAX_HALVINGS = 8
+#: Groups up to this size are sorted by insertion, larger ones by a stable merge sort.
 _INSERTION_MAX = 16
+#: Relative margin of the squared-length pre-tests (see the module docstring).
+_SQ_MARGIN = 1e-9
+
+
+@njit(cache=True, inline="always")
+def _dist(z: NDArray[np.complex128], a: int, b: int) -> float:
+    """The world's distance between robots ``a`` and ``b``."""
+    return math.hypot(z[a].real - z[b].real, z[a].imag - z[b].imag)
 
 
 @njit(cache=True)
-def tree_terms(
-    dist: NDArray[np.float64],
-    theta: NDArray[np.float64],
-    key_off: NDArray[np.float64],
-    gbounds: NDArray[np.intp],
-    prevnext: NDArray[np.intp],
-    shift2: NDArray[np.float64],
-    kw: NDArray[np.float64],
-    twin: NDArray[np.intp],
-    kt: NDArray[np.float64],
-    floor: NDArray[np.float64],
-    use_floor: bool,
-    ha: NDArray[np.intp],
-    h: int,
-    ma: int,
-    consts: NDArray[np.float64],
-    coef_f: NDArray[np.float64],
-    berr: NDArray[np.float64],
-    order: NDArray[np.intp],
-    keys: NDArray[np.float64],
-    frep: NDArray[np.float64],
-    given_order: bool,
-) -> int:
-    """The real-valued middle of a command: bearing sort, spring, tether, attraction, repulsion.
+def edges_within(z: NDArray[np.complex128], cat: NDArray[np.intp], R: float) -> bool:
+    """Whether every pair of ``cat = [firsts, seconds]`` is ``<= R`` apart (NaN fails)."""
+    m = cat.size // 2
+    for q in range(m):
+        if not _dist(z, cat[q], cat[m + q]) <= R:
+            return False
+    return True
 
-    ``dist`` holds the moduli of the half-edge, attraction and pair offsets (``h``, ``ma`` and
-    the rest), ``theta`` the half-edges' bearings. On return: ``dist[:h]`` is ``1 / d``,
-    ``dist[h:h+ma]`` the attraction factors, ``coef_f`` the float view of the half-edge
-    coefficients (real: spring, imaginary: bearing), ``frep`` the repulsion factors (only if the
-    return value has the ``REPULSION`` bit). ``keys`` receives the sort keys ``theta + key_off``
-    and ``order`` the half-edges in (centre, bearing) order -- unless ``given_order``, when
-    ``order`` is taken as it is. Returns ``TIE``, having changed nothing else, when two keys of
-    one centre are equal (or NaN); else ``1 | REPULSION`` if the closest pair is within
-    ``r_repulsion``, else ``1``.
-    ``consts`` = ``[k_spring, -k_attract * attract_target, k_attract, r_repulsion, rep_gain]``.
-    """
-    # Sort keys, sorted per group (the groups are the centres' index ranges).
-    for i in range(h):
-        keys[i] = theta[i] + key_off[i]
-    for g in range(0 if given_order else gbounds.size - 1):
-        a = gbounds[g]
-        b = gbounds[g + 1]
-        if b - a <= _INSERTION_MAX:
-            for i in range(a, b):
+
+@njit(cache=True, inline="always")
+def _sq(z: NDArray[np.complex128], a: int, b: int) -> float:
+    dx = z[a].real - z[b].real
+    dy = z[a].imag - z[b].imag
+    return dx * dx + dy * dy
+
+
+@njit(cache=True)
+def _clip(v: NDArray[np.complex128], vmax: float) -> float:
+    """Scale each entry down to modulus ``<= vmax`` (``hypot``; direction kept); return a bound
+    on the largest modulus after clipping (exact up to the rounding of a square root)."""
+    near = vmax * vmax * (1 - _SQ_MARGIN)
+    top2 = 0.0
+    for i in range(v.size):
+        s2 = v[i].real * v[i].real + v[i].imag * v[i].imag
+        if not s2 <= near:
+            s = math.hypot(v[i].real, v[i].imag)
+            if s > vmax:
+                v[i] = v[i] * (vmax / s)
+                s2 = near
+        if s2 > top2:
+            top2 = s2
+    return min(math.sqrt(top2), vmax)
+
+
+@njit(cache=True)
+def _bearing_order(theta: NDArray[np.float64], gb: NDArray[np.intp], order: NDArray[np.intp]):
+    """Each centre's half-edges ``gb[g]:gb[g + 1]`` by bearing, stably, into ``order``."""
+    for g in range(gb.size - 1):
+        lo = gb[g]
+        hi = gb[g + 1]
+        if hi - lo <= _INSERTION_MAX:
+            for i in range(lo, hi):
                 order[i] = i
-            for i in range(a + 1, b):
+            for i in range(lo + 1, hi):
                 j = order[i]
-                kj = keys[j]
+                key = theta[j]
                 m = i - 1
-                while m >= a and keys[order[m]] > kj:
+                while m >= lo and theta[order[m]] > key:
                     order[m + 1] = order[m]
                     m -= 1
                 order[m + 1] = j
         else:
-            sub = np.argsort(keys[a:b])
-            for i in range(b - a):
-                order[a + i] = a + sub[i]
-        for i in range(a + 1, b):
-            if not keys[order[i - 1]] < keys[order[i]]:
-                return TIE  # equal keys (or NaN): the caller decides the order
-    k_spring = consts[0]
-    c_att = consts[1]
-    k_att = consts[2]
-    rep_r = consts[3]
-    rep_gain = consts[4]
-    for i in range(h):
-        dist[i] = 1.0 / dist[i]
-    # Bearing errors, in (centre, bearing) order, scattered back to half-edge order.
-    for j in range(h):
-        e2 = theta[order[prevnext[j]]] + theta[order[prevnext[h + j]]]
-        e2 = e2 - theta[order[j]] * 2.0
-        e2 = e2 + shift2[j]
-        i = order[j]
-        berr[i] = (e2 * kw[i]) * dist[i]
+            sub = np.argsort(theta[lo:hi], kind="mergesort")
+            for i in range(hi - lo):
+                order[lo + i] = lo + sub[i]
+
+
+@njit(cache=True)
+def _scratch(h: int, c: int) -> tuple:  # type: ignore[type-arg]
+    """Work arrays of :func:`_command`: half-edge offsets, inverse lengths, bearings, bearing
+    terms, order and coefficients; the pairs' squared lengths."""
+    return (
+        np.empty(h, dtype=np.complex128),
+        np.empty(h),
+        np.empty(h),
+        np.empty(h),
+        np.empty(h, dtype=np.intp),
+        np.empty(h, dtype=np.complex128),
+        np.empty(c),
+    )
+
+
+@njit(cache=True)
+def _command(z, t, a, pcat, g, vel, s) -> float:  # type: ignore[no-untyped-def]
+    """The command (see :func:`command`) with work arrays ``s = _scratch(h, c)``; the pairs'
+    current squared lengths are left in ``s[6]``. Returns a bound on the top speed."""
+    diff, inv, theta, berr, order, coef, pair_sq = s
+    h = t.hc.size
+    hcat, twin = t.hcat, t.twin
+    # A half-edge (c -> q) and its twin (q -> c) share the offset (negated) and the length.
     for k in range(h):
-        coef_f[2 * k + 1] = berr[twin[k]] + berr[k]
-        r = k_spring - kt[k] * dist[k]
-        if use_floor:
-            f = floor[k]
-            if not (r >= f or r != r):  # np.maximum(r, f), NaN-propagating
-                r = f
-        coef_f[2 * k] = r
-    if use_floor:
-        for q in range(ha.size):
-            k = ha[q]
-            fa = dist[k] * c_att + k_att
-            if not (fa >= 0.0 or fa != fa):
-                fa = 0.0
-            coef_f[2 * k] += fa
-    for i in range(h, h + ma):
-        f = c_att / dist[i]
-        f = f + k_att
-        if not (f >= 0.0 or f != f):
-            f = 0.0
-        dist[i] = f
-    c = dist.size - h - ma
-    if c == 0:
-        return 1
-    # The closest pair, NaN-propagating like ndarray.min.
-    dmin = np.inf
-    for i in range(h + ma, h + ma + c):
-        d = dist[i]
-        if d != d:
-            return 1
-        if d < dmin:
-            dmin = d
-    if not dmin < rep_r:
-        return 1
-    for j in range(c):
-        d = dist[h + ma + j]
-        f = rep_r - d
-        if not (f >= 0.0 or f != f):
-            f = 0.0
-        f = f * rep_gain
-        f = f / d
-        frep[j] = f
-    return 1 | REPULSION
-
-
-@njit(cache=True)
-def clip_scale(sp: NDArray[np.float64], vmax: float) -> float:
-    """``vmax / max(sp, vmax)`` in place; returns ``sp.max()`` (NaN if any, 0 if empty)."""
-    top = 0.0
-    if sp.size:
-        top = sp[0]
-    for i in range(sp.size):
-        s = sp[i]
-        if s != s or (top == top and s > top):
-            top = s
-        if not (s >= vmax or s != s):
-            s = vmax
-        sp[i] = vmax / s
-    return top
-
-
-@njit(cache=True)
-def scatter_pairs(
-    out_f: NDArray[np.float64], pcat: NDArray[np.intp], dz_f: NDArray[np.float64]
-) -> None:
-    """Add ``+dz`` to each pair's first robot and ``-dz`` to its second, summed per robot in
-    pair order (first robots, then second robots) before being added to ``out``: the order of
-    ``np.bincount`` over ``[dz, -dz]``."""
+        j = twin[k]
+        if j < k:
+            diff[k] = -diff[j]
+            inv[k] = inv[j]
+            th = theta[j]
+            theta[k] = th - math.pi if th > 0.0 else th + math.pi
+        else:
+            d = z[hcat[k]] - z[hcat[h + k]]
+            diff[k] = d
+            inv[k] = 1.0 / math.sqrt(d.real * d.real + d.imag * d.imag)
+            theta[k] = math.atan2(d.imag, d.real)
+    _bearing_order(theta, t.gbounds, order)
+    # Twice each neighbour's angular error (its two angular neighbours' bearings minus twice
+    # its own, unwrapped at the group's ends), times the gain over the distance.
+    pn, shift2, kw = t.prevnext, t.shift2, t.kw
+    for j in range(h):
+        i = order[j]
+        e2 = theta[order[pn[j]]] + theta[order[pn[h + j]]]
+        e2 = e2 - theta[i] * 2.0 + shift2[j]
+        berr[i] = e2 * kw[i] * inv[i]
+    # Coefficient of the offset: real = spring (or tether), imaginary = the bearing pushes on
+    # the far end's reaction and on the centre itself.
+    kt, floor = a.kt, a.floor
+    for k in range(h):
+        r = g.k_spring - kt[k] * inv[k]
+        if r < floor[k]:
+            r = floor[k]
+        coef[k] = complex(r, berr[twin[k]] + berr[k])
+    for q in range(a.ha.size):
+        k = a.ha[q]
+        f = inv[k] * g.c_att + g.k_att
+        if f > 0.0:
+            coef[k] += f
+    for i in range(vel.size):
+        vel[i] = 0.0
+    hc = t.hc
+    for k in range(h):
+        vel[hc[k]] += coef[k] * diff[k]
+    pull = a.pull
+    m = pull.size // 2
+    for q in range(m):
+        r = pull[q]
+        d = z[pull[m + q]] - z[r]
+        f = g.c_att / math.sqrt(d.real * d.real + d.imag * d.imag) + g.k_att
+        if f > 0.0:
+            vel[r] += d * f
     c = pcat.size // 2
-    bins = np.zeros(out_f.size)
+    near = g.r_rep * g.r_rep * (1 + _SQ_MARGIN)
+    close = False
     for j in range(c):
-        r = pcat[j]
-        bins[2 * r] += dz_f[2 * j]
-        bins[2 * r + 1] += dz_f[2 * j + 1]
-    for j in range(c):
-        r = pcat[c + j]
-        bins[2 * r] += -dz_f[2 * j]
-        bins[2 * r + 1] += -dz_f[2 * j + 1]
-    for i in range(out_f.size):
-        out_f[i] += bins[i]
+        d2 = _sq(z, pcat[j], pcat[c + j])
+        pair_sq[j] = d2
+        if not d2 >= near:
+            close = close or _dist(z, pcat[j], pcat[c + j]) < g.r_rep
+    if close:
+        # Repulsion comes after a first clip, so that near r_collision it outweighs the rest.
+        _clip(vel, g.v_max)
+        for j in range(c):
+            if not pair_sq[j] >= near:
+                p = pcat[j]
+                q = pcat[c + j]
+                d = _dist(z, p, q)
+                if d < g.r_rep:
+                    dz = (z[p] - z[q]) * ((g.r_rep - d) * g.rep_gain / d)
+                    vel[p] += dz
+                    vel[q] -= dz
+    return _clip(vel, g.v_max)
 
 
 @njit(cache=True)
-def incidence(
-    lo: NDArray[np.intp], hi: NDArray[np.intp], n: int
-) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """CSR robot -> constraints: constraint ids touching robot ``i`` are
-    ``items[start[i]:start[i + 1]]``."""
+def command(z, t, a, pcat, g, vel) -> float:  # type: ignore[no-untyped-def]
+    """The controller's command at positions ``z`` into ``vel`` (speed ``<= g.v_max``).
+
+    ``t``: :class:`~swarm_env.world.controller.EdgeTables`, ``a``:
+    :class:`~swarm_env.world.controller.Attraction`, ``pcat``: the candidate pairs ``[firsts,
+    seconds]``, ``g``: :class:`~swarm_env.world.controller.Gains`. Returns a bound on the top
+    speed (exact up to the rounding of a square root).
+    """
+    return _command(z, t, a, pcat, g, vel, _scratch(t.hc.size, pcat.size // 2))
+
+
+@njit(cache=True)
+def safety_filter(
+    z: NDArray[np.complex128],
+    v: NDArray[np.complex128],
+    ecat: NDArray[np.intp],
+    pcat: NDArray[np.intp],
+    old_sq: NDArray[np.float64],
+    R: float,
+    r_min: float,
+    dt: float,
+    max_halvings: int,
+    new: NDArray[np.complex128],
+    stuck: NDArray[np.intp],
+) -> int:
+    """The safety filter with collision guard (:mod:`swarm_env.world.safety`), in place.
+
+    ``ecat`` and ``pcat`` are the edges and the guarded pairs as ``[firsts, seconds]``,
+    ``old_sq`` the pairs' current squared lengths (``dx * dx + dy * dy``). Shrinks ``v``, writes
+    the accepted positions ``z + v * dt`` (per component) into ``new`` and returns how many
+    robots were slowed; or, if a violation persists with every robot on it standing still,
+    ``-1 - m`` with those ``m`` robots in ``stuck[:m]``. After the first pass, a pass costs
+    O(robots slowed + their constraints).
+    """
+    n = z.size
+    e = ecat.size // 2
+    c = pcat.size // 2
+    for i in range(n):
+        new[i] = complex(z[i].real + v[i].real * dt, z[i].imag + v[i].imag * dt)
+    # A pair violates when it ends closer than both r_min and its current length.
+    edge_sq = R * R * (1 - _SQ_MARGIN)
+    floor_sq = r_min * r_min * (1 + _SQ_MARGIN)
+    ok = True
+    for q in range(e):
+        a = ecat[q]
+        b = ecat[e + q]
+        if not _sq(new, a, b) <= edge_sq and not _dist(new, a, b) <= R:
+            ok = False
+            break
+    for j in range(c if ok else 0):
+        a = pcat[j]
+        b = pcat[c + j]
+        if not _sq(new, a, b) >= floor_sq:
+            old = _dist(z, a, b) if not old_sq[j] >= floor_sq else r_min
+            if not _dist(new, a, b) >= min(old, r_min):
+                ok = False
+                break
+    if ok:
+        return 0  # the common case
+    # Constraints: edges (length <= bound) then pairs (length >= bound), ends lo, hi.
+    ec = e + c
+    lo = np.empty(ec, dtype=np.intp)
+    hi = np.empty(ec, dtype=np.intp)
+    bound = np.empty(ec)
+    length = np.empty(ec)
+    lo[:e] = ecat[:e]
+    hi[:e] = ecat[e:]
+    lo[e:] = pcat[:c]
+    hi[e:] = pcat[c:]
+    bound[:e] = R
+    for j in range(c):
+        old = _dist(z, lo[e + j], hi[e + j]) if not old_sq[j] >= floor_sq else r_min
+        bound[e + j] = min(old, r_min)
+    for j in range(ec):
+        length[j] = _dist(new, lo[j], hi[j])
+    # Robot -> constraints (CSR): items[start[i]:start[i + 1]].
     start = np.zeros(n + 1, dtype=np.intp)
-    for j in range(lo.size):
+    for j in range(ec):
         start[lo[j] + 1] += 1
         start[hi[j] + 1] += 1
     for i in range(n):
         start[i + 1] += start[i]
     fill = start[:n].copy()
-    items = np.empty(2 * lo.size, dtype=np.intp)
-    for j in range(lo.size):
-        items[fill[lo[j]]] = j
-        fill[lo[j]] += 1
-        items[fill[hi[j]]] = j
-        fill[hi[j]] += 1
-    return start, items
-
-
-@njit(cache=True)
-def mark_violations(
-    lengths: NDArray[np.float64],
-    sign: NDArray[np.float64],
-    bound: NDArray[np.float64],
-    lo: NDArray[np.intp],
-    hi: NDArray[np.intp],
-    cand: NDArray[np.intp],
-    mark: NDArray[np.bool_],
-    slowed: NDArray[np.bool_],
-    idx: NDArray[np.intp],
-    prev: int,
-) -> int:
-    """One pass of the safety filter's test: mark both ends of every violated constraint.
-
-    Constraint ``j`` (an edge or a guarded pair, ends ``lo[j]``, ``hi[j]``) is violated when
-    ``not (lengths[j] * sign[j] >= bound[j])`` (see :func:`swarm_env.world.safety.filter_inplace`).
-    Only the candidates ``cand`` are tested: every constraint if it is the first pass, else those
-    re-measured in the last one (no other can violate: its ends were not marked, so it was not
-    violated, and they did not move). Clears the ``prev`` marks listed in ``idx``, then writes
-    ``mark``, ors it into ``slowed``, lists the marked robots in ``idx`` in increasing order
-    (the order of a boolean-mask selection: numpy's complex product in the caller's
-    ``v[idx] *= 0.5`` can depend on an element's position for subnormal inputs) and returns
-    how many there are (0: nothing violates).
-    """
-    for q in range(prev):
-        mark[idx[q]] = False
+    items = np.empty(2 * ec, dtype=np.intp)
+    for j in range(ec):
+        for r in (lo[j], hi[j]):
+            items[fill[r]] = j
+            fill[r] += 1
+    mark = np.zeros(n, dtype=np.bool_)
+    slowed = np.zeros(n, dtype=np.bool_)
+    idx = np.empty(n, dtype=np.intp)
+    stamp = np.full(ec, -1, dtype=np.intp)
+    cand = np.arange(ec)
+    ncand = ec
     cnt = 0
-    for q in range(cand.size):
-        j = cand[q]
-        if not lengths[j] * sign[j] >= bound[j]:
-            for r in (lo[j], hi[j]):
-                if not mark[r]:
-                    mark[r] = True
-                    slowed[r] = True
-                    idx[cnt] = r
-                    cnt += 1
-    if cnt > _INSERTION_MAX:
-        idx[:cnt] = np.sort(idx[:cnt])
-    else:
-        for i in range(1, cnt):
-            r = idx[i]
-            m = i - 1
-            while m >= 0 and idx[m] > r:
-                idx[m + 1] = idx[m]
-                m -= 1
-            idx[m + 1] = r
-    return cnt
+    passes = 0
+    while True:
+        for q in range(cnt):
+            mark[idx[q]] = False
+        cnt = 0
+        # Only constraints re-measured in the last pass can violate now: the others' ends were
+        # not marked, so they did not violate, and did not move.
+        for q in range(ncand):
+            j = cand[q]
+            if (not length[j] <= bound[j]) if j < e else (not length[j] >= bound[j]):
+                for r in (lo[j], hi[j]):
+                    if not mark[r]:
+                        mark[r] = True
+                        slowed[r] = True
+                        idx[cnt] = r
+                        cnt += 1
+        if cnt == 0:
+            break
+        if passes < max_halvings:
+            for q in range(cnt):
+                i = idx[q]
+                v[i] = complex(v[i].real * 0.5, v[i].imag * 0.5)
+        else:
+            moving = False
+            for q in range(cnt):
+                moving = moving or v[idx[q]].real != 0.0 or v[idx[q]].imag != 0.0
+            # Standing still keeps every length, so this is the state itself violating; the
+            # pass bound cannot be reached (each zeroing pass stops a moving robot).
+            if not moving or passes > max_halvings + n:
+                stuck[:cnt] = idx[:cnt]
+                return -1 - cnt
+            for q in range(cnt):
+                v[idx[q]] = 0.0
+        passes += 1
+        for q in range(cnt):
+            i = idx[q]
+            new[i] = complex(z[i].real + v[i].real * dt, z[i].imag + v[i].imag * dt)
+        ncand = 0
+        for q in range(cnt):
+            i = idx[q]
+            for s in range(start[i], start[i + 1]):
+                j = items[s]
+                if stamp[j] != passes:
+                    stamp[j] = passes
+                    cand[ncand] = j
+                    ncand += 1
+                    length[j] = _dist(new, lo[j], hi[j])
+    return int(slowed.sum())
 
 
 @njit(cache=True)
-def remeasure(
-    z: NDArray[np.complex128],
-    v: NDArray[np.complex128],
-    dt: float,
-    new: NDArray[np.complex128],
-    moved: NDArray[np.intp],
-    lo: NDArray[np.intp],
-    hi: NDArray[np.intp],
-    start: NDArray[np.intp],
-    items: NDArray[np.intp],
-    stamp: NDArray[np.intp],
-    pass_id: int,
-    kbuf: NDArray[np.intp],
-    dbuf: NDArray[np.complex128],
-) -> int:
-    """Re-integrate the ``moved`` robots (``z + v * dt`` per component, as ``advance``) and
-    write the offsets ``new[lo[j]] - new[hi[j]]`` of the constraints touching them (each once:
-    ``stamp`` marks those listed in pass ``pass_id``) into ``dbuf``, their ids into ``kbuf``;
-    returns how many. Their moduli are numpy's to take.
+def _ready(z, watch, owner, n_groups, limit2, bad) -> bool:  # type: ignore[no-untyped-def]
+    """Whether some watched group has every pair with ``dx * dx + dy * dy <= limit2``."""
+    for g in range(n_groups):
+        bad[g] = False
+    for w in range(watch.shape[0]):
+        dx = z[watch[w, 0]].real - z[watch[w, 1]].real
+        dy = z[watch[w, 0]].imag - z[watch[w, 1]].imag
+        if dx * dx + dy * dy > limit2:
+            bad[owner[w]] = True
+    for g in range(n_groups):
+        if not bad[g]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def run_ticks(  # type: ignore[no-untyped-def]
+    z, vel, t, a, pcat, g, max_ticks, watch, owner, n_groups, limit2, io, stuck
+) -> tuple[int, int]:
+    """Up to ``max_ticks`` ticks in place on ``z``; returns ``(status, ticks run)``.
+
+    ``z``, ``vel``: positions and the last tick's velocities (complex); ``t``, ``a``, ``pcat``,
+    ``g`` as for :func:`command`. Watched groups: pairs ``watch[w] = (u, v)`` of group
+    ``owner[w]`` in ``0 .. n_groups - 1``; a group is ready when all its pairs have ``dx * dx +
+    dy * dy <= limit2`` (the scheduler's commit test, the same IEEE operations). ``io`` (float):
+    ``[travel, slowed, stuck]`` -- ``travel`` bounds the move of any robot since the pair list
+    was built (in and out; the list is complete while ``travel <= g.half_skin``), the last
+    tick's slowed count, and on ``VIOLATION`` how many robots are listed in ``stuck`` (0: the
+    check failed after a filtered step -- a bug of the filter).
     """
-    zf = z.view(np.float64)
-    vf = v.view(np.float64)
-    nf = new.view(np.float64)
-    for q in range(moved.size):
-        i = moved[q]
-        nf[2 * i] = zf[2 * i] + vf[2 * i] * dt
-        nf[2 * i + 1] = zf[2 * i + 1] + vf[2 * i + 1] * dt
-    m = 0
-    for q in range(moved.size):
-        i = moved[q]
-        for t in range(start[i], start[i + 1]):
-            j = items[t]
-            if stamp[j] != pass_id:
-                stamp[j] = pass_id
-                a = new[lo[j]]
-                b = new[hi[j]]
-                kbuf[m] = j
-                dbuf[m] = complex(a.real - b.real, a.imag - b.imag)
-                m += 1
-    return m
+    n = z.size
+    s = _scratch(t.hc.size, pcat.size // 2)
+    new = np.empty(n, dtype=np.complex128)
+    bad = np.empty(n_groups, dtype=np.bool_)
+    ecat = t.ecat
+    ran = 0
+    while ran < max_ticks:
+        if io[0] > g.half_skin:
+            return REBUILD, ran
+        top = _command(z, t, a, pcat, g, vel, s)
+        pair_sq = s[6]  # at z, from the command
+        slowed = safety_filter(
+            z, vel, ecat, pcat, pair_sq, g.R, g.r_min, g.dt, MAX_HALVINGS, new, stuck
+        )
+        if slowed < 0:
+            io[2] = -1 - slowed
+            return VIOLATION, ran
+        # The fast path of the filter measured every edge at `new`: that is the check. After
+        # passes, every edge is measured again in full.
+        if slowed and not edges_within(new, ecat, g.R):
+            io[2] = 0
+            return VIOLATION, ran
+        z[:] = new
+        # The filter only shrinks moves, so the commanded top speed bounds everyone's travel.
+        io[0] += top * g.dt
+        io[1] = slowed
+        ran += 1
+        if n_groups and _ready(z, watch, owner, n_groups, limit2, bad):
+            return READY, ran
+    return DONE, ran
 
 
 @njit(cache=True)
 def edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # type: ignore[type-arg]
-    """The fields of :class:`swarm_env.world.controller.EdgeTables`, in order, from the sorted
-    half-edge keys (numpy sorts them: numba's sort is several times slower).
+    """``(dup, hc, hcat, twin, prevnext, shift2, kw, gbounds)`` (see
+    :class:`swarm_env.world.controller.EdgeTables`) from the sorted half-edge keys ``c * n + q``;
+    ``dup`` is the smallest repeated key (a repeated edge), or -1, and then the rest is valid.
 
-    Integer work plus constant assignments (``key_off = 8.0 * c`` is exact). The twin of
-    ``(c -> q)`` is ``(q -> c)``: the half-edges into ``q``, in index order, have increasing
-    centres, as ``q``'s own group. Around each centre the previous and next half-edge in
-    (centre, bearing) order are cyclic within its index range; ``shift2`` unwraps twice the
-    bisector at the range's ends (``-2 pi`` first, ``+2 pi`` last, 0 for a single half-edge) and
-    ``kw`` is ``kw_value`` except 0 on a leaf's single half-edge.
+    The twin of ``(c -> q)`` is ``(q -> c)``: the half-edges into ``q``, in index order, have
+    increasing centres, as ``q``'s own group. Around each centre the previous and next
+    half-edge in (centre, bearing) order are cyclic within its index range; ``shift2`` unwraps
+    twice the bisector at the range's ends (``-2 pi`` first, ``+2 pi`` last, 0 for a single
+    half-edge) and ``kw`` is ``kw_value`` except 0 on a leaf's single half-edge.
     """
     h = key.size
     dup = -1
@@ -341,24 +450,14 @@ def edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # ty
             dup = key[i]
             break
     hc = np.empty(h, dtype=np.intp)
-    hq = np.empty(h, dtype=np.intp)
     hcat = np.empty(2 * h, dtype=np.intp)
-    key_off = np.empty(h)
     c = 0
     for i in range(h):
-        while key[i] >= (c + 1) * n:  # keys ascend: the centre only ever steps up (no division)
+        while key[i] >= (c + 1) * n:  # keys ascend: the centre only ever steps up
             c += 1
         hc[i] = c
-        hq[i] = key[i] - c * n
-        hcat[i] = hq[i]
+        hcat[i] = key[i] - c * n
         hcat[h + i] = c
-        key_off[i] = c * 8.0
-    twin = np.empty(0, dtype=np.intp)
-    pn = np.empty(0, dtype=np.intp)
-    shift2 = np.empty(0)
-    kw = np.empty(0)
-    if dup >= 0 or h == 0:
-        return dup, key, hc, hcat, twin, pn, shift2, kw, key_off, np.zeros(1, dtype=np.intp)
     bounds = np.empty(h + 1, dtype=np.intp)
     ng = 0
     for i in range(h):
@@ -367,33 +466,32 @@ def edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # ty
             ng += 1
     bounds[ng] = h
     gbounds = bounds[: ng + 1].copy()
-    # Twins: the half-edges into q, in index order, have increasing centres, as q's own group.
+    twin = np.empty(h, dtype=np.intp)
+    pn = np.empty(2 * h, dtype=np.intp)
+    shift2 = np.zeros(h)
+    kw = np.full(h, kw_value)
+    if dup >= 0:
+        return dup, hc, hcat, twin, pn, shift2, kw, gbounds
     cursor = np.zeros(n, dtype=np.intp)
     for g in range(ng):
         cursor[hc[gbounds[g]]] = gbounds[g]
-    twin = np.empty(h, dtype=np.intp)
     for k in range(h):
-        q = hq[k]
+        q = hcat[k]
         twin[k] = cursor[q]
         cursor[q] += 1
-    pn = np.empty(2 * h, dtype=np.intp)
-    shift2 = np.zeros(h)
-    kw = np.empty(h)
     for i in range(h):
         pn[i] = i - 1
         pn[h + i] = i + 1
-        kw[i] = kw_value
-    two_pi = 2 * np.pi
     for g in range(ng):
         a = gbounds[g]
         b = gbounds[g + 1] - 1
         pn[a] = b
         pn[h + b] = a
-        shift2[b] = two_pi
-        shift2[a] -= two_pi
+        shift2[b] = 2 * np.pi
+        shift2[a] -= 2 * np.pi
         if a == b:
             kw[a] = 0.0
-    return dup, key, hc, hcat, twin, pn, shift2, kw, key_off, gbounds
+    return dup, hc, hcat, twin, pn, shift2, kw, gbounds
 
 
 @njit(cache=True)
@@ -406,26 +504,20 @@ def attraction_tables(
     k_mission: float,
     k_transfer: float,
 ) -> tuple:  # type: ignore[type-arg]
-    """The controller's attraction tables (see ``TreeController._attraction_tables``).
-
-    Returns ``(ha, kt, floor, au_off, acat)``: the half-edges ``robot -> anchor`` of the pairs
-    that are tree edges (in pair order), the per-half-edge spring gains and floors (tethers on
-    those and their twins), and the other pairs' robots and ``[anchors, robots]``.
-    """
+    """``(ha, kt, floor, pull)`` (see :class:`swarm_env.world.controller.Attraction`) for the
+    pairs ``au[q] -> aa[q]``."""
     h = hkey.size
     m = au.size
     ha = np.empty(m, dtype=np.intp)
     on = np.zeros(m, dtype=np.bool_)
     nh = 0
-    if h:
-        for q in range(m):
-            key = au[q] * n + aa[q]
-            k = np.searchsorted(hkey, key)
-            if k < h and hkey[k] == key:
-                ha[nh] = k
-                nh += 1
-                on[q] = True
-    ha = ha[:nh].copy()
+    for q in range(m if h else 0):
+        key = au[q] * n + aa[q]
+        k = np.searchsorted(hkey, key)
+        if k < h and hkey[k] == key:
+            ha[nh] = k
+            nh += 1
+            on[q] = True
     kt = np.full(h, k_mission)
     floor = np.full(h, -np.inf)
     for q in range(nh):
@@ -433,69 +525,14 @@ def attraction_tables(
             kt[k] = k_transfer
             floor[k] = 0.0
     moff = m - nh
-    au_off = np.empty(moff, dtype=np.intp)
-    acat = np.empty(2 * moff, dtype=np.intp)
+    pull = np.empty(2 * moff, dtype=np.intp)
     t = 0
     for q in range(m):
         if not on[q]:
-            au_off[t] = au[q]
-            acat[t] = aa[q]
-            acat[moff + t] = au[q]
+            pull[t] = au[q]
+            pull[moff + t] = aa[q]
             t += 1
-    return ha, kt, floor, au_off, acat
-
-
-@njit(cache=True)
-def advance_offsets(
-    z: NDArray[np.complex128],
-    v: NDArray[np.complex128],
-    dt: float,
-    new: NDArray[np.complex128],
-    joined: NDArray[np.intp],
-    offsets: NDArray[np.complex128],
-) -> None:
-    """``new = z + v * dt`` per component (as ``advance``), then the constraint offsets
-    ``new[lo[j]] - new[hi[j]]`` for ``joined = [lo, hi]`` (as ``pair_lengths`` before its
-    modulus, which is numpy's to take)."""
-    zf = z.view(np.float64)
-    vf = v.view(np.float64)
-    nf = new.view(np.float64)
-    for i in range(nf.size):
-        nf[i] = zf[i] + vf[i] * dt
-    ec = offsets.size
-    for j in range(ec):
-        a = new[joined[j]]
-        b = new[joined[ec + j]]
-        offsets[j] = complex(a.real - b.real, a.imag - b.imag)
-
-
-@njit(cache=True)
-def within_bounds(lengths: NDArray[np.float64], e: int, R: float, r_min: float) -> bool:
-    """The filter's quick test, as numpy evaluates it: ``not (min(pairs) < r_min)`` and
-    ``max(edges) <= R``, where a NaN makes the minimum or the maximum NaN."""
-    c = lengths.size - e
-    if c:
-        lo = np.inf
-        for j in range(e, e + c):
-            d = lengths[j]
-            if d != d:
-                lo = d
-                break
-            if d < lo:
-                lo = d
-        if lo < r_min:
-            return False
-    if e:
-        hi = -np.inf
-        for j in range(e):
-            d = lengths[j]
-            if d != d:
-                return False
-            if d > hi:
-                hi = d
-        if not hi <= R:
-            return False
-    return True
+    return ha[:nh].copy(), kt, floor, pull
 
 
 @njit(cache=True)

@@ -2,9 +2,9 @@
 
 Written for clarity, not speed, and independently of the kernels' arithmetic: the command here
 sums the terms in another order and measures with ``hypot`` and ``atan2``, so it agrees with
-:meth:`swarm_env.world.controller.TreeController.command` to rounding, not bit for bit. The
-tables and the safety filter are integer work and exact halvings on the same numbers, so they
-agree exactly.
+the compiled command (:func:`swarm_env.world._kernels.command`) to rounding, not bit for bit.
+The tables are integer work and constants, and the safety filter exact halvings decided by the
+world's metric (``np.hypot``, re-measuring everything each pass), so those agree exactly.
 """
 
 from __future__ import annotations
@@ -90,7 +90,7 @@ def command(
 
 
 def close_pairs(pos: np.ndarray, r: float) -> list[tuple[int, int]]:
-    """Every pair ``i < j`` closer than ``r`` (``hypot``)."""
+    """Every pair ``i < j`` closer than ``r`` (``hypot``), in row-major order."""
     n = pos.shape[0]
     i, j = np.triu_indices(n, 1)
     d = np.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1])
@@ -104,7 +104,7 @@ def half_edge_tables(n: int, edges: np.ndarray, kw_value: float) -> dict[str, np
     Half-edges ``(c, q)`` sorted by centre then far end; ``twin`` the index of ``(q, c)``; within
     each centre's run, ``prevnext`` the cyclic previous then next index; ``shift2`` ``-2 pi`` on
     a run's first, ``+2 pi`` on its last (0 on a run of one); ``kw`` ``kw_value``, 0 on a run of
-    one; ``key_off`` ``8 c``; ``gbounds`` each run's first index, then the count.
+    one; ``gbounds`` each run's first index, then the count.
     """
     half = sorted({(c, q) for a, b in np.asarray(edges).reshape(-1, 2).tolist()
                    for c, q in ((a, b), (b, a))})  # fmt: skip
@@ -130,7 +130,6 @@ def half_edge_tables(n: int, edges: np.ndarray, kw_value: float) -> dict[str, np
         "prevnext": np.array(prev + nxt, dtype=np.intp),
         "shift2": np.array(shift2),
         "kw": np.array(kw),
-        "key_off": np.array([8.0 * c for c, _ in half]),
         "gbounds": np.array([ks[0] for ks in runs.values()] + [h], dtype=np.intp),
     }
 
@@ -142,19 +141,19 @@ def attraction_tables(
 
     ``ha``: the half-edge ``robot -> anchor`` of each row on a tree edge, in row order; ``kt``
     and ``floor`` per half-edge: ``k_spring * R_transfer`` and 0 on those half-edges and their
-    twins, ``k_spring * R_mission`` and ``-inf`` elsewhere (``floor`` None without tethers);
-    ``au_off`` / ``acat``: the other rows' robots, and ``[anchors, robots]``.
+    twins, ``k_spring * R_mission`` and ``-inf`` elsewhere; ``pull``: the other rows as
+    ``[robots, anchors]``.
     """
     t = half_edge_tables(n, edges, 0.0)
     index = {int(key): k for k, key in enumerate(t["hkey"])}
     h = t["hkey"].size
     kt = np.full(h, params.k_spring * params.R_mission)
     floor = np.full(h, -np.inf)
-    ha, au_off, anchors = [], [], []
+    ha, robots, anchors = [], [], []
     for a, c in np.asarray(attract).reshape(-1, 2).tolist():
         k = index.get(a * n + c)
         if k is None:
-            au_off.append(a)
+            robots.append(a)
             anchors.append(c)
             continue
         ha.append(k)
@@ -164,9 +163,8 @@ def attraction_tables(
     return {
         "ha": np.array(ha, dtype=np.intp),
         "kt": kt,
-        "floor": floor if ha else None,
-        "au_off": np.array(au_off, dtype=np.intp),
-        "acat": np.array(anchors + au_off, dtype=np.intp),
+        "floor": floor,
+        "pull": np.array(robots + anchors, dtype=np.intp),
     }
 
 
@@ -190,7 +188,8 @@ def safety_filter(
 
     def lengths(x: np.ndarray, cat: np.ndarray) -> np.ndarray:
         m = cat.size // 2
-        return np.abs(x[cat[:m]] - x[cat[m:]])
+        d = x[cat[:m]] - x[cat[m:]]
+        return np.hypot(d.real, d.imag)
 
     def step(v: np.ndarray) -> np.ndarray:
         # x + (v_x * dt) per real component, as positions + velocities * dt on (N, 2) arrays.
@@ -212,7 +211,7 @@ def safety_filter(
             return v, new, int(slowed.sum())
         slowed |= mark
         if halvings < max_halvings:
-            v[mark] *= 0.5
+            v.view(np.float64).reshape(-1, 2)[mark] *= 0.5  # each component, exactly
             halvings += 1
         else:
             if not v[mark].any():
