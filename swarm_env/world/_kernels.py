@@ -44,6 +44,7 @@ __all__ = [
     "dense_pairs",
     "edge_tables",
     "edges_within",
+    "equal_pairs",
     "pairs_valid",
     "run_ticks",
     "safety_filter",
@@ -149,8 +150,10 @@ def _command(z, t, a, pcat, g, vel, s) -> float:  # type: ignore[no-untyped-def]
     """The command (see :func:`command`) with work arrays ``s = _scratch(h, c)``; the pairs'
     current squared lengths are left in ``s[6]``. Returns a bound on the top speed."""
     diff, inv, theta, berr, order, coef, pair_sq = s
-    h = t.hc.size
-    hcat, twin = t.hcat, t.twin
+    _, _, hc, hcat, twin, prevnext, shift2, kw, gbounds = t
+    ha, kt, floor, pull = a
+    k_spring, c_att, k_att, r_rep, rep_gain, v_max, _, _, _, _ = g
+    h = hc.size
     # A half-edge (c -> q) and its twin (q -> c) share the offset (negated) and the length.
     for k in range(h):
         j = twin[k]
@@ -164,74 +167,71 @@ def _command(z, t, a, pcat, g, vel, s) -> float:  # type: ignore[no-untyped-def]
             diff[k] = d
             inv[k] = 1.0 / math.sqrt(d.real * d.real + d.imag * d.imag)
             theta[k] = math.atan2(d.imag, d.real)
-    _bearing_order(theta, t.gbounds, order)
+    _bearing_order(theta, gbounds, order)
     # Twice each neighbour's angular error (its two angular neighbours' bearings minus twice
     # its own, unwrapped at the group's ends), times the gain over the distance.
-    pn, shift2, kw = t.prevnext, t.shift2, t.kw
     for j in range(h):
         i = order[j]
-        e2 = theta[order[pn[j]]] + theta[order[pn[h + j]]]
+        e2 = theta[order[prevnext[j]]] + theta[order[prevnext[h + j]]]
         e2 = e2 - theta[i] * 2.0 + shift2[j]
         berr[i] = e2 * kw[i] * inv[i]
     # Coefficient of the offset: real = spring (or tether), imaginary = the bearing pushes on
     # the far end's reaction and on the centre itself.
-    kt, floor = a.kt, a.floor
     for k in range(h):
-        r = g.k_spring - kt[k] * inv[k]
+        r = k_spring - kt[k] * inv[k]
         if r < floor[k]:
             r = floor[k]
         coef[k] = complex(r, berr[twin[k]] + berr[k])
-    for q in range(a.ha.size):
-        k = a.ha[q]
-        f = inv[k] * g.c_att + g.k_att
+    for q in range(ha.size):
+        k = ha[q]
+        f = inv[k] * c_att + k_att
         if f > 0.0:
             coef[k] += f
     for i in range(vel.size):
         vel[i] = 0.0
-    hc = t.hc
     for k in range(h):
         vel[hc[k]] += coef[k] * diff[k]
-    pull = a.pull
     m = pull.size // 2
     for q in range(m):
         r = pull[q]
         d = z[pull[m + q]] - z[r]
-        f = g.c_att / math.sqrt(d.real * d.real + d.imag * d.imag) + g.k_att
+        f = c_att / math.sqrt(d.real * d.real + d.imag * d.imag) + k_att
         if f > 0.0:
             vel[r] += d * f
     c = pcat.size // 2
-    near = g.r_rep * g.r_rep * (1 + _SQ_MARGIN)
+    near = r_rep * r_rep * (1 + _SQ_MARGIN)
     close = False
     for j in range(c):
         d2 = _sq(z, pcat[j], pcat[c + j])
         pair_sq[j] = d2
         if not d2 >= near:
-            close = close or _dist(z, pcat[j], pcat[c + j]) < g.r_rep
+            close = close or _dist(z, pcat[j], pcat[c + j]) < r_rep
     if close:
         # Repulsion comes after a first clip, so that near r_collision it outweighs the rest.
-        _clip(vel, g.v_max)
+        _clip(vel, v_max)
         for j in range(c):
             if not pair_sq[j] >= near:
                 p = pcat[j]
                 q = pcat[c + j]
                 d = _dist(z, p, q)
-                if d < g.r_rep:
-                    dz = (z[p] - z[q]) * ((g.r_rep - d) * g.rep_gain / d)
+                if d < r_rep:
+                    dz = (z[p] - z[q]) * ((r_rep - d) * rep_gain / d)
                     vel[p] += dz
                     vel[q] -= dz
-    return _clip(vel, g.v_max)
+    return _clip(vel, v_max)
 
 
 @njit(cache=True)
 def command(z, t, a, pcat, g, vel) -> float:  # type: ignore[no-untyped-def]
     """The controller's command at positions ``z`` into ``vel`` (speed ``<= g.v_max``).
 
-    ``t``: :class:`~swarm_env.world.controller.EdgeTables`, ``a``:
-    :class:`~swarm_env.world.controller.Attraction`, ``pcat``: the candidate pairs ``[firsts,
-    seconds]``, ``g``: :class:`~swarm_env.world.controller.Gains`. Returns a bound on the top
+    ``t``, ``a``, ``g``: the fields of :class:`~swarm_env.world.controller.EdgeTables`,
+    :class:`~swarm_env.world.controller.Attraction` and :class:`~swarm_env.world.controller.Gains`
+    as plain tuples (numba dispatches those several times faster than named tuples), ``pcat``:
+    the candidate pairs ``[firsts, seconds]``. Returns a bound on the top
     speed (exact up to the rounding of a square root).
     """
-    return _command(z, t, a, pcat, g, vel, _scratch(t.hc.size, pcat.size // 2))
+    return _command(z, t, a, pcat, g, vel, _scratch(t[2].size, pcat.size // 2))
 
 
 @njit(cache=True)
@@ -395,35 +395,34 @@ def run_ticks(  # type: ignore[no-untyped-def]
     ``owner[w]`` in ``0 .. n_groups - 1``; a group is ready when all its pairs have ``dx * dx +
     dy * dy <= limit2`` (the scheduler's commit test, the same IEEE operations). ``io`` (float):
     ``[travel, slowed, stuck]`` -- ``travel`` bounds the move of any robot since the pair list
-    was built (in and out; the list is complete while ``travel <= g.half_skin``), the last
+    was built (in and out; the list is complete while ``travel <= half_skin``), the last
     tick's slowed count, and on ``VIOLATION`` how many robots are listed in ``stuck`` (0: the
     check failed after a filtered step -- a bug of the filter).
     """
     n = z.size
-    s = _scratch(t.hc.size, pcat.size // 2)
+    s = _scratch(t[2].size, pcat.size // 2)
     new = np.empty(n, dtype=np.complex128)
     bad = np.empty(n_groups, dtype=np.bool_)
-    ecat = t.ecat
+    ecat = t[0]
+    _, _, _, _, _, _, dt, R, r_min, half_skin = g
     ran = 0
     while ran < max_ticks:
-        if io[0] > g.half_skin:
+        if io[0] > half_skin:
             return REBUILD, ran
         top = _command(z, t, a, pcat, g, vel, s)
         pair_sq = s[6]  # at z, from the command
-        slowed = safety_filter(
-            z, vel, ecat, pcat, pair_sq, g.R, g.r_min, g.dt, MAX_HALVINGS, new, stuck
-        )
+        slowed = safety_filter(z, vel, ecat, pcat, pair_sq, R, r_min, dt, MAX_HALVINGS, new, stuck)
         if slowed < 0:
             io[2] = -1 - slowed
             return VIOLATION, ran
         # The fast path of the filter measured every edge at `new`: that is the check. After
         # passes, every edge is measured again in full.
-        if slowed and not edges_within(new, ecat, g.R):
+        if slowed and not edges_within(new, ecat, R):
             io[2] = 0
             return VIOLATION, ran
         z[:] = new
         # The filter only shrinks moves, so the commanded top speed bounds everyone's travel.
-        io[0] += top * g.dt
+        io[0] += top * dt
         io[1] = slowed
         ran += 1
         if n_groups and _ready(z, watch, owner, n_groups, limit2, bad):
@@ -559,6 +558,15 @@ def dense_pairs(points: NDArray[np.float64], r2: float) -> NDArray[np.intp]:
     out[:m] = first[:m]
     out[m:] = second[:m]
     return out
+
+
+@njit(cache=True)
+def equal_pairs(a: NDArray[np.intp], b: NDArray[np.intp]) -> bool:
+    """Whether two ``(E, 2)`` index arrays of one shape are equal."""
+    for e in range(a.shape[0]):
+        if a[e, 0] != b[e, 0] or a[e, 1] != b[e, 1]:
+            return False
+    return True
 
 
 @njit(cache=True)

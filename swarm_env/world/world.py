@@ -61,6 +61,13 @@ def _require_distinct(pos: NDArray[np.float64]) -> None:
             raise ValueError("positions: two robots are at exactly the same point")
 
 
+def _same(a: NDArray, last: NDArray[np.intp]) -> bool:
+    """``(a == last).all()`` for arrays of one shape (compiled for the world's own dtype)."""
+    if a.dtype == np.intp and a.flags.c_contiguous:
+        return _kernels.equal_pairs(a, last)
+    return bool((a == last).all())
+
+
 class World:
     """Kinematic world of ``N`` single-integrator robots linked by tree edges.
 
@@ -243,7 +250,7 @@ class World:
                 self._attract, self._att = None, None
         else:
             a = np.asarray(attract_pairs)
-            if last is None or a.shape != last.shape or not bool((a == last).all()):
+            if last is None or a.shape != last.shape or not _same(a, last):
                 self._attract = as_index_pairs("attract_pairs", a, self.n).copy()
                 self._att = None
         if self._att is None:
@@ -260,7 +267,8 @@ class World:
         att = self._set_attraction(attract_pairs)
         self._pairs.update(self._pos)
         out = np.empty(self.n, dtype=np.complex128)
-        _kernels.command(self._z, self._tables, att, self._pairs.pcat, self._gains, out)
+        t, g = tuple(self._tables), tuple(self._gains)
+        _kernels.command(self._z, t, tuple(att), self._pairs.pcat, g, out)
         return out.view(np.float64).reshape(self.n, 2)
 
     def tick(self, attract_pairs: ArrayLike | None = None) -> None:
@@ -320,14 +328,15 @@ class World:
                 )
         else:
             watch, owner = _NO_WATCH, _NO_OWNER
-        att = self._set_attraction(attract_pairs)
+        att = tuple(self._set_attraction(attract_pairs))
+        t, g = tuple(self._tables), tuple(self._gains)
         pairs, io = self._pairs, self._io
         ran = 0
         while ran < max_ticks:
             pairs.update(self._pos)
             io[0] = pairs.travel
             status, k = _kernels.run_ticks(
-                self._z, self._vel, self._tables, att, pairs.pcat, self._gains, max_ticks - ran,
+                self._z, self._vel, t, att, pairs.pcat, g, max_ticks - ran,
                 watch, owner, n_groups, limit2, io, self._stuck,
             )  # fmt: skip
             pairs.travel = float(io[0])
