@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", type=Path, default=ROOT / "models/star.zip")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="config override passed to training.train (repeatable), e.g. "
-                        "'env.physics=\"fused\"'")  # fmt: skip
+                        "'env.n_robots=30'")  # fmt: skip
     args = p.parse_args(argv)
     if args.runs < 1 or args.frames < 1:
         p.error("--runs and --frames must be >= 1")

@@ -33,23 +33,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = [
-    "DONE",
-    "MAX_HALVINGS",
-    "READY",
-    "REBUILD",
-    "VIOLATION",
-    "attraction_tables",
-    "command",
-    "dense_pairs",
-    "edge_tables",
-    "edges_within",
-    "equal_pairs",
-    "pairs_valid",
-    "run_ticks",
-    "safety_filter",
-]
-
 #: :func:`run_ticks`: every ``max_ticks`` tick ran.
 DONE = 0
 #: :func:`run_ticks`: stopped after a tick in which some watched group became ready.
@@ -101,7 +84,7 @@ def _clip(v: NDArray[np.complex128], vmax: float) -> float:
             s = math.hypot(v[i].real, v[i].imag)
             if s > vmax:
                 v[i] = v[i] * (vmax / s)
-                s2 = near
+                s2 = vmax * vmax
         if s2 > top2:
             top2 = s2
     return min(math.sqrt(top2), vmax)
@@ -132,17 +115,9 @@ def _bearing_order(theta: NDArray[np.float64], gb: NDArray[np.intp], order: NDAr
 
 @njit(cache=True)
 def _scratch(h: int, c: int) -> tuple:  # type: ignore[type-arg]
-    """Work arrays of :func:`_command`: half-edge offsets, inverse lengths, bearings, bearing
-    terms, order and coefficients; the pairs' squared lengths."""
-    return (
-        np.empty(h, dtype=np.complex128),
-        np.empty(h),
-        np.empty(h),
-        np.empty(h),
-        np.empty(h, dtype=np.intp),
-        np.empty(h, dtype=np.complex128),
-        np.empty(c),
-    )
+    """Work arrays of :func:`_command` (named in its first line)."""
+    f, z = np.empty, np.complex128
+    return f(h, z), f(h), f(h), f(h), f(h, np.intp), f(h, z), f(c)
 
 
 @njit(cache=True)

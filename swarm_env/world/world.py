@@ -24,11 +24,10 @@ Contract
   ``advance`` and ``set_edges`` calls) the trajectory is the same bit for bit on a given
   machine, in whatever order or orientation the edges are given, and however the ticks are
   split into ``advance`` calls.
-* Cost per tick: O(N + E + P) compiled work (P the Verlet candidate pairs), plus a pair-list
-  rebuild whenever the robots may have moved half the skin (at most every ``pair_skin / (2
-  v_max dt)`` ticks, rarely once settled), plus, when the safety filter engages, a few passes
-  over the robots it slows; ``set_edges`` costs one sort of the 2E half-edge keys and O(N + E)
-  table work, and the attraction tables are re-derived lazily, once, at the next tick.
+* Cost per tick: O(N + E + P) compiled work (P the Verlet candidate pairs), a pair-list
+  rebuild when the robots may have moved half the skin (at most every ``pair_skin / (2 v_max
+  dt)`` ticks), and a few passes over the robots the filter slows when it engages;
+  ``set_edges``: one sort of the 2E half-edge keys and O(N + E) table work.
 * Copies (:func:`copy.copy`, :func:`copy.deepcopy`, pickling) are independent worlds that
   continue exactly as the original would (the internal views are rebuilt, never copied).
 """
@@ -49,7 +48,6 @@ __all__ = ["World"]
 
 _NO_WATCH = np.zeros((0, 2), dtype=np.int64)
 _NO_OWNER = np.zeros(0, dtype=np.int64)
-_NO_PAIRS = np.zeros(0, dtype=np.intp)
 
 
 def _require_distinct(pos: NDArray[np.float64]) -> None:
