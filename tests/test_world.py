@@ -960,13 +960,11 @@ def test_controller_tables_match_the_oracle(case, seed: int) -> None:
     pos = rng.uniform(-0.8, 0.8, size=(n, 2))  # every pair within R_range: any edge set fits
     w = World(P, pos, np.zeros((0, 2), dtype=np.int64))
     w.set_edges(edges)
-    want = oracle.half_edge_tables(n, edges, -0.5 * P.k_bearing * P.R_mission)
+    want = oracle.half_edge_tables(n, edges)
     t = w._tables
     assert np.array_equal(t.ecat, np.ascontiguousarray(edges.T).reshape(-1))
-    for name in ("hkey", "hc", "hcat", "twin", "prevnext", "gbounds"):
+    for name in ("hkey", "hc", "hcat", "twin", "gbounds"):
         assert np.array_equal(getattr(t, name), want[name]), name
-    for name in ("shift2", "kw"):
-        assert same_bits(getattr(t, name), want[name]), name
     # Attraction tables: tether gains and floors, and the pairs off the tree.
     if n >= 2:
         att = rng.integers(0, n, size=(int(rng.integers(1, 8)), 2))

@@ -125,9 +125,9 @@ def _command(z, t, a, pcat, g, vel, s) -> float:  # type: ignore[no-untyped-def]
     """The command (see :func:`command`) with work arrays ``s = _scratch(h, c)``; the pairs'
     current squared lengths are left in ``s[6]``. Returns a bound on the top speed."""
     diff, inv, theta, berr, order, coef, pair_sq = s
-    _, _, hc, hcat, twin, prevnext, shift2, kw, gbounds = t
+    _, _, hc, hcat, twin, gbounds = t
     ha, kt, floor, pull = a
-    k_spring, c_att, k_att, r_rep, rep_gain, v_max, _, _, _, _ = g
+    k_spring, kw, c_att, k_att, r_rep, rep_gain, v_max, _, _, _, _ = g
     h = hc.size
     # A half-edge (c -> q) and its twin (q -> c) share the offset (negated) and the length.
     for k in range(h):
@@ -143,13 +143,19 @@ def _command(z, t, a, pcat, g, vel, s) -> float:  # type: ignore[no-untyped-def]
             inv[k] = 1.0 / math.sqrt(d.real * d.real + d.imag * d.imag)
             theta[k] = math.atan2(d.imag, d.real)
     _bearing_order(theta, gbounds, order)
-    # Twice each neighbour's angular error (its two angular neighbours' bearings minus twice
-    # its own, unwrapped at the group's ends), times the gain over the distance.
-    for j in range(h):
-        i = order[j]
-        e2 = theta[order[prevnext[j]]] + theta[order[prevnext[h + j]]]
-        e2 = e2 - theta[i] * 2.0 + shift2[j]
-        berr[i] = e2 * kw[i] * inv[i]
+    # Twice each neighbour's angular error: its two angular neighbours' bearings (cyclic in
+    # its centre's group) minus twice its own, unwrapped by -2 pi at the group's first position
+    # and +2 pi at its last (0 for a leaf's single half-edge, whose error is then exactly 0);
+    # times the gain over the distance.
+    for gi in range(gbounds.size - 1):
+        lo = gbounds[gi]
+        hi = gbounds[gi + 1] - 1
+        for j in range(lo, hi + 1):
+            i = order[j]
+            shift = (-2 * math.pi if j == lo else 0.0) + (2 * math.pi if j == hi else 0.0)
+            e2 = theta[order[j - 1 if j > lo else hi]] + theta[order[j + 1 if j < hi else lo]]
+            e2 = e2 - theta[i] * 2.0 + shift
+            berr[i] = e2 * kw * inv[i]
     # Coefficient of the offset: real = spring (or tether), imaginary = the bearing pushes on
     # the far end's reaction and on the centre itself.
     for k in range(h):
@@ -379,7 +385,7 @@ def run_ticks(  # type: ignore[no-untyped-def]
     new = np.empty(n, dtype=np.complex128)
     bad = np.empty(n_groups, dtype=np.bool_)
     ecat = t[0]
-    _, _, _, _, _, _, dt, R, r_min, half_skin = g
+    dt, R, r_min, half_skin = g[7:]
     ran = 0
     while ran < max_ticks:
         if io[0] > half_skin:
@@ -406,16 +412,13 @@ def run_ticks(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # type: ignore[type-arg]
-    """``(dup, hc, hcat, twin, prevnext, shift2, kw, gbounds)`` (see
-    :class:`swarm_env.world.controller.EdgeTables`) from the sorted half-edge keys ``c * n + q``;
-    ``dup`` is the smallest repeated key (a repeated edge), or -1, and then the rest is valid.
+def edge_tables(key: NDArray[np.int64], n: int) -> tuple:  # type: ignore[type-arg]
+    """``(dup, hc, hcat, twin, gbounds)`` (see :class:`swarm_env.world.controller.EdgeTables`)
+    from the sorted half-edge keys ``c * n + q``; ``dup`` is the smallest repeated key (a
+    repeated edge), or -1, and then the rest is valid.
 
     The twin of ``(c -> q)`` is ``(q -> c)``: the half-edges into ``q``, in index order, have
-    increasing centres, as ``q``'s own group. Around each centre the previous and next
-    half-edge in (centre, bearing) order are cyclic within its index range; ``shift2`` unwraps
-    twice the bisector at the range's ends (``-2 pi`` first, ``+2 pi`` last, 0 for a single
-    half-edge) and ``kw`` is ``kw_value`` except 0 on a leaf's single half-edge.
+    increasing centres, as ``q``'s own group.
     """
     h = key.size
     dup = -1
@@ -441,11 +444,8 @@ def edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # ty
     bounds[ng] = h
     gbounds = bounds[: ng + 1].copy()
     twin = np.empty(h, dtype=np.intp)
-    pn = np.empty(2 * h, dtype=np.intp)
-    shift2 = np.zeros(h)
-    kw = np.full(h, kw_value)
     if dup >= 0:
-        return dup, hc, hcat, twin, pn, shift2, kw, gbounds
+        return dup, hc, hcat, twin, gbounds
     cursor = np.zeros(n, dtype=np.intp)
     for g in range(ng):
         cursor[hc[gbounds[g]]] = gbounds[g]
@@ -453,19 +453,7 @@ def edge_tables(key: NDArray[np.int64], n: int, kw_value: float) -> tuple:  # ty
         q = hcat[k]
         twin[k] = cursor[q]
         cursor[q] += 1
-    for i in range(h):
-        pn[i] = i - 1
-        pn[h + i] = i + 1
-    for g in range(ng):
-        a = gbounds[g]
-        b = gbounds[g + 1] - 1
-        pn[a] = b
-        pn[h + b] = a
-        shift2[b] = 2 * np.pi
-        shift2[a] -= 2 * np.pi
-        if a == b:
-            kw[a] = 0.0
-    return dup, hc, hcat, twin, pn, shift2, kw, gbounds
+    return dup, hc, hcat, twin, gbounds
 
 
 @njit(cache=True)

@@ -83,10 +83,8 @@ class EdgeTables(NamedTuple):
     """Half-edge tables of an edge set, a function of the set alone (not of edge order or
     orientation).
 
-    Half-edges ``(c -> q)`` are sorted by ``(c, q)``, so each centre's are one index range.
-    Sorting them by ``(centre, bearing)`` keeps each range, so the positions of a half-edge's
-    previous and next neighbour in that order, and the unwrapping shift at each range's ends,
-    are static; only the sort itself is per tick.
+    Half-edges ``(c -> q)`` are sorted by ``(c, q)``, so each centre's are one index range;
+    sorting them by ``(centre, bearing)`` (per tick) keeps each range.
     """
 
     ecat: NDArray[np.intp]  #: the edges as ``[firsts, seconds]`` (for the filter and the check)
@@ -94,9 +92,6 @@ class EdgeTables(NamedTuple):
     hc: NDArray[np.intp]  #: centres
     hcat: NDArray[np.intp]  #: ``[hq, hc]``: the offset of half-edge ``k`` is ``z[hq] - z[hc]``
     twin: NDArray[np.intp]  #: index of ``(q -> c)``
-    prevnext: NDArray[np.intp]  #: previous then next position in the centre's range, cyclic
-    shift2: NDArray[np.float64]  #: unwrapping shift of twice the bisector (-2 pi, 0, 2 pi)
-    kw: NDArray[np.float64]  #: bearing gain ``-k_bearing * R_mission / 2`` (0: a leaf's)
     gbounds: NDArray[np.intp]  #: first half-edge of each centre's range, then ``h``
 
 
@@ -119,6 +114,9 @@ class Gains(NamedTuple):
     """The scalars of a tick (from :class:`~swarm_env.world.params.WorldParams`)."""
 
     k_spring: float
+    #: ``-k_bearing * R_mission / 2``: 1/2 as the kernel computes twice the angular error, the
+    #: sign puts the push on the far end
+    kw: float
     c_att: float  #: ``-k_attract * attract_target``
     k_att: float  #: ``k_attract``
     r_rep: float  #: ``r_repulsion``
@@ -134,6 +132,7 @@ def gains(p: WorldParams) -> Gains:
     """The :class:`Gains` of ``p``."""
     return Gains(
         p.k_spring,
+        -0.5 * p.k_bearing * p.R_mission,
         -p.k_attract * p.attract_target,
         p.k_attract,
         p.r_repulsion,
@@ -152,7 +151,7 @@ def duplicate_pair(key: int, n: int) -> list[int]:
     return [min(c, q), max(c, q)]
 
 
-def edge_tables(ecat: NDArray[np.intp], n: int, p: WorldParams) -> EdgeTables:
+def edge_tables(ecat: NDArray[np.intp], n: int) -> EdgeTables:
     """The :class:`EdgeTables` of the edges ``ecat = [u.., v..]``.
 
     Raises ``ValueError`` naming a duplicate edge (in either orientation).
@@ -162,8 +161,7 @@ def edge_tables(ecat: NDArray[np.intp], n: int, p: WorldParams) -> EdgeTables:
     key[:m] += ecat[m:]
     key[m:] += ecat[:m]
     key.sort()  # numpy's sort: numba's is several times slower
-    # -0.5: shift2 gives twice the error; the sign puts the push on the far end (see _kernels).
-    dup, *rest = _kernels.edge_tables(key, n, -0.5 * p.k_bearing * p.R_mission)
+    dup, *rest = _kernels.edge_tables(key, n)
     if dup >= 0:
         raise ValueError(f"edges: duplicate edge {duplicate_pair(dup, n)}")
     return EdgeTables(ecat, key, *rest)

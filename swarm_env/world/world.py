@@ -214,7 +214,7 @@ class World:
 
     def _set_edges(self, edges: ArrayLike, error: type[Exception]) -> None:
         e = as_index_pairs("edges", edges, self.n)
-        tables = edge_tables(np.ascontiguousarray(e.T).reshape(-1), self.n, self.params)
+        tables = edge_tables(np.ascontiguousarray(e.T).reshape(-1), self.n)
         self._require_within(self._z, tables.ecat, error, "edges")
         self._tables = tables
         self._edges = e.copy()

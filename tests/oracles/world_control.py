@@ -98,13 +98,11 @@ def close_pairs(pos: np.ndarray, r: float) -> list[tuple[int, int]]:
     return list(zip(i[keep].tolist(), j[keep].tolist(), strict=True))
 
 
-def half_edge_tables(n: int, edges: np.ndarray, kw_value: float) -> dict[str, np.ndarray]:
+def half_edge_tables(n: int, edges: np.ndarray) -> dict[str, np.ndarray]:
     """The controller's half-edge tables (:class:`swarm_env.world.controller.EdgeTables`).
 
-    Half-edges ``(c, q)`` sorted by centre then far end; ``twin`` the index of ``(q, c)``; within
-    each centre's run, ``prevnext`` the cyclic previous then next index; ``shift2`` ``-2 pi`` on
-    a run's first, ``+2 pi`` on its last (0 on a run of one); ``kw`` ``kw_value``, 0 on a run of
-    one; ``gbounds`` each run's first index, then the count.
+    Half-edges ``(c, q)`` sorted by centre then far end; ``twin`` the index of ``(q, c)``;
+    ``gbounds`` each centre's run's first index, then the count.
     """
     half = sorted({(c, q) for a, b in np.asarray(edges).reshape(-1, 2).tolist()
                    for c, q in ((a, b), (b, a))})  # fmt: skip
@@ -113,23 +111,11 @@ def half_edge_tables(n: int, edges: np.ndarray, kw_value: float) -> dict[str, np
     runs: dict[int, list[int]] = {}
     for k, (c, _) in enumerate(half):
         runs.setdefault(c, []).append(k)
-    prev, nxt, shift2, kw = [0] * h, [0] * h, [0.0] * h, [kw_value] * h
-    for ks in runs.values():
-        for r, k in enumerate(ks):
-            prev[k] = ks[r - 1]
-            nxt[k] = ks[(r + 1) % len(ks)]
-        shift2[ks[-1]] += TWO_PI
-        shift2[ks[0]] -= TWO_PI
-        if len(ks) == 1:
-            kw[ks[0]] = 0.0
     return {
         "hkey": np.array([c * n + q for c, q in half], dtype=np.int64),
         "hc": np.array([c for c, _ in half], dtype=np.intp),
         "hcat": np.array([q for _, q in half] + [c for c, _ in half], dtype=np.intp),
         "twin": np.array([index[q, c] for c, q in half], dtype=np.intp),
-        "prevnext": np.array(prev + nxt, dtype=np.intp),
-        "shift2": np.array(shift2),
-        "kw": np.array(kw),
         "gbounds": np.array([ks[0] for ks in runs.values()] + [h], dtype=np.intp),
     }
 
@@ -144,7 +130,7 @@ def attraction_tables(
     twins, ``k_spring * R_mission`` and ``-inf`` elsewhere; ``pull``: the other rows as
     ``[robots, anchors]``.
     """
-    t = half_edge_tables(n, edges, 0.0)
+    t = half_edge_tables(n, edges)
     index = {int(key): k for k, key in enumerate(t["hkey"])}
     h = t["hkey"].size
     kt = np.full(h, params.k_spring * params.R_mission)
