@@ -18,8 +18,7 @@ process, interleaved run by run (:class:`NumpyFloor`: single-integrator robots, 
 attraction to their K nearest robots, one kNN query and a 2-hop observation of the same slot
 count per step, no tree and no operations). Absolute figures differ between machines by 2-3x;
 the ratio is the figure that travels. ``--profile N`` prints a cProfile of ``env.step`` for
-one size instead. ``--physics fused`` runs the env with ``physics="fused"`` (default: the
-config's default).
+one size instead.
 
 Run with one thread, e.g.::
 
@@ -106,10 +105,10 @@ def run_floor(n: int, steps: int, seed: int) -> float:
 
 
 def run_once(
-    n: int, mode: str, steps: int, seed: int, play: str = "random", physics: str = "reference"
+    n: int, mode: str, steps: int, seed: int, play: str = "random"
 ) -> tuple[float, float, float, float]:
     """``(wall s in env.step, CPU s in env.step, wall s of the whole loop, ops per step)``."""
-    env = parallel_env(n_robots=n, info_metrics=mode, physics=physics)
+    env = parallel_env(n_robots=n, info_metrics=mode)
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
     for _ in range(3):  # warm-up (numba compilation, caches)
@@ -136,7 +135,7 @@ def run_once(
     return in_step, cpu, total, started / steps
 
 
-def bench(sizes, modes, steps_for, runs: int, plays=("random",), physics="reference") -> None:
+def bench(sizes, modes, steps_for, runs: int, plays=("random",)) -> None:
     load = os.getloadavg()[0]
     print(
         f"# {runs} runs per row, median; one thread; load average {load:.2f} on "
@@ -151,7 +150,7 @@ def bench(sizes, modes, steps_for, runs: int, plays=("random",), physics="refere
         steps = steps_for(n, mode)
         res, floors = [], []
         for seed in range(runs):  # interleaved: env run, floor run, env run, ...
-            res.append(run_once(n, mode, steps, seed, play, physics))
+            res.append(run_once(n, mode, steps, seed, play))
             floors.append(run_floor(n, steps, seed))
         env_rate = statistics.median(steps / r[0] for r in res)
         floor_rate = statistics.median(steps / f for f in floors)
@@ -167,8 +166,8 @@ def bench(sizes, modes, steps_for, runs: int, plays=("random",), physics="refere
         )
 
 
-def profile(n: int, mode: str, steps: int, play: str, physics: str) -> None:
-    env = parallel_env(n_robots=n, info_metrics=mode, physics=physics)
+def profile(n: int, mode: str, steps: int, play: str) -> None:
+    env = parallel_env(n_robots=n, info_metrics=mode)
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
     acts = []
@@ -196,7 +195,6 @@ def main() -> None:
         choices=["random", "noop"],
         help="random masked actions and/or every robot idle",
     )
-    ap.add_argument("--physics", default="reference", choices=["reference", "fused"])
     ap.add_argument("--steps", type=int, default=0, help="steps per run (0: by size)")
     ap.add_argument("--profile", type=int, default=0, metavar="N")
     args = ap.parse_args()
@@ -209,9 +207,9 @@ def main() -> None:
 
     if args.profile:
         n, mode = args.profile, args.modes[0]
-        profile(n, mode, steps_for(n, mode), args.play[0], args.physics)
+        profile(n, mode, steps_for(n, mode), args.play[0])
     else:
-        bench(args.sizes, args.modes, steps_for, args.runs, args.play, args.physics)
+        bench(args.sizes, args.modes, steps_for, args.runs, args.play)
 
 
 if __name__ == "__main__":

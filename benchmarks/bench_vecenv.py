@@ -20,7 +20,7 @@ behaviour (a speed-up of the env must leave the digest unchanged).
 Run with one thread, alone on the machine::
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_vecenv.py
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_vecenv.py --set 'physics="fused"'
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_vecenv.py --set 'op_cost=0.05'
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="replay these recorded actions (recorded and saved there if missing), "
                         "e.g. to compare two checkouts on the same trajectory")  # fmt: skip
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="env option, TOML value (repeatable): 'physics=\"fused\"'")  # fmt: skip
+                   help="env option, TOML value (repeatable): 'op_cost=0.05'")  # fmt: skip
     args = p.parse_args(argv)
     if args.steps < 1 or args.runs < 1:
         p.error("--steps and --runs must be >= 1")

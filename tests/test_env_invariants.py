@@ -1,7 +1,7 @@
 """Invariants of the environment under random masked play, checked at every step and tick.
 
 * the tree is a spanning tree at every step, and the world's links are exactly its edges;
-* every tree edge is within ``R_range`` after every tick and after every edge switch;
+* every tree edge is within ``R_range`` after every world call and after every edge switch;
 * the locked set is exactly the union of the pending operations' involved sets, which are
   disjoint, and every pending operation is still valid (its involved set unchanged);
 * every committed operation is ``Operation.apply`` on the tree before it (the step's commits,
@@ -26,8 +26,8 @@ from swarm_env.world.world import World
 
 @pytest.fixture
 def tick_log(monkeypatch):
-    """Check every tree edge after every world advance (which checks each of its ticks
-    itself) and edge switch; count ticks and switches."""
+    """Check every tree edge after every ``World.advance`` call (the env's ticks; inside a call
+    the world checks every tick itself, tests/test_world.py) and edge switch; count both."""
     log = {"ticks": 0, "switches": 0}
     advance, set_edges = World.advance, World.set_edges
 

@@ -371,7 +371,7 @@ class SwarmEnv(ParallelEnv):
 
         self._scheduler.reset(tree)
         self._world = World(
-            self.world_params, positions, self._scheduler.edges, physics=self.config.physics
+            self.world_params, positions, self._scheduler.edges
         )
         self._steps = 0
         self._totals = dict.fromkeys(_COUNTERS, 0)
