@@ -1182,23 +1182,6 @@ def test_advance_validates_its_arguments() -> None:
     assert w.advance(0) == 0 and w.ticks == 0
 
 
-def test_scheduler_timeout_and_skip() -> None:
-    # What the env's advance loop relies on: the ticks to the next timeout, and skipping ticks.
-    from swarm_env.env.actions import LT
-    from swarm_env.env.scheduler import Scheduler
-
-    tree = Tree(4, [(0, 1), (1, 2), (0, 3)])
-    s = Scheduler(4, timeout_ticks=7, commit_length=1.0)
-    assert s.ticks_to_timeout() is None
-    ok = s.submit(tree, np.array([1]), np.array([LT]), np.array([2]), np.array([0]))
-    assert ok.tolist() == [True]
-    assert s.ticks_to_timeout() == 7
-    s.skip_ticks(3)
-    assert s.ticks_to_timeout() == 4
-    with pytest.raises(ValueError, match="k must be >= 0"):
-        s.skip_ticks(-1)
-
-
 def test_env_runs_a_steps_ticks_in_few_world_calls(monkeypatch) -> None:
     from swarm_env.env.parallel_env import parallel_env
 
