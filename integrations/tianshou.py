@@ -3,7 +3,7 @@
 What Tianshou sees
 ------------------
 Tianshou's multi-agent support is turn-based: it steps the AEC form of the env
-(``swarm_env.topology_v1.env``, robots acting one after another; the parallel step happens when
+(``swarm_env.topology_v2.env``, robots acting one after another; the parallel step happens when
 the last robot of the cycle has chosen) and wraps it as ``tianshou.env.PettingZooEnv``. Each
 turn's observation is a ``Batch``:
 
@@ -23,7 +23,7 @@ key            shape, dtype        what
 
 Contract
 --------
-* :func:`make_env` is ``PettingZooEnv(swarm_env.topology_v1.env(**options))``; the masks are in
+* :func:`make_env` is ``PettingZooEnv(swarm_env.topology_v2.env(**options))``; the masks are in
   the form Tianshou's ``MultiAgentPolicy`` dispatches (``obs.mask``), nothing else is changed.
 * :func:`make_algorithm` is a ``MultiAgentOffPolicyAlgorithm`` in which every robot maps to the
   same masked ``DQN`` (parameter sharing). Tianshou computes TD targets along the buffer's turn
@@ -52,7 +52,7 @@ from tianshou.env.pettingzoo_env import PettingZooEnv
 from tianshou.utils.net.common import Net
 from tianshou.utils.torch_utils import policy_within_training_step, torch_train_mode
 
-from swarm_env import topology_v1
+from swarm_env import topology_v2
 
 __all__ = [
     "IterationStats",
@@ -65,7 +65,7 @@ __all__ = [
 
 def make_env(**options: Any) -> PettingZooEnv:
     """The AEC env with ``options`` (:class:`~swarm_env.SwarmConfig` fields) for Tianshou."""
-    return PettingZooEnv(topology_v1.env(**options))
+    return PettingZooEnv(topology_v2.env(**options))
 
 
 def make_algorithm(

@@ -1,14 +1,14 @@
 """swarmtopo's environment package: connectivity-aware topology control of robot swarms.
 
 Importing ``swarm_env`` registers the environment ids with PettingZoo's registry
-(:mod:`swarm_env.registry`), so ``pettingzoo.make("parallel", "SwarmTopo/Star-v1")`` works
+(:mod:`swarm_env.registry`), so ``pettingzoo.make("parallel", "SwarmTopo/Star-v2")`` works
 after ``import swarm_env``. The entry points below are loaded on first use: importing the
 package pulls in PettingZoo but not the environment, and never matplotlib or torch.
 
 * :func:`parallel_env` -- the native PettingZoo ``ParallelEnv``
   (:class:`~swarm_env.env.parallel_env.SwarmEnv`);
 * :func:`aec_env` / :func:`raw_env` -- the AEC form, wrapped / unwrapped (PettingZoo calls
-  the wrapped one ``env``: it is :func:`swarm_env.topology_v1.env`; at the top level that name
+  the wrapped one ``env``: it is :func:`swarm_env.topology_v2.env`; at the top level that name
   belongs to the subpackage :mod:`swarm_env.env`, so it is exported as ``aec_env``);
 * :class:`SwarmConfig` -- every option, validated (:mod:`swarm_env.env.config`);
 * :func:`paper_distances` -- the paper's distances for ``N`` robots.
@@ -25,8 +25,8 @@ from swarm_env.registry import ENV_IDS, paper_distances
 
 if TYPE_CHECKING:
     from swarm_env.env.config import SwarmConfig
-    from swarm_env.topology_v1 import env as aec_env
-    from swarm_env.topology_v1 import parallel_env, raw_env
+    from swarm_env.topology_v2 import env as aec_env
+    from swarm_env.topology_v2 import parallel_env, raw_env
 
 try:
     __version__: str = version("swarmtopo")
@@ -44,9 +44,9 @@ __all__ = [
 ]
 
 _LAZY = {
-    "parallel_env": ("swarm_env.topology_v1", "parallel_env"),
-    "aec_env": ("swarm_env.topology_v1", "env"),
-    "raw_env": ("swarm_env.topology_v1", "raw_env"),
+    "parallel_env": ("swarm_env.topology_v2", "parallel_env"),
+    "aec_env": ("swarm_env.topology_v2", "env"),
+    "raw_env": ("swarm_env.topology_v2", "raw_env"),
     "SwarmConfig": ("swarm_env.env.config", "SwarmConfig"),
 }
 

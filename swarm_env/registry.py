@@ -5,18 +5,18 @@ Contract
 * :func:`register_envs` registers every id of :data:`ENV_IDS` in PettingZoo 1.27's parallel
   registry (``pettingzoo.make("parallel", id, **kwargs)`` gives a
   :class:`~swarm_env.env.parallel_env.SwarmEnv`) and its AEC registry
-  (``pettingzoo.make("aec", id, **kwargs)`` gives :func:`swarm_env.topology_v1.env`). It runs
+  (``pettingzoo.make("aec", id, **kwargs)`` gives :func:`swarm_env.topology_v2.env`). It runs
   when this module is imported and is idempotent: an id already registered with the same
   entry point and preset is left alone, so re-importing or reloading never warns.
 * Entry points are ``"module:function"`` strings, so registering imports nothing of the env
   (only the task classes, for their presets).
 * Keyword arguments given to ``make`` set any other :class:`~swarm_env.env.config.SwarmConfig`
-  field: ``pettingzoo.make("parallel", "SwarmTopo/Star-v1", n_robots=30)`` is the star task
+  field: ``pettingzoo.make("parallel", "SwarmTopo/Star-v2", n_robots=30)`` is the star task
   with 30 robots. A preset's defining options (the table below) cannot be overridden:
-  ``pettingzoo.make("parallel", "SwarmTopo/Star-v1", objective="coverage")`` raises
-  ``ValueError: SwarmTopo/Star-v1 fixes objective = 'lambda2'; got objective = 'coverage'
+  ``pettingzoo.make("parallel", "SwarmTopo/Star-v2", objective="coverage")`` raises
+  ``ValueError: SwarmTopo/Star-v2 fixes objective = 'lambda2'; got objective = 'coverage'
   ...`` (:func:`preset_kwargs`); passing the preset's own value is fine, and
-  ``SwarmTopo/Topology-v1`` leaves everything free. Since ``pettingzoo.make`` merges its
+  ``SwarmTopo/Topology-v2`` leaves everything free. Since ``pettingzoo.make`` merges its
   kwargs over the registered ones before calling the entry point, each preset id has an entry
   point of its own that knows its preset.
 * Unknown ids raise PettingZoo's own errors (``NameNotFound``, ``VersionNotFound``, ...,
@@ -24,7 +24,7 @@ Contract
 
 Ids
 ---
-``SwarmTopo/Topology-v1`` leaves every option at its default, all configurable; every other id
+``SwarmTopo/Topology-v2`` leaves every option at its default, all configurable; every other id
 is a preset of a task (``Task.presets`` in :mod:`swarm_env.tasks`), named
 ``SwarmTopo/<preset>-<VERSION>`` (:data:`VERSION` = ``"v1"``), fixing its options on top of
 the :class:`SwarmConfig` defaults:
@@ -32,10 +32,10 @@ the :class:`SwarmConfig` defaults:
 ================================  ===============================================================
 id                                preset, fixed
 ================================  ===============================================================
-``SwarmTopo/Star-v1``             ``objective="lambda2", target="max"``
-``SwarmTopo/Line-v1``             ``objective="lambda2", target="min"``
-``SwarmTopo/StarScaled-v1``       Star-v1 with :func:`paper_preset` ``(n_robots)``
-``SwarmTopo/Coverage-v1``         ``objective="coverage", target="max"``
+``SwarmTopo/Star-v2``             ``objective="lambda2", target="max"``
+``SwarmTopo/Line-v2``             ``objective="lambda2", target="min"``
+``SwarmTopo/StarScaled-v2``       Star-v1 with :func:`paper_preset` ``(n_robots)``
+``SwarmTopo/Coverage-v2``         ``objective="coverage", target="max"``
 ================================  ===============================================================
 
 ``Line-v1`` and ``Star-v1`` terminate exactly on the path / the star (decided by degrees, see
@@ -54,7 +54,7 @@ Gymnasium
 ---------
 The same ids are registered with Gymnasium for the centralised single-agent view
 :class:`~swarm_env.env.gym_view.SwarmGymEnv` (one ``MultiDiscrete`` action per robot,
-``action_masks()`` for MaskablePPO): ``gymnasium.make("SwarmTopo/Star-v1", n_robots=30)`` after
+``action_masks()`` for MaskablePPO): ``gymnasium.make("SwarmTopo/Star-v2", n_robots=30)`` after
 ``import swarm_env``, with the same presets and the same refusal of overridden defining
 options. ``gymnasium.make`` adds its usual wrappers (passive env checker, order enforcing); the
 episode limit stays the env's own ``max_steps`` (no ``TimeLimit``).
@@ -85,7 +85,7 @@ __all__ = [
 ]
 
 #: The env version: the ids' suffix and the versioned module ``swarm_env.topology_<VERSION>``.
-VERSION = "v1"
+VERSION = "v2"
 _MODULE = f"swarm_env.topology_{VERSION}"
 _GYM_ENTRY = "swarm_env.env.gym_view:SwarmGymEnv"
 _FORMS = ("parallel_env", "env", "gym_env")
@@ -94,7 +94,7 @@ _FORMS = ("parallel_env", "env", "gym_env")
 # its _PresetFactory, which alone can tell a preset's value from an override (pettingzoo merges
 # make's kwargs over the registered ones before calling the entry point).
 _TOPOLOGY = f"SwarmTopo/Topology-{VERSION}"
-# id -> (factory attribute prefix, preset): a preset "StarScaled" is SwarmTopo/StarScaled-v1,
+# id -> (factory attribute prefix, preset): a preset "StarScaled" is SwarmTopo/StarScaled-v2,
 # its factories the module attributes star_scaled_parallel_env, star_scaled_env, ...
 _TASK_PRESETS: dict[str, tuple[str, Preset]] = {
     f"SwarmTopo/{name}-{VERSION}": (re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower(), p)
@@ -183,7 +183,7 @@ def paper_preset(n: int) -> dict[str, Any]:
       ``R_transfer``, and the larger ranges would give a hub's leaves no more room than at 15
       robots.
 
-    This is what ``SwarmTopo/StarScaled-v1`` and the benchmark's ``--distances paper`` use.
+    This is what ``SwarmTopo/StarScaled-v2`` and the benchmark's ``--distances paper`` use.
 
     Examples
     --------
@@ -202,7 +202,7 @@ def preset_kwargs(env_id: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
     caller's ``kwargs``: the preset's options plus ``kwargs``.
 
     A preset's defining options cannot be overridden: ``objective`` and ``target`` of every
-    preset, and for ``SwarmTopo/StarScaled-v1`` also :func:`paper_preset` ``(n_robots)``'s
+    preset, and for ``SwarmTopo/StarScaled-v2`` also :func:`paper_preset` ``(n_robots)``'s
     distances, ``op_timeout`` and the body lengths it sets in ``world_options`` (other
     ``world_options`` keys are merged into those). Passing a preset's own value is fine.
 
@@ -256,7 +256,7 @@ def _same(given: Any, preset: Any) -> bool:
 
 
 class _PresetFactory:
-    """The entry point of one id: :func:`preset_kwargs`, then ``swarm_env.topology_v1``'s
+    """The entry point of one id: :func:`preset_kwargs`, then ``swarm_env.topology_v2``'s
     ``parallel_env`` or ``env``, or the Gymnasium view (imported on first use, so registering
     imports no env)."""
 

@@ -31,7 +31,7 @@ from swarm_env.topology.tree import Tree
 
 def test_metadata_agents_and_spaces() -> None:
     env = parallel_env(n_robots=4, max_neighbors=3)
-    assert env.metadata["name"] == "swarm_topology_v1"
+    assert env.metadata["name"] == "swarm_topology_v2"
     assert env.metadata["is_parallelizable"] is True
     assert env.metadata["render_modes"] == ["human", "rgb_array"]
     assert env.metadata["render_fps"] == pytest.approx(2.0)

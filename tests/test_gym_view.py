@@ -29,16 +29,16 @@ def test_make_and_check_env(env_id):
 
 
 def test_rgb_render_through_make():
-    env = gymnasium.make("SwarmTopo/Star-v1", n_robots=5, render_mode="rgb_array")
+    env = gymnasium.make("SwarmTopo/Star-v2", n_robots=5, render_mode="rgb_array")
     env.reset(seed=0)
     frame = env.render()
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
 
 
 def test_presets_hold_and_refuse_overrides():
-    assert gymnasium.make("SwarmTopo/Line-v1", n_robots=5).unwrapped.swarm.config.target == "min"
-    with pytest.raises(ValueError, match="SwarmTopo/Star-v1 fixes objective"):
-        gymnasium.make("SwarmTopo/Star-v1", objective="coverage")
+    assert gymnasium.make("SwarmTopo/Line-v2", n_robots=5).unwrapped.swarm.config.target == "min"
+    with pytest.raises(ValueError, match="SwarmTopo/Star-v2 fixes objective"):
+        gymnasium.make("SwarmTopo/Star-v2", objective="coverage")
 
 
 def test_view_steps_exactly_the_parallel_env():

@@ -191,11 +191,11 @@ def test_small_r_mission_is_fine_with_positions_and_realisable_without() -> None
 def test_star_refuses_a_different_objective() -> None:
     with pytest.raises(
         ValueError,
-        match=r"^SwarmTopo/Star-v1 fixes objective = 'lambda2'; got objective = 'coverage'",
+        match=r"^SwarmTopo/Star-v2 fixes objective = 'lambda2'; got objective = 'coverage'",
     ):
-        pettingzoo.make("parallel", "SwarmTopo/Star-v1", objective="coverage")
-    with pytest.raises(ValueError, match=r"SwarmTopo/Star-v1 fixes target = 'max'; got target"):
-        pettingzoo.make("aec", "SwarmTopo/Star-v1", target="min")
+        pettingzoo.make("parallel", "SwarmTopo/Star-v2", objective="coverage")
+    with pytest.raises(ValueError, match=r"SwarmTopo/Star-v2 fixes target = 'max'; got target"):
+        pettingzoo.make("aec", "SwarmTopo/Star-v2", target="min")
 
 
 @pytest.mark.parametrize("env_id", [i for i in ENV_IDS if PRESETS[i]])
@@ -212,20 +212,20 @@ def test_every_preset_refuses_overrides_and_accepts_its_own_values(env_id: str) 
 def test_star_scaled_fixes_its_distances() -> None:
     with pytest.raises(
         ValueError,
-        match=r"^SwarmTopo/StarScaled-v1 fixes R_range = 2\.5 \(paper_preset\(n_robots = 15\)\); "
+        match=r"^SwarmTopo/StarScaled-v2 fixes R_range = 2\.5 \(paper_preset\(n_robots = 15\)\); "
         r"got R_range = 3",
     ):
-        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", R_range=3)
+        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v2", R_range=3)
     with pytest.raises(ValueError, match=r"fixes R_mission = 6\.0 .*n_robots = 60.*got R_mission"):
-        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=60, R_mission=5.0)
+        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v2", n_robots=60, R_mission=5.0)
     with pytest.raises(ValueError, match=r"fixes op_timeout = 20\.0 .*got op_timeout = 5"):
-        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=30, op_timeout=5)
+        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v2", n_robots=30, op_timeout=5)
     with pytest.raises(ValueError, match=r"fixes world_options\['r_repulsion'\] = 0\.4 .*got 0\.5"):
-        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", world_options={"r_repulsion": 0.5})
+        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v2", world_options={"r_repulsion": 0.5})
     # Its own values, and world options it does not fix, are accepted (and merged).
     cfg = pettingzoo.make(
         "parallel",
-        "SwarmTopo/StarScaled-v1",
+        "SwarmTopo/StarScaled-v2",
         n_robots=30,
         R_range=5.0,
         world_options={"k_spring": 2.0, "r_collision": 0.25},
@@ -234,9 +234,9 @@ def test_star_scaled_fixes_its_distances() -> None:
     assert dict(cfg.world_options) == {**paper_preset(30)["world_options"], "k_spring": 2.0}
 
 
-def test_topology_v1_stays_fully_configurable() -> None:
+def test_topology_v2_stays_fully_configurable() -> None:
     cfg = pettingzoo.make(
-        "parallel", "SwarmTopo/Topology-v1", objective="coverage", R_range=3.0
+        "parallel", "SwarmTopo/Topology-v2", objective="coverage", R_range=3.0
     ).config
     assert (cfg.objective, cfg.R_range) == ("coverage", 3.0)
 
@@ -265,7 +265,7 @@ def test_the_warning_comes_before_the_expensive_work() -> None:
     (building the 100000-robot env takes about 0.8 GB)."""
     import tracemalloc
 
-    from swarm_env.topology_v1 import parallel_env
+    from swarm_env.topology_v2 import parallel_env
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
@@ -316,7 +316,7 @@ def test_resolvable_offsets_are_accepted_and_reset_options_are_checked_alike() -
     line = np.array([[0.0, 0.0], [1.5, 0.0], [3.0, 0.0]])
     near = line + (2.0**28 - 4.0)  # the last robot at 2**28 - 1
     assert SwarmConfig(n_robots=3, positions=near, initial_tree="path").positions is not None
-    from swarm_env.topology_v1 import parallel_env
+    from swarm_env.topology_v2 import parallel_env
 
     env = parallel_env(n_robots=3, initial_tree="path")
     with pytest.raises(ValueError, match=r"^positions is invalid: robot 2 has a coordinate"):

@@ -9,6 +9,7 @@ import sys
 import warnings
 from pathlib import Path
 
+import gymnasium
 import pettingzoo
 import pytest
 from pettingzoo.env_registry.exceptions import NameNotFound, VersionNotFound
@@ -16,7 +17,7 @@ from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper, OrderEnforcingWrapper
 
 import swarm_env
-from swarm_env import registry, topology_v1
+from swarm_env import registry, topology_v2
 from swarm_env.env.parallel_env import SwarmEnv
 from swarm_env.registry import ENV_IDS, PRESETS, paper_distances, paper_preset
 
@@ -43,10 +44,10 @@ def test_every_id_makes_a_wrapped_aec_env(env_id: str) -> None:
 
 
 def test_presets() -> None:
-    star = pettingzoo.make("parallel", "SwarmTopo/Star-v1").config
-    line = pettingzoo.make("parallel", "SwarmTopo/Line-v1").config
-    cover = pettingzoo.make("parallel", "SwarmTopo/Coverage-v1").config
-    topo = pettingzoo.make("parallel", "SwarmTopo/Topology-v1").config
+    star = pettingzoo.make("parallel", "SwarmTopo/Star-v2").config
+    line = pettingzoo.make("parallel", "SwarmTopo/Line-v2").config
+    cover = pettingzoo.make("parallel", "SwarmTopo/Coverage-v2").config
+    topo = pettingzoo.make("parallel", "SwarmTopo/Topology-v2").config
     assert (star.objective, star.target) == ("lambda2", "max")
     assert (line.objective, line.target) == ("lambda2", "min")
     assert (cover.objective, cover.target) == ("coverage", "max")
@@ -54,18 +55,18 @@ def test_presets() -> None:
 
 
 def test_kwargs_set_other_options_but_not_the_preset() -> None:
-    env = pettingzoo.make("parallel", "SwarmTopo/Star-v1", n_robots=30, max_steps=7)
+    env = pettingzoo.make("parallel", "SwarmTopo/Star-v2", n_robots=30, max_steps=7)
     assert len(env.possible_agents) == 30 and env.config.target == "max"
     assert env.config.max_steps == 7
-    with pytest.raises(ValueError, match=r"^SwarmTopo/Star-v1 fixes target = 'max'; got target"):
-        pettingzoo.make("parallel", "SwarmTopo/Star-v1", target="min")
+    with pytest.raises(ValueError, match=r"^SwarmTopo/Star-v2 fixes target = 'max'; got target"):
+        pettingzoo.make("parallel", "SwarmTopo/Star-v2", target="min")
     # A refused override leaves the registered preset as it was.
-    assert pettingzoo.make("parallel", "SwarmTopo/Star-v1").config.target == "max"
+    assert pettingzoo.make("parallel", "SwarmTopo/Star-v2").config.target == "max"
 
 
 def test_bad_override_names_the_field() -> None:
     with pytest.raises(ValueError, match="n_robots"):
-        pettingzoo.make("parallel", "SwarmTopo/Star-v1", n_robots=1)
+        pettingzoo.make("parallel", "SwarmTopo/Star-v2", n_robots=1)
 
 
 @pytest.mark.parametrize(
@@ -90,21 +91,21 @@ def test_paper_distances_rejects_bad_n(bad: object) -> None:
 
 
 def test_star_scaled_scales_with_n_and_fixes_its_distances() -> None:
-    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=30).config
+    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v2", n_robots=30).config
     assert (cfg.R_range, cfg.R_transfer, cfg.R_mission) == (5.0, 2.0, 3.0)
     assert (cfg.objective, cfg.target) == ("lambda2", "max")
-    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1").config
+    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v2").config
     assert (cfg.R_range, cfg.R_transfer, cfg.R_mission) == (2.5, 1.0, 1.5)
-    with pytest.raises(ValueError, match=r"StarScaled-v1 fixes R_range = 10\.0 .*got R_range = 12"):
-        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=60, R_range=12.0)
-    aec = pettingzoo.make("aec", "SwarmTopo/StarScaled-v1", n_robots=30)
+    with pytest.raises(ValueError, match=r"StarScaled-v2 fixes R_range = 10\.0 .*got R_range = 12"):
+        pettingzoo.make("parallel", "SwarmTopo/StarScaled-v2", n_robots=60, R_range=12.0)
+    aec = pettingzoo.make("aec", "SwarmTopo/StarScaled-v2", n_robots=30)
     assert aec.unwrapped.config.R_range == 5.0
 
 
 @pytest.mark.parametrize("n", [2, 15, 30, 120])
 def test_star_scaled_scales_op_timeout_but_not_the_robots(n: int) -> None:
     s = max(n, 15) / 15
-    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v1", n_robots=n).config
+    cfg = pettingzoo.make("parallel", "SwarmTopo/StarScaled-v2", n_robots=n).config
     assert cfg.op_timeout == pytest.approx(10.0 * s)
     w = cfg.world_params()
     assert (w.r_collision, w.r_repulsion, w.pair_skin) == (0.25, 0.4, 0.5)
@@ -112,7 +113,7 @@ def test_star_scaled_scales_op_timeout_but_not_the_robots(n: int) -> None:
     assert w.commit_margin == pytest.approx(0.05 * 2.5 * s)
     # At 15 robots the preset is the plain default configuration.
     if n <= 15:
-        default = pettingzoo.make("parallel", "SwarmTopo/Star-v1", n_robots=n).config
+        default = pettingzoo.make("parallel", "SwarmTopo/Star-v2", n_robots=n).config
         assert cfg.world_params() == default.world_params()
         assert cfg.op_timeout == default.op_timeout
     assert paper_preset(n)["R_range"] == paper_distances(n)["R_range"]
@@ -134,19 +135,27 @@ def test_registration_is_idempotent() -> None:
 
 def test_unknown_ids_raise_registry_errors() -> None:
     with pytest.raises(NameNotFound):
-        pettingzoo.make("parallel", "SwarmTopo/Nope-v1")
-    with pytest.raises(VersionNotFound, match="v1"):
+        pettingzoo.make("parallel", "SwarmTopo/Nope-v2")
+    with pytest.raises(VersionNotFound, match="v2"):
         pettingzoo.make("parallel", "SwarmTopo/Star-v9")
 
 
-def test_unversioned_id_resolves_to_v1() -> None:
+def test_v1_ids_are_refused_naming_v2() -> None:
+    # v1 is reproducible from commit 66409c7 only (docs/CHANGELOG.md); this checkout says so.
+    with pytest.raises(VersionNotFound, match="Available version: v2"):
+        pettingzoo.make("parallel", "SwarmTopo/Star-v1")
+    with pytest.raises(gymnasium.error.DeprecatedEnv, match="SwarmTopo/Star-v2"):
+        gymnasium.make("SwarmTopo/Star-v1")
+
+
+def test_unversioned_id_resolves_to_v2() -> None:
     assert isinstance(pettingzoo.make("parallel", "SwarmTopo/Line"), SwarmEnv)
 
 
 def test_import_registers_and_stays_light() -> None:
     code = (
         "import sys, pettingzoo, swarm_env\n"
-        "assert 'SwarmTopo/Star-v1' in pettingzoo.parallel_registry\n"
+        "assert 'SwarmTopo/Star-v2' in pettingzoo.parallel_registry\n"
         "heavy = [m for m in ('matplotlib', 'torch', 'stable_baselines3') if m in sys.modules]\n"
         "assert not heavy, heavy\n"
         "assert 'swarm_env.env.parallel_env' not in sys.modules\n"
@@ -159,9 +168,9 @@ def test_import_registers_and_stays_light() -> None:
 
 
 def test_package_exports() -> None:
-    assert swarm_env.parallel_env is topology_v1.parallel_env
-    assert swarm_env.aec_env is topology_v1.env
-    assert swarm_env.raw_env is topology_v1.raw_env
+    assert swarm_env.parallel_env is topology_v2.parallel_env
+    assert swarm_env.aec_env is topology_v2.env
+    assert swarm_env.raw_env is topology_v2.raw_env
     assert swarm_env.SwarmConfig().n_robots == 15
     assert swarm_env.env.__name__ == "swarm_env.env"  # the subpackage keeps its name
     with pytest.raises(AttributeError, match="no attribute"):
@@ -169,13 +178,13 @@ def test_package_exports() -> None:
 
 
 def test_versioned_module_wrappers() -> None:
-    raw = topology_v1.raw_env(n_robots=4)
+    raw = topology_v2.raw_env(n_robots=4)
     assert isinstance(raw, parallel_to_aec_wrapper)
-    wrapped = topology_v1.env(n_robots=4)
+    wrapped = topology_v2.env(n_robots=4)
     assert isinstance(wrapped, OrderEnforcingWrapper)
     assert isinstance(wrapped.env, AssertOutOfBoundsWrapper)
-    assert wrapped.metadata["name"] == "swarm_topology_v1"
-    par = topology_v1.parallel_env(n_robots=4)
+    assert wrapped.metadata["name"] == "swarm_topology_v2"
+    par = topology_v2.parallel_env(n_robots=4)
     assert isinstance(par, SwarmEnv) and par.metadata["is_parallelizable"]
     # The summary table's shapes hold for the default K = 8.
     par.reset(seed=0)
@@ -185,7 +194,7 @@ def test_versioned_module_wrappers() -> None:
 
 
 def test_aec_env_rejects_out_of_bounds_actions() -> None:
-    env = topology_v1.env(n_robots=4)
+    env = topology_v2.env(n_robots=4)
     env.reset(seed=0)
     with pytest.raises(AssertionError, match="action space"):
         env.step(10_000)

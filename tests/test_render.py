@@ -13,7 +13,7 @@ import pytest
 from pettingzoo.test import render_test
 from PIL import Image
 
-from swarm_env import topology_v1
+from swarm_env import topology_v2
 from swarm_env.env import render as render_mod
 from swarm_env.env.config import SwarmConfig
 from swarm_env.env.recording import record_episode, save_frames_gif
@@ -67,7 +67,7 @@ def fake_env(pending: bool, objective: str = "lambda2") -> SimpleNamespace:
 
 
 def played_env(n: int, steps: int, seed: int = 0, **kw):
-    env = topology_v1.parallel_env(n_robots=n, render_mode="rgb_array", **kw)
+    env = topology_v2.parallel_env(n_robots=n, render_mode="rgb_array", **kw)
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     for _ in range(steps):
@@ -136,7 +136,7 @@ def test_pettingzoo_render_test() -> None:
     # render_test opens "human" too: headless (Agg) the viewer warns and shows nothing.
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*not interactive.*", category=UserWarning)
-        render_test(lambda render_mode=None: topology_v1.env(n_robots=6, render_mode=render_mode))
+        render_test(lambda render_mode=None: topology_v2.env(n_robots=6, render_mode=render_mode))
     assert open_figures() == []
 
 
@@ -159,7 +159,7 @@ def test_human_viewer_headless_warns_once_and_leaves_no_figure() -> None:
 
 
 def test_record_episode_writes_a_readable_gif(tmp_path: Path) -> None:
-    env = topology_v1.parallel_env(n_robots=7)
+    env = topology_v2.parallel_env(n_robots=7)
     out = record_episode(env, None, tmp_path / "ep.gif", seed=3, max_steps=4, fps=5, size=200)
     assert out == tmp_path / "ep.gif"
     with Image.open(out) as im:
@@ -169,7 +169,7 @@ def test_record_episode_writes_a_readable_gif(tmp_path: Path) -> None:
 
 
 def test_record_episode_with_a_callable_policy_stops_at_episode_end(tmp_path: Path) -> None:
-    env = topology_v1.parallel_env(n_robots=5, max_steps=3)
+    env = topology_v2.parallel_env(n_robots=5, max_steps=3)
     calls = []
 
     def noop(observations):
@@ -182,7 +182,7 @@ def test_record_episode_with_a_callable_policy_stops_at_episode_end(tmp_path: Pa
 
 
 def test_record_episode_rejects_bad_arguments(tmp_path: Path) -> None:
-    env = topology_v1.parallel_env(n_robots=4)
+    env = topology_v2.parallel_env(n_robots=4)
     with pytest.raises(ValueError, match=r"\.gif or \.mp4"):
         record_episode(env, None, tmp_path / "x.avi")
     with pytest.raises(ValueError, match="fps"):
@@ -194,7 +194,7 @@ def test_record_episode_rejects_bad_arguments(tmp_path: Path) -> None:
 
 
 def test_mp4_needs_a_video_plugin(tmp_path: Path) -> None:
-    env = topology_v1.parallel_env(n_robots=4)
+    env = topology_v2.parallel_env(n_robots=4)
     have_plugin = any(importlib.util.find_spec(m) for m in ("imageio_ffmpeg", "av"))
     path = tmp_path / "ep.mp4"
     if have_plugin:

@@ -556,7 +556,7 @@ def test_model_records_its_task(trained):
     assert policy.env_kwargs == {
         k: getattr(SwarmConfig(**explicit), k) for k in RECORD_OPTIONS if k != "world_options"
     } | {"world_options": {}}
-    assert policy.record["env_version"] == SwarmEnv.metadata["name"] == "swarm_topology_v1"
+    assert policy.record["env_version"] == SwarmEnv.metadata["name"] == "swarm_topology_v2"
     assert policy.record["config"]["env"] == explicit  # the config as it was given
     assert policy.record["policy"] == {"net_arch": [16], "activation": "tanh"}
     assert policy.target_kind is None and target_kind(trained.model_path) is None  # coverage

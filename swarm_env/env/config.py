@@ -36,7 +36,7 @@ from swarm_env.world.params import COORDINATE_RESOLUTION, DERIVED_LENGTHS, World
 __all__ = ["MAX_SUPPORTED_ROBOTS", "SLOT_VISIBILITY", "SwarmConfig"]
 
 #: Rules choosing the ``K`` visible neighbours of a robot with more than ``K`` (see
-#: :mod:`swarm_env.env.observations`); the first is the default (``topology_v1``).
+#: :mod:`swarm_env.env.observations`); the first is the default (``topology_v2``).
 SLOT_VISIBILITY: tuple[str, ...] = ("internal_first", "nearest")
 #: Largest ``n_robots`` the project supports: the rules, the benchmarks and the tests run up to
 #: it. Above it :class:`SwarmConfig` warns (``UserWarning``) before anything is built.
@@ -110,7 +110,7 @@ class SwarmConfig:
         counted, not addressable (8).
     slot_visibility : {"internal_first", "nearest"}
         Which ``K`` neighbours a robot with more than ``K`` sees: ``"internal_first"`` (default,
-        ``topology_v1``) the non-leaf ones first, nearest first, then the nearest leaves;
+        ``topology_v2``) the non-leaf ones first, nearest first, then the nearest leaves;
         ``"nearest"`` (the v0 env) the ``K`` nearest. With ``"nearest"`` two adjacent hubs
         can each hide their common link behind ``K`` nearer leaves, so that no robot observes
         it; with ``"internal_first"`` a robot with at most ``K`` non-leaf neighbours sees all of

@@ -23,12 +23,12 @@ Contract
 * An action that is masked out is handled as the parallel env's ``illegal_action`` option says
   (``"noop"`` by default: counted, charged, replaced by a no-op).
 * Options are :class:`~swarm_env.env.config.SwarmConfig`'s; registered as Gymnasium ids by
-  :mod:`swarm_env.registry` (``gymnasium.make("SwarmTopo/Star-v1")`` after ``import swarm_env``).
+  :mod:`swarm_env.registry` (``gymnasium.make("SwarmTopo/Star-v2")`` after ``import swarm_env``).
 
 Examples
 --------
 >>> import gymnasium, numpy as np, swarm_env
->>> env = gymnasium.make("SwarmTopo/Star-v1", n_robots=6)
+>>> env = gymnasium.make("SwarmTopo/Star-v2", n_robots=6)
 >>> obs, info = env.reset(seed=0)
 >>> obs.shape, env.action_space.shape, info["action_mask"].shape
 ((6, 336), (6,), (6, 177))

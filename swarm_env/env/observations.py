@@ -8,7 +8,7 @@ Contract
    *hidden*: counted, not observed, not addressable. Which ones, is the config's
    ``slot_visibility``:
 
-   * ``"internal_first"`` (default, ``topology_v1``): non-leaf neighbours before leaves, each
+   * ``"internal_first"`` (default, ``topology_v2``): non-leaf neighbours before leaves, each
      group nearest first, ties broken by bearing. A robot with at most ``K`` non-leaf
      neighbours therefore sees all of them, so the tree that remains without the leaves can
      be explored locally however many leaves crowd around a hub.

@@ -209,7 +209,7 @@ class SwarmEnv(ParallelEnv):
     """
 
     metadata = {
-        "name": "swarm_topology_v1",
+        "name": "swarm_topology_v2",
         "is_parallelizable": True,
         "render_modes": ["human", "rgb_array"],
         "render_fps": 2,  # one frame per env step at the default 5 ticks of 0.1 s

@@ -348,17 +348,17 @@ def test_goals_of_the_lambda2_task() -> None:
 
 
 def test_registry_ids_are_the_tasks_presets() -> None:
-    expected = {"SwarmTopo/Topology-v1": {}}
+    expected = {"SwarmTopo/Topology-v2": {}}
     for name in task_names():
         for preset, p in get_task(name).presets.items():
             expected[f"SwarmTopo/{preset}-{registry.VERSION}"] = dict(p.options)
     assert {i: dict(v) for i, v in registry.PRESETS.items()} == expected
     assert set(registry.ENV_IDS) == {
-        "SwarmTopo/Topology-v1",
-        "SwarmTopo/Star-v1",
-        "SwarmTopo/Line-v1",
-        "SwarmTopo/StarScaled-v1",
-        "SwarmTopo/Coverage-v1",
+        "SwarmTopo/Topology-v2",
+        "SwarmTopo/Star-v2",
+        "SwarmTopo/Line-v2",
+        "SwarmTopo/StarScaled-v2",
+        "SwarmTopo/Coverage-v2",
     }
     assert issubclass(Lambda2Task, Task) and Lambda2Task.presets["StarScaled"].paper_scaled
 

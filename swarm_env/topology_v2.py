@@ -1,8 +1,8 @@
 # ruff: noqa: E501
 """
-# Swarm topology (v1)
+# Swarm topology (v2)
 
-| Import               | `from swarm_env import topology_v1`  or  `pettingzoo.make("parallel", "SwarmTopo/Topology-v1")` |
+| Import               | `from swarm_env import topology_v2`  or  `pettingzoo.make("parallel", "SwarmTopo/Topology-v2")` |
 |----------------------|-------------------------------------------------------------------------------------------------|
 | Actions              | Discrete (masked)                                                                               |
 | Parallel API         | Yes (native)                                                                                    |
@@ -34,27 +34,16 @@ This module is the versioned face of the environment, after PettingZoo's own env
   `OrderEnforcingWrapper(AssertOutOfBoundsWrapper(raw_env(...)))`.
 
 Keyword arguments are the fields of :class:`~swarm_env.env.config.SwarmConfig`, and
-`max_cycles`, PettingZoo's name for `max_steps` (so `pettingzoo.test.max_cycles_test(topology_v1)`
+`max_cycles`, PettingZoo's name for `max_steps` (so `pettingzoo.test.max_cycles_test(topology_v2)`
 runs). The version
-is bumped (`topology_v1`, ids `*-v1`) whenever dynamics, spaces or rewards change, so that
+is bumped (`topology_v2`, ids `*-v2`) whenever dynamics, spaces or rewards change, so that
 published results stay reproducible.
 
 ### Version History
 
-* v1, later addition (episodes unchanged): `max_cycles` aliases `max_steps`; `render(mode)`
-  accepts the configured mode; metrics not computed (`info_metrics="basic"`) are left out of
-  the infos instead of NaN; bool and sequence actions, non-mapping reset options and bool or
-  negative seeds raise; a failed reset ends the old episode; unknown reset option names are
-  ignored without a warning.
-* v1, later addition (default unchanged): `degree_encoding` = `"saturating"` (degrees as
-  `d / (d + K/2)`) or `"relative"` (own degree so, others' as `d / (d + own)`) instead of
-  `d / K`; with the default `"linear"` every v1 episode is as before.
-* v1: non-leaf neighbours are visible first when a robot has more than `K`
-  (`slot_visibility`); re-attached robots are drawn to their new partner `k`; repulsion radius
-  0.4 m; `StarScaled` scales `op_timeout` and keeps the robots' size. Observations, dynamics
-  and rewards of v0 episodes differ, so v0 results (and models trained on v0) are not
-  comparable; v0 is the code at git tag `env-v0` (commit `eb71e65`).
-* v0: initial version.
+v2 (this one): one physics (the compiled multi-tick tick), tasks in `swarm_env.tasks`; v1 is
+reproducible from commit `66409c7`, v0 from `eb71e65`. What changed in each version is in
+`docs/CHANGELOG.md`.
 """
 
 from __future__ import annotations
