@@ -147,7 +147,8 @@ def test_import_registers_and_stays_light() -> None:
     code = (
         "import sys, pettingzoo, swarm_env\n"
         "assert 'SwarmTopo/Star-v1' in pettingzoo.parallel_registry\n"
-        "heavy = [m for m in ('matplotlib', 'torch', 'stable_baselines3') if m in sys.modules]\n"
+        "heavy = ('matplotlib', 'torch', 'stable_baselines3', 'numba', 'scipy')\n"
+        "heavy = [m for m in heavy if m in sys.modules]\n"
         "assert not heavy, heavy\n"
         "assert 'swarm_env.env.parallel_env' not in sys.modules\n"
         "assert isinstance(swarm_env.__version__, str)\n"

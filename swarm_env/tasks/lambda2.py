@@ -25,12 +25,15 @@ least ``excess_degree`` operations, formation ``"straightness"``).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swarm_env.tasks.base import Goal, Preset, Task, TaskState, features, register
-from swarm_env.topology.bounds import excess_degree, internal_nodes
-from swarm_env.topology.spectral import path_lambda2
-from swarm_env.topology.tree import Tree
+
+if TYPE_CHECKING:
+    from swarm_env.topology.tree import Tree
+
+# swarm_env.topology is imported inside the functions: its package pulls numba and scipy, and
+# the registry imports this module on ``import swarm_env``.
 
 __all__ = ["Lambda2Task", "is_path", "is_star", "star_lambda2"]
 __all__ += ["path_lower_bound", "star_lower_bound"]
@@ -54,12 +57,16 @@ def is_path(tree: Tree) -> bool:
 def star_lower_bound(tree: Tree) -> int:
     """``max(internal_nodes(tree) - 1, 0)``: one leafization turns at most one internal robot
     into a leaf, and a star keeps one internal robot (none for ``N = 2``, hence the 0)."""
+    from swarm_env.topology.bounds import internal_nodes
+
     return max(internal_nodes(tree) - 1, 0)
 
 
 def path_lower_bound(tree: Tree) -> int:
     """``excess_degree(tree)`` = ``sum_i max(deg(i) - 2, 0)``: a (super) leaf transfer lowers
     one robot's degree by one."""
+    from swarm_env.topology.bounds import excess_degree
+
     return int(excess_degree(tree))
 
 
@@ -84,6 +91,8 @@ class Lambda2Task(Task):
 
     @classmethod
     def check_target(cls, target: str | float, n: int) -> str | float:
+        from swarm_env.topology.spectral import path_lambda2
+
         if isinstance(target, str):
             if target in cls.targets:
                 return target
@@ -107,6 +116,8 @@ class Lambda2Task(Task):
         if self.target == "max":
             self.target_value, code = star_lambda2(self.n), 1.0
         elif self.target == "min":
+            from swarm_env.topology.spectral import path_lambda2
+
             self.target_value, code = path_lambda2(self.n), 0.0
         else:
             self.target_value = float(self.target)

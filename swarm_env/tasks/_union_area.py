@@ -1,0 +1,135 @@
+"""The compiled union-of-disks sweep behind :func:`swarm_env.tasks.coverage.coverage_area`.
+
+A module of its own so that numba is imported only when a coverage is first computed.
+``union_area(pts, r)`` takes ``(N, 2)`` float64 C-contiguous centres, shifted to their mean,
+and ``r > 0`` (checked by the caller) and returns the area of the union of their disks.
+
+Method: Green's theorem, ``A = 1/2 \\oint (x dy - y dx)``, over the boundary of the union: the
+arcs of each circle that no other disk covers, counter-clockwise around their own circle. An arc
+of the circle with centre ``(cx, cy)`` from angle ``t1`` to ``t2`` contributes
+``1/2 [r^2 (t2 - t1) + r cx (sin t2 - sin t1) - r cy (cos t2 - cos t1)]``. Disk ``j`` at
+distance ``0 < d < 2r`` covers the arc of circle ``i`` centred on the bearing of ``j`` with
+half-width ``arccos(d / 2r)``; each circle's covered intervals are sorted and merged, and the
+gaps are the boundary arcs. Overlapping neighbours come from a cell list of side ``2r`` (wider
+beyond ``1e9`` cells per axis, so int64 cell keys cannot overflow): ``O(N + P log P)`` for ``P``
+overlapping pairs. Coincident centres count once (the lowest index draws the disk); tangent
+disks do not overlap.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# At most this many cells per axis: keeps the int64 cell keys far from overflow.
+_MAX_CELLS = 1e9
+
+
+@njit(cache=True)
+def union_area(pts: np.ndarray, radius: float) -> float:
+    n = pts.shape[0]
+    reach = 2.0 * radius
+    reach2 = reach * reach
+    two_pi = 2.0 * math.pi
+    xmin = pts[0, 0]
+    ymin = pts[0, 1]
+    xmax = xmin
+    ymax = ymin
+    for i in range(1, n):
+        xmin = min(xmin, pts[i, 0])
+        ymin = min(ymin, pts[i, 1])
+        xmax = max(xmax, pts[i, 0])
+        ymax = max(ymax, pts[i, 1])
+    # Cells of side >= 2r: every overlapping neighbour lies in the 3 x 3 block around a centre
+    # (candidates farther than 2r are rejected by the distance test below).
+    side = max(reach, max(xmax - xmin, ymax - ymin) / _MAX_CELLS)
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    ncy = 1
+    for i in range(n):
+        cx[i] = int((pts[i, 0] - xmin) / side)
+        cy[i] = int((pts[i, 1] - ymin) / side)
+        ncy = max(ncy, cy[i] + 1)
+    key = cx * (ncy + 2) + cy
+    order = np.argsort(key)
+    skey = key[order]
+
+    starts = np.empty(2 * n + 2, np.float64)
+    ends = np.empty(2 * n + 2, np.float64)
+    total = 0.0
+    r2 = radius * radius
+    for i in range(n):
+        xi = pts[i, 0]
+        yi = pts[i, 1]
+        m = 0
+        buried = False
+        for dx in range(-1, 2):
+            for dy in range(-1, 2):
+                k = (cx[i] + dx) * (ncy + 2) + (cy[i] + dy)
+                lo = np.searchsorted(skey, k)
+                q = lo
+                while q < n and skey[q] == k:
+                    j = order[q]
+                    q += 1
+                    if j == i:
+                        continue
+                    ex = pts[j, 0] - xi
+                    ey = pts[j, 1] - yi
+                    d2 = ex * ex + ey * ey
+                    if d2 >= reach2:
+                        continue
+                    if d2 == 0.0:
+                        if j < i:
+                            buried = True  # an earlier copy of this disk draws it
+                        continue
+                    d = math.sqrt(d2)
+                    half = math.acos(d / reach)
+                    s = (math.atan2(ey, ex) - half) % two_pi
+                    e = s + 2.0 * half
+                    if e > two_pi:
+                        starts[m] = s
+                        ends[m] = two_pi
+                        m += 1
+                        starts[m] = 0.0
+                        ends[m] = e - two_pi
+                        m += 1
+                    else:
+                        starts[m] = s
+                        ends[m] = e
+                        m += 1
+        if buried:
+            continue
+        if m == 0:
+            total += math.pi * r2
+            continue
+        # Insertion sort by start: a circle has few overlapping neighbours, and sorting in
+        # place avoids an allocation per circle.
+        for p in range(1, m):
+            s = starts[p]
+            e = ends[p]
+            q = p - 1
+            while q >= 0 and starts[q] > s:
+                starts[q + 1] = starts[q]
+                ends[q + 1] = ends[q]
+                q -= 1
+            starts[q + 1] = s
+            ends[q + 1] = e
+        run = ends[0]
+        first = starts[0]
+        acc = 0.0
+        for p in range(1, m):
+            s = starts[p]
+            if s > run:
+                acc += r2 * (s - run) + radius * (
+                    xi * (math.sin(s) - math.sin(run)) - yi * (math.cos(s) - math.cos(run))
+                )
+            run = max(run, ends[p])
+        t2 = first + two_pi
+        if t2 > run:
+            acc += r2 * (t2 - run) + radius * (
+                xi * (math.sin(t2) - math.sin(run)) - yi * (math.cos(t2) - math.cos(run))
+            )
+        total += 0.5 * acc
+    return total
