@@ -18,6 +18,7 @@ from swarm_env.env import render as render_mod
 from swarm_env.env.config import SwarmConfig
 from swarm_env.env.recording import record_episode, save_frames_gif
 from swarm_env.env.render import FRAME_SIZE, HumanViewer, render_frame
+from swarm_env.tasks import make_task
 from swarm_env.topology.operations import LeafTransfer
 from swarm_env.topology.tree import Tree
 
@@ -57,12 +58,9 @@ def fake_env(pending: bool, objective: str = "lambda2") -> SimpleNamespace:
     if pending:
         ops = (LeafTransfer(0, 1, 2),)
         locked[[0, 1, 2]] = True
+    config = SwarmConfig(n_robots=n, objective=objective)
     return SimpleNamespace(
-        positions=pos,
-        tree=tree,
-        locked=locked,
-        pending=ops,
-        config=SwarmConfig(n_robots=n, objective=objective),
+        positions=pos, tree=tree, locked=locked, pending=ops, config=config, task=make_task(config)
     )
 
 
@@ -121,6 +119,10 @@ def test_coverage_disks_drawn_only_for_coverage() -> None:
     cov = render_frame(fake_env(pending=False, objective="coverage"))
     assert count_colour(plain, render_mod._C_SENSE, tol=4) == 0
     assert count_colour(cov, render_mod._C_SENSE, tol=4) > 1000
+    # The env asks the task, not its name: any task that reads the coverage metric gets disks.
+    other = fake_env(pending=False)
+    other.task = SimpleNamespace(name="mine", metrics=("coverage",))
+    np.testing.assert_array_equal(render_frame(other), cov)
 
 
 def test_view_contains_the_swarm_and_follows_it() -> None:

@@ -2,21 +2,17 @@
 
 Contract
 --------
-* :func:`render_frame` ``(env)`` returns a ``uint8`` array of shape ``(size, size, 3)``
-  (``FRAME_SIZE = 600`` pixels by default, whatever the swarm). It only reads ``env``:
-  ``positions`` ((N, 2) metres), ``tree`` (a :class:`~swarm_env.topology.tree.Tree`),
-  ``locked`` ((N,) bool), ``pending`` (operations with ``.initiator`` and
-  ``.added_edges(tree)``) and ``config`` (``R_range``, ``R_mission``, ``objective``,
-  ``r_sense``).
+* :func:`render_frame` ``(env)`` returns a ``uint8`` ``(size, size, 3)`` array (``FRAME_SIZE =
+  600`` by default, whatever the swarm). It only reads ``env``: ``positions`` ((N, 2) m),
+  ``tree``, ``locked`` ((N,) bool), ``pending`` (operations with ``.initiator`` and
+  ``.added_edges(tree)``), ``config`` (``R_range``, ``R_mission``, ``r_sense``) and ``task``
+  (``metrics``: a task that reads the ``"coverage"`` metric gets its sensing disks drawn).
 * :class:`HumanViewer` shows frames in a matplotlib window without blocking; with no
-  interactive backend (a headless machine) it warns once and shows nothing.
-* Matplotlib is imported inside the functions, so importing this module (and
-  :mod:`swarm_env`) never imports it. Frames are drawn on a private ``Figure`` with the Agg
-  canvas, never through ``pyplot``, so rendering neither depends on nor disturbs the user's
-  backend or open figures.
+  interactive backend it warns once and shows nothing.
+* Matplotlib is imported inside the functions (importing this module never imports it); frames
+  are drawn on a private Agg ``Figure``, never through ``pyplot``, so rendering neither depends
+  on nor disturbs the user's backend or open figures.
 
-What a frame shows
-------------------
 ================================  ===========================================================
 faint grey lines                  disk-graph links: robot pairs within ``R_range``
 dark solid lines                  tree (communication) links
@@ -26,15 +22,13 @@ red rings                         initiators of pending operations
 pale green disks (coverage only)  sensing disks of radius ``r_sense``
 ================================  ===========================================================
 
-The view is square with equal aspect; it is centred on the swarm's bounding box and spans
-the box's longer side plus ``R_range`` (at least ``2 R_range``), so it follows the swarm as
-it moves and rescales with its size. The title gives ``N``, the tree's λ2, the number of
-pending operations and, under the coverage objective, the covered area.
+The square view is centred on the swarm's bounding box and spans its longer side plus
+``R_range`` (at least ``2 R_range``). The title gives ``N``, the tree's λ2, the number of
+pending operations and, under coverage, the covered area.
 """
 
 from __future__ import annotations
 
-import math
 import warnings
 from typing import Any
 
@@ -68,29 +62,9 @@ def _view(pos: np.ndarray, R_range: float) -> tuple[float, float, float]:
     return float(cx), float(cy), half
 
 
-def _segments(pos: np.ndarray, pairs: np.ndarray) -> np.ndarray:
-    return np.stack([pos[pairs[:, 0]], pos[pairs[:, 1]]], axis=1)
-
-
 def render_frame(env: Any, *, size: int = FRAME_SIZE) -> np.ndarray:
-    """Draw the current state of a swarm env as an RGB image.
-
-    Parameters
-    ----------
-    env : SwarmEnv
-        The environment (read only; see the module contract for the attributes used).
-    size : int
-        Side of the square frame in pixels, ``>= 100`` (default :data:`FRAME_SIZE`).
-
-    Returns
-    -------
-    ndarray of uint8, shape (size, size, 3)
-
-    Raises
-    ------
-    ValueError
-        If ``size`` is not an integer ``>= 100``.
-    """
+    """The current state of ``env`` as a ``(size, size, 3)`` uint8 image; ``ValueError``
+    unless ``size`` is an integer ``>= 100`` (pixels)."""
     if isinstance(size, bool) or not isinstance(size, int | np.integer) or size < 100:
         raise ValueError(f"size must be an integer >= 100 (pixels), got {size!r}")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -116,47 +90,28 @@ def render_frame(env: Any, *, size: int = FRAME_SIZE) -> np.ndarray:
     ax.set_xticks([])
     ax.set_yticks([])
 
-    coverage = getattr(cfg, "objective", None) == "coverage"
+    coverage = "coverage" in env.task.metrics
     if coverage:
-        r = cfg.r_sense if cfg.r_sense is not None else cfg.R_mission / 2.0
+        d = np.full(n, 2.0 * cfg.r_sense)
+        # Opaque, so overlaps do not darken: the union reads as one region.
+        style = {"facecolors": _C_SENSE, "linewidths": 0, "zorder": 0, "units": "xy"}
         ax.add_collection(
             EllipseCollection(
-                np.full(n, 2.0 * r),
-                np.full(n, 2.0 * r),
-                np.zeros(n),
-                units="xy",
-                offsets=pos,
-                offset_transform=ax.transData,
-                # Opaque, so overlaps do not darken: the union reads as one region.
-                facecolors=_C_SENSE,
-                linewidths=0,
-                zorder=0,
+                d, d, np.zeros(n), offsets=pos, offset_transform=ax.transData, **style
             )
         )
 
-    disk_pairs = cKDTree(pos).query_pairs(R_range, output_type="ndarray")
-    if len(disk_pairs):
-        ax.add_collection(
-            LineCollection(
-                _segments(pos, disk_pairs), colors=_C_DISK_LINK, linewidths=0.6, zorder=1
-            )
-        )
-    edges = np.asarray(tree.edge_array())
-    if len(edges):
-        ax.add_collection(
-            LineCollection(_segments(pos, edges), colors=_C_TREE, linewidths=1.8, zorder=2)
-        )
     new_links = sorted({e for op in pending for e in op.added_edges(tree)})
-    if new_links:
-        ax.add_collection(
-            LineCollection(
-                _segments(pos, np.asarray(new_links, dtype=np.intp)),
-                colors=_C_PENDING,
-                linewidths=1.6,
-                linestyles="--",
-                zorder=3,
-            )
-        )
+    links = (
+        (cKDTree(pos).query_pairs(R_range, output_type="ndarray"), _C_DISK_LINK, 0.6, "-"),
+        (np.asarray(tree.edge_array()), _C_TREE, 1.8, "-"),
+        (np.asarray(new_links, dtype=np.intp).reshape(-1, 2), _C_PENDING, 1.6, "--"),
+    )
+    for z, (pairs, colour, width, dash) in enumerate(links, start=1):
+        if len(pairs):
+            segments = np.stack([pos[pairs[:, 0]], pos[pairs[:, 1]]], axis=1)
+            style = {"colors": colour, "linewidths": width, "linestyles": dash, "zorder": z}
+            ax.add_collection(LineCollection(segments, **style))
 
     # Marker diameter ~ a fifth of R_mission on screen, kept between 3 and 14 pixels.
     px_per_m = 0.86 * size / (2.0 * half)
@@ -166,20 +121,12 @@ def render_frame(env: Any, *, size: int = FRAME_SIZE) -> np.ndarray:
     ax.scatter(pos[:, 0], pos[:, 1], s=s, c=list(colors), linewidths=0, zorder=4)
     initiators = sorted({int(op.initiator) for op in pending})
     if initiators:
-        ax.scatter(
-            pos[initiators, 0],
-            pos[initiators, 1],
-            s=s * 3.2,
-            facecolors="none",
-            edgecolors=_C_INITIATOR,
-            linewidths=1.4,
-            zorder=5,
-        )
+        ring = {"facecolors": "none", "edgecolors": _C_INITIATOR, "linewidths": 1.4, "zorder": 5}
+        ax.scatter(pos[initiators, 0], pos[initiators, 1], s=s * 3.2, **ring)
 
-    lam = algebraic_connectivity(tree) if n >= 2 else math.nan
-    title = f"N = {n}    λ2(tree) = {lam:.4g}    pending = {len(pending)}"
+    title = f"N = {n}    λ2(tree) = {algebraic_connectivity(tree):.4g}    pending = {len(pending)}"
     if coverage:
-        title += f"    coverage = {coverage_area(pos, r):.4g} m²"
+        title += f"    coverage = {coverage_area(pos, cfg.r_sense):.4g} m²"
     ax.set_title(title, fontsize=10, pad=4)
     handles = [
         Line2D([], [], color=_C_TREE, lw=1.8, label="tree link"),
@@ -196,18 +143,11 @@ def render_frame(env: Any, *, size: int = FRAME_SIZE) -> np.ndarray:
 
 
 class HumanViewer:
-    """A matplotlib window that shows frames without blocking the caller.
+    """A matplotlib window titled ``title`` that shows frames without blocking the caller.
 
-    Parameters
-    ----------
-    title : str
-        Window title.
-
-    Notes
-    -----
-    ``pyplot`` is imported on the first :meth:`show`. When the active backend is not
-    interactive (e.g. Agg on a machine without a display) the first :meth:`show` warns and
-    closes the figure it opened, and later calls do nothing; :meth:`close` is always safe.
+    ``pyplot`` is imported on the first :meth:`show`. With a non-interactive backend (e.g. Agg
+    on a headless machine) the first :meth:`show` warns and closes its figure, and later calls
+    do nothing; :meth:`close` is always safe.
     """
 
     def __init__(self, title: str = "swarmtopo") -> None:
@@ -217,13 +157,8 @@ class HumanViewer:
         self._headless = False
 
     def show(self, frame: np.ndarray) -> None:
-        """Display ``frame`` (``uint8`` H x W x 3), replacing the previous one.
-
-        Raises
-        ------
-        ValueError
-            If ``frame`` is not an ``(H, W, 3)`` uint8 array.
-        """
+        """Display ``frame``, replacing the previous one; ``ValueError`` unless it is an
+        ``(H, W, 3)`` uint8 array."""
         frame = np.asarray(frame)
         if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
             raise ValueError(
