@@ -1,17 +1,12 @@
 """swarmtopo's environment package: connectivity-aware topology control of robot swarms.
 
-Importing ``swarm_env`` registers the environment ids with PettingZoo's registry
-(:mod:`swarm_env.registry`), so ``pettingzoo.make("parallel", "SwarmTopo/Star-v1")`` works
-after ``import swarm_env``. The entry points below are loaded on first use: importing the
-package pulls in PettingZoo but not the environment, and never matplotlib or torch.
-
-* :func:`parallel_env` -- the native PettingZoo ``ParallelEnv``
-  (:class:`~swarm_env.env.parallel_env.SwarmEnv`);
-* :func:`aec_env` / :func:`raw_env` -- the AEC form, wrapped / unwrapped (PettingZoo calls
-  the wrapped one ``env``: it is :func:`swarm_env.topology_v1.env`; at the top level that name
-  belongs to the subpackage :mod:`swarm_env.env`, so it is exported as ``aec_env``);
-* :class:`SwarmConfig` -- every option, validated (:mod:`swarm_env.env.config`);
-* :func:`paper_distances` -- the paper's distances for ``N`` robots.
+Importing it registers the ids of :mod:`swarm_env.registry` (``pettingzoo.make("parallel",
+"SwarmTopo/Star-v1")``, ``gymnasium.make(...)``) and nothing of the env itself: never numba,
+scipy, matplotlib or torch. The exports load on first use: :func:`parallel_env` (the
+``ParallelEnv``, :class:`~swarm_env.env.parallel_env.SwarmEnv`), :func:`aec_env` /
+:func:`raw_env` (the AEC form wrapped / unwrapped; :func:`swarm_env.topology_v1.env`, renamed
+because ``swarm_env.env`` is the subpackage), :class:`SwarmConfig` (every option, validated) and
+:func:`paper_distances`.
 """
 
 from __future__ import annotations
@@ -20,8 +15,7 @@ import importlib
 from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any
 
-from swarm_env import registry as _registry  # registers the ids
-from swarm_env.registry import ENV_IDS, paper_distances
+from swarm_env.registry import ENV_IDS, paper_distances  # registers the ids
 
 if TYPE_CHECKING:
     from swarm_env.env.config import SwarmConfig
@@ -33,15 +27,8 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
-__all__ = [
-    "ENV_IDS",
-    "SwarmConfig",
-    "__version__",
-    "aec_env",
-    "paper_distances",
-    "parallel_env",
-    "raw_env",
-]
+__all__ = ["ENV_IDS", "SwarmConfig", "__version__", "aec_env", "paper_distances", "parallel_env"]
+__all__ += ["raw_env"]
 
 _LAZY = {
     "parallel_env": ("swarm_env.topology_v1", "parallel_env"),
@@ -49,8 +36,6 @@ _LAZY = {
     "raw_env": ("swarm_env.topology_v1", "raw_env"),
     "SwarmConfig": ("swarm_env.env.config", "SwarmConfig"),
 }
-
-del _registry
 
 
 def __getattr__(name: str) -> Any:

@@ -26,6 +26,7 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
+from scipy.sparse.csgraph import connected_components
 
 from swarm_env.env.observations import DEGREE_ENCODINGS
 from swarm_env.tasks import get_task, task_names
@@ -80,95 +81,71 @@ def _choice(name: str, value: Any, options: Sequence[Any]) -> Any:
 
 @dataclass(frozen=True, eq=False)
 class SwarmConfig:
-    """Configuration of a swarm-topology episode (all lengths in metres, times in seconds).
+    """Configuration of a swarm-topology episode (metres, seconds; defaults in brackets).
+
+    Raises ``ValueError`` (``TypeError`` for a value of the wrong kind) on any invalid field,
+    naming the field and the rule; warns (``UserWarning``) if ``n_robots >`` 1000.
 
     Parameters
     ----------
     n_robots : int
-        Number of robots ``N >= 2`` (default 15, the paper's smallest swarm). Supported range:
-        ``2 <= N <= 1000`` (:data:`MAX_SUPPORTED_ROBOTS`), the sizes the rules, benchmarks and
-        tests run at. A larger ``N`` is accepted with a ``UserWarning`` naming ``n_robots`` and
-        that range, issued before anything is built: it is untested, and construction, reset and
-        step cost grows with ``N`` (``N = 100000`` takes some 25 s and 0.8 GB to construct).
-    R_range : float
-        Communication range: every tree edge is at most this long at every tick (2.5).
-    R_mission : float
-        Distance at which idle tree neighbours are held, ``< R_range`` (1.5); without
-        ``positions`` also ``> r_repulsion`` (``"random"`` trees) or ``> r_collision`` (other
-        trees) so that the starting placement exists (see *Constraints*).
-    R_transfer : float
-        Distance to which the robots of a pending operation close in on its initiator (1.0),
-        ``< (R_range - commit_margin) / 2`` (``0.475 * R_range`` with the derived margin) so
-        that the new links are in range with the commit margin to spare.
-    v_max : float
-        Speed limit (0.5 m/s); ``< k_repulsion`` (1 m/s unless set in ``world_options``).
-    dt : float
-        Tick length (0.1 s, ARGoS's 10 ticks/s); ``v_max * dt < (r_repulsion - r_collision) /
-        2`` (``0.075 * R_transfer`` with the derived lengths).
-    ticks_per_step : int
-        World ticks per environment step, ``>= 1`` (5, so one step is 0.5 s).
+        ``N >= 2`` [15]; supported up to :data:`MAX_SUPPORTED_ROBOTS` (1000), the sizes the
+        rules, benchmarks and tests run at: a larger ``N`` is accepted with a ``UserWarning``
+        naming ``n_robots`` and that range, before anything is built.
+    R_range, R_mission, R_transfer : float
+        The communication range (every tree edge is at most this long at every tick) [2.5],
+        the distance at which idle tree neighbours are held [1.5] and the one to which the
+        robots of a pending operation close in on its initiator [1.0].
+    v_max, dt : float
+        Speed limit [0.5 m/s] and tick length [0.1 s, ARGoS's 10 ticks/s].
+    ticks_per_step, max_steps : int
+        World ticks per environment step [5] and the truncation horizon in steps [500], ``>= 1``.
     max_neighbors : int
-        ``K >= 2``: neighbour slots a robot observes and addresses; neighbours beyond ``K`` are
-        counted, not addressable (8).
+        ``K >= 2`` neighbour slots a robot observes and addresses; more neighbours are counted,
+        not addressable [8].
     slot_visibility : {"internal_first", "nearest"}
-        Which ``K`` neighbours a robot with more than ``K`` sees: ``"internal_first"`` (default,
-        ``topology_v1``) the non-leaf ones first, nearest first, then the nearest leaves;
-        ``"nearest"`` (the v0 env) the ``K`` nearest. With ``"nearest"`` two adjacent hubs
-        can each hide their common link behind ``K`` nearer leaves, so that no robot observes
-        it; with ``"internal_first"`` a robot with at most ``K`` non-leaf neighbours sees all of
-        them.
+        Which ``K`` neighbours a robot with more than ``K`` sees: the non-leaf ones first, then
+        the nearest leaves [``"internal_first"``], or the ``K`` nearest (``docs/spaces.md``).
     degree_encoding : {"linear", "saturating", "relative"}
-        How the observation stores degrees and hidden counts ``d``: ``"linear"`` (default)
-        ``d / K``; ``"saturating"`` ``d / (d + K/2)``, bounded below 1, so that hubs of a large
-        swarm look like those of a small one (for zero-shot transfer across ``N``);
-        ``"relative"`` the robot's own as ``"saturating"`` and every other robot's as
-        ``d / (d + own degree)``, scale-free (:mod:`swarm_env.env.observations`).
+        How the observation stores degrees and hidden counts: ``d / K`` [``"linear"``],
+        ``d / (d + K/2)``, or the robot's own saturating and others' ``d / (d + own degree)``
+        (``docs/spaces.md``).
     op_timeout : float
-        A pending operation that has not committed after this long aborts, ``>= dt`` (10 s).
-    max_steps : int
-        Truncation horizon in environment steps, ``>= 1`` (500).
-    objective : {"lambda2", "coverage"} or another registered task name
-        Team task (:mod:`swarm_env.tasks`): reach a target λ2 of the tree, or maximise the
-        union-of-disks coverage.
+        A pending operation that has not committed after this long aborts, ``>= dt`` [10 s].
+    objective : str
+        A registered task name (:mod:`swarm_env.tasks`): ``"lambda2"`` [default] or
+        ``"coverage"``.
     target : {"max", "min"} or float
-        Checked by the task (``Task.check_target``). ``"lambda2"``: ``"max"`` (star, λ2 = 1),
-        ``"min"`` (path, λ2 = 2(1 - cos(π/N))) or a value in that closed interval (``[2, 2]`` for
-        ``N = 2``). ``"coverage"``: only ``"max"``.
+        Checked by the task (``Task.check_target``) [``"max"``]: ``"lambda2"`` takes ``"max"``
+        (star), ``"min"`` (path) or a λ2 in ``[2(1 - cos(π/N)), star_lambda2(N)]``;
+        ``"coverage"`` only ``"max"``.
     lambda2_tol : float
-        Relative tolerance of the λ2 target test used by the ``"lambda2"`` objective's
-        termination, ``0 < lambda2_tol < 1``: the target counts as met when
-        ``|λ2 - λ2*| <= lambda2_tol * λ2*`` (1e-3). Tree λ2 takes discrete values, so a float
-        target needs a tolerance that admits some tree.
+        ``0 < lambda2_tol < 1``: a float λ2 target is met when ``|λ2 - λ2*| <= lambda2_tol *
+        λ2*`` [1e-3] (``docs/rewards.md``).
     r_sense : float or None
-        Sensing radius of the coverage disks; ``None`` means ``R_mission / 2`` (resolved on
-        construction).
+        Sensing radius of the coverage disks; ``None`` [default] is ``R_mission / 2``.
     initial_tree : {"random", "path", "star"} or Tree
-        Starting tree. ``"random"``: a uniformly random spanning tree of the ``R_range`` disk
-        graph of the (random or given) positions. ``"path"``/``"star"``: ``Tree.path(N)`` /
-        ``Tree.star(N)``. A :class:`Tree` (or a networkx graph / edge list, converted) on
-        ``0..N-1``. Without ``positions`` a seeded placement realising the tree is drawn.
+        ``"random"`` [default]: a uniformly random spanning tree of the ``R_range`` disk graph
+        of the positions; ``Tree.path(N)`` / ``Tree.star(N)``; or a :class:`Tree` (networkx
+        graph, edge list) on ``0..N-1``. Without ``positions`` a seeded placement realising
+        it is drawn.
     positions : (N, 2) array or None
-        Explicit starting positions: finite, every coordinate's magnitude below
-        ``world_params().max_coordinate`` (2**28 m, about 2.7e8 m, at the defaults: where float64
-        still resolves the dynamics' smallest length, see *Constraints*), no two robots closer
-        than the collision distance, every edge of the starting tree within ``R_range`` (for
-        ``"random"``: a connected ``R_range`` disk graph). ``None`` (default) draws them at
-        reset. ``reset(options={"positions": ...})`` is checked by the same rules.
+        Starting positions: finite, ``|x|, |y| < world_params().max_coordinate``, no two robots
+        closer than ``r_collision``, every starting tree edge within ``R_range`` (``"random"``:
+        a connected ``R_range`` disk graph). ``None`` [default] draws them at reset;
+        ``reset(options={"positions": ...})`` is checked alike.
     illegal_action : {"noop", "raise"}
-        A masked-out action is ignored, counted and charged ``illegal_cost`` (``"noop"``,
-        default), or raises ``ValueError`` (``"raise"``).
+        A masked-out action is ignored, counted and charged ``illegal_cost`` [``"noop"``], or
+        raises ``ValueError``.
     render_mode : {None, "human", "rgb_array"}
     op_cost, reject_cost, illegal_cost, abort_cost : float
-        Non-negative costs per operation started, request rejected, illegal action, and
-        operation aborted (0.01, 0.01, 0.1, 0.05), summed over the team and subtracted from the
-        shared reward.
+        Non-negative team costs per operation started, request rejected, illegal action and
+        operation aborted [0.01, 0.01, 0.1, 0.05], subtracted from the shared reward.
     potential_scale : float
-        Positive factor on the potential difference in the reward (1.0).
+        Positive factor on the potential difference in the reward [1.0].
     info_metrics : {"basic", "full"}
-        ``"basic"`` (default) keeps the step cheap: ``lambda2_graph`` and ``hull_area`` are left
-        out of the infos, ``coverage`` too unless it is the objective (no NaN in the infos).
-        ``"full"`` computes them every step (disk-graph λ2 is O(N^3), coverage O(P log P));
-        use it for evaluation.
+        ``"basic"`` [default] leaves ``lambda2_graph``, ``hull_area`` and (unless the task reads
+        it) ``coverage`` out of the infos; ``"full"`` computes them every step.
     physics : {"reference", "fused"}
         How the world is computed. ``"reference"`` (default): the world's reference physics,
         the one every published figure uses.
@@ -179,46 +156,24 @@ class SwarmConfig:
         dynamics and guarantees, but rounding differs in the last bits, so long episodes drift
         apart from the reference's, as they would on another CPU.
     world_options : mapping or None
-        Overrides for the other :class:`~swarm_env.world.params.WorldParams` fields
-        (``r_collision``, ``commit_margin``, gains, ...); unset ones are scaled from the ranges
-        by :meth:`WorldParams.from_ranges`.
+        Overrides of the other :class:`~swarm_env.world.params.WorldParams` fields; unset ones
+        are scaled from the ranges by :meth:`WorldParams.from_ranges`.
 
     Constraints
     -----------
-    Besides each field's own range, the derived world lengths (``r_collision = 0.25 *
-    R_transfer``, ``r_repulsion = 0.4 * R_transfer``, ``commit_margin = 0.05 * R_range``, unless
-    set in ``world_options``; ``k_repulsion = 1`` m/s) turn the
-    :mod:`~swarm_env.world.params` rules into these, checked on construction, each reported for
-    the option set with the derived lengths spelt out:
+    With the derived lengths ``r_collision = 0.25 R_transfer``, ``r_repulsion = 0.4
+    R_transfer``, ``commit_margin = 0.05 R_range`` (unless set in ``world_options``) and
+    ``k_repulsion = 1`` m/s, the :mod:`~swarm_env.world.params` rules become (each error names
+    the option and spells out the derived lengths):
 
-    * ``R_mission < R_range``;
-    * ``R_transfer < (R_range - commit_margin) / 2 = 0.475 * R_range`` (1.1875 at 2.5);
-    * ``v_max * dt < (r_repulsion - r_collision) / 2 = 0.075 * R_transfer`` (0.075 at 1; at
-      the default ``v_max * dt = 0.05`` this needs ``R_transfer > 2/3``);
-    * ``v_max < k_repulsion = 1`` m/s;
-    * ``op_timeout >= dt``; a float λ2 ``target`` in ``[2(1 - cos(π/N)), star_lambda2(N)]``
-      (the path's λ2 to the star's: 1, or 2 at ``N = 2``);
-    * without ``positions``: ``R_mission > r_repulsion = 0.4 * R_transfer`` for
-      ``initial_tree="random"`` (the random placement keeps robots ``r_repulsion`` apart
-      within ``R_mission`` of each other), ``R_mission > r_collision = 0.25 * R_transfer`` for
-      a given tree;
-    * with ``positions``: ``|x|, |y| < max_coordinate``, the largest power of two where
-      ``np.spacing`` is at most ``2**-20 * min(v_max * dt, commit_margin, r_collision)``
-      (:attr:`~swarm_env.world.params.WorldParams.max_coordinate`): a coarser grid rounds the
-      robots' moves away (at 1e15 m the spacing, 0.125 m, exceeds a whole tick's move).
-
-    ``StarScaled-v1`` keeps ``r_collision = 0.25`` and ``r_repulsion = 0.4`` m fixed, so there
-    ``v_max * dt < 0.075`` m whatever ``N``.
-
-    Raises
-    ------
-    ValueError, TypeError
-        On any invalid field; the message names the field and the rule.
-
-    Warns
-    -----
-    UserWarning
-        If ``n_robots > 1000`` (:data:`MAX_SUPPORTED_ROBOTS`), before anything is built.
+    * ``R_mission < R_range``; ``R_transfer < (R_range - commit_margin) / 2 = 0.475 R_range``;
+    * ``v_max * dt < (r_repulsion - r_collision) / 2 = 0.075 R_transfer``; ``v_max <
+      k_repulsion``; ``op_timeout >= dt``;
+    * without ``positions``: ``R_mission > r_repulsion`` for ``initial_tree="random"``,
+      ``R_mission > r_collision`` for a given tree (so that the seeded placement exists);
+    * with ``positions``: ``|x|, |y| < max_coordinate``, the largest power of two where float64
+      still resolves ``2**-20 * min(v_max * dt, commit_margin, r_collision)``
+      (:attr:`~swarm_env.world.params.WorldParams.max_coordinate`).
 
     Examples
     --------
@@ -261,9 +216,13 @@ class SwarmConfig:
     world_options: Mapping[str, float] | None = field(default=None)
 
     # ------------------------------------------------------------------ validation
+    def _fix(self, check: Any, *names: str, **rule: Any) -> None:
+        for name in names:
+            object.__setattr__(self, name, check(name, getattr(self, name), **rule))
+
     def __post_init__(self) -> None:
         put = object.__setattr__
-        put(self, "n_robots", _int("n_robots", self.n_robots, 2))
+        self._fix(_int, "n_robots", minimum=2)
         if self.n_robots > MAX_SUPPORTED_ROBOTS:
             warnings.warn(
                 f"n_robots = {self.n_robots} is outside the supported range 2.."
@@ -274,61 +233,49 @@ class SwarmConfig:
                 UserWarning,
                 stacklevel=3,  # the caller of SwarmConfig(...)
             )
-        for name in ("R_range", "R_mission", "R_transfer", "v_max", "dt"):
-            put(self, name, _real(name, getattr(self, name), positive=True))
-        put(self, "ticks_per_step", _int("ticks_per_step", self.ticks_per_step, 1))
-        put(self, "max_neighbors", _int("max_neighbors", self.max_neighbors, 2))
-        put(self, "max_steps", _int("max_steps", self.max_steps, 1))
-        put(
-            self,
-            "slot_visibility",
-            _choice("slot_visibility", self.slot_visibility, SLOT_VISIBILITY),
-        )
-        put(
-            self,
-            "degree_encoding",
-            _choice("degree_encoding", self.degree_encoding, DEGREE_ENCODINGS),
-        )
-        put(self, "op_timeout", _real("op_timeout", self.op_timeout, positive=True))
+        self._fix(_real, "R_range", "R_mission", "R_transfer", "v_max", "dt", positive=True)
+        self._fix(_int, "ticks_per_step", minimum=1)
+        self._fix(_int, "max_neighbors", minimum=2)
+        self._fix(_int, "max_steps", minimum=1)
+        self._fix(_choice, "slot_visibility", options=SLOT_VISIBILITY)
+        self._fix(_choice, "degree_encoding", options=DEGREE_ENCODINGS)
+        self._fix(_real, "op_timeout", positive=True)
         if self.op_timeout < self.dt:
             raise ValueError(
                 f"op_timeout = {self.op_timeout!r} is invalid: op_timeout must be >= dt "
                 f"({self.dt}) so that an operation gets at least one tick"
             )
 
-        # World geometry (R_mission < R_range, R_transfer < R_range / 2, ...) is WorldParams'
-        # to check; its messages already name the field and the rule.
-        opts = self.world_options
-        if opts is None:
-            opts = {}
+        # The world geometry (R_mission < R_range, ...) is WorldParams' to check.
+        opts = {} if self.world_options is None else self.world_options
         if not isinstance(opts, Mapping):
             raise TypeError(f"world_options must be a mapping of WorldParams fields, got {opts!r}")
-        world_fields = {f.name for f in fields(WorldParams)}
         own = {"R_range", "R_mission", "R_transfer", "v_max", "dt"}
+        valid = {f.name for f in fields(WorldParams)} - own
         for key in opts:
             if key in own:
                 raise ValueError(
                     f"world_options[{key!r}] is invalid: set {key} as a SwarmConfig field"
                 )
-            if key not in world_fields:
+            if key not in valid:
                 raise ValueError(
                     f"world_options[{key!r}] is invalid: not a WorldParams field "
-                    f"(valid: {sorted(world_fields - own)})"
+                    f"(valid: {sorted(valid)})"
                 )
         put(self, "world_options", MappingProxyType(dict(opts)))
         params = self.world_params()
 
-        put(self, "objective", _choice("objective", self.objective, task_names()))
+        self._fix(_choice, "objective", options=task_names())
         t = self.target if isinstance(self.target, str) else _real("target", self.target)
         put(self, "target", get_task(self.objective).check_target(t, self.n_robots))
-        tol = _real("lambda2_tol", self.lambda2_tol, positive=True)
-        if tol >= 1:
-            raise ValueError(f"lambda2_tol = {tol!r} is invalid: lambda2_tol must be < 1")
-        put(self, "lambda2_tol", tol)
+        self._fix(_real, "lambda2_tol", positive=True)
+        if self.lambda2_tol >= 1:
+            raise ValueError(
+                f"lambda2_tol = {self.lambda2_tol!r} is invalid: lambda2_tol must be < 1"
+            )
         if self.r_sense is None:
             put(self, "r_sense", self.R_mission / 2)
-        else:
-            put(self, "r_sense", _real("r_sense", self.r_sense, positive=True))
+        self._fix(_real, "r_sense", positive=True)
 
         put(self, "initial_tree", self._check_tree(self.initial_tree))
         if self.positions is not None:
@@ -336,16 +283,11 @@ class SwarmConfig:
         else:
             self._check_placeable(params)
 
-        put(
-            self,
-            "illegal_action",
-            _choice("illegal_action", self.illegal_action, ("noop", "raise")),
-        )
-        put(self, "render_mode", _choice("render_mode", self.render_mode, _RENDER_MODES))
-        for name in ("op_cost", "reject_cost", "illegal_cost", "abort_cost"):
-            put(self, name, _real(name, getattr(self, name), nonneg=True))
-        put(self, "potential_scale", _real("potential_scale", self.potential_scale, positive=True))
-        put(self, "info_metrics", _choice("info_metrics", self.info_metrics, ("basic", "full")))
+        self._fix(_choice, "illegal_action", options=("noop", "raise"))
+        self._fix(_choice, "render_mode", options=_RENDER_MODES)
+        self._fix(_real, "op_cost", "reject_cost", "illegal_cost", "abort_cost", nonneg=True)
+        self._fix(_real, "potential_scale", positive=True)
+        self._fix(_choice, "info_metrics", options=("basic", "full"))
         put(self, "physics", _choice("physics", self.physics, PHYSICS))
 
     def _check_tree(self, t: Any) -> str | Tree:
@@ -432,7 +374,8 @@ class SwarmConfig:
             )
         tree = self.initial_tree
         if tree == "random":
-            comp = _component_of_zero(dist <= self.R_range)
+            _, label = connected_components(dist <= self.R_range, directed=False)
+            comp = label == label[0]
             if not comp.all():
                 raise ValueError(
                     "positions is invalid: with initial_tree='random' the R_range disk graph must "
@@ -502,18 +445,5 @@ class SwarmConfig:
         return (_rebuild, (kwargs,))
 
 
-def _rebuild(kwargs: dict[str, Any]) -> SwarmConfig:
-    """Unpickling hook (module level so that pickle can find it)."""
+def _rebuild(kwargs: dict[str, Any]) -> SwarmConfig:  # module level, so that pickle finds it
     return SwarmConfig(**kwargs)
-
-
-def _component_of_zero(adj: np.ndarray) -> np.ndarray:
-    """Boolean mask of the nodes reachable from node 0 in the dense adjacency ``adj``."""
-    seen = np.zeros(len(adj), bool)
-    seen[0] = True
-    frontier = seen.copy()
-    while frontier.any():
-        nxt = adj[frontier].any(axis=0) & ~seen
-        seen |= nxt
-        frontier = nxt
-    return seen

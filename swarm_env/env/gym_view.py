@@ -3,27 +3,18 @@
 Contract
 --------
 * One ``gymnasium.Env`` over exactly the dynamics of
-  :class:`~swarm_env.env.parallel_env.SwarmEnv` (it holds one and steps it through
-  :meth:`~swarm_env.env.parallel_env.SwarmEnv.step_arrays`): a step of the view is a step of
-  the swarm, every robot acting at once. It is a *centralised* view (one controller sees every
-  robot's local observation); the decentralised problem is the parallel env.
-* **Action space** ``MultiDiscrete([A] * N)``: entry ``i`` is robot ``robot_i``'s action in the
-  parallel env's encoding (``A = 1 + K + 3 K (K - 1)``, ``0`` = no-op). One operation per robot
-  per step, as in the parallel env; the scheduler resolves conflicts the same way.
-* **Observation space** ``Box(float32, (N, D))``: row ``i`` is ``robot_i``'s observation vector,
-  with the parallel env's per-robot bounds. The masks are not in the observation:
-  :meth:`action_masks` gives them flat (``N * A`` booleans, robot after robot), the form
-  sb3-contrib's ``MaskablePPO`` reads for a ``MultiDiscrete`` space, and ``info["action_mask"]``
-  carries them as an ``(N, A)`` ``int8`` array.
-* **Reward** the team reward; ``terminated`` / ``truncated`` the parallel env's (the episode
-  limit ``max_steps`` is the env's own truncation, not a ``TimeLimit`` wrapper).
-* ``info`` is a copy of the parallel env's shared info dict (every key of ``infos[agent]``
-  but ``accepted``; a fresh object each call, as Gymnasium asks) plus ``action_mask`` and
-  ``accepted`` (``(N,)`` bool).
-* An action that is masked out is handled as the parallel env's ``illegal_action`` option says
-  (``"noop"`` by default: counted, charged, replaced by a no-op).
-* Options are :class:`~swarm_env.env.config.SwarmConfig`'s; registered as Gymnasium ids by
-  :mod:`swarm_env.registry` (``gymnasium.make("SwarmTopo/Star-v1")`` after ``import swarm_env``).
+  :class:`~swarm_env.env.parallel_env.SwarmEnv`, stepped through ``step_arrays``: a step of the
+  view is a step of the swarm, every robot acting at once (one controller sees every robot's
+  local observation; the decentralised problem is the parallel env). Options are
+  :class:`~swarm_env.env.config.SwarmConfig`'s; :mod:`swarm_env.registry` registers the ids.
+* Action space ``MultiDiscrete([A] * N)``: entry ``i`` is ``robot_i``'s action in the parallel
+  env's encoding (``0`` = no-op); masked-out actions are handled as ``illegal_action`` says.
+* Observation space ``Box(float32, (N, D))``: row ``i`` is ``robot_i``'s observation, with the
+  parallel env's bounds. :meth:`action_masks` gives the masks flat (``N * A`` booleans, robot
+  after robot, as sb3-contrib's ``MaskablePPO`` reads them).
+* Reward the team reward; ``terminated`` / ``truncated`` the parallel env's (``max_steps`` is the
+  env's own truncation, not a ``TimeLimit``). ``info`` is a fresh copy of the parallel env's
+  shared info plus ``action_mask`` (``(N, A)`` int8) and ``accepted`` (``(N,)`` bool).
 
 Examples
 --------
@@ -52,15 +43,8 @@ __all__ = ["SwarmGymEnv"]
 
 
 class SwarmGymEnv(gymnasium.Env):
-    """The swarm as one agent choosing every robot's action (see the module docstring).
-
-    Parameters
-    ----------
-    config : SwarmConfig, optional
-        The configuration; or give its options as keywords (not both).
-    **options
-        :class:`~swarm_env.env.config.SwarmConfig` options.
-    """
+    """The swarm as one agent choosing every robot's action; ``config`` or its options as
+    keywords (not both), as :class:`~swarm_env.env.parallel_env.SwarmEnv` takes them."""
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 2}
 
@@ -87,26 +71,15 @@ class SwarmGymEnv(gymnasium.Env):
         super().reset(seed=seed)
         out = self.swarm.reset_arrays(seed=seed, options=options)
         self._masks = out.action_masks
-        info = dict(
-            copy.deepcopy(out.info),
-            action_mask=out.action_masks,
-            accepted=np.zeros(self.swarm.n, bool),
-        )
+        accepted = np.zeros(self.swarm.n, bool)
+        info = dict(copy.deepcopy(out.info), action_mask=out.action_masks, accepted=accepted)
         return out.observations.copy(), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Advance the swarm one step with ``action[i]`` for robot ``robot_i``.
-
-        Raises
-        ------
-        ValueError
-            If ``action`` does not have shape ``(N,)`` (or an entry is out of range: the
-            parallel env's message names the robot).
-        TypeError
-            If ``action`` is not an integer array.
-        RuntimeError
-            Before :meth:`reset`, or after the episode ended.
-        """
+        """Advance the swarm one step with ``action[i]`` for robot ``robot_i``. ``ValueError``
+        for a shape other than ``(N,)`` or an entry out of range (naming the robot),
+        ``TypeError`` for a non-integer array, ``RuntimeError`` before :meth:`reset` or after
+        the episode ended."""
         a = np.asarray(action)
         if a.shape != (self.swarm.n,):
             raise ValueError(

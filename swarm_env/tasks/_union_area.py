@@ -28,30 +28,27 @@ _MAX_CELLS = 1e9
 
 
 @njit(cache=True)
+def _arc(r: float, cx: float, cy: float, t1: float, t2: float) -> float:
+    """Twice the Green's term of the arc from ``t1`` to ``t2`` of the circle ``(cx, cy), r``."""
+    return r * r * (t2 - t1) + r * (
+        cx * (math.sin(t2) - math.sin(t1)) - cy * (math.cos(t2) - math.cos(t1))
+    )
+
+
+@njit(cache=True)
 def union_area(pts: np.ndarray, radius: float) -> float:
     n = pts.shape[0]
     reach = 2.0 * radius
     reach2 = reach * reach
     two_pi = 2.0 * math.pi
-    xmin = pts[0, 0]
-    ymin = pts[0, 1]
-    xmax = xmin
-    ymax = ymin
-    for i in range(1, n):
-        xmin = min(xmin, pts[i, 0])
-        ymin = min(ymin, pts[i, 1])
-        xmax = max(xmax, pts[i, 0])
-        ymax = max(ymax, pts[i, 1])
+    xmin, xmax = pts[:, 0].min(), pts[:, 0].max()
+    ymin, ymax = pts[:, 1].min(), pts[:, 1].max()
     # Cells of side >= 2r: every overlapping neighbour lies in the 3 x 3 block around a centre
     # (candidates farther than 2r are rejected by the distance test below).
     side = max(reach, max(xmax - xmin, ymax - ymin) / _MAX_CELLS)
-    cx = np.empty(n, np.int64)
-    cy = np.empty(n, np.int64)
-    ncy = 1
-    for i in range(n):
-        cx[i] = int((pts[i, 0] - xmin) / side)
-        cy[i] = int((pts[i, 1] - ymin) / side)
-        ncy = max(ncy, cy[i] + 1)
+    cx = ((pts[:, 0] - xmin) / side).astype(np.int64)
+    cy = ((pts[:, 1] - ymin) / side).astype(np.int64)
+    ncy = cy.max() + 1
     key = cx * (ncy + 2) + cy
     order = np.argsort(key)
     skey = key[order]
@@ -68,8 +65,7 @@ def union_area(pts: np.ndarray, radius: float) -> float:
         for dx in range(-1, 2):
             for dy in range(-1, 2):
                 k = (cx[i] + dx) * (ncy + 2) + (cy[i] + dy)
-                lo = np.searchsorted(skey, k)
-                q = lo
+                q = np.searchsorted(skey, k)
                 while q < n and skey[q] == k:
                     j = order[q]
                     q += 1
@@ -88,16 +84,12 @@ def union_area(pts: np.ndarray, radius: float) -> float:
                     half = math.acos(d / reach)
                     s = (math.atan2(ey, ex) - half) % two_pi
                     e = s + 2.0 * half
-                    if e > two_pi:
-                        starts[m] = s
-                        ends[m] = two_pi
-                        m += 1
+                    starts[m] = s
+                    ends[m] = min(e, two_pi)
+                    m += 1
+                    if e > two_pi:  # wraps past 0: the rest from 0
                         starts[m] = 0.0
                         ends[m] = e - two_pi
-                        m += 1
-                    else:
-                        starts[m] = s
-                        ends[m] = e
                         m += 1
         if buried:
             continue
@@ -122,14 +114,9 @@ def union_area(pts: np.ndarray, radius: float) -> float:
         for p in range(1, m):
             s = starts[p]
             if s > run:
-                acc += r2 * (s - run) + radius * (
-                    xi * (math.sin(s) - math.sin(run)) - yi * (math.cos(s) - math.cos(run))
-                )
+                acc += _arc(radius, xi, yi, run, s)
             run = max(run, ends[p])
-        t2 = first + two_pi
-        if t2 > run:
-            acc += r2 * (t2 - run) + radius * (
-                xi * (math.sin(t2) - math.sin(run)) - yi * (math.cos(t2) - math.cos(run))
-            )
+        if first + two_pi > run:
+            acc += _arc(radius, xi, yi, run, first + two_pi)
         total += 0.5 * acc
     return total
