@@ -3,9 +3,10 @@
 Contract
 --------
 * Every option of :class:`~swarm_env.env.parallel_env.SwarmEnv` lives here, with a documented
-  default. ``SwarmConfig(**options)`` validates everything in ``__post_init__``: a bad value
-  raises ``ValueError`` (``TypeError`` for a value of the wrong kind) whose message names the
-  field and the rule it breaks. Nothing is clamped or silently repaired.
+  default. ``SwarmConfig(**options)`` validates everything: a bad value raises ``ValueError``
+  (``TypeError`` for a value of the wrong kind) naming the field and the rule it breaks;
+  nothing is clamped or repaired. ``n_robots`` above :data:`MAX_SUPPORTED_ROBOTS` warns
+  (``UserWarning``) before anything is built.
 * The value is frozen. Derived values are resolved once: ``r_sense=None`` becomes
   ``R_mission / 2``; ``initial_tree`` given as a networkx graph or an edge list becomes a
   :class:`~swarm_env.topology.tree.Tree`; ``positions`` becomes a read-only ``(N, 2)`` float64
@@ -36,13 +37,12 @@ from swarm_env.world.params import COORDINATE_RESOLUTION, DERIVED_LENGTHS, World
 
 __all__ = ["MAX_SUPPORTED_ROBOTS", "PHYSICS", "SLOT_VISIBILITY", "SwarmConfig"]
 
-#: Rules choosing the ``K`` visible neighbours of a robot with more than ``K`` (see
-#: :mod:`swarm_env.env.observations`); the first is the default (``topology_v1``).
+#: Rules choosing the ``K`` visible neighbours of a robot with more than ``K``; the first is
+#: the default (:mod:`swarm_env.env.observations`).
 SLOT_VISIBILITY: tuple[str, ...] = ("internal_first", "nearest")
 #: How the world is computed (see ``SwarmConfig.physics``).
 PHYSICS: tuple[str, ...] = ("reference", "fused")
-#: Largest ``n_robots`` the project supports: the rules, the benchmarks and the tests run up to
-#: it. Above it :class:`SwarmConfig` warns (``UserWarning``) before anything is built.
+#: Largest ``n_robots`` the rules, benchmarks and tests run at; above it SwarmConfig warns.
 MAX_SUPPORTED_ROBOTS = 1000
 _TREE_NAMES = ("random", "path", "star")
 _RENDER_MODES = (None, "human", "rgb_array")
@@ -83,15 +83,10 @@ def _choice(name: str, value: Any, options: Sequence[Any]) -> Any:
 class SwarmConfig:
     """Configuration of a swarm-topology episode (metres, seconds; defaults in brackets).
 
-    Raises ``ValueError`` (``TypeError`` for a value of the wrong kind) on any invalid field,
-    naming the field and the rule; warns (``UserWarning``) if ``n_robots >`` 1000.
-
     Parameters
     ----------
     n_robots : int
-        ``N >= 2`` [15]; supported up to :data:`MAX_SUPPORTED_ROBOTS` (1000), the sizes the
-        rules, benchmarks and tests run at: a larger ``N`` is accepted with a ``UserWarning``
-        naming ``n_robots`` and that range, before anything is built.
+        ``N >= 2`` [15]; above :data:`MAX_SUPPORTED_ROBOTS` (1000) accepted with a warning.
     R_range, R_mission, R_transfer : float
         The communication range (every tree edge is at most this long at every tick) [2.5],
         the distance at which idle tree neighbours are held [1.5] and the one to which the
@@ -113,8 +108,7 @@ class SwarmConfig:
     op_timeout : float
         A pending operation that has not committed after this long aborts, ``>= dt`` [10 s].
     objective : str
-        A registered task name (:mod:`swarm_env.tasks`): ``"lambda2"`` [default] or
-        ``"coverage"``.
+        A registered task (:mod:`swarm_env.tasks`): ``"lambda2"`` [default] or ``"coverage"``.
     target : {"max", "min"} or float
         Checked by the task (``Task.check_target``) [``"max"``]: ``"lambda2"`` takes ``"max"``
         (star), ``"min"`` (path) or a λ2 in ``[2(1 - cos(π/N)), star_lambda2(N)]``;
@@ -138,11 +132,10 @@ class SwarmConfig:
         A masked-out action is ignored, counted and charged ``illegal_cost`` [``"noop"``], or
         raises ``ValueError``.
     render_mode : {None, "human", "rgb_array"}
-    op_cost, reject_cost, illegal_cost, abort_cost : float
+    op_cost, reject_cost, illegal_cost, abort_cost, potential_scale : float
         Non-negative team costs per operation started, request rejected, illegal action and
-        operation aborted [0.01, 0.01, 0.1, 0.05], subtracted from the shared reward.
-    potential_scale : float
-        Positive factor on the potential difference in the reward [1.0].
+        operation aborted [0.01, 0.01, 0.1, 0.05], and the positive factor on the potential
+        difference [1.0], in the shared reward.
     info_metrics : {"basic", "full"}
         ``"basic"`` [default] leaves ``lambda2_graph``, ``hull_area`` and (unless the task reads
         it) ``coverage`` out of the infos; ``"full"`` computes them every step.
@@ -171,9 +164,9 @@ class SwarmConfig:
       k_repulsion``; ``op_timeout >= dt``;
     * without ``positions``: ``R_mission > r_repulsion`` for ``initial_tree="random"``,
       ``R_mission > r_collision`` for a given tree (so that the seeded placement exists);
-    * with ``positions``: ``|x|, |y| < max_coordinate``, the largest power of two where float64
-      still resolves ``2**-20 * min(v_max * dt, commit_margin, r_collision)``
-      (:attr:`~swarm_env.world.params.WorldParams.max_coordinate`).
+    * with ``positions``: ``|x|, |y| <`` :attr:`~swarm_env.world.params.WorldParams.max_coordinate`,
+      the largest power of two where float64 resolves ``2**-20 * min(v_max * dt,
+      commit_margin, r_collision)``.
 
     Examples
     --------
@@ -398,14 +391,9 @@ class SwarmConfig:
     # ------------------------------------------------------------------ derived
     def world_params(self) -> WorldParams:
         """The :class:`WorldParams` of this configuration (ranges scaled, then overrides)."""
-        return WorldParams.from_ranges(
-            self.R_range,
-            self.R_mission,
-            self.R_transfer,
-            v_max=self.v_max,
-            dt=self.dt,
-            **dict(self.world_options or {}),
-        )
+        ranges = (self.R_range, self.R_mission, self.R_transfer)
+        opts = dict(self.world_options or {})
+        return WorldParams.from_ranges(*ranges, v_max=self.v_max, dt=self.dt, **opts)
 
     @property
     def step_duration(self) -> float:
@@ -420,15 +408,12 @@ class SwarmConfig:
 
     # ------------------------------------------------------------------ value semantics
     def _key(self) -> tuple[Any, ...]:
-        out = []
-        for f in fields(self):
-            v = getattr(self, f.name)
+        def key(v: Any) -> Any:
             if isinstance(v, np.ndarray):
-                v = (v.shape, v.tobytes())
-            elif isinstance(v, Mapping):
-                v = tuple(sorted(v.items()))
-            out.append(v)
-        return tuple(out)
+                return (v.shape, v.tobytes())
+            return tuple(sorted(v.items())) if isinstance(v, Mapping) else v
+
+        return tuple(key(getattr(self, f.name)) for f in fields(self))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SwarmConfig):

@@ -70,10 +70,7 @@ class SwarmGymEnv(gymnasium.Env):
         """Start an episode (``seed`` and ``options`` as the parallel env's ``reset``)."""
         super().reset(seed=seed)
         out = self.swarm.reset_arrays(seed=seed, options=options)
-        self._masks = out.action_masks
-        accepted = np.zeros(self.swarm.n, bool)
-        info = dict(copy.deepcopy(out.info), action_mask=out.action_masks, accepted=accepted)
-        return out.observations.copy(), info
+        return self._result(out, np.zeros(self.swarm.n, bool))
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Advance the swarm one step with ``action[i]`` for robot ``robot_i``. ``ValueError``
@@ -87,9 +84,13 @@ class SwarmGymEnv(gymnasium.Env):
                 f"{a.shape}"
             )
         out = self.swarm.step_arrays(a)
+        obs, info = self._result(out, out.accepted)
+        return obs, out.reward, out.terminated, out.truncated, info
+
+    def _result(self, out: Any, accepted: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         self._masks = out.action_masks
-        info = dict(copy.deepcopy(out.info), action_mask=out.action_masks, accepted=out.accepted)
-        return out.observations.copy(), out.reward, out.terminated, out.truncated, info
+        info = dict(copy.deepcopy(out.info), action_mask=out.action_masks, accepted=accepted)
+        return out.observations.copy(), info
 
     def action_masks(self) -> np.ndarray:
         """The legal actions now, flat: ``N * A`` booleans, robot ``0``'s first (MaskablePPO)."""

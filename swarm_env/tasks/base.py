@@ -2,27 +2,26 @@
 
 Contract
 --------
-A task is one class that holds everything defining it; the world and the scheduler never import
+A task is one class holding everything that defines it; the world and the scheduler never import
 it, and the env asks it rather than testing its name:
 
-* :attr:`Task.name` -- the value of ``SwarmConfig.objective`` that selects it;
-  :meth:`Task.check_target` validates (and normalises) ``SwarmConfig.target`` for it.
-* ``Task(config)`` -- built by the env from a validated ``SwarmConfig``.
-* ``potential(state) -> float`` -- the env rewards ``potential_scale * (Φ(s') - Φ(s))`` minus the
-  operation costs, a potential difference (it leaves the optimal policies unchanged).
-* ``target_met(state)``; ``done(state)`` = ``target_met(state)`` and ``state.n_pending == 0``.
-* ``task_features() -> (TASK_DIM,) float32``, read-only: the task part of every robot's
-  observation, laid out as :data:`TASK_FEATURES` for every task; no global quantity and nothing
-  that depends on ``N``. The observation bounds of each feature are ``[min(f, 0), max(f, 1)]``.
-* :attr:`Task.metrics` -- env metrics the potential reads from ``state.metrics`` (names of the
-  ``info_metrics="full"`` infos, e.g. ``"coverage"``); the env computes them every step and
-  also reports them in the infos under ``info_metrics="basic"``.
-* :attr:`Task.presets` -- registered ids (``SwarmTopo/<name>-<version>``, built by
-  :mod:`swarm_env.registry`) and the options each fixes; :attr:`Task.goals` -- the topologies it
+* :attr:`Task.name` is the ``SwarmConfig.objective`` that selects it; :meth:`Task.check_target`
+  validates (and normalises) ``SwarmConfig.target`` for it; ``Task(config)`` is built by the env
+  from a validated ``SwarmConfig``.
+* ``potential(state)``: Φ; the env rewards ``potential_scale * (Φ(s') - Φ(s))`` minus the
+  operation costs (a potential difference: it leaves the optimal policies unchanged).
+  ``done(state)`` = ``target_met(state)`` and ``state.n_pending == 0``.
+* ``task_features()``: ``(TASK_DIM,)`` float32, read-only, the task part of every robot's
+  observation, laid out as :data:`TASK_FEATURES`; nothing global and nothing that depends on
+  ``N``. Each feature's observation bounds are ``[min(f, 0), max(f, 1)]``.
+* :attr:`Task.metrics`: env metrics the potential reads from ``state.metrics`` (names of the
+  ``info_metrics="full"`` infos, e.g. ``"coverage"``), computed every step and reported in the
+  infos. :attr:`Task.presets`: its registered ids (``SwarmTopo/<name>-<version>``,
+  :mod:`swarm_env.registry`) and the options each fixes. :attr:`Task.goals`: the topologies it
   pursues as evaluation measures them (:class:`Goal`, :meth:`Task.goal_for`).
 
-:func:`register` adds a task class (usable as a decorator); :func:`get_task` and
-:func:`task_names` read the registry, :func:`goals` every registered task's goals by kind.
+:func:`register` adds a task class (a decorator); :func:`get_task`, :func:`task_names` and
+:func:`goals` (every task's goals by kind) read the registry.
 """
 
 from __future__ import annotations
@@ -42,12 +41,9 @@ TASK_DIM: int = len(TASK_FEATURES)
 
 @dataclass(frozen=True)
 class TaskState:
-    """The state after a reset or step, as a task sees it (built by the env, not validated).
-
-    ``tree`` the communication tree; ``positions`` ``(N, 2)`` metres; ``lambda2`` λ2 of the
-    tree (> 0); ``n_pending`` operations accepted and neither committed nor aborted; ``n`` the
-    number of robots; ``metrics`` the task's :attr:`Task.metrics` of these positions.
-    """
+    """The state after a reset or step as a task sees it (built by the env, not validated):
+    ``tree``, ``positions`` ``(N, 2)`` m, the tree's ``lambda2`` (> 0), ``n_pending`` operations
+    neither committed nor aborted, ``n`` robots, and the task's :attr:`Task.metrics`."""
 
     tree: Any
     positions: np.ndarray
@@ -68,13 +64,10 @@ class Preset:
 
 @dataclass(frozen=True)
 class Goal:
-    """A topology a task pursues, as ``evaluation.metrics.Target`` measures it.
-
-    ``kind`` the target kind (``"star"``); ``options`` the env options evaluation runs it under;
-    ``reached(tree)`` the topology test; ``lower_bound(tree)`` operations any sequence needs from
-    ``tree``; ``arrangement`` the name of the formation criterion (``evaluation.metrics``);
-    ``baseline`` the name of the rule policy that builds it (``baselines``).
-    """
+    """A topology a task pursues, as ``evaluation.metrics.Target`` measures it: ``kind``
+    (``"star"``), the env ``options`` evaluation runs it under, the test ``reached(tree)``, the
+    operations ``lower_bound(tree)`` any sequence needs, and the names of the formation criterion
+    (``arrangement``, ``evaluation.metrics``) and of the rule policy (``baseline``)."""
 
     kind: str
     options: Mapping[str, Any]
@@ -130,16 +123,13 @@ class Task(ABC):
         """Shaping potential Φ; larger is better, maximal where the target is met."""
 
     @abstractmethod
-    def target_met(self, state: TaskState) -> bool:
-        """Whether the task's target holds in ``state``."""
+    def target_met(self, state: TaskState) -> bool: ...
 
     def done(self, state: TaskState) -> bool:
-        """Terminate: the target is met and no operation is pending."""
         return state.n_pending == 0 and self.target_met(state)
 
     @abstractmethod
-    def task_features(self) -> np.ndarray:
-        """The task as every robot sees it: ``(TASK_DIM,)`` float32, read-only."""
+    def task_features(self) -> np.ndarray: ...
 
 
 _TASKS: dict[str, type[Task]] = {}

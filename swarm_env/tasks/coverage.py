@@ -78,10 +78,9 @@ def convex_hull_area(positions: ArrayLike) -> float:
     """Area (m²) of the convex hull of the ``(N, 2)`` ``positions``; 0 for fewer than three
     distinct points and for collinear ones. ``ValueError`` for a malformed argument.
 
-    Qhull (:class:`scipy.spatial.ConvexHull`; in 2-D its ``volume`` is the area) refuses flat
-    input; the points are then tested for collinearity (second singular value of the centred
-    points below ``1e-9`` times the first) and give 0, else Qhull is re-run with joggled input
-    (``QJ``, relative error about ``1e-11``).
+    Qhull (:class:`scipy.spatial.ConvexHull`) refuses flat input: then points whose centred
+    second singular value is below ``1e-9`` times the first are collinear (0), others are re-run
+    with joggled input (``QJ``, relative error about ``1e-11``).
     """
     from scipy.spatial import ConvexHull, QhullError
 
@@ -116,13 +115,10 @@ class CoverageTask(Task):
         self._features = features(0.0, 1.0, 1.0, self.r_sense / config.R_range)
 
     def potential(self, state: TaskState) -> float:
-        """Covered area / ``(N π r_sense²)``, in ``[1/N, 1]``."""
         return state.metrics["coverage"] / self._norm
 
     def target_met(self, state: TaskState) -> bool:
-        """Never: coverage has no target; episodes end by truncation."""
-        return False
+        return False  # no target: episodes end by truncation
 
     def task_features(self) -> np.ndarray:
-        """``[0, 1, 1, r_sense / R_range]``."""
         return self._features

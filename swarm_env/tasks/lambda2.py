@@ -133,7 +133,6 @@ class Lambda2Task(Task):
         return lam
 
     def potential(self, state: TaskState) -> float:
-        """``log λ2`` (max), ``-log λ2`` (min) or ``-|log λ2 - log t|`` (float target)."""
         log_lam = math.log(self._lambda2(state))
         if self.target == "max":
             return log_lam
@@ -142,7 +141,6 @@ class Lambda2Task(Task):
         return -abs(log_lam - self._log_t)
 
     def target_met(self, state: TaskState) -> bool:
-        """max: a star; min: a path (both by degrees); float ``t``: ``|λ2 - t| <= tol t``."""
         if self.target == "max":
             return is_star(state.tree)
         if self.target == "min":
@@ -150,5 +148,4 @@ class Lambda2Task(Task):
         return abs(self._lambda2(state) - self.target_value) <= self.tol * self.target_value
 
     def task_features(self):
-        """``[1, 0, code, 0]``: code 1 (max), 0 (min), ``t / star_lambda2(n)`` (float)."""
         return self._features
