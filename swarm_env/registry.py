@@ -122,26 +122,22 @@ def preset_kwargs(env_id: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
                 f"n_robots = {n!r} is invalid: n_robots must be an integer >= 2"
             ) from None
         source = f" (paper_preset(n_robots = {n}))"
-    out = {**fixed, **kwargs}
-    for key, value in fixed.items():
-        if key == "world_options":
-            continue
-        if key in kwargs and not _same(kwargs[key], value):
+    world = fixed.pop("world_options", None)
+    given = kwargs.get("world_options") or {}
+    if world is not None and not isinstance(given, Mapping):
+        raise TypeError(f"world_options must be a mapping of WorldParams fields, got {given!r}")
+    checks = [(k, v, kwargs, k) for k, v in fixed.items()]
+    checks += [(k, v, given, f"world_options[{k!r}]") for k, v in (world or {}).items()]
+    for key, value, passed, label in checks:
+        if key in passed and not _same(passed[key], value):
+            got = f"{key} = {passed[key]!r}" if passed is kwargs else repr(passed[key])
             raise ValueError(
-                f"{env_id} fixes {key} = {value!r}{source}; got {key} = {kwargs[key]!r} "
+                f"{env_id} fixes {label} = {value!r}{source}; got {got} "
                 f"({_TOPOLOGY} leaves every option free)"
             )
-    if "world_options" in fixed:
-        given = kwargs.get("world_options") or {}
-        if not isinstance(given, Mapping):
-            raise TypeError(f"world_options must be a mapping of WorldParams fields, got {given!r}")
-        for key, value in fixed["world_options"].items():
-            if key in given and not _same(given[key], value):
-                raise ValueError(
-                    f"{env_id} fixes world_options[{key!r}] = {value!r}{source}; got "
-                    f"{given[key]!r} ({_TOPOLOGY} leaves every option free)"
-                )
-        out["world_options"] = {**fixed["world_options"], **given}
+    out = {**fixed, **kwargs}
+    if world is not None:
+        out["world_options"] = {**world, **given}
     return out
 
 
