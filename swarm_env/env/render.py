@@ -55,8 +55,7 @@ _C_SENSE = "#dcefd8"
 
 def _view(pos: np.ndarray, R_range: float) -> tuple[float, float, float]:
     """Centre ``(cx, cy)`` and half side of the square view."""
-    lo = pos.min(axis=0)
-    hi = pos.max(axis=0)
+    lo, hi = pos.min(axis=0), pos.max(axis=0)
     cx, cy = (lo + hi) / 2.0
     half = max(float((hi - lo).max()) / 2.0 + R_range / 2.0, R_range)
     return float(cx), float(cy), half
@@ -84,11 +83,8 @@ def render_frame(env: Any, *, size: int = FRAME_SIZE) -> np.ndarray:
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes((0.02, 0.08, 0.96, 0.86))
     cx, cy, half = _view(pos, R_range)
-    ax.set_xlim(cx - half, cx + half)
-    ax.set_ylim(cy - half, cy + half)
+    ax.set(xlim=(cx - half, cx + half), ylim=(cy - half, cy + half), xticks=[], yticks=[])
     ax.set_aspect("equal", adjustable="box")
-    ax.set_xticks([])
-    ax.set_yticks([])
 
     coverage = "coverage" in env.task.metrics
     if coverage:
@@ -199,5 +195,4 @@ class HumanViewer:
             import matplotlib.pyplot as plt
 
             plt.close(self._fig)
-            self._fig = None
-            self._image = None
+            self._fig = self._image = None
