@@ -148,12 +148,10 @@ def _same(given: Any, preset: Any) -> bool:
         return False
 
 
-# pettingzoo merges make's kwargs over the registered ones before calling the entry point, so
-# only a factory that knows its preset can tell a preset's value from an override.
 class _PresetFactory:
-    """The entry point of one id: :func:`preset_kwargs`, then ``swarm_env.topology_v1``'s
-    ``parallel_env`` or ``env``, or the Gymnasium view (imported on first use, so registering
-    imports no env)."""
+    """The entry point of one id: :func:`preset_kwargs`, then the versioned module's
+    ``parallel_env`` / ``env`` or the Gymnasium view (imported on first use). The registries merge
+    make's kwargs over the registered ones, so only the entry point can spot an override."""
 
     def __init__(self, env_id: str, form: str) -> None:
         self.env_id, self.form = env_id, form

@@ -110,24 +110,21 @@ class SwarmConfig:
     objective : str
         A registered task (:mod:`swarm_env.tasks`): ``"lambda2"`` [default] or ``"coverage"``.
     target : {"max", "min"} or float
-        Checked by the task (``Task.check_target``) [``"max"``]: ``"lambda2"`` takes ``"max"``
-        (star), ``"min"`` (path) or a λ2 in ``[2(1 - cos(π/N)), star_lambda2(N)]``;
-        ``"coverage"`` only ``"max"``.
+        Checked by the task [``"max"``]: ``"lambda2"`` takes ``"max"`` (star), ``"min"`` (path)
+        or a λ2 in ``[2(1 - cos(π/N)), star_lambda2(N)]``, ``"coverage"`` only ``"max"``.
     lambda2_tol : float
         ``0 < lambda2_tol < 1``: a float λ2 target is met when ``|λ2 - λ2*| <= lambda2_tol *
         λ2*`` [1e-3] (``docs/rewards.md``).
     r_sense : float or None
         Sensing radius of the coverage disks; ``None`` [default] is ``R_mission / 2``.
     initial_tree : {"random", "path", "star"} or Tree
-        ``"random"`` [default]: a uniformly random spanning tree of the ``R_range`` disk graph
-        of the positions; ``Tree.path(N)`` / ``Tree.star(N)``; or a :class:`Tree` (networkx
-        graph, edge list) on ``0..N-1``. Without ``positions`` a seeded placement realising
-        it is drawn.
+        A uniformly random spanning tree of the positions' ``R_range`` disk graph [``"random"``],
+        ``Tree.path(N)``, ``Tree.star(N)`` or a :class:`Tree` (networkx graph, edge list) on
+        ``0..N-1``. Without ``positions`` a seeded placement realising it is drawn.
     positions : (N, 2) array or None
-        Starting positions: finite, ``|x|, |y| < world_params().max_coordinate``, no two robots
-        closer than ``r_collision``, every starting tree edge within ``R_range`` (``"random"``:
-        a connected ``R_range`` disk graph). ``None`` [default] draws them at reset;
-        ``reset(options={"positions": ...})`` is checked alike.
+        Starting positions (``None`` [default]: drawn at reset), finite, no two closer than
+        ``r_collision``, the starting tree's edges within ``R_range`` (``"random"``: a connected
+        disk graph); ``reset(options={"positions": ...})`` is checked alike.
     illegal_action : {"noop", "raise"}
         A masked-out action is ignored, counted and charged ``illegal_cost`` [``"noop"``], or
         raises ``ValueError``.

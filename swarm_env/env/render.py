@@ -13,18 +13,12 @@ Contract
   are drawn on a private Agg ``Figure``, never through ``pyplot``, so rendering neither depends
   on nor disturbs the user's backend or open figures.
 
-================================  ===========================================================
-faint grey lines                  disk-graph links: robot pairs within ``R_range``
-dark solid lines                  tree (communication) links
-dashed orange lines               links a pending operation will create
-blue dots / orange dots           free robots / robots locked in a pending operation
-red rings                         initiators of pending operations
-pale green disks (coverage only)  sensing disks of radius ``r_sense``
-================================  ===========================================================
-
-The square view is centred on the swarm's bounding box and spans its longer side plus
-``R_range`` (at least ``2 R_range``). The title gives ``N``, the tree's λ2, the number of
-pending operations and, under coverage, the covered area.
+A frame shows disk-graph links (robot pairs within ``R_range``, faint grey), tree links (dark),
+links that pending operations will create (dashed orange), free / locked robots (blue / orange
+dots), initiators (red rings) and, for coverage, the sensing disks (pale green). The square
+view is centred on the swarm's bounding box and spans its longer side plus ``R_range`` (at
+least ``2 R_range``). The title gives ``N``, the tree's λ2, the number of pending operations
+and, for coverage, the covered area.
 """
 
 from __future__ import annotations

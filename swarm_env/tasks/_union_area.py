@@ -2,18 +2,9 @@
 
 A module of its own so that numba is imported only when a coverage is first computed.
 ``union_area(pts, r)`` takes ``(N, 2)`` float64 C-contiguous centres, shifted to their mean,
-and ``r > 0`` (checked by the caller) and returns the area of the union of their disks.
-
-Method: Green's theorem, ``A = 1/2 \\oint (x dy - y dx)``, over the boundary of the union: the
-arcs of each circle that no other disk covers, counter-clockwise around their own circle. An arc
-of the circle with centre ``(cx, cy)`` from angle ``t1`` to ``t2`` contributes
-``1/2 [r^2 (t2 - t1) + r cx (sin t2 - sin t1) - r cy (cos t2 - cos t1)]``. Disk ``j`` at
-distance ``0 < d < 2r`` covers the arc of circle ``i`` centred on the bearing of ``j`` with
-half-width ``arccos(d / 2r)``; each circle's covered intervals are sorted and merged, and the
-gaps are the boundary arcs. Overlapping neighbours come from a cell list of side ``2r`` (wider
-beyond ``1e9`` cells per axis, so int64 cell keys cannot overflow): ``O(N + P log P)`` for ``P``
-overlapping pairs. Coincident centres count once (the lowest index draws the disk); tangent
-disks do not overlap.
+and ``r > 0`` (checked by the caller) and returns the area of the union of their disks:
+coincident centres count once, tangent disks do not overlap. Method (Green's theorem over the
+uncovered arcs, neighbours from a cell list): ``docs/rewards.md``.
 """
 
 from __future__ import annotations

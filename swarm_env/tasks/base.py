@@ -105,9 +105,8 @@ class Task(ABC):
 
     @classmethod
     def goal_for(cls, target: str | float) -> Goal | None:
-        """The goal whose options have ``target``; ``None`` for a task without goals.
-
-        Raises ``ValueError`` if the task has goals but none for ``target``."""
+        """The goal whose options have ``target``; ``None`` for a task without goals, else
+        ``ValueError`` if none has it."""
         for g in cls.goals:
             if g.options.get("target") == target:
                 return g

@@ -45,7 +45,7 @@ def _check_radius(r: float) -> float:
     try:
         radius = float(r)
     except (TypeError, ValueError):
-        raise ValueError(f"r must be a positive finite number, got {r!r}") from None
+        radius = math.nan
     if not math.isfinite(radius) or radius <= 0.0:
         raise ValueError(f"r must be a positive finite number, got {r!r}")
     return radius
