@@ -42,7 +42,8 @@ __all__ = ["MAX_SUPPORTED_ROBOTS", "PHYSICS", "SLOT_VISIBILITY", "SwarmConfig"]
 SLOT_VISIBILITY: tuple[str, ...] = ("internal_first", "nearest")
 #: How the world is computed (see ``SwarmConfig.physics``).
 PHYSICS: tuple[str, ...] = ("reference", "fused")
-#: Largest ``n_robots`` the rules, benchmarks and tests run at; above it SwarmConfig warns.
+#: Largest ``n_robots`` the project supports: the rules, the benchmarks and the tests run up to
+#: it. Above it :class:`SwarmConfig` warns (``UserWarning``) before anything is built.
 MAX_SUPPORTED_ROBOTS = 1000
 _TREE_NAMES = ("random", "path", "star")
 _RENDER_MODES = (None, "human", "rgb_array")
@@ -135,7 +136,8 @@ class SwarmConfig:
         difference [1.0], in the shared reward.
     info_metrics : {"basic", "full"}
         ``"basic"`` [default] leaves ``lambda2_graph``, ``hull_area`` and (unless the task reads
-        it) ``coverage`` out of the infos; ``"full"`` computes them every step.
+        it) ``coverage`` out of the infos; ``"full"`` computes them every step:
+        use it for evaluation.
     physics : {"reference", "fused"}
         How the world is computed. ``"reference"`` (default): the world's reference physics,
         the one every published figure uses.
@@ -277,7 +279,7 @@ class SwarmConfig:
         self._fix(_choice, "render_mode", options=_RENDER_MODES)
         self._fix(_real, "op_cost", "reject_cost", "illegal_cost", "abort_cost", nonneg=True)
         self._fix(_real, "potential_scale", positive=True)
-        self._fix(_choice, "info_metrics", options=("basic", "full"))
+        put(self, "info_metrics", _choice("info_metrics", self.info_metrics, ("basic", "full")))
         put(self, "physics", _choice("physics", self.physics, PHYSICS))
 
     def _check_tree(self, t: Any) -> str | Tree:
