@@ -49,8 +49,7 @@ def union_area(pts: np.ndarray, radius: float) -> float:
     total = 0.0
     r2 = radius * radius
     for i in range(n):
-        xi = pts[i, 0]
-        yi = pts[i, 1]
+        xi, yi = pts[i, 0], pts[i, 1]
         m = 0
         buried = False
         for dx in range(-1, 2):
