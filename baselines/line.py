@@ -7,7 +7,7 @@ form a tree ``T_1`` (the tree without its leaves) in which a robot has degree ``
 path needs ``excess_degree(T_0)`` transfers onto leaves (``T_0`` the tree), and the inner tree
 must become a path too, which needs ``excess_degree(T_1)`` moves that only inner robots can make,
 and so on down the peeling: :func:`peel_bound` is that sum, a lower bound on the operations
-(``tests/test_line_rule.py`` checks that no legal operation lowers it by more than one). A
+(``tests/baselines/test_line_rule.py`` checks that no legal operation lowers it by more than one). A
 robot with ``b >= 3`` has a *deficit* of ``b - 2`` units that its own leaves cannot absorb; a
 robot with ``b <= 1`` (all neighbours but one are leaves) has a *spare* leaf.
 

@@ -44,7 +44,8 @@ robots have moved into formation, so the episode must outlive that termination:
   operation pending and every robot requesting a no-op, an env step is exactly
   ``ticks_per_step`` world ticks with no attraction (the scheduler has nothing to commit or
   abort, the tree is fixed); :func:`settle_step` does exactly that through ``env.world``
-  (``tests/test_evaluation.py`` checks it against stepping a non-terminating env with no-ops).
+  (``tests/evaluation/test_evaluation.py`` checks it against stepping a non-terminating env
+  with no-ops).
 * The loop ends when both "arrangement finished" and "formation at rest" have been seen (for
   a policy with a target), or after ``max_steps`` steps. ``max_steps`` must not exceed the
   env's own ``max_steps``, so the env never truncates an episode the runner would continue.

@@ -16,7 +16,7 @@ from training.sweep import plan_trials
 
 REPO = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
-# As tests/test_hardening_cli.py's tiny runs: 2000 frames of N = 5, 2 copies.
+# As tests/evaluation/test_hardening_cli.py's tiny runs: 2000 frames of N = 5, 2 copies.
 TINY = """
 seed = 0
 timesteps = 2000

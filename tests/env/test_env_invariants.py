@@ -27,7 +27,7 @@ from swarm_env.world.world import World
 @pytest.fixture
 def tick_log(monkeypatch):
     """Check every tree edge after every ``World.advance`` call (the env's ticks; inside a call
-    the world checks every tick itself, tests/test_world.py) and edge switch; count both."""
+    the world checks every tick itself, tests/world/test_world.py) and edge switch; count both."""
     log = {"ticks": 0, "switches": 0}
     advance, set_edges = World.advance, World.set_edges
 

@@ -33,7 +33,7 @@ torch.set_num_threads(1)
 
 N = 5
 ENV = {"n_robots": N, "max_steps": 7}
-CONFIGS = Path(__file__).resolve().parent.parent / "training" / "configs"
+CONFIGS = Path(__file__).resolve().parents[2] / "training" / "configs"
 
 
 def random_legal(masks: np.ndarray, rng: np.random.Generator) -> np.ndarray:

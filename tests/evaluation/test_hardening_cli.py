@@ -26,7 +26,7 @@ from evaluation import benchmark, runner
 from evaluation.benchmark import PARTIAL_CSV, main, run_benchmark
 from evaluation.runner import PolicyEntry
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
 QUIET = ["--no-plots", "--no-progress", "--workers", "1", "--max-steps", "3"]
 

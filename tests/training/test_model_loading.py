@@ -38,7 +38,7 @@ from training.policy import (
     pickle_globals,
 )
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 MODELS = ROOT / "models"
 SHIPPED = sorted(p.name for p in MODELS.glob("*.zip"))
 

@@ -21,7 +21,7 @@ from swarm_env import registry, topology_v2
 from swarm_env.env.parallel_env import SwarmEnv
 from swarm_env.registry import ENV_IDS, PRESETS, paper_distances, paper_preset
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

@@ -26,7 +26,7 @@ from swarm_env.topology.tree import Tree
 
 # ---------------------------------------------------------------------------- conformance
 # PettingZoo's stock tests (parallel_api_test, api_test, seed, max_cycles, render, state) are
-# in tests/test_pettingzoo_stock.py.
+# in tests/env/test_pettingzoo_stock.py.
 
 
 def test_metadata_agents_and_spaces() -> None:

@@ -1,4 +1,4 @@
-"""tests/ray/ runs in .venv-ray (``bash scripts/test_ray.sh``), where Ray is installed.
+"""tests/distributed/ runs in .venv-ray (``bash scripts/test_ray.sh``), where Ray is installed.
 
 The main venv has no Ray (ray[rllib] pins an older gymnasium, DESIGN §8), so a plain
 ``pytest`` there leaves this folder out -- unless ``SWARMTOPO_REQUIRE_RAY=1`` (set by
@@ -13,7 +13,7 @@ import os
 if importlib.util.find_spec("ray") is None:
     if os.environ.get("SWARMTOPO_REQUIRE_RAY") == "1":
         raise RuntimeError(
-            "tests/ray needs Ray, which this Python cannot import: run them with "
+            "tests/distributed needs Ray, which this Python cannot import: run them with "
             "'bash scripts/test_ray.sh' (it uses .venv-ray, made by scripts/setup_ray.sh)"
         )
     collect_ignore_glob = ["test_*.py"]

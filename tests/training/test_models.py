@@ -11,7 +11,7 @@ import pytest
 
 from evaluation import runner
 
-MODELS = Path(__file__).resolve().parent.parent / "models"
+MODELS = Path(__file__).resolve().parents[2] / "models"
 
 
 def _episode(name: str, **kw):
