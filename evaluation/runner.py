@@ -21,7 +21,9 @@ Contract
   (a missing or unreadable file, or an empty ``PATH``, raises ``ValueError`` naming it); its
   target is the one it was trained for (star / path / none for coverage). ``ppo-sampled:PATH``
   is the same model with each action drawn from its distribution, seeded per episode (a
-  diagnostic: the benchmark's learned-policy protocol is ``ppo:``, deterministic).
+  diagnostic: the benchmark's learned-policy protocol is ``ppo:``, deterministic);
+  ``ppo-unwait:PATH`` is ``ppo:`` with a seeded way out of team-wide waits
+  (:class:`training.policy.UnwaitPPOPolicy`).
   ``ppo:`` never unpickles the zip (``docs/training.md``, "Loading models safely");
   ``ppo-unsafe:PATH`` is the opt-in that does, for trusted files. A learned policy's
   ``requires`` are every recorded option that changes observations, actions or dynamics,
@@ -277,11 +279,21 @@ def _ppo_sampled_entry(path: str) -> PolicyEntry:
     return dataclasses.replace(entry, make=lambda ctx: SampledPPOPolicy(load_cached(path)))
 
 
+def _ppo_unwait_entry(path: str) -> PolicyEntry:
+    """``ppo-unwait:PATH``: the deterministic policy with a seeded way out of team-wide waits
+    (:class:`training.policy.UnwaitPPOPolicy`)."""
+    from training.policy import UnwaitPPOPolicy, load_cached
+
+    entry = _ppo_entry(path)
+    return dataclasses.replace(entry, make=lambda ctx: UnwaitPPOPolicy(load_cached(path)))
+
+
 #: Handlers of ``prefix:arg`` names: ``prefix -> (arg -> PolicyEntry)``.
 PREFIX_HANDLERS: dict[str, Callable[[str], PolicyEntry]] = {
     "ppo": _ppo_entry,
     "ppo-unsafe": _ppo_unsafe_entry,
     "ppo-sampled": _ppo_sampled_entry,
+    "ppo-unwait": _ppo_unwait_entry,
 }
 
 

@@ -8,7 +8,9 @@ Contract
 * Each robot acts on **its own observation only** (with its own mask): the observations are
   stacked into one batch purely for speed, and the network treats rows independently. The
   policy is deterministic (the most probable legal action) and keeps no state, so ``reset``
-  only records the seed.
+  only records the seed. :class:`UnwaitPPOPolicy` (spec ``ppo-unwait:PATH``) is the same
+  argmax with a seeded way out of the waits it can end in (its docstring; ``docs/training.md``,
+  "Deterministic waits").
 * The observation is local and fixed-size (it does not grow with N), so a model trained at one
   swarm size runs zero-shot at any other with the same ``max_neighbors``; a size mismatch of
   the observation or action vectors raises ``ValueError`` naming both sizes.
@@ -79,6 +81,8 @@ __all__ = [
     "SampledPPOPolicy",
     "TASK_ATTRIBUTE",
     "UNSAFE_PREFIX",
+    "UNWAIT_PREFIX",
+    "UnwaitPPOPolicy",
     "check_env_version",
     "check_pickles",
     "env_mismatch",
@@ -106,6 +110,7 @@ RECORD_FORMAT = 2
 
 SPEC_PREFIX = "ppo:"
 SAMPLED_PREFIX = "ppo-sampled:"
+UNWAIT_PREFIX = "ppo-unwait:"
 #: ``ppo-unsafe:PATH``: the opt-in that unpickles the whole zip (trusted files only).
 UNSAFE_PREFIX = "ppo-unsafe:"
 
@@ -359,6 +364,88 @@ class SampledPPOPolicy:
 
     def __repr__(self) -> str:
         return f"SampledPPOPolicy(name={self.name!r})"
+
+
+class UnwaitPPOPolicy:
+    """:class:`PPOPolicy`'s most probable actions, with a seeded way out of team-wide waits.
+
+    A deterministic policy can end in a state where every robot's most probable action is the
+    no-op although operations are legal (two hubs each waiting for the other to leafize):
+    it then waits forever. This wrapper counts the consecutive steps in which the team is
+    **idle**: no robot is locked in a pending operation (each robot's ``self_locked``), every
+    robot's most probable legal action is the no-op, and some robot has a legal operation.
+    From the ``wait``-th such step on, each robot with a legal operation takes its most
+    probable operation (the no-op excluded) with probability ``p``, and the no-op otherwise,
+    until the team is no longer idle.
+
+    * The idle test is a **global signal** ("nobody is busy and nobody wants to move"), the
+      one non-local input: the actions themselves are each robot's own, from its own
+      observation, mask and coin. A real swarm would need a flooded or timed "quiet" signal.
+    * The coins come from a ``numpy`` generator seeded by :meth:`reset` (``None``: OS
+      entropy), one draw per robot and idle step in the order of the observations, so an
+      episode is reproducible from its seed. Until the ``wait``-th idle step the actions are
+      exactly :class:`PPOPolicy`'s.
+    * Spec ``"ppo-unwait:PATH"`` (``wait`` and ``p`` their defaults).
+    """
+
+    centralised: bool = False
+
+    def __init__(self, base: PPOPolicy, wait: int = 3, p: float = 0.5) -> None:
+        from swarm_env.env.observations import ObservationLayout
+
+        if isinstance(wait, bool) or not isinstance(wait, int) or wait < 1:
+            raise ValueError(f"wait must be an int >= 1, got {wait!r}")
+        if not 0.0 < p <= 1.0:
+            raise ValueError(f"p must be in (0, 1], got {p!r}")
+        self.base = base
+        prefix = UNSAFE_PREFIX if base.name.startswith(UNSAFE_PREFIX) else SPEC_PREFIX
+        self.name = base.name.replace(prefix, UNWAIT_PREFIX, 1)
+        self.wait, self.p = wait, float(p)
+        self.seed: int | None = None
+        self.idle_steps = 0  # consecutive idle steps so far
+        self.unwaits = 0  # steps in which the rule replaced some robot's no-op
+        self._rng = np.random.default_rng()
+        # The own scalars come first, so the index depends on neither K nor the task features.
+        self._locked = ObservationLayout(2, 0).slice("self_locked").start
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode: seed the coins, clear the idle count."""
+        self.seed = seed
+        self._rng = np.random.default_rng(seed)
+        self.idle_steps = self.unwaits = 0
+
+    def act(self, observations: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, int]:
+        """Every robot's most probable legal action, or (after ``wait`` idle steps) with
+        probability ``p`` its most probable operation."""
+        import torch
+
+        if not observations:
+            return {}
+        agents, obs, masks = self.base.batch(observations)
+        policy = self.base.policy
+        with torch.no_grad():
+            dist = policy.get_distribution(
+                torch.as_tensor(obs, device=policy.device), action_masks=masks
+            )
+            probs = dist.distribution.probs.cpu().numpy()
+        # The argmax of the masked distribution: what PPOPolicy (SB3's mode()) returns.
+        actions = probs.argmax(axis=1)
+        can_operate = masks[:, 1:].any(axis=1)
+        idle = (
+            not (obs[:, self._locked] > 0.5).any() and not actions.any() and bool(can_operate.any())
+        )
+        self.idle_steps = self.idle_steps + 1 if idle else 0
+        if self.idle_steps >= self.wait:
+            coins = self._rng.random(len(agents)) < self.p
+            movers = can_operate & coins
+            if movers.any():
+                ops = np.where(masks[:, 1:], probs[:, 1:], -1.0).argmax(axis=1) + 1
+                actions = np.where(movers, ops, actions)
+                self.unwaits += 1
+        return dict(zip(agents, actions.tolist(), strict=True))
+
+    def __repr__(self) -> str:
+        return f"UnwaitPPOPolicy(name={self.name!r}, wait={self.wait}, p={self.p})"
 
 
 def target_kind_of_env(env_kwargs: Mapping[str, Any]) -> str | None:
