@@ -35,25 +35,27 @@ def _env():
 
 def _run(policy, *, shadow: PPOPolicy | None = None):
     """Run to termination or the cap. Returns (terminated step or None, actions per step,
-    shadow agreement per step: whether ``shadow`` would have acted the same)."""
+    shadow agreement per step: whether ``shadow`` would have acted the same, idle count per
+    step)."""
     env = _env()
     obs, _ = env.reset(seed=SEED)
     policy.reset(SEED)
-    trace, agree = [], []
+    trace, agree, idle = [], [], []
     for step in range(1, CAP + 1):
         actions = policy.act(obs)
         trace.append(actions)
+        idle.append(policy.idle_steps)
         if shadow is not None:
             agree.append(shadow.act(obs) == actions)
         obs, _, terms, _, _ = env.step(actions)
         if any(terms.values()):  # the target is met and nothing is pending
-            return step, trace, agree
-    return None, trace, agree
+            return step, trace, agree, idle
+    return None, trace, agree, idle
 
 
 def test_the_argmax_policy_stalls_in_a_team_wide_wait(base: PPOPolicy) -> None:
     never = UnwaitPPOPolicy(base, wait=10**9)  # counts idle steps, never acts on them
-    done, _, agree = _run(never, shadow=base)
+    done, _, agree, _ = _run(never, shadow=base)
     assert done is None
     assert all(agree)  # it is PPOPolicy
     # The last ~100+ steps: nobody locked, every argmax the no-op, some operation legal.
@@ -65,11 +67,12 @@ def test_unwait_reaches_the_star_and_matches_the_argmax_until_its_first_wait(
     base: PPOPolicy,
 ) -> None:
     policy = UnwaitPPOPolicy(base, wait=3)
-    done, trace, agree = _run(policy, shadow=base)
+    done, trace, agree, idle = _run(policy, shadow=base)
     assert done is not None and done < CAP
     assert policy.unwaits >= 1
     first = agree.index(False)  # the first step whose actions differ from PPOPolicy's
-    assert all(agree[:first])
+    # Only a wait of 3 idle steps lets it differ: before, it is PPOPolicy.
+    assert idle[first] >= 3 and idle[first - 1] == idle[first] - 1
     # It differs by robots taking an operation instead of the argmax no-op.
     assert any(a != 0 for a in trace[first].values())
 
@@ -77,6 +80,7 @@ def test_unwait_reaches_the_star_and_matches_the_argmax_until_its_first_wait(
 def test_an_unwait_episode_is_reproducible_from_its_seed(base: PPOPolicy) -> None:
     a = _run(UnwaitPPOPolicy(base))
     b = _run(UnwaitPPOPolicy(base))
+    assert a[0] is not None
     assert a[0] == b[0] and a[1] == b[1]
 
 
