@@ -18,7 +18,7 @@ from evaluation import runner
 from swarm_env.env.parallel_env import parallel_env
 from training.policy import PPOPolicy, UnwaitPPOPolicy
 
-STAR = Path(__file__).resolve().parent.parent / "models" / "star.zip"
+STAR = Path(__file__).resolve().parents[2] / "models" / "star.zip"
 N, SEED, CAP = 60, 20040, 300
 
 
