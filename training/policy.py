@@ -512,7 +512,8 @@ def _version_message(name: str, trained: str | None, current: str | None) -> str
     return (
         f"policy {name!r} was trained in env {trained!r}, not {current!r}: its spaces, "
         "dynamics or rewards differ and no --env option restores them (retrain it, or run it "
-        "with the code of its version, e.g. git tag env-v0 for swarm_topology_v0)"
+        "with the code of its version: swarm_topology_v0 is commit eb71e65, swarm_topology_v1 "
+        "is commit 66409c7, docs/CHANGELOG.md)"
     )
 
 

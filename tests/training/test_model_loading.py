@@ -255,7 +255,7 @@ def test_a_model_of_another_env_version_is_refused(tmp_path):
     old = _craft(MODELS / "star.zip", tmp_path / "v0.zip", record=record)
     with pytest.raises(ValueError, match="trained in env 'swarm_topology_v0'"):
         runner.resolve_policy(f"ppo:{old}")
-    with pytest.raises(ValueError, match="swarm_topology_v0.*not 'swarm_topology_v2'"):
+    with pytest.raises(ValueError, match="not 'swarm_topology_v2'.*commit eb71e65"):
         PPOPolicy.load(old, env=parallel_env(degree_encoding="relative"))
     r = _benchmark("--policies", f"ppo:{old}", tmp_path=tmp_path)
     assert r.returncode == 2 and "swarm_topology_v0" in r.stderr
