@@ -3,24 +3,14 @@
 Contract
 --------
 A robot ``j`` addresses its tree neighbours through ``K = max_neighbors`` **slots** (the slot
-order is defined in :mod:`swarm_env.env.observations` and is the same in observation and action).
-Its action is one integer in ``Discrete(1 + K + 3 K (K - 1))``, in segments (DESIGN §3):
-
-==========  =====================================  ============  =============================
-segment     indices                                meaning       operation (initiator j)
-==========  =====================================  ============  =============================
-no-op       ``0``                                  do nothing    --
-L(k)        ``1 + k``                              leafize j     ``Leafization(j, s[k])``
-LT(l, k)    ``1 + K + p(l, k)``                    leaf move     ``LeafTransfer(s[l], j, s[k])``
-SL(m, k)    ``1 + K + P + p(m, k)``                keep m        ``SuperLeafization(j, s[k],
-                                                                  keep=(s[m],))``
-SLT(l, k)   ``1 + K + 2 P + p(l, k)``              branch move   ``SuperLeafTransfer(s[l], j,
-                                                                  s[k])``
-==========  =====================================  ============  =============================
-
-where ``s[k]`` is the robot in slot ``k``, ``P = K (K - 1)`` and ``p(a, b)`` is the rank of the
-ordered pair ``a != b`` in row-major order over ``a`` then ``b`` with the diagonal skipped:
-``p(a, b) = a (K - 1) + (b if b < a else b - 1)``.
+order is defined in :mod:`swarm_env.env.observations`, the same in observation and action).
+Its action is one integer in ``Discrete(1 + K + 3 K (K - 1))``, in segments (DESIGN §3;
+table and pair ranks in ``docs/spaces.md``): no-op ``0``; ``L(k)`` ``1 + k``:
+``Leafization(j, s[k])``; ``LT(l, k)`` ``1 + K + p(l, k)``: ``LeafTransfer(s[l], j, s[k])``;
+``SL(m, k)`` ``1 + K + P + p(m, k)``: ``SuperLeafization(j, s[k], keep=(s[m],))``;
+``SLT(l, k)`` ``1 + K + 2 P + p(l, k)``: ``SuperLeafTransfer(s[l], j, s[k])``. Here ``s[k]``
+is the robot in slot ``k``, ``P = K (K - 1)`` and ``p(a, b) = a (K - 1) + (b if b < a else
+b - 1)``, the row-major rank of the ordered pair ``a != b``.
 
 Legality (the mask; 1 exactly when the request would be accepted were it the step's only one):
 
@@ -29,16 +19,13 @@ Legality (the mask; 1 exactly when the request would be accepted were it the ste
 * SL(m, k): ``m != k`` both occupied, ``deg(j) >= 3``, j, ``s[k]`` and every moved neighbour
   (all of ``N_j`` but ``s[m]`` and ``s[k]``, hidden ones too) free; ``s[m]`` itself may be busy.
 * SLT(l, k): ``l != k`` both occupied, ``deg(s[l]) >= 2``, j, ``s[l]``, ``s[k]`` free (a leaf's
-  branch move is LT, so SLT on a leaf is not offered).
+  branch move is LT).
 
 Each rule is exactly ``Operation.check`` plus "every robot in ``Operation.involved`` is free"
-(and, for SLT, ``deg(s[l]) >= 2``), read from 2-hop knowledge only (the degrees and locks of the
-neighbours, the number of locked neighbours). :meth:`ActionCodec.masks` computes it for all
-robots at once, by a compiled loop, from a padded ``(N, K)`` slot array whose empty slots hold
-the sentinel ``N``; its lock part is :func:`locks_free`, which the scheduler's acceptance uses
-too. The tests check both against ``Operation.check`` and ``Operation.involved`` by brute force.
-:meth:`ActionCodec.refusal_reason` says why an action is masked out by asking the operation
-itself (``Operation.check``'s message, else the locked robots of ``Operation.involved``).
+(and, for SLT, ``deg(s[l]) >= 2``), read from 2-hop knowledge only. :meth:`ActionCodec.masks`
+computes it for all robots at once from a padded ``(N, K)`` slot array (sentinel ``N`` in empty
+slots); its lock part is :func:`locks_free`, which the scheduler's acceptance uses too. The
+tests check both against ``Operation.check`` and ``Operation.involved`` by brute force.
 """
 
 from __future__ import annotations
@@ -109,8 +96,6 @@ class ActionCodec:
     177
     >>> c.encode("LT", 2, 5), c.decode(c.encode("LT", 2, 5))
     (27, ('LT', 2, 5))
-    >>> c.describe(c.encode("SL", 0, 1))
-    'SL(m=slot 0, k=slot 1)'
     """
 
     def __init__(self, max_neighbors: int) -> None:
@@ -182,14 +167,7 @@ class ActionCodec:
 
     def check_index(self, action: Any) -> int:
         """Return ``action`` as an int in ``0..n_actions-1``; raise ``TypeError``/``ValueError``."""
-        if isinstance(action, bool | np.bool_):
-            raise TypeError(f"action must be an integer, got the bool {action!r}")
-        try:
-            a = operator.index(action)
-        except TypeError:
-            raise TypeError(
-                f"action must be an integer, got {action!r} of type {type(action).__name__}"
-            ) from None
+        a = as_int(action, "action must be an integer")
         if not 0 <= a < self.n_actions:
             raise ValueError(f"action {a} is out of range 0..{self.n_actions - 1}")
         return a
@@ -211,12 +189,8 @@ class ActionCodec:
         return f"{kind}({n1}=slot {f}, {n2}=slot {s})"
 
     def to_operation(self, j: int, action: int, slots_j: np.ndarray, n: int) -> Operation | None:
-        """The topology operation robot ``j`` requests with ``action`` (``None`` for the no-op).
-
-        ``slots_j`` is ``j``'s row of the slot array of a swarm of ``n`` robots. Raises
-        ``ValueError`` if an addressed slot is empty (holds the sentinel ``n``); legality beyond
-        that is ``Operation.check``'s.
-        """
+        """The operation robot ``j`` (slot row ``slots_j``, ``n`` robots) requests with
+        ``action`` (``None`` for the no-op); ``ValueError`` if an addressed slot is empty."""
         a = self.check_index(action)
         code = int(self.kind[a])
         if code == NOOP:
@@ -250,20 +224,9 @@ class ActionCodec:
         locked: np.ndarray,
         n_locked_neighbors: np.ndarray,
     ) -> np.ndarray:
-        """Legality mask of every action of every robot, shape ``(N, n_actions)``, ``np.int8``.
-
-        Parameters
-        ----------
-        slots : (N, K) int array
-            ``slots[j, k]`` is the robot in ``j``'s slot ``k``, or the sentinel ``N`` if empty.
-        degrees : (N,) int array
-            Tree degrees.
-        locked : (N,) bool array
-            Robots locked by a pending operation.
-        n_locked_neighbors : (N,) int array
-            Number of locked tree neighbours of each robot, over **all** its neighbours (also
-            those beyond the K slots).
-        """
+        """Legality mask of every action of every robot, ``(N, n_actions)`` int8, from the
+        ``(N, K)`` slots (sentinel ``N``), tree degrees, lock flags and each robot's number of
+        locked tree neighbours (over **all** its neighbours, hidden ones too)."""
         N, K = slots.shape
         if K != self.K:
             raise ValueError(f"slot array has {K} columns, the codec {self.K}")
@@ -282,14 +245,9 @@ class ActionCodec:
     def refusal_reason(
         self, action: int, j: int, slots_j: np.ndarray, tree: Tree, locked: np.ndarray
     ) -> str | None:
-        """Why ``action`` of robot ``j`` is masked out on ``tree``, or ``None`` if it is legal.
-
-        For error messages (``illegal_action="raise"``); ``slots_j`` is ``j``'s row of the slot
-        array, ``locked`` the robots' lock flags. The reason is the first of: ``j`` locked, an
-        addressed slot empty, the operation's own refusal (``Operation.check``'s message), SLT
-        on a leaf (the action space offers LT for that), robots of ``Operation.involved``
-        locked. ``None`` exactly where :meth:`masks` is 1 (tested).
-        """
+        """Why ``action`` of robot ``j`` (slot row ``slots_j``) is masked out, or ``None`` exactly
+        where :meth:`masks` is 1 (tested): ``j`` locked, an empty slot, ``Operation.check``'s
+        message, SLT on a leaf, or locked robots of ``Operation.involved``."""
         a = self.check_index(action)
         code = int(self.kind[a])
         if code == NOOP:
@@ -317,6 +275,17 @@ class ActionCodec:
                 "every robot the operation rewires must be free"
             )
         return None
+
+
+def as_int(value: Any, what: str) -> int:
+    """``value`` as an ``int`` (numpy integers too); ``TypeError`` starting with ``what`` for a
+    bool or a non-integer (the one integer check of actions and seeds)."""
+    if isinstance(value, bool | np.bool_):
+        raise TypeError(f"{what}, got the bool {value!r}")
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise TypeError(f"{what}, got {value!r} of type {type(value).__name__}") from None
 
 
 @njit(cache=True)
@@ -373,12 +342,8 @@ def _masks(
 
 
 def sample_masked(rng: np.random.Generator, masks: np.ndarray) -> np.ndarray:
-    """One uniformly random legal action per row of an ``(N, A)`` mask (``int64``, ``(N,)``).
-
-    A seeded random policy for tests and benchmarks: row ``i`` draws uniformly among the ``a``
-    with ``masks[i, a] == 1`` (the no-op is always legal, so every row has one). Uses ``N``
-    random numbers.
-    """
+    """One uniformly random legal action per row of an ``(N, A)`` mask (``(N,)`` int64, from
+    ``N`` draws of ``rng``): a seeded random policy for tests and benchmarks."""
     cs = np.cumsum(masks, axis=1, dtype=np.int32)
     r = (rng.random(len(masks)) * cs[:, -1]).astype(np.int32)
     # The chosen action is the first index whose running count exceeds r.

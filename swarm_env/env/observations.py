@@ -8,12 +8,10 @@ Contract
    *hidden*: counted, not observed, not addressable. Which ones, is the config's
    ``slot_visibility``:
 
-   * ``"internal_first"`` (default, ``topology_v2``): non-leaf neighbours before leaves, each
-     group nearest first, ties broken by bearing. A robot with at most ``K`` non-leaf
-     neighbours therefore sees all of them, so the tree that remains without the leaves can
-     be explored locally however many leaves crowd around a hub.
-   * ``"nearest"`` (the v0 env): the ``K`` nearest, ties broken by bearing. Two adjacent
-     hubs, each with ``K`` nearer leaves, then hide their common link from every robot.
+   * ``"internal_first"`` (default): non-leaf neighbours before leaves, each group nearest
+     first, ties broken by bearing (a robot with at most ``K`` non-leaf neighbours sees them
+     all, however many leaves crowd around it).
+   * ``"nearest"``: the ``K`` nearest, ties broken by bearing.
 2. The visible neighbours fill slots ``0..deg-1`` by **bearing** ``atan2(dy, dx)`` taken in
    ``[0, 2π)``, i.e. counter-clockwise from the world ``+x`` axis; equal bearings are ordered by
    distance. Slots ``deg..K-1`` are empty.
@@ -49,30 +47,16 @@ field             shape               meaning                                   
 ``task``          ``(T,)``            the objective's task features                   per task
 ================  ==================  ==============================================  ==========
 
-**Degree encoding** ``enc(d)`` (the config's ``degree_encoding``; counts of hidden neighbours
-use it too):
+**Degree encoding** ``enc(d)`` (the config's ``degree_encoding``; hidden counts use it too;
+computed in float64, rounded once to float32; rationale in ``docs/spaces.md``):
+``"linear"`` (default) ``d / K``; ``"saturating"`` ``d / (d + K/2)``, in ``[0, 1)``, exactly
+invertible below degree 4000 (:meth:`ObservationLayout.decode_degree`); ``"relative"``: the
+observer's own degree ``s`` and hidden count as ``"saturating"``, every other robot's degree
+``d`` as ``d / (d + s)`` (:meth:`ObservationLayout.degrees` inverts it).
 
-* ``"linear"`` (default): ``d / K``. Unbounded in ``N``: a policy trained on small swarms sees
-  hubs far outside its training range on large ones.
-* ``"saturating"``: ``d / (d + K/2)``, in ``[0, 1)``, ``1/3`` at ``d = K/4``, ``1/2`` at
-  ``d = K/2``; it compresses large degrees toward 1, so the degrees of a large swarm stay near
-  the range a small one shows, and it is still strictly increasing and exactly invertible in
-  float32 below degree 4000 (:meth:`ObservationLayout.decode_degree`).
-* ``"relative"``: the observer's own degree ``s`` and hidden count as ``"saturating"``; every
-  neighbour's and 2-hop robot's degree ``d`` as ``d / (d + s)``, the share it would have of the
-  pair's links: in ``(0, 1)``, ``1/2`` when equal, larger for the bigger robot. Scale-free:
-  a robot of degree 6 next to a hub of 49 reads about what a robot of degree 2 next to a hub
-  of 14 reads in a 15-robot swarm (0.89 and 0.88). :meth:`ObservationLayout.degrees` inverts
-  it (the observer's degree first).
-
-All are computed in float64 and rounded once to float32.
-
-Multi-dimensional fields are stored C-order: ``nbr_rel_pos`` is ``x0, y0, x1, y1, ...`` and
-``hop2_*`` iterate the neighbour slot first, then its 2-hop slot (and x, y last).
-``ObservationLayout.get(obs, name)`` undoes this.
-
-The slots and the observation are built by compiled loops (numba); distances and bearings are
-numpy's ``hypot`` and ``arctan2``. The tests check both against vectorised numpy oracles.
+Multi-dimensional fields are stored C-order (``nbr_rel_pos`` is ``x0, y0, x1, y1, ...``;
+``hop2_*`` iterate the neighbour slot, then its 2-hop slot); ``ObservationLayout.get`` undoes
+this. The tests check the compiled slots and observation against numpy oracles.
 """
 
 from __future__ import annotations
@@ -85,13 +69,7 @@ from numba import njit
 
 from swarm_env.topology.tree import Tree
 
-__all__ = [
-    "DEGREE_ENCODINGS",
-    "ObservationLayout",
-    "TreeArrays",
-    "neighbor_slots",
-    "two_hop_slots",
-]
+__all__ = ["DEGREE_ENCODINGS", "ObservationLayout", "TreeArrays", "neighbor_slots"]
 
 _TWO_PI = 2.0 * np.pi
 
@@ -101,24 +79,11 @@ DEGREE_ENCODINGS = ("linear", "saturating", "relative")
 
 @dataclass(frozen=True)
 class TreeArrays:
-    """Array views of a tree that only change when the tree does (cached by the env).
-
-    It also satisfies the tree protocol of
-    :func:`~swarm_env.topology.spectral.algebraic_connectivity` (``n``, ``edge_array()``).
-
-    Attributes
-    ----------
-    n : int
-    edges : (N-1, 2) int64
-        The tree's edges, in any order.
-    src, dst : (2(N-1),) int64
-        Both orientations of every edge, forward ones first: ``dst[e]`` is a neighbour of
-        ``src[e]`` and directed edge ``e``'s reverse is ``(e + N - 1) % (2 (N - 1))``.
-    degrees : (N,) int64
-    max_degree : int
-    indptr, nbrs : (N + 1,) and (2(N-1),) int64
-        Adjacency in CSR form: the neighbours of ``i`` are ``nbrs[indptr[i]:indptr[i + 1]]``,
-        ascending (the order of ``Tree.adjacency``).
+    """Array views of a tree (the tree protocol of the spectral functions: ``n``,
+    ``edge_array()``). ``edges`` ``(N-1, 2)`` int64 in any order; ``src``, ``dst`` both
+    orientations, forward ones first (directed edge ``e``'s reverse is ``(e + N - 1) %
+    (2 (N - 1))``); ``degrees``; ``max_degree``; ``indptr``, ``nbrs``: CSR adjacency, each
+    robot's neighbours ascending (the order of ``Tree.adjacency``).
     """
 
     n: int
@@ -151,7 +116,6 @@ class TreeArrays:
         return cls.from_edges(tree.n, tree.edge_array())
 
     def edge_array(self) -> np.ndarray:
-        """The edges (any order), for the tree protocol of the spectral functions."""
         return self.edges
 
 
@@ -165,12 +129,8 @@ def neighbor_slots(
 
     ``slots[i, k]`` is the robot in ``i``'s slot ``k`` (sentinel ``N`` if empty); ``back[i, k]``
     is the slot in which that robot sees ``i`` (``K`` if ``i`` is hidden from it or the slot is
-    empty), which :func:`two_hop_slots` uses to drop ``i`` from its neighbours' lists.
-    ``visibility`` (``"internal_first"`` or ``"nearest"``) picks the visible neighbours of
-    robots with more than ``K``.
-
-    Distances, bearings and the visibility key are computed in numpy; a compiled loop groups
-    and sorts them.
+    empty), by which the 2-hop slots drop ``i`` from its neighbours' lists. ``visibility``:
+    ``"internal_first"`` or ``"nearest"``.
     """
     if visibility not in ("internal_first", "nearest"):
         raise ValueError(
@@ -181,10 +141,11 @@ def neighbor_slots(
     E2 = len(src)
     if E2 == 0:
         return np.full((N, K), N, np.int64), np.full((N, K), K, np.int64)
-    d = _offsets(np.ascontiguousarray(positions, np.float64), src, dst)
+    pos = np.asarray(positions, np.float64)
+    d = pos[dst] - pos[src]
     dist = np.hypot(d[:, 0], d[:, 1])
     ang = np.arctan2(d[:, 1], d[:, 0])
-    _wrap_angles(ang)
+    ang[ang < 0] += _TWO_PI
     truncate = arrays.max_degree > K
     if truncate:
         # Visible = the first K of each robot's neighbours by (leaf?, distance), ties by
@@ -208,24 +169,6 @@ def neighbor_slots(
         N,
         K,
     )
-
-
-@njit(cache=True)
-def _offsets(positions: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """``positions[dst] - positions[src]``, ``(E, 2)``."""
-    d = np.empty((src.size, 2))
-    for e in range(src.size):
-        d[e, 0] = positions[dst[e], 0] - positions[src[e], 0]
-        d[e, 1] = positions[dst[e], 1] - positions[src[e], 1]
-    return d
-
-
-@njit(cache=True)
-def _wrap_angles(ang: np.ndarray) -> None:
-    """``ang[ang < 0] += 2 pi`` in place."""
-    for e in range(ang.size):
-        if ang[e] < 0:
-            ang[e] += _TWO_PI
 
 
 @njit(cache=True)
@@ -278,16 +221,13 @@ def _slots(
     N: int,
     K: int,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The grouping and sorting of :func:`neighbor_slots`, one edge at a time.
+    """The grouping and sorting of :func:`neighbor_slots`: ``(slots, back)``.
 
-    Returns ``(slots, back)`` for ``N`` robots and ``K`` slots. Each robot keeps its first
-    ``K`` directed edges by ``(key1, key2, edge index)`` in a sorted list, by insertion: edges
-    arrive in index order and go after their ties (a stable sort), with at most ``K`` shifts
-    per edge even at a hub of degree ``N - 1``. With ``truncate`` (``max_degree > K``; keys:
-    visibility key, bearing) the kept lists are then stably re-sorted by ``(ang, dist)`` (full
-    ties stay in their first order); without it every robot has at most ``K`` edges and the
-    keys already are ``(ang, dist)``. Inputs are assumed valid (no bounds
-    checks): :func:`neighbor_slots` has indexed ``positions`` with ``src`` and ``dst``.
+    Each robot keeps its first ``K`` directed edges by ``(key1, key2, edge index)`` in a list
+    sorted by insertion (stable; at most ``K`` shifts per edge even at a hub). With
+    ``truncate`` (keys: visibility key, bearing) the kept lists are then stably re-sorted by
+    ``(ang, dist)``; without it the keys already are ``(ang, dist)``. No bounds checks:
+    :func:`neighbor_slots` has indexed ``positions`` with ``src`` and ``dst``.
     """
     E2 = len(src)
     count = np.zeros(N, np.int64)
@@ -352,40 +292,11 @@ def _skip_table(K: int) -> np.ndarray:
     return q + (q >= p)  # row K (self hidden) equals row K - 1: the last entry is dropped
 
 
-def two_hop_slots(slots: np.ndarray, back: np.ndarray) -> np.ndarray:
-    """``(N, K, K-1)`` 2-hop slots: for each neighbour slot, that neighbour's slots minus self.
-
-    ``back`` is the second result of :func:`neighbor_slots`.
-    """
-    N, K = slots.shape
-    ext = np.empty((N + 1, K), np.int64)
-    ext[:N] = slots
-    ext[N] = N
-    idx = np.take(_skip_table(K), back, axis=0)  # (N, K, K-1) positions in the neighbour's list
-    idx += slots[:, :, None] * K
-    return np.take(ext, idx)
-
-
 class ObservationLayout:
-    """Named, contiguous fields of the observation vector, and its vectorised builder.
+    """Named, contiguous fields of the observation vector (``K = max_neighbors``, ``T =
+    task_dim``, ``degree_encoding`` as in the module docstring), and its builder.
 
-    Parameters
-    ----------
-    max_neighbors : int
-        ``K``.
-    task_dim : int
-        Length ``T`` of the objective's task features.
-    degree_encoding : {"linear", "saturating", "relative"}
-        How degrees and hidden counts are stored (module docstring): ``d / K`` (default),
-        ``d / (d + K/2)``, or the latter for the observer and ``d / (d + own degree)`` for
-        the others.
-
-    Attributes
-    ----------
-    fields : dict[str, tuple[slice, tuple[int, ...]]]
-        ``name -> (slice into the vector, shape of the field)``, in vector order.
-    size : int
-        Length of the observation vector.
+    ``fields``: ``name -> (slice into the vector, shape)``, in vector order; ``size``: length.
 
     Examples
     --------
@@ -396,23 +307,15 @@ class ObservationLayout:
     (slice(36, 52, None), (8, 2))
     """
 
-    #: (name, shape builder, meaning) in vector order; shapes are functions of K and T.
+    #: (name, shape) in vector order; ``"K"``, ``"M"`` (``K - 1``) and ``"T"`` stand for sizes.
     _SPEC = (
-        ("self_degree", lambda K, T: (), "own tree degree, encoded"),
-        ("self_locked", lambda K, T: (), "1 if locked in a pending operation"),
-        ("self_leaf", lambda K, T: (), "1 if a leaf (degree 1)"),
-        ("self_hidden", lambda K, T: (), "neighbours beyond the K slots, encoded"),
-        ("nbr_present", lambda K, T: (K,), "1 if the neighbour slot is occupied"),
-        ("nbr_degree", lambda K, T: (K,), "neighbour degree, encoded"),
-        ("nbr_locked", lambda K, T: (K,), "1 if the neighbour is locked"),
-        ("nbr_leaf", lambda K, T: (K,), "1 if the neighbour is a leaf"),
-        ("nbr_rel_pos", lambda K, T: (K, 2), "neighbour position - own, / R_range"),
-        ("hop2_present", lambda K, T: (K, K - 1), "1 if the 2-hop slot is occupied"),
-        ("hop2_degree", lambda K, T: (K, K - 1), "2-hop robot degree, encoded"),
-        ("hop2_locked", lambda K, T: (K, K - 1), "1 if the 2-hop robot is locked"),
-        ("hop2_rel_pos", lambda K, T: (K, K - 1, 2), "2-hop robot position - own, / R_range"),
-        ("task", lambda K, T: (T,), "task features of the objective"),
-    )
+        ("self_degree", ()), ("self_locked", ()), ("self_leaf", ()), ("self_hidden", ()),
+        ("nbr_present", "K"), ("nbr_degree", "K"), ("nbr_locked", "K"), ("nbr_leaf", "K"),
+        ("nbr_rel_pos", ("K", 2)),
+        ("hop2_present", ("K", "M")), ("hop2_degree", ("K", "M")), ("hop2_locked", ("K", "M")),
+        ("hop2_rel_pos", ("K", "M", 2)),
+        ("task", "T"),
+    )  # fmt: skip
 
     def __init__(self, max_neighbors: int, task_dim: int, degree_encoding: str = "linear") -> None:
         if max_neighbors < 2:
@@ -430,13 +333,12 @@ class ObservationLayout:
         # The code of the observer's own fields: "relative" stores them as "saturating".
         self._self_code = min(self._enc_code, 1)
         self.fields: dict[str, tuple[slice, tuple[int, ...]]] = {}
-        self.meanings: dict[str, str] = {}
+        sizes = {"K": self.K, "M": self.K - 1, "T": self.task_dim}
         off = 0
-        for name, shape_of, meaning in self._SPEC:
-            shape = shape_of(self.K, self.task_dim)
+        for name, spec in self._SPEC:
+            shape = tuple(sizes.get(d, d) for d in (spec if isinstance(spec, tuple) else (spec,)))
             size = int(np.prod(shape, dtype=np.int64))
             self.fields[name] = (slice(off, off + size), shape)
-            self.meanings[name] = meaning
             off += size
         self.size = off
         self._sl = {name: s for name, (s, _) in self.fields.items()}
@@ -452,8 +354,7 @@ class ObservationLayout:
 
     def encode_degree(self, degrees: np.ndarray | int) -> np.ndarray:
         """The float32 feature of degrees (or hidden counts) ``>= 0``, as :meth:`build` stores
-        the observer's own (``self_degree``, ``self_hidden``); for ``"linear"`` and
-        ``"saturating"`` also every other robot's.
+        the observer's own (and, but for ``"relative"``, every other robot's).
 
         Examples
         --------
@@ -464,22 +365,12 @@ class ObservationLayout:
         return _encode(d, self.K, self._self_code).astype(np.float32)
 
     def decode_degree(self, features: np.ndarray) -> np.ndarray:
-        """Integer degrees from their float32 features (the inverse of :meth:`encode_degree`).
+        """Integer degrees from their float32 features: the inverse of :meth:`encode_degree`
+        (for ``"relative"``, of the observer's own fields; :meth:`degrees` decodes the others).
 
-        For ``"relative"`` this is the inverse for the observer's own fields (``self_degree``,
-        ``self_hidden``); :meth:`degrees` decodes the others. Exact for every degree below 4000
-        under ``"linear"`` and ``"saturating"``, for any ``K >= 2`` (tested):
-        there the float32 features of consecutive degrees are distinct and each decodes to its
-        own degree. (Beyond, ``"saturating"`` features of neighbouring degrees can coincide.)
-
-        Features no degree encodes to decode to the nearest integer of the same formula
-        (negative ones to negative integers), except:
-
-        Raises
-        ------
-        ValueError
-            Under ``"saturating"``, if a feature is ``>= 1`` (no degree encodes to it, and the
-            inverse is undefined there).
+        Exact for every degree below 4000, any ``K >= 2`` (tested); other features decode to
+        the nearest integer of the same formula. ``ValueError`` for a ``"saturating"`` feature
+        ``>= 1`` (the inverse is undefined there).
         """
         x = np.asarray(features, dtype=np.float64)
         K = self.K
@@ -531,10 +422,6 @@ class ObservationLayout:
         s, shape = self._field(name)
         return obs[..., s].reshape(obs.shape[:-1] + shape)
 
-    def unflatten(self, obs: np.ndarray) -> dict[str, np.ndarray]:
-        """All fields of ``obs`` by name (views where possible)."""
-        return {name: self.get(obs, name) for name in self.fields}
-
     def bounds(
         self, n_robots: int, task_low: np.ndarray, task_high: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -554,14 +441,6 @@ class ObservationLayout:
         high[self._sl["task"]] = task_high
         return low, high
 
-    def table(self, n_robots: int | str = "N") -> list[tuple[str, str, str, str]]:
-        """Rows ``(indices, field, meaning, shape)`` documenting the layout (for ``docs/``)."""
-        rows = []
-        for name, (s, shape) in self.fields.items():
-            idx = f"{s.start}" if s.stop - s.start == 1 else f"{s.start}-{s.stop - 1}"
-            rows.append((idx, name, self.meanings[name], str(shape)))
-        return rows
-
     def build(
         self,
         positions: np.ndarray,
@@ -572,17 +451,8 @@ class ObservationLayout:
         task: np.ndarray,
         R_range: float,
     ) -> np.ndarray:
-        """Observations of all robots, ``(N, size)`` float32.
-
-        Parameters
-        ----------
-        positions : (N, 2) float array
-        slots, back : (N, K) int arrays, the result of :func:`neighbor_slots`
-        degrees : (N,) int array
-        locked : (N,) bool array
-        task : (T,) float array
-        R_range : float
-        """
+        """Observations of all robots, ``(N, size)`` float32; ``slots``, ``back`` are the result
+        of :func:`neighbor_slots`."""
         N, K = slots.shape
         out = np.empty((N, self.size), np.float32)
         _build(

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import operator
 import warnings
 from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
@@ -14,7 +13,7 @@ from gymnasium.utils import seeding
 from numba import njit
 from pettingzoo import ParallelEnv
 
-from swarm_env.env.actions import ActionCodec
+from swarm_env.env.actions import ActionCodec, as_int
 from swarm_env.env.config import SwarmConfig
 from swarm_env.env.observations import ObservationLayout, TreeArrays, neighbor_slots
 from swarm_env.env.scheduler import Scheduler
@@ -47,37 +46,28 @@ _METRICS: dict[str, Callable[[np.ndarray, SwarmConfig], float]] = {
 class StepArrays(NamedTuple):
     """What :meth:`SwarmEnv.step_arrays` returns; row ``i`` is robot ``robot_i``.
 
-    ``step`` returns the same data as dicts: ``observations[i]`` and ``action_masks[i]`` are
-    ``obs["robot_i"]``'s entries, ``reward`` / ``terminated`` / ``truncated`` every robot's
-    value, and ``infos["robot_i"] == dict(info, accepted=bool(accepted[i]))``
-    (:meth:`SwarmEnv.robot_infos` builds that list).
+    ``observations`` ``(N, D)`` float32 is the env's own array (``step``'s dict entries are
+    views of it; the next step replaces it, never writes into it); ``action_masks`` ``(N, A)``
+    int8 and ``accepted`` ``(N,)`` bool are copies; ``info`` holds the infos every robot shares
+    (all keys but ``accepted``): ``infos["robot_i"] == dict(info, accepted=bool(accepted[i]))``
+    (:meth:`SwarmEnv.robot_infos`).
     """
 
     observations: np.ndarray
-    """``(N, D)`` float32, the env's own array (the dict's entries are views of it); the next
-    step or reset replaces it, never writes into it."""
     action_masks: np.ndarray
-    """``(N, A)`` int8, a copy: writing into it cannot change legality."""
     reward: float
-    """The team reward of the step."""
     terminated: bool
     truncated: bool
     info: dict[str, Any]
-    """The infos shared by all robots (every key of ``infos[agent]`` but ``accepted``)."""
     accepted: np.ndarray
-    """``(N,)`` bool, a copy: robot ``i``'s request was accepted this step."""
 
 
 class ResetArrays(NamedTuple):
-    """What :meth:`SwarmEnv.reset_arrays` returns; row ``i`` is robot ``robot_i``."""
+    """What :meth:`SwarmEnv.reset_arrays` returns, as :class:`StepArrays` (no one accepted)."""
 
     observations: np.ndarray
-    """``(N, D)`` float32, the env's own array, as :attr:`StepArrays.observations`."""
     action_masks: np.ndarray
-    """``(N, A)`` int8, a copy."""
     info: dict[str, Any]
-    """The infos shared by all robots (every key of ``infos[agent]`` but ``accepted``, which
-    is false for every robot after a reset)."""
 
 
 class SwarmEnv(ParallelEnv):
@@ -86,33 +76,22 @@ class SwarmEnv(ParallelEnv):
     ## Description
 
     ``N`` robots move in the plane, linked by a **spanning tree** of communication links that
-    never breaks: every tree edge is at most ``R_range`` long at every tick, enforced by a safety
-    filter in the world and checked every tick. The tree changes only through the four local
-    operations of Khateri, Soma et al., *A Complete Set of Connectivity-aware Local Topology
-    Manipulation Operations for Robot Swarms* -- leafization L, leaf transfer LT, super
-    leafization SL and super leaf transfer SLT -- which together reach every labelled tree. Each
-    robot sees its 2-hop neighbourhood and requests operations it initiates; accepted ones lock
-    their robots, draw them toward the initiator until the new links are in range, then switch
-    the links in one tick. The team is rewarded on a target λ2 of the tree (star: maximum,
-    path: minimum) or on coverage.
+    never breaks: every tree edge is at most ``R_range`` long at every tick (a safety filter in
+    the world, checked every tick). The tree changes only through the four local operations of
+    Khateri, Soma et al. (leafization L, leaf transfer LT, super leafization SL, super leaf
+    transfer SLT), which together reach every labelled tree. Each robot sees its 2-hop
+    neighbourhood and requests operations it initiates; accepted ones lock their robots, draw
+    them together until the new links are in range, then switch the links in one tick.
 
     ## Action Space
 
-    ``Discrete(1 + K + 3 K (K - 1))`` per robot (``K = max_neighbors``, 177 for ``K = 8``); the
-    acting robot ``j`` is the initiator and ``s[k]`` the robot in its neighbour slot ``k``:
-
-    | segment   | indices                    | operation                               |
-    |-----------|----------------------------|-----------------------------------------|
-    | no-op     | 0                          | --                                      |
-    | L(k)      | 1 .. K                     | ``Leafization(j, s[k])``                |
-    | LT(l, k)  | 1 + K + p(l, k)            | ``LeafTransfer(s[l], j, s[k])``         |
-    | SL(m, k)  | 1 + K + P + p(m, k)        | ``SuperLeafization(j, s[k], (s[m],))``  |
-    | SLT(l, k) | 1 + K + 2P + p(l, k)       | ``SuperLeafTransfer(s[l], j, s[k])``    |
-
-    with ``P = K (K - 1)`` and ``p(a, b) = a (K - 1) + (b if b < a else b - 1)`` (ordered pairs
-    ``a != b``, row-major). The observation's ``action_mask`` (``int8``) is 1 exactly for the
-    actions that would be accepted if they were the step's only request; see
-    :mod:`swarm_env.env.actions` and ``docs/spaces.md``.
+    ``Discrete(1 + K + 3 K (K - 1))`` per robot (``K = max_neighbors``; 177 for ``K = 8``):
+    no-op ``0``; ``L(k)`` ``1 + k``; ``LT(l, k)`` ``1 + K + p(l, k)``; ``SL(m, k)``
+    ``1 + K + P + p(m, k)``; ``SLT(l, k)`` ``1 + K + 2P + p(l, k)``, with ``P = K (K - 1)``,
+    ``p(a, b) = a (K - 1) + (b if b < a else b - 1)`` and ``k``, ``l``, ``m`` neighbour slots
+    of the initiator (:mod:`swarm_env.env.actions`, ``docs/spaces.md``). The observation's
+    ``action_mask`` (``int8``) is 1 exactly for the actions that would be accepted if they
+    were the step's only request.
 
     ## Observation Space
 
@@ -120,19 +99,18 @@ class SwarmEnv(ParallelEnv):
     ``D = 4 + 6 K + 5 K (K - 1) + T`` (``T = 4`` task features; 336 for ``K = 8``): own
     degree, lock, leaf flag and hidden-neighbour count; per neighbour slot presence, relative
     position / ``R_range``, degree, lock, leaf; per 2-hop slot presence, relative position,
-    degree, lock; the task. Degrees are divided by ``K``. No ids, no global quantities. Slots are
-    ordered counter-clockwise by bearing from ``+x`` (ties by distance); the index table is in
-    :mod:`swarm_env.env.observations` and ``docs/spaces.md``, and ``env.layout`` decodes by name.
+    degree, lock; the task. No ids, no global quantities. Slots are ordered counter-clockwise
+    by bearing from ``+x``; :mod:`swarm_env.env.observations` and ``docs/spaces.md`` give the
+    layout, ``env.layout`` decodes it by name; ``state()`` is the global state.
 
     ## Rewards
 
-    One team reward, the same for every robot, per step::
+    One team reward, the same for every robot, per step (``docs/rewards.md``)::
 
         potential_scale * (Φ_after - Φ_before)
         - op_cost * started - reject_cost * rejected - illegal_cost * illegal - abort_cost * aborted
 
-    where Φ is the task's potential (:mod:`swarm_env.tasks`) and the counts are
-    team totals for the step. Shaping by a potential difference leaves the optimum unchanged.
+    where Φ is the task's potential (:mod:`swarm_env.tasks`) and the counts are team totals.
 
     ## Starting State
 
@@ -140,23 +118,18 @@ class SwarmEnv(ParallelEnv):
     collisions, and a uniformly random spanning tree of the ``R_range`` disk graph. An explicit
     ``initial_tree`` is realised by a seeded placement; explicit ``positions`` are used as given.
     ``reset(options={"initial_tree": ..., "positions": ...})`` overrides both for one episode;
-    ``options`` must be a mapping or ``None`` (else ``TypeError``), and other names in it are
-    ignored silently (PettingZoo's tests pass ``{"options": 1}``). Everything random is drawn
-    from ``env.np_random``, seeded by ``reset(seed=...)``: a non-negative integer or ``None``
-    (a bool or another type: ``TypeError``; a negative one: ``ValueError``).
-
-    ``reset`` checks its arguments first; refused ones raise and change nothing. A reset that
-    fails past that (an ``initial_tree`` that cannot be placed) still ends the old episode:
-    ``agents`` is empty and ``step``, ``state``, ``render`` raise ``RuntimeError`` saying the
-    last reset failed, until a reset succeeds.
+    ``options`` must be a mapping or ``None`` (else ``TypeError``); other names in it are
+    ignored. Everything random is drawn from ``env.np_random``, seeded by ``reset(seed=...)``:
+    a non-negative integer or ``None`` (a bool or another type: ``TypeError``; a negative one:
+    ``ValueError``). Refused arguments raise and change nothing; a reset that fails past them
+    (an ``initial_tree`` that cannot be placed) still ends the old episode: ``agents`` is empty
+    and ``step``, ``state``, ``render`` raise ``RuntimeError`` until a reset succeeds.
 
     ## Episode End
 
-    1. Termination: the task's target is met (``task.done``) and no operation is
-       pending. All robots terminate together.
-    2. Truncation: ``max_steps`` (alias ``max_cycles``) steps have passed without termination.
-
-    After either, ``env.agents`` is empty; call ``reset``.
+    Termination: the task's target is met (``task.done``) and no operation is pending; all
+    robots terminate together. Truncation: ``max_steps`` (alias ``max_cycles``) steps without
+    termination. After either, ``env.agents`` is empty; call ``reset``.
 
     ## Arguments
 
@@ -165,8 +138,7 @@ class SwarmEnv(ParallelEnv):
     ``R_mission = 1.5``, ``R_transfer = 1.0`` m, ``dt = 0.1`` s, 5 ticks per step, ``K = 8``,
     ``op_timeout = 10`` s, 500 steps, objective ``"lambda2"`` with target ``"max"``). An unknown
     option raises ``TypeError``; a bad value ``ValueError`` naming the field and the rule.
-    ``max_cycles``, PettingZoo's name for the episode limit, is accepted as an alias of
-    ``max_steps`` (both with different values: ``ValueError`` naming both).
+    ``max_cycles`` is an alias of ``max_steps`` (both with different values: ``ValueError``).
 
     Illegal (masked-out) actions: ``illegal_action="noop"`` ignores them, counts them in
     ``infos`` and charges ``illegal_cost``; ``"raise"`` raises ``ValueError`` naming robot,
@@ -176,16 +148,15 @@ class SwarmEnv(ParallelEnv):
     the action dict do nothing.
 
     ``infos[agent]``: ``lambda2_tree``, ``lambda2_graph``, ``coverage``, ``hull_area`` (the
-    latter three present only with ``info_metrics="full"``, or when the task needs them,
-    ``Task.metrics``; a metric not computed is absent, never NaN), ``potential``, ``ops_<c>``
-    and ``ops_<c>_total`` for ``c`` in started, committed, aborted, rejected, illegal (this
-    step / cumulative), ``n_pending``,
-    ``degree_histogram`` (``h[d]`` robots of degree ``d``, length ``N``, read-only), ``time``
-    (s), ``step``, and ``accepted`` (this robot's request was accepted this step).
+    latter three only with ``info_metrics="full"`` or when the task needs them,
+    ``Task.metrics``; absent, never NaN, otherwise), ``potential``, ``ops_<c>`` and
+    ``ops_<c>_total`` for ``c`` in started, committed, aborted, rejected, illegal (this step /
+    cumulative), ``n_pending``, ``degree_histogram`` (``h[d]`` robots of degree ``d``, length
+    ``N``, read-only), ``time`` (s), ``step``, and ``accepted`` (this robot's request was
+    accepted this step). ``step_arrays`` / ``reset_arrays`` are the same calls with arrays in
+    robot order and one shared info dict (:class:`StepArrays`, :class:`ResetArrays`).
 
-    ``step_arrays(actions)`` is the same step for an ``(N,)`` action array in robot order,
-    returning arrays and one shared info dict (:class:`StepArrays`) instead of per-agent dicts:
-    the fast path for vectorised trainers.
+    Versions: ``docs/CHANGELOG.md``.
 
     ## Example
 
@@ -194,18 +165,7 @@ class SwarmEnv(ParallelEnv):
     >>> obs, infos = env.reset(seed=42)
     >>> len(env.agents), obs["robot_0"]["action_mask"].dtype
     (15, dtype('int8'))
-    >>> actions = {a: 0 for a in env.agents}
-    >>> obs, rewards, terminations, truncations, infos = env.step(actions)
-
-    ## Version History
-
-    * v1: with more than ``K`` neighbours the non-leaf ones are visible first
-      (``slot_visibility="internal_first"``; ``"nearest"`` restores v0's slots); the robots an
-      operation re-attaches are drawn to their new partner ``k`` instead of the initiator, and
-      ``j``, ``k`` to each other; repulsion radius 0.4 m (was 0.5, ``0.4 R_transfer`` in
-      general). Together these let a star of 120 robots form at the 15-robot distances. The
-      ``StarScaled`` preset also scales ``op_timeout`` with the distances.
-    * v0: initial version.
+    >>> obs, rewards, terminations, truncations, infos = env.step({a: 0 for a in env.agents})
     """
 
     metadata = {
@@ -217,14 +177,11 @@ class SwarmEnv(ParallelEnv):
 
     def __init__(self, config: SwarmConfig | None = None, **options: Any) -> None:
         if config is None:
-            config = _config_from(options)
-        else:
-            if not isinstance(config, SwarmConfig):
-                raise TypeError(f"config must be a SwarmConfig, got {type(config).__name__}")
-            if options:
-                options = _resolve_aliases(options)
-                _check_option_names(options)
-                config = dataclasses.replace(config, **options)
+            config = SwarmConfig(**_options(options))
+        elif not isinstance(config, SwarmConfig):
+            raise TypeError(f"config must be a SwarmConfig, got {type(config).__name__}")
+        elif options:
+            config = dataclasses.replace(config, **_options(options))
         self.config = config
         self.render_mode = config.render_mode
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / config.step_duration}
@@ -300,37 +257,24 @@ class SwarmEnv(ParallelEnv):
     def reset(
         self, seed: int | None = None, options: Mapping[str, Any] | None = None
     ) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, Any]]]:
-        """Start an episode; ``options`` may set ``initial_tree`` and ``positions`` for it.
-
-        ``seed``: a non-negative integer or ``None``; ``options``: a mapping or ``None`` (other
-        names in it are ignored). Bad arguments raise (``TypeError`` / ``ValueError`` naming
-        them) and change nothing; a reset that fails later ends the old episode (see the class
-        docstring, Starting State).
-        """
+        """Start an episode; ``options`` may set ``initial_tree`` and ``positions`` for it
+        (class docstring, Starting State)."""
         self._reset(seed, options)
         return self._obs_dict(), self._infos()
 
     def reset_arrays(
         self, seed: int | None = None, options: Mapping[str, Any] | None = None
     ) -> ResetArrays:
-        """:meth:`reset` with arrays in robot order instead of per-agent dicts.
-
-        The same reset (the same draws, state and rendering); ``observations[i]`` and
-        ``action_masks[i]`` are ``obs["robot_i"]``'s entries and ``infos["robot_i"] ==
-        dict(info, accepted=False)`` (:meth:`robot_infos` with no robot accepted). See
-        :class:`ResetArrays`.
-        """
+        """:meth:`reset` (the same draws, state and rendering) returning :class:`ResetArrays`."""
         self._reset(seed, options)
         return ResetArrays(self._obs, self._mask.copy(), self._shared_info())
 
     def _reset(self, seed: int | None, options: Mapping[str, Any] | None) -> None:
-        """The reset itself; :meth:`reset` and :meth:`reset_arrays` package its result.
-
-        The arguments are checked first: refused ones raise and change nothing. Past that the
-        old episode is over; if the new one cannot be built (a placement that fails), the env
-        is left without an episode and refuses ``step`` until a reset succeeds.
-        """
-        seed = _check_seed(seed)
+        """The reset of :meth:`reset` and :meth:`reset_arrays` (arguments checked first)."""
+        if seed is not None:
+            seed = as_int(seed, "seed must be a non-negative integer or None")
+            if seed < 0:
+                raise ValueError(f"seed must be a non-negative integer or None, got {seed}")
         cfg = self._episode_config(options)
         self.agents = []
         self._world = None
@@ -347,11 +291,8 @@ class SwarmEnv(ParallelEnv):
             self.render()
 
     def _episode_config(self, options: Mapping[str, Any] | None) -> SwarmConfig:
-        """The config of the next episode: ``self.config`` with the recognised reset options.
-
-        Other option names are ignored without a word: PettingZoo's own tests pass
-        ``options={"options": 1}``, and a warning on every such reset is noise.
-        """
+        """``self.config`` with the recognised reset options (others are ignored silently:
+        PettingZoo's own tests pass ``options={"options": 1}``)."""
         if options is None:
             return self.config
         if not isinstance(options, Mapping):
@@ -370,9 +311,7 @@ class SwarmEnv(ParallelEnv):
         tree, positions = self._initial_state(cfg, rng, self.world_params)
 
         self._scheduler.reset(tree)
-        self._world = World(
-            self.world_params, positions, self._scheduler.edges
-        )
+        self._world = World(self.world_params, positions, self._scheduler.edges)
         self._steps = 0
         self._totals = dict.fromkeys(_COUNTERS, 0)
         self._counts = dict.fromkeys(_COUNTERS, 0)
@@ -405,32 +344,12 @@ class SwarmEnv(ParallelEnv):
         )
 
     def step_arrays(self, actions: np.ndarray) -> StepArrays:
-        """:meth:`step` with arrays in robot order instead of per-agent dicts.
+        """``step({f"robot_{i}": actions[i] for i in range(N)})`` for an ``(N,)`` integer array
+        (the same validation, draws, counters and rendering), returning :class:`StepArrays`.
 
-        The same step as ``step({f"robot_{i}": actions[i] for i in range(N)})``: the same
-        validation, illegal-action handling, random draws, counters and rendering; only the
-        containers differ. For vectorised trainers, which want arrays anyway.
-
-        Parameters
-        ----------
-        actions : (N,) integer array
-            ``actions[i]`` is robot ``robot_i``'s action (``0`` = no-op).
-
-        Returns
-        -------
-        StepArrays
-            ``(observations, action_masks, reward, terminated, truncated, info, accepted)``;
-            see :class:`StepArrays` for how they map to :meth:`step`'s dicts.
-
-        Raises
-        ------
-        ValueError
-            ``actions`` is not of shape ``(N,)``, a value is outside ``0 .. A - 1``, or (with
-            ``illegal_action="raise"``) an action is masked out.
-        TypeError
-            ``actions`` is not of an integer dtype (bools and floats included).
-        RuntimeError
-            Called before :meth:`reset` or after the episode ended.
+        Raises ``ValueError`` for a shape other than ``(N,)`` or a value outside ``0 .. A - 1``,
+        ``TypeError`` for a non-integer dtype (bools included), ``RuntimeError`` outside an
+        episode, and as :meth:`step` for illegal actions.
         """
         self._check_running("step_arrays")
         a = np.asarray(actions)
@@ -456,12 +375,8 @@ class SwarmEnv(ParallelEnv):
 
     @staticmethod
     def robot_infos(info: Mapping[str, Any], accepted: np.ndarray) -> list[dict[str, Any]]:
-        """One info dict per robot from the shared ``info`` and the ``accepted`` flags.
-
-        ``infos[agent]`` of :meth:`step` and :meth:`reset` is built by this, in robot order;
-        each robot gets its own dict (the values shared, as ``degree_histogram``, are not
-        copied).
-        """
+        """One info dict per robot, in robot order (as :meth:`step` builds ``infos``); the dicts
+        are distinct, their values (``degree_histogram``) shared."""
         # Copies of two templates: cheaper than building each robot's dict from ``info``.
         yes, no = dict(info, accepted=True), dict(info, accepted=False)
         return [(yes if acc else no).copy() for acc in accepted.tolist()]
@@ -472,19 +387,14 @@ class SwarmEnv(ParallelEnv):
             raise RuntimeError(f"{name}() called after the episode ended; call reset() first")
 
     def _advance(self, act: np.ndarray) -> tuple[float, bool, bool]:
-        """The step itself, for valid ``(N,)`` int64 actions ``act`` (overwritten).
-
-        Updates the state (observations, masks, accepted flags, counters; ``agents`` emptied at
-        the episode's end) and renders in ``"human"`` mode; returns ``(reward, terminated,
-        truncated)``. :meth:`step` and :meth:`step_arrays` differ only in how they read
-        ``act`` and package the result.
-        """
+        """The step of :meth:`step` and :meth:`step_arrays` for valid ``(N,)`` int64 actions
+        ``act`` (overwritten); returns ``(reward, terminated, truncated)``."""
         cfg = self.config
         codec = self.codec
 
         # Illegal (masked-out) requests: refused before scheduling.
-        legal = np.empty(self.n, np.bool_)
-        n_illegal = _screen(self._mask, act, legal)
+        legal = self._mask[np.arange(self.n), act] != 0
+        n_illegal = self.n - int(np.count_nonzero(legal))
         if n_illegal:
             if cfg.illegal_action == "raise":
                 j = int(np.argmin(legal))
@@ -569,9 +479,8 @@ class SwarmEnv(ParallelEnv):
     def render(self, mode: str | None = None) -> np.ndarray | None:
         """``"rgb_array"``: an ``uint8`` ``H x W x 3`` frame; ``"human"``: draw in a window.
 
-        The mode is the env's ``render_mode``, fixed at construction. ``mode`` is accepted
-        for wrappers that still pass one (``env.render(mode)``, as gym did): it must be
-        ``None`` or equal to ``render_mode``, else ``ValueError`` naming both.
+        The mode is ``render_mode``, fixed at construction; ``mode`` (gym's old argument) must
+        be ``None`` or equal to it, else ``ValueError`` naming both.
         """
         if mode is not None and mode != self.render_mode:
             raise ValueError(
@@ -605,59 +514,56 @@ class SwarmEnv(ParallelEnv):
     @property
     def tree(self) -> Tree:
         """The current communication tree."""
-        self._require_reset()
+        self._check_world(None)
         return self._scheduler.tree
 
     @property
     def positions(self) -> np.ndarray:
         """Copy of the ``(N, 2)`` robot positions (m)."""
-        self._require_reset()
+        self._check_world(None)
         return self._positions.copy()
 
     @property
     def locked(self) -> np.ndarray:
         """Copy of the ``(N,)`` bool array of robots locked by pending operations."""
-        self._require_reset()
+        self._check_world(None)
         return self._scheduler.locked.copy()
 
     @property
     def pending(self) -> tuple[Operation, ...]:
         """The pending operations, oldest first."""
-        self._require_reset()
+        self._check_world(None)
         return tuple(self._scheduler.pending)
 
     @property
     def slots(self) -> np.ndarray:
         """Copy of the ``(N, K)`` neighbour-slot array (sentinel ``N`` for empty slots)."""
-        self._require_reset()
+        self._check_world(None)
         return self._slots.copy()
 
     @property
     def last_commits(self) -> tuple[Operation, ...]:
         """Operations committed during the last step, in commit order."""
-        self._require_reset()
+        self._check_world(None)
         return self._last_commits
 
     @property
     def last_aborts(self) -> tuple[Operation, ...]:
         """Operations aborted during the last step."""
-        self._require_reset()
+        self._check_world(None)
         return self._last_aborts
 
     @property
     def time(self) -> float:
         """Simulated time (s) since reset."""
-        self._require_reset()
+        self._check_world(None)
         return self._world.time
 
     @property
     def world(self) -> World:
         """The kinematic world (for tools and tests; mutate it at your own risk)."""
-        self._require_reset()
-        return self._world
-
-    def _require_reset(self) -> None:
         self._check_world(None)
+        return self._world
 
     def _check_world(self, name: str | None) -> None:
         """Raise ``RuntimeError`` if there is no episode state (no reset yet, or the last one
@@ -679,8 +585,7 @@ class SwarmEnv(ParallelEnv):
     def _initial_state(
         cfg: SwarmConfig, rng: np.random.Generator, params: WorldParams
     ) -> tuple[Tree, np.ndarray]:
-        """The episode's tree and positions; ``params`` is ``cfg.world_params()`` (kept by the
-        env: deriving it again at every reset costs more than drawing a small swarm)."""
+        """The episode's tree and positions; ``params`` is ``cfg.world_params()``."""
         n, spec, pos = cfg.n_robots, cfg.initial_tree, cfg.positions
         tree: Tree | None
         if isinstance(spec, Tree):
@@ -850,18 +755,6 @@ def observe_swarm(
 
 
 @njit(cache=True)
-def _screen(mask: np.ndarray, act: np.ndarray, legal: np.ndarray) -> int:
-    """Fill ``legal[i] = mask[i, act[i]] != 0``; return how many are not."""
-    bad = 0
-    for i in range(act.size):
-        ok = mask[i, act[i]] != 0
-        legal[i] = ok
-        if not ok:
-            bad += 1
-    return bad
-
-
-@njit(cache=True)
 def _request_args(
     req: np.ndarray,
     act: np.ndarray,
@@ -910,36 +803,9 @@ def _disk_graph_lambda2(positions: np.ndarray, radius: float) -> float:
     return float(algebraic_connectivity_of(w))
 
 
-def _check_seed(seed: Any) -> int | None:
-    """``seed`` as a non-negative ``int`` (numpy integers too), or ``None``; raise otherwise."""
-    if seed is None:
-        return None
-    if isinstance(seed, bool | np.bool_):
-        raise TypeError(f"seed must be a non-negative integer or None, got the bool {seed!r}")
-    try:
-        value = operator.index(seed)
-    except TypeError:
-        raise TypeError(
-            f"seed must be a non-negative integer or None, got {seed!r} of type "
-            f"{type(seed).__name__}"
-        ) from None
-    if value < 0:
-        raise ValueError(f"seed must be a non-negative integer or None, got {value}")
-    return value
-
-
-def _check_option_names(options: Mapping[str, Any]) -> None:
-    names = {f.name for f in dataclasses.fields(SwarmConfig)}
-    unknown = sorted(set(options) - names)
-    if unknown:
-        raise TypeError(
-            f"unknown SwarmConfig option(s) {unknown}; valid options are {sorted(names)}"
-        )
-
-
-def _resolve_aliases(options: Mapping[str, Any]) -> dict[str, Any]:
-    """``options`` with ``max_cycles`` (PettingZoo's name for the episode limit) read as
-    ``max_steps``; both with different values raise ``ValueError`` naming both."""
+def _options(options: Mapping[str, Any]) -> dict[str, Any]:
+    """``options`` with the alias ``max_cycles`` read as ``max_steps``; ``TypeError`` on an
+    unknown name, ``ValueError`` if both are given and differ."""
     out = dict(options)
     if "max_cycles" in out:
         cycles = out.pop("max_cycles")
@@ -949,21 +815,16 @@ def _resolve_aliases(options: Mapping[str, Any]) -> dict[str, Any]:
                 "max_cycles is another name for max_steps; give one of them"
             )
         out["max_steps"] = cycles
+    names = {f.name for f in dataclasses.fields(SwarmConfig)}
+    unknown = sorted(set(out) - names)
+    if unknown:
+        raise TypeError(
+            f"unknown SwarmConfig option(s) {unknown}; valid options are {sorted(names)}"
+        )
     return out
 
 
-def _config_from(options: Mapping[str, Any]) -> SwarmConfig:
-    options = _resolve_aliases(options)
-    _check_option_names(options)
-    return SwarmConfig(**options)
-
-
 def parallel_env(config: SwarmConfig | None = None, **options: Any) -> SwarmEnv:
-    """Build a :class:`SwarmEnv` from a :class:`SwarmConfig` and/or its fields as keywords.
-
-    ``parallel_env(n_robots=30, target="min")`` builds ``SwarmConfig(n_robots=30,
-    target="min")``; ``parallel_env(config=cfg, max_steps=100)`` overrides fields of ``cfg``.
-    ``max_cycles`` (PettingZoo's name) is an alias of ``max_steps``; both with different values
-    raise ``ValueError``. An unknown keyword raises ``TypeError`` naming it.
-    """
+    """A :class:`SwarmEnv` from a :class:`SwarmConfig` and/or its fields as keywords
+    (``parallel_env(config=cfg, max_steps=100)`` overrides fields of ``cfg``)."""
     return SwarmEnv(config, **options)

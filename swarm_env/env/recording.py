@@ -76,33 +76,12 @@ def _write_gif(images: list[Any], path: Path, fps: float) -> None:
 
 
 def save_frames_gif(frames: Iterable[np.ndarray], path: str | Path, fps: float = 10) -> Path:
-    """Write RGB frames as a looping GIF.
+    """Write ``uint8`` ``(H, W, 3)`` frames, all one size (at least one), as a looping GIF at
+    ``path`` (parent directories must exist); return ``path``.
 
-    Parameters
-    ----------
-    frames : iterable of ndarray
-        ``uint8`` arrays of shape ``(H, W, 3)``, all the same size; at least one.
-    path : str or Path
-        Output file (any suffix; conventionally ``.gif``). Parent directories must exist.
-    fps : float
-        Frames per second, > 0. GIF delays are whole hundredths of a second, so the delay is
-        ``1/fps`` rounded to 10 ms (at least 10 ms; many viewers slow delays under 20 ms).
-
-    Returns
-    -------
-    Path
-        ``path``.
-
-    Raises
-    ------
-    ValueError
-        If there are no frames, a frame is not ``(H, W, 3)`` uint8, frame sizes differ, or
-        ``fps`` is not positive.
-
-    Notes
-    -----
-    Pillow stores consecutive identical frames once with their delays added, so the file
-    may hold fewer frames than given; the timing is unchanged.
+    The delay is ``1/fps`` rounded to 10 ms, at least 10 ms (GIF stores hundredths of a
+    second); Pillow merges consecutive identical frames, adding their delays. ``ValueError``
+    for no frames, a bad frame, frames of different sizes or ``fps`` not positive.
     """
     rate = _check_fps(fps)
     out = Path(path)
@@ -120,7 +99,7 @@ def save_frames_gif(frames: Iterable[np.ndarray], path: str | Path, fps: float =
 
 
 def _mp4_writer(path: Path, fps: float) -> Any:
-    """An imageio writer for MP4, or RuntimeError naming what is missing."""
+    """An imageio MP4 writer, or ``RuntimeError`` naming what to install."""
     if importlib.util.find_spec("imageio") is None:
         raise RuntimeError(
             "writing MP4 needs imageio with an FFmpeg or PyAV plugin "
@@ -196,43 +175,16 @@ def record_episode(
     fps: float | None = None,
     size: int | None = None,
 ) -> Path:
-    """Play one episode and write it as a GIF or MP4.
+    """Play one episode of ``env`` (reset with ``seed``) and write it to ``path``; return it.
 
-    Parameters
-    ----------
-    env : SwarmEnv
-        A parallel swarm env (``reset`` / ``step`` / ``agents``); it is reset with ``seed``.
-        Frames are drawn with :func:`~swarm_env.env.render.render_frame` on ``env.unwrapped``,
-        so any ``render_mode`` works.
-    policy : callable, object with ``act``, or None
-        ``policy(observations) -> actions`` with dicts keyed by agent (the observations are
-        the env's ``{"observation", "action_mask"}`` dicts), or an object whose ``act`` method
-        does that. ``None`` plays uniformly random legal actions, seeded by ``seed``.
-    path : str or Path
-        Output file; the suffix ``.gif`` or ``.mp4`` picks the format.
-    seed : int, optional
-        Passed to ``env.reset(seed=seed)`` (and seeds the random policy).
-    max_steps : int, optional
-        Stop after this many steps even if the episode goes on (``None``: until every agent
-        is done -- the env truncates at its own ``max_steps``).
-    fps : float, optional
-        Frames per second of the file; default the env's ``metadata["render_fps"]``, else 10.
-    size : int, optional
-        Frame side in pixels (default :data:`~swarm_env.env.render.FRAME_SIZE`).
-
-    Returns
-    -------
-    Path
-        ``path``, written.
-
-    Raises
-    ------
-    ValueError
-        On an unknown suffix, a non-positive ``fps`` or ``max_steps``.
-    RuntimeError
-        For ``.mp4`` without an imageio video plugin (raised before the episode is played).
-    TypeError
-        If ``policy`` is of none of the accepted kinds.
+    ``policy``: ``policy(observations) -> actions`` (dicts keyed by agent), an object with
+    such an ``act`` method, or ``None`` for uniformly random legal actions seeded by ``seed``.
+    Frames are :func:`~swarm_env.env.render.render_frame` of ``env.unwrapped`` (any
+    ``render_mode``), ``size`` pixels square (default ``FRAME_SIZE``), at ``fps`` (default
+    ``metadata["render_fps"]``, else 10). ``max_steps`` stops early (``None``: until the episode
+    ends). ``ValueError`` for a suffix other than ``.gif`` / ``.mp4``, a bad ``fps`` or
+    ``max_steps``; ``TypeError`` for another kind of policy; ``RuntimeError`` for ``.mp4``
+    without an imageio video plugin (before playing).
     """
     out = Path(path)
     suffix = out.suffix.lower()

@@ -3,40 +3,32 @@
 
 Contract
 --------
-* The scheduler holds the tree in one place: :attr:`Scheduler.tree` (the
-  :class:`~swarm_env.topology.tree.Tree`), :attr:`Scheduler.edges` (``(N-1, 2)`` int64, the
-  world's edge list: a commit replaces each removed edge's row by the edge that takes its
-  place) and :attr:`Scheduler.arrays` (the :class:`~swarm_env.env.observations.TreeArrays` of
-  ``edges``, rebuilt on first use after a commit). :meth:`Scheduler.reset` starts an episode.
-* :meth:`Scheduler.submit` resolves one step's requests **in the order given** (the env passes
-  them in a seeded random order). A request is accepted when every robot its operation involves
-  (``Operation.involved``: the initiator ``j``, ``k`` and every re-attached robot) is free
-  (:func:`~swarm_env.env.actions.locks_free`); it then becomes pending and its robots are
-  locked. The caller guarantees each request is legal on the current tree (the action mask), so
-  the only reason to reject is a robot locked earlier in the same step.
+* The scheduler holds the tree in one place: :attr:`Scheduler.tree`, :attr:`Scheduler.edges`
+  (``(N-1, 2)`` int64, the world's edge list: a commit replaces each removed edge's row by the
+  edge that takes its place) and :attr:`Scheduler.arrays` (the
+  :class:`~swarm_env.env.observations.TreeArrays` of ``edges``, rebuilt after a commit).
+* :meth:`Scheduler.submit` resolves one step's requests **in the order given**. A request is
+  accepted when every robot of ``Operation.involved`` is free
+  (:func:`~swarm_env.env.actions.locks_free`); it becomes pending and its robots are locked.
+  The caller guarantees each request is legal on the current tree (the action mask), so the
+  only reason to reject is a robot locked earlier in the same step.
 * :meth:`Scheduler.run` advances the world some ticks. After every tick it commits each pending
-  operation whose added edges are all at most ``commit_length`` long -- its edges switch in
-  that one tick, in :attr:`Scheduler.edges` and in the world (``World.set_edges``) -- and
-  aborts every other one that has been pending for ``timeout_ticks`` ticks. Both release the
-  operation's locks. :attr:`Scheduler.tree` is rewired once at the end of the run, every
-  commit checked by ``Operation.check`` first (see the class notes for why the tree before the
-  run is the one to check it on).
-* Invariants (tested): the locked set is exactly the union of the pending operations' involved
-  sets; pending operations lock disjoint robot sets, and since every robot whose link set an
-  operation changes is locked, a pending operation stays valid while others commit -- the commit
-  re-checks it and a failure is reported as a scheduler bug.
+  operation whose added edges are all at most ``commit_length`` long (its edges switch in that
+  tick, in :attr:`Scheduler.edges` and in the world) and aborts every other one pending for
+  ``timeout_ticks`` ticks; both release the locks. :attr:`Scheduler.tree` is rewired once at
+  the end of the run, every commit checked by ``Operation.check`` first.
+* Invariants (tested): the locked set is the union of the pending operations' involved sets,
+  which are disjoint; a pending operation stays valid while others commit (a failed re-check
+  is reported as a scheduler bug).
 * ``attract_pairs()``: ``(M, 2)`` int64 rows ``(robot, anchor)``; the world draws each robot
-  toward its anchor. Every pending operation with initiator ``j`` and new partner ``k`` (the
-  robot every added edge ends at: ``k`` of L, LT, SL and SLT) contributes, in this order, one
-  row ``(p, k)`` per re-attached robot ``p`` (L and SL: ``N_j`` minus ``k`` and the kept
-  branch, ascending; LT and SLT: ``l``), then ``(k, j)`` and ``(j, k)``: one row per involved
-  robot. (Drawing each robot to the robot it will link to is what lets a large group join a
-  hub that is already crowded with leaves -- measured, ``docs/baselines.md``.)
+  toward its anchor. Every pending operation with initiator ``j`` and new partner ``k`` (where
+  every added edge ends) contributes, in this order, ``(p, k)`` per re-attached robot ``p``
+  (L and SL: ``N_j`` minus ``k`` and the kept branch, ascending; LT and SLT: ``l``), then
+  ``(k, j)`` and ``(j, k)``: one row per involved robot.
 
-The footprint of a request (involved robots, removed and added edges) is computed by a compiled
-loop from the tree's CSR adjacency (:func:`_footprint`), tested against the operation's own
-``involved``, ``removed_edges`` and ``added_edges``; acceptance, the per-tick commit test and the
-bookkeeping of the pending operations' flat arrays are compiled loops too.
+A request's footprint (involved robots, removed and added edges) is computed by a compiled loop
+from the CSR adjacency (:func:`_footprint`, tested against the operation's own); acceptance,
+the commit test and the pending operations' flat arrays are compiled loops too.
 """
 
 from __future__ import annotations
@@ -58,7 +50,7 @@ _I64 = np.int64
 
 
 class _Rows(NamedTuple):
-    """The pending operations' flat arrays (class notes); ``*_owner`` index :attr:`pending`."""
+    """The pending operations' flat arrays; ``*_owner`` index :attr:`Scheduler.pending`."""
 
     attract: np.ndarray  # (M, 2) (robot, anchor), one row per involved robot
     att_owner: np.ndarray
@@ -74,41 +66,16 @@ def _no_rows() -> _Rows:
 
 
 class Scheduler:
-    """Locks, pending operations and the tree of one swarm.
+    """Locks, pending operations (``pending``, oldest first; ``locked`` ``(N,)`` bool) and the
+    tree of ``n`` robots; an operation aborts after ``timeout_ticks`` and commits when its added
+    edges are at most ``commit_length`` long (``R_range - commit_margin``).
 
-    Parameters
-    ----------
-    n : int
-        Number of robots.
-    timeout_ticks : int
-        Ticks after which an uncommitted operation aborts.
-    commit_length : float
-        An operation commits when all its added edges are at most this long
-        (``R_range - commit_margin``).
-
-    Attributes
-    ----------
-    pending : list of Operation
-        The pending operations, oldest first.
-    locked : (N,) bool array
-    tick_count : int
-        Ticks since :meth:`reset`.
-
-    Notes
-    -----
-    Besides :attr:`pending`, the scheduler keeps flat arrays over all pending operations --
-    attraction rows (one per involved robot, so their first column is the locked set), added
-    and removed edges (row ``i`` of one replaces row ``i`` of the other), each row with the
-    index of its operation, and start ticks -- appended to on acceptance and compressed on
-    commit/abort, so a tick costs compiled loops over them and no Python loop over the pending
-    operations.
-
-    The operations that commit in one run are applied to :attr:`tree` together: no request is
-    accepted during a run, so they are pending together, their involved sets are disjoint and
-    every robot whose links an operation changes (and whose adjacency its ``check`` reads) is
-    involved. Each one's ``check`` on the tree before the run is therefore its check on the
-    tree just before it in commit order, and the rewired tree equals applying them one by one
-    with ``Operation.apply`` (tested).
+    Besides :attr:`pending` it keeps flat arrays over all pending operations (:class:`_Rows`),
+    appended to on acceptance and compressed on commit/abort. The operations that commit in one
+    run are applied to :attr:`tree` together: no request is accepted during a run and their
+    involved sets (every robot whose links change or whose adjacency ``check`` reads) are
+    disjoint, so each one's ``check`` on the tree before the run is its check in commit order,
+    and the rewired tree equals applying them one by one (tested).
     """
 
     def __init__(self, n: int, timeout_ticks: int, commit_length: float) -> None:
@@ -144,12 +111,9 @@ class Scheduler:
     def submit(
         self, robots: np.ndarray, codes: np.ndarray, first: np.ndarray, second: np.ndarray
     ) -> np.ndarray:
-        """Resolve requests in the given order; return a bool array, ``True`` where accepted.
-
-        ``robots[i]`` requests operation kind ``codes[i]`` on robots ``first[i]`` and
-        ``second[i]`` (``second`` unused by L). Every request must be legal on :attr:`tree`
-        with the locks as they were at the start of the step.
-        """
+        """Resolve requests in the given order (``robots[i]`` requests kind ``codes[i]`` on
+        robots ``first[i]``, ``second[i]``; each legal on :attr:`tree` at the step's start);
+        return a bool array, ``True`` where accepted."""
         if len(robots) == 0:
             return np.zeros(0, bool)
         a = self.arrays
@@ -169,14 +133,10 @@ class Scheduler:
         return self._rows.attract
 
     def run(self, world: Any, ticks: int) -> tuple[list[Operation], list[Operation]]:
-        """Advance ``world`` by ``ticks`` ticks with the pending operations' attraction,
-        committing and aborting after every tick (module contract).
-
-        ``world`` is a :class:`~swarm_env.world.world.World`: its ``advance`` runs several
-        ticks in one call and stops after a tick in which an operation became ready; the
-        calls stop where the earliest pending operation is due, too. Returns ``(committed
-        operations in commit order, aborted operations)``.
-        """
+        """Advance the :class:`~swarm_env.world.world.World` ``ticks`` ticks, committing and
+        aborting after every tick (module contract); return ``(commits in commit order,
+        aborts)``. ``World.advance`` stops after a tick in which an operation became ready, and
+        each call stops where the earliest pending operation is due."""
         commits: list[Operation] = []
         aborts: list[Operation] = []
         switched: list[list[Any]] = [[], []]  # the commits' removed and added edges
@@ -251,12 +211,10 @@ def _footprint(
     removed: np.ndarray,
     added: np.ndarray,
 ) -> int:
-    """``Operation.involved``, ``removed_edges`` and ``added_edges`` of the legal request
-    ``(code, j, x, y)`` (``x``, ``y``: its first / second slot robots) on the tree with CSR
-    adjacency ``indptr``, ``nbrs``, written into ``inv`` (``j``, ``k``, then the re-attached
-    robots) and, as sorted pairs, ``removed[i]`` / ``added[i]`` (the edge of re-attached robot
-    ``inv[2 + i]``: ``removed[i]`` is the one ``added[i]`` replaces). Returns ``len(inv)``; it
-    has ``len(inv) - 2`` edges."""
+    """``Operation.involved`` (into ``inv``: ``j``, ``k``, the re-attached robots),
+    ``removed_edges`` and ``added_edges`` (sorted pairs; ``removed[i]`` is the edge of
+    ``inv[2 + i]`` that ``added[i]`` replaces) of the legal request ``(code, j, x, y)`` on the
+    CSR tree ``indptr``, ``nbrs``. Returns the number of involved robots."""
     inv[0] = j
     if code == LT or code == SLT:
         k, c = y, 1
@@ -288,12 +246,9 @@ def _accept(
     ys: np.ndarray,
     owner: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:meth:`Scheduler.submit`'s loop: lock (in ``locked``) the robots of each request in turn
-    whose robots are all free. Returns ``(accepted, attract rows, their owners, removed edges,
-    added edges, their owners)`` of the accepted requests, owners numbered from ``owner``.
-
-    Each robot is locked at most once, so the involved sets, edges and rows of the accepted
-    requests total at most ``n`` each."""
+    """:meth:`Scheduler.submit`'s loop: lock the robots of each request in turn whose robots
+    are all free; return ``accepted`` and the new rows of :class:`_Rows` but the start ticks
+    (owners numbered from ``owner``). Each robot is locked at most once: at most ``n`` rows."""
     n = locked.size
     n_locked = np.zeros(n, np.int64)
     for u in range(n):
@@ -357,12 +312,10 @@ def _settle(
     edges: np.ndarray,
     rows: tuple,  # type: ignore[type-arg]
 ) -> tuple:  # type: ignore[type-arg]
-    """After a tick: the operations' state (:func:`_check`; empty, and nothing else changed,
-    when none is ready or due); the robots of those that end unlocked (the attraction rows'
-    first column is each operation's involved set), the committed ones' removed edges replaced
-    by their added ones in the edge list ``edges``, the ended ones' rows dropped. Returns
-    ``(state, removed, added, rows)``: the committed operations' edges, in row order, and the
-    kept rows (the fields of :class:`_Rows`)."""
+    """After a tick: unlock the robots of the operations that end (:func:`_check`), switch the
+    committed ones' edges in ``edges`` and drop the ended ones' rows. Returns ``(state,
+    committed removed edges, committed added edges, kept rows)``; ``state`` is empty and
+    nothing changes when none is ready or due."""
     attract, att_owner, removed, added, add_owner, start = rows
     state = np.empty(start.size, np.int64)
     none = np.empty((0, 2), np.int64)
@@ -383,7 +336,7 @@ def _settle(
 @njit(cache=True)
 def _replace_rows(edges: np.ndarray, removed: np.ndarray, added: np.ndarray, n: int) -> None:
     """Replace the row of ``edges`` that holds ``removed[i]`` by ``added[i]``, for every ``i``
-    (rows and pairs sorted; only rows whose first robot starts a removed edge are compared)."""
+    (rows and pairs sorted)."""
     starts = np.zeros(n, np.bool_)
     for i in range(removed.shape[0]):
         starts[removed[i, 0]] = True
@@ -409,9 +362,8 @@ def _check(
     limit2: float,
     state: np.ndarray,
 ) -> bool:
-    """Fill ``state``: 1 where every added edge of the operation is within ``sqrt(limit2)``
-    (ready), else 2 where it has been pending ``timeout`` ticks (due), else 0; return whether
-    any operation is ready or due."""
+    """Fill ``state`` per operation: 1 ready (every added edge within ``sqrt(limit2)``), else 2
+    due (pending ``timeout`` ticks), else 0; return whether any is ready or due."""
     state[:] = 1
     for e in range(added.shape[0]):
         u = added[e, 0]

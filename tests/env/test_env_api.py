@@ -405,9 +405,10 @@ def _ref_hop2(slots: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("visibility", ["internal_first", "nearest"])
 @pytest.mark.parametrize("K", [2, 3, 8])
 def test_slots_follow_the_documented_rule(K: int, visibility: str) -> None:
+    from oracles.env_observations import two_hop_slots
     from strategies import decode_prufer
 
-    from swarm_env.env.observations import neighbor_slots, two_hop_slots
+    from swarm_env.env.observations import neighbor_slots
 
     rng = np.random.default_rng(K)
     for trial in range(12):
@@ -535,7 +536,9 @@ def test_relative_degrees_decode_exactly() -> None:
     env = parallel_env(n_robots=tree.n, initial_tree=tree, positions=pos,
                        degree_encoding="relative")  # fmt: skip
     obs, _ = env.reset(seed=0)
-    from swarm_env.env.observations import neighbor_slots, two_hop_slots
+    from oracles.env_observations import two_hop_slots
+
+    from swarm_env.env.observations import neighbor_slots
 
     slots, back = neighbor_slots(TreeArrays.from_tree(tree), env.positions, 8)
     deg_ext = np.append(tree.degrees(), 0)  # the sentinel N has degree 0
@@ -721,11 +724,8 @@ def test_compiled_request_gathers_match_the_mask_and_the_codec() -> None:
         act = sample_masked(rng, masks.astype(bool))
         wild = rng.random(12) < 0.3  # any action, legal or not
         act[wild] = rng.integers(0, codec.n_actions, int(wild.sum()))
-        legal = np.empty(12, bool)
-        bad = pe._screen(masks, act, legal)
-        assert bad == int(np.sum(masks[np.arange(12), act] == 0))
-        n_bad += bad
-        np.testing.assert_array_equal(legal, masks[np.arange(12), act] != 0)
+        legal = masks[np.arange(12), act] != 0
+        n_bad += int(np.sum(~legal))
         act[~legal] = 0
         req = rng.permutation(np.flatnonzero(act))
         got = pe._request_args(req, act, env._slots, codec.kind, codec.first, codec.second)

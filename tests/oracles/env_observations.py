@@ -14,12 +14,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm_env.env.observations import (
-    ObservationLayout,
-    TreeArrays,
-    _encode,
-    two_hop_slots,
-)
+from swarm_env.env.observations import ObservationLayout, TreeArrays, _encode, _skip_table
+
+
+def two_hop_slots(slots: np.ndarray, back: np.ndarray) -> np.ndarray:
+    """``(N, K, K-1)`` 2-hop slots: for each neighbour slot, that neighbour's slots minus self
+    (``back``: the second result of ``neighbor_slots``)."""
+    N, K = slots.shape
+    ext = np.empty((N + 1, K), np.int64)
+    ext[:N] = slots
+    ext[N] = N
+    idx = np.take(_skip_table(K), back, axis=0)  # (N, K, K-1) positions in the neighbour's list
+    idx += slots[:, :, None] * K
+    return np.take(ext, idx)
 
 
 def tree_arrays(n: int, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
