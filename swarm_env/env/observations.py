@@ -24,28 +24,13 @@ order is total and id-free. Internally the slot array is ``(N, K)`` int64 with t
 in empty slots.
 
 **Observation** (``float32``): the fields of :class:`ObservationLayout`, each a contiguous slice
-of the vector, in this order (``K = max_neighbors``; ``enc`` is the degree encoding below;
-positions are relative to the observing robot in units of ``R_range``; absent slots are all
-zero):
-
-================  ==================  ==============================================  ==========
-field             shape               meaning                                         range
-================  ==================  ==============================================  ==========
-``self_degree``   ``()``              enc(own tree degree)                            [0, enc(N-1)]
-``self_locked``   ``()``              1 if locked in a pending operation              {0, 1}
-``self_leaf``     ``()``              1 if degree 1                                   {0, 1}
-``self_hidden``   ``()``              enc(neighbours beyond the K slots)              [0, enc(N-1)]
-``nbr_present``   ``(K,)``            1 if the slot holds a neighbour                 {0, 1}
-``nbr_degree``    ``(K,)``            enc(neighbour's degree)                         [0, enc(N-1)]
-``nbr_locked``    ``(K,)``            neighbour locked                                {0, 1}
-``nbr_leaf``      ``(K,)``            neighbour is a leaf                             {0, 1}
-``nbr_rel_pos``   ``(K, 2)``          (x, y) of neighbour - own, / R_range            [-1, 1]
-``hop2_present``  ``(K, K-1)``        2-hop slot holds a robot                        {0, 1}
-``hop2_degree``   ``(K, K-1)``        enc(2-hop robot's degree)                       [0, enc(N-1)]
-``hop2_locked``   ``(K, K-1)``        2-hop robot locked                              {0, 1}
-``hop2_rel_pos``  ``(K, K-1, 2)``     (x, y) of 2-hop robot - own, / R_range          [-2, 2]
-``task``          ``(T,)``            the objective's task features                   per task
-================  ==================  ==============================================  ==========
+of the vector, in this order (shapes in ``()``; the table with indices and ranges is in
+``docs/spaces.md``): ``self_degree``, ``self_locked``, ``self_leaf`` (degree 1),
+``self_hidden`` (neighbours beyond the ``K`` slots); per neighbour slot ``(K,)``
+``nbr_present``, ``nbr_degree``, ``nbr_locked``, ``nbr_leaf``, ``nbr_rel_pos`` ``(K, 2)``; per
+2-hop slot ``(K, K-1)`` ``hop2_present``, ``hop2_degree``, ``hop2_locked``, ``hop2_rel_pos``
+``(K, K-1, 2)``; ``task`` ``(T,)``. Degrees and hidden counts are ``enc(d)`` (below), flags 0
+or 1, positions relative to the observer in units of ``R_range``; absent slots are all zero.
 
 **Degree encoding** ``enc(d)`` (the config's ``degree_encoding``; hidden counts use it too;
 computed in float64, rounded once to float32; rationale in ``docs/spaces.md``):

@@ -10,7 +10,6 @@ from typing import Any, NamedTuple
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
-from numba import njit
 from pettingzoo import ParallelEnv
 
 from swarm_env.env.actions import ActionCodec, as_int
@@ -566,8 +565,8 @@ class SwarmEnv(ParallelEnv):
         return self._world
 
     def _check_world(self, name: str | None) -> None:
-        """Raise ``RuntimeError`` if there is no episode state (no reset yet, or the last one
-        failed); ``name`` is the method refused (``None``: a property was read)."""
+        """``RuntimeError`` without episode state; ``name``: the method refused (``None``: a
+        property)."""
         if self._world is not None:
             return
         if self._reset_error is not None:
@@ -666,12 +665,9 @@ class SwarmEnv(ParallelEnv):
         shared.update((k, self._metric(k)) for k in _METRICS if full or k in self.task.metrics)
         shared["potential"] = self._potential
         for k in _COUNTERS:
-            shared[f"ops_{k}"] = self._counts[k]
-            shared[f"ops_{k}_total"] = self._totals[k]
-        shared["n_pending"] = len(self._scheduler.pending)
-        shared["degree_histogram"] = self._degree_hist
-        shared["time"] = self._world.time
-        shared["step"] = self._steps
+            shared[f"ops_{k}"], shared[f"ops_{k}_total"] = self._counts[k], self._totals[k]
+        shared.update(n_pending=len(self._scheduler.pending), degree_histogram=self._degree_hist)
+        shared.update(time=self._world.time, step=self._steps)
         return shared
 
     def _parse_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
@@ -740,12 +736,8 @@ def observe_swarm(
     R_range: float,
     visibility: str = "internal_first",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(slots, masks, observations)`` of every robot: a pure function of the local state.
-
-    ``slots`` ``(N, K)`` (:func:`~swarm_env.env.observations.neighbor_slots`), ``masks``
-    ``(N, A)`` int8 (:meth:`ActionCodec.masks`), ``observations`` ``(N, D)`` float32
-    (:meth:`ObservationLayout.build`); ``visibility`` the config's ``slot_visibility``.
-    """
+    """``(slots (N, K), masks (N, A) int8, observations (N, D) float32)`` of every robot: a
+    pure function of the local state (``visibility``: the config's ``slot_visibility``)."""
     n = len(positions)
     slots, back = neighbor_slots(arrays, positions, codec.K, visibility)
     n_locked = np.bincount(arrays.src[locked[arrays.dst]], minlength=n)
@@ -754,7 +746,6 @@ def observe_swarm(
     return slots, masks, obs
 
 
-@njit(cache=True)
 def _request_args(
     req: np.ndarray,
     act: np.ndarray,
@@ -764,21 +755,12 @@ def _request_args(
     second: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(codes, x, y)`` of the requests ``req`` for :meth:`Scheduler.submit`: each action's
-    kind and the robots in its first and second slot. L has no second slot (``-1``): its ``y``
-    is the sentinel ``N``, which submit ignores."""
-    m = req.size
-    n = slots.shape[0]
-    codes = np.empty(m, np.int64)
-    x = np.empty(m, np.int64)
-    y = np.empty(m, np.int64)
-    for t in range(m):
-        r = req[t]
-        a = act[r]
-        codes[t] = kind[a]
-        x[t] = slots[r, first[a]]
-        s2 = second[a]
-        y[t] = slots[r, s2] if s2 >= 0 else n
-    return codes, x, y
+    kind and the robots in its first and second slot (L has none: ``y`` is the sentinel ``N``,
+    which submit ignores)."""
+    a = act[req]
+    s2 = second[a]
+    y = np.where(s2 >= 0, slots[req, s2], slots.shape[0])
+    return kind[a].astype(np.int64), slots[req, first[a]], y
 
 
 def _disk_graph_lambda2(positions: np.ndarray, radius: float) -> float:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -40,41 +40,6 @@ def _check_fps(fps: Any) -> float:
     return f
 
 
-def _check_frame(frame: Any, index: int) -> np.ndarray:
-    arr = np.asarray(frame)
-    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
-        raise ValueError(
-            f"frame {index} must be an (H, W, 3) uint8 array, got shape {arr.shape} "
-            f"dtype {arr.dtype}"
-        )
-    return arr
-
-
-def _to_palette(frame: np.ndarray) -> Any:
-    from PIL import Image
-
-    # Frames are flat colours plus anti-aliasing: an adaptive 256-colour palette per frame
-    # keeps them faithful and a tenth of the RGB size.
-    return Image.fromarray(frame, mode="RGB").quantize(colors=256)
-
-
-def _write_gif(images: list[Any], path: Path, fps: float) -> None:
-    if not images:
-        raise ValueError("no frames to write")
-    # GIF stores delays in hundredths of a second; Pillow takes milliseconds.
-    duration = max(10, round(1000.0 / fps / 10.0) * 10)
-    images[0].save(
-        path,
-        format="GIF",
-        save_all=True,
-        append_images=images[1:],
-        duration=duration,
-        loop=0,
-        optimize=False,
-        disposal=1,
-    )
-
-
 def save_frames_gif(frames: Iterable[np.ndarray], path: str | Path, fps: float = 10) -> Path:
     """Write ``uint8`` ``(H, W, 3)`` frames, all one size (at least one), as a looping GIF at
     ``path`` (parent directories must exist); return ``path``.
@@ -83,18 +48,32 @@ def save_frames_gif(frames: Iterable[np.ndarray], path: str | Path, fps: float =
     second); Pillow merges consecutive identical frames, adding their delays. ``ValueError``
     for no frames, a bad frame, frames of different sizes or ``fps`` not positive.
     """
+    from PIL import Image
+
     rate = _check_fps(fps)
     out = Path(path)
     images = []
     shape = None
     for idx, frame in enumerate(frames):
-        arr = _check_frame(frame, idx)
+        arr = np.asarray(frame)
+        if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
+            raise ValueError(
+                f"frame {idx} must be an (H, W, 3) uint8 array, got shape {arr.shape} "
+                f"dtype {arr.dtype}"
+            )
         if shape is None:
             shape = arr.shape
         elif arr.shape != shape:
             raise ValueError(f"frame {idx} has shape {arr.shape}, frame 0 has {shape}")
-        images.append(_to_palette(arr))
-    _write_gif(images, out, rate)
+        # Flat colours plus anti-aliasing: an adaptive 256-colour palette per frame keeps them
+        # faithful (frames are converted as they come, not all held as RGB).
+        images.append(Image.fromarray(arr, mode="RGB").quantize(colors=256))
+    if not images:
+        raise ValueError("no frames to write")
+    # GIF stores delays in hundredths of a second; Pillow takes milliseconds.
+    duration = max(10, round(1000.0 / rate / 10.0) * 10)
+    images[0].save(out, format="GIF", save_all=True, append_images=images[1:],
+                   duration=duration, loop=0, optimize=False, disposal=1)  # fmt: skip
     return out
 
 
@@ -202,27 +181,21 @@ def record_episode(
     base = getattr(env, "unwrapped", env)
 
     writer = _mp4_writer(out, rate) if suffix == ".mp4" else None
-    images: list[Any] = []
 
-    def emit() -> None:
-        frame = render_frame(base, **frame_kw)
-        if writer is not None:
-            writer.append_data(frame)
-        else:
-            images.append(_to_palette(frame))
-
-    try:
+    def frames() -> Iterator[np.ndarray]:
         observations, _ = env.reset(seed=seed)
-        emit()
+        yield render_frame(base, **frame_kw)
         steps = 0
         while env.agents and (max_steps is None or steps < max_steps):
-            actions = act(observations)
-            observations, _, _, _, _ = env.step(actions)
+            observations, _, _, _, _ = env.step(act(observations))
             steps += 1
-            emit()
-    finally:
-        if writer is not None:
-            writer.close()
+            yield render_frame(base, **frame_kw)
+
     if writer is None:
-        _write_gif(images, out, rate)
+        return save_frames_gif(frames(), out, rate)
+    try:
+        for frame in frames():
+            writer.append_data(frame)
+    finally:
+        writer.close()
     return out

@@ -60,11 +60,6 @@ class _Rows(NamedTuple):
     start: np.ndarray  # (P,) tick of acceptance
 
 
-def _no_rows() -> _Rows:
-    pairs, ints = np.empty((0, 2), _I64), np.empty(0, _I64)
-    return _Rows(pairs, ints, pairs, pairs, ints, ints)
-
-
 class Scheduler:
     """Locks, pending operations (``pending``, oldest first; ``locked`` ``(N,)`` bool) and the
     tree of ``n`` robots; an operation aborts after ``timeout_ticks`` and commits when its added
@@ -98,7 +93,8 @@ class Scheduler:
         self.locked = np.zeros(self.n, bool)
         self.pending: list[Operation] = []
         self.tick_count = 0
-        self._rows = _no_rows()
+        pairs, ints = np.empty((0, 2), _I64), np.empty(0, _I64)
+        self._rows = _Rows(pairs, ints, pairs, pairs, ints, ints)
 
     @property
     def arrays(self) -> TreeArrays:
