@@ -61,33 +61,16 @@ __all__ = [
 # Kind codes, in segment order.
 NOOP, L, LT, SL, SLT = 0, 1, 2, 3, 4
 KIND_NAMES: tuple[str, ...] = ("noop", "L", "LT", "SL", "SLT")
-_SLOT_NAMES: dict[int, tuple[str, str]] = {
-    L: ("k", ""),
-    LT: ("l", "k"),
-    SL: ("m", "k"),
-    SLT: ("l", "k"),
-}
+_SLOT_NAMES = {L: ("k", ""), LT: ("l", "k"), SL: ("m", "k"), SLT: ("l", "k")}
 
 
 class ActionCodec:
-    """Encode, decode and mask the actions of a swarm whose robots address ``K`` neighbour slots.
+    """Encode, decode and mask the actions of robots addressing ``K = max_neighbors >= 2`` slots.
 
-    Parameters
-    ----------
-    max_neighbors : int
-        ``K >= 2``, the number of addressable neighbour slots.
-
-    Attributes
-    ----------
-    K : int
-    n_actions : int
-        ``1 + K + 3 K (K - 1)``.
-    offsets : dict[str, int]
-        First index of each segment: ``{"noop": 0, "L": 1, "LT": 1 + K, "SL": ..., "SLT": ...}``.
-    kind, first, second : numpy.ndarray
-        Read-only decoding tables of length ``n_actions``: the kind code (``NOOP`` .. ``SLT``) and
-        the first / second slot argument of each action (``-1`` where there is none). For ``L(k)``
-        ``first`` is ``k``.
+    ``n_actions = 1 + K + 3 K (K - 1)``; ``offsets``: each segment's first index by kind name;
+    ``kind``, ``first``, ``second``: read-only tables of length ``n_actions``, the kind code
+    (``NOOP`` .. ``SLT``) and the first / second slot argument of each action (``-1`` where
+    there is none; ``L(k)``'s first is ``k``).
 
     Examples
     --------

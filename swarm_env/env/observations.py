@@ -139,21 +139,9 @@ def neighbor_slots(
         if visibility == "internal_first":
             span = float(dist.max()) * 2.0 + 1.0
             rank_key = dist + span * (np.take(deg, dst) == 1)
-    # float64 copies are exact, so they order and tie as the originals do.
-    f64 = np.float64
-    ang = np.ascontiguousarray(ang, f64)
-    dist = np.ascontiguousarray(dist, f64)
-    return _slots(
-        np.ascontiguousarray(src, np.int64),
-        np.ascontiguousarray(dst, np.int64),
-        np.ascontiguousarray(rank_key, f64) if truncate else ang,
-        ang if truncate else dist,
-        ang,
-        dist,
-        truncate,
-        N,
-        K,
-    )
+    # src, dst: int64 from TreeArrays; distances and bearings float64 (of float64 positions).
+    key1, key2 = (rank_key, ang) if truncate else (ang, dist)
+    return _slots(src, dst, key1, key2, ang, dist, truncate, N, K)
 
 
 @njit(cache=True)

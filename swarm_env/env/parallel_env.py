@@ -586,15 +586,10 @@ class SwarmEnv(ParallelEnv):
     ) -> tuple[Tree, np.ndarray]:
         """The episode's tree and positions; ``params`` is ``cfg.world_params()``."""
         n, spec, pos = cfg.n_robots, cfg.initial_tree, cfg.positions
-        tree: Tree | None
         if isinstance(spec, Tree):
-            tree = spec
-        elif spec == "path":
-            tree = Tree.path(n)
-        elif spec == "star":
-            tree = Tree.star(n)
-        else:
-            tree = None
+            tree: Tree | None = spec
+        else:  # "random": drawn below
+            tree = Tree.path(n) if spec == "path" else Tree.star(n) if spec == "star" else None
         if pos is None:
             if tree is None:
                 pos = random_connected_positions(n, rng, params)
@@ -688,9 +683,8 @@ class SwarmEnv(ParallelEnv):
                 bad = next(a for a in names if not isinstance(a, str) or a not in index)
                 raise ValueError(self._unknown(bad)) from None
         values = list(actions.values())
-        # Every value an integer and none a bool (which numpy would read as 0 / 1): one array
-        # call. Anything else (bools, sequences, 0-d arrays, floats, ...) is read one by one,
-        # which names the offending robot.
+        # All plain integers (no bool, which numpy reads as 0 / 1): one array call. Anything
+        # else is read one by one, which names the offending robot.
         vals = None
         if all(t is not bool and issubclass(t, _INT_TYPES) for t in set(map(type, values))):
             vals = np.asarray(values)

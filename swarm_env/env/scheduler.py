@@ -26,9 +26,7 @@ Contract
   (L and SL: ``N_j`` minus ``k`` and the kept branch, ascending; LT and SLT: ``l``), then
   ``(k, j)`` and ``(j, k)``: one row per involved robot.
 
-A request's footprint (involved robots, removed and added edges) is computed by a compiled loop
-from the CSR adjacency (:func:`_footprint`, tested against the operation's own); acceptance,
-the commit test and the pending operations' flat arrays are compiled loops too.
+A request's footprint (:func:`_footprint`) is tested against the operation's own.
 """
 
 from __future__ import annotations
@@ -182,12 +180,10 @@ class Scheduler:
                 ) from e
         adj = tree.adjacency
         touched: dict[int, set[int]] = {}
-        for u, v in removed:
-            touched.setdefault(u, set(adj[u])).remove(v)
-            touched.setdefault(v, set(adj[v])).remove(u)
-        for u, v in added:
-            touched.setdefault(u, set(adj[u])).add(v)
-            touched.setdefault(v, set(adj[v])).add(u)
+        for pairs, change in ((removed, set.remove), (added, set.add)):
+            for u, v in pairs:
+                change(touched.setdefault(u, set(adj[u])), v)
+                change(touched.setdefault(v, set(adj[v])), u)
         new = list(adj)
         for x, nbrs in touched.items():
             new[x] = tuple(sorted(nbrs))
