@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -40,87 +40,45 @@ def _check_fps(fps: Any) -> float:
     return f
 
 
-def _check_frame(frame: Any, index: int) -> np.ndarray:
-    arr = np.asarray(frame)
-    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
-        raise ValueError(
-            f"frame {index} must be an (H, W, 3) uint8 array, got shape {arr.shape} "
-            f"dtype {arr.dtype}"
-        )
-    return arr
+def save_frames_gif(frames: Iterable[np.ndarray], path: str | Path, fps: float = 10) -> Path:
+    """Write ``uint8`` ``(H, W, 3)`` frames, all one size (at least one), as a looping GIF at
+    ``path`` (parent directories must exist); return ``path``.
 
-
-def _to_palette(frame: np.ndarray) -> Any:
+    The delay is ``1/fps`` rounded to 10 ms, at least 10 ms (GIF stores hundredths of a
+    second); Pillow merges consecutive identical frames, adding their delays. ``ValueError``
+    for no frames, a bad frame, frames of different sizes or ``fps`` not positive.
+    """
     from PIL import Image
 
-    # Frames are flat colours plus anti-aliasing: an adaptive 256-colour palette per frame
-    # keeps them faithful and a tenth of the RGB size.
-    return Image.fromarray(frame, mode="RGB").quantize(colors=256)
-
-
-def _write_gif(images: list[Any], path: Path, fps: float) -> None:
-    if not images:
-        raise ValueError("no frames to write")
-    # GIF stores delays in hundredths of a second; Pillow takes milliseconds.
-    duration = max(10, round(1000.0 / fps / 10.0) * 10)
-    images[0].save(
-        path,
-        format="GIF",
-        save_all=True,
-        append_images=images[1:],
-        duration=duration,
-        loop=0,
-        optimize=False,
-        disposal=1,
-    )
-
-
-def save_frames_gif(frames: Iterable[np.ndarray], path: str | Path, fps: float = 10) -> Path:
-    """Write RGB frames as a looping GIF.
-
-    Parameters
-    ----------
-    frames : iterable of ndarray
-        ``uint8`` arrays of shape ``(H, W, 3)``, all the same size; at least one.
-    path : str or Path
-        Output file (any suffix; conventionally ``.gif``). Parent directories must exist.
-    fps : float
-        Frames per second, > 0. GIF delays are whole hundredths of a second, so the delay is
-        ``1/fps`` rounded to 10 ms (at least 10 ms; many viewers slow delays under 20 ms).
-
-    Returns
-    -------
-    Path
-        ``path``.
-
-    Raises
-    ------
-    ValueError
-        If there are no frames, a frame is not ``(H, W, 3)`` uint8, frame sizes differ, or
-        ``fps`` is not positive.
-
-    Notes
-    -----
-    Pillow stores consecutive identical frames once with their delays added, so the file
-    may hold fewer frames than given; the timing is unchanged.
-    """
     rate = _check_fps(fps)
     out = Path(path)
     images = []
     shape = None
     for idx, frame in enumerate(frames):
-        arr = _check_frame(frame, idx)
+        arr = np.asarray(frame)
+        if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
+            raise ValueError(
+                f"frame {idx} must be an (H, W, 3) uint8 array, got shape {arr.shape} "
+                f"dtype {arr.dtype}"
+            )
         if shape is None:
             shape = arr.shape
         elif arr.shape != shape:
             raise ValueError(f"frame {idx} has shape {arr.shape}, frame 0 has {shape}")
-        images.append(_to_palette(arr))
-    _write_gif(images, out, rate)
+        # Flat colours plus anti-aliasing: an adaptive 256-colour palette per frame keeps them
+        # faithful (frames are converted as they come, not all held as RGB).
+        images.append(Image.fromarray(arr, mode="RGB").quantize(colors=256))
+    if not images:
+        raise ValueError("no frames to write")
+    # GIF stores delays in hundredths of a second; Pillow takes milliseconds.
+    duration = max(10, round(1000.0 / rate / 10.0) * 10)
+    images[0].save(out, format="GIF", save_all=True, append_images=images[1:],
+                   duration=duration, loop=0, optimize=False, disposal=1)  # fmt: skip
     return out
 
 
 def _mp4_writer(path: Path, fps: float) -> Any:
-    """An imageio writer for MP4, or RuntimeError naming what is missing."""
+    """An imageio MP4 writer, or ``RuntimeError`` naming what to install."""
     if importlib.util.find_spec("imageio") is None:
         raise RuntimeError(
             "writing MP4 needs imageio with an FFmpeg or PyAV plugin "
@@ -196,43 +154,16 @@ def record_episode(
     fps: float | None = None,
     size: int | None = None,
 ) -> Path:
-    """Play one episode and write it as a GIF or MP4.
+    """Play one episode of ``env`` (reset with ``seed``) and write it to ``path``; return it.
 
-    Parameters
-    ----------
-    env : SwarmEnv
-        A parallel swarm env (``reset`` / ``step`` / ``agents``); it is reset with ``seed``.
-        Frames are drawn with :func:`~swarm_env.env.render.render_frame` on ``env.unwrapped``,
-        so any ``render_mode`` works.
-    policy : callable, object with ``act``, or None
-        ``policy(observations) -> actions`` with dicts keyed by agent (the observations are
-        the env's ``{"observation", "action_mask"}`` dicts), or an object whose ``act`` method
-        does that. ``None`` plays uniformly random legal actions, seeded by ``seed``.
-    path : str or Path
-        Output file; the suffix ``.gif`` or ``.mp4`` picks the format.
-    seed : int, optional
-        Passed to ``env.reset(seed=seed)`` (and seeds the random policy).
-    max_steps : int, optional
-        Stop after this many steps even if the episode goes on (``None``: until every agent
-        is done -- the env truncates at its own ``max_steps``).
-    fps : float, optional
-        Frames per second of the file; default the env's ``metadata["render_fps"]``, else 10.
-    size : int, optional
-        Frame side in pixels (default :data:`~swarm_env.env.render.FRAME_SIZE`).
-
-    Returns
-    -------
-    Path
-        ``path``, written.
-
-    Raises
-    ------
-    ValueError
-        On an unknown suffix, a non-positive ``fps`` or ``max_steps``.
-    RuntimeError
-        For ``.mp4`` without an imageio video plugin (raised before the episode is played).
-    TypeError
-        If ``policy`` is of none of the accepted kinds.
+    ``policy``: ``policy(observations) -> actions`` (dicts keyed by agent), an object with
+    such an ``act`` method, or ``None`` for uniformly random legal actions seeded by ``seed``.
+    Frames are :func:`~swarm_env.env.render.render_frame` of ``env.unwrapped`` (any
+    ``render_mode``), ``size`` pixels square (default ``FRAME_SIZE``), at ``fps`` (default
+    ``metadata["render_fps"]``, else 10). ``max_steps`` stops early (``None``: until the episode
+    ends). ``ValueError`` for a suffix other than ``.gif`` / ``.mp4``, a bad ``fps`` or
+    ``max_steps``; ``TypeError`` for another kind of policy; ``RuntimeError`` for ``.mp4``
+    without an imageio video plugin (before playing).
     """
     out = Path(path)
     suffix = out.suffix.lower()
@@ -250,27 +181,21 @@ def record_episode(
     base = getattr(env, "unwrapped", env)
 
     writer = _mp4_writer(out, rate) if suffix == ".mp4" else None
-    images: list[Any] = []
 
-    def emit() -> None:
-        frame = render_frame(base, **frame_kw)
-        if writer is not None:
-            writer.append_data(frame)
-        else:
-            images.append(_to_palette(frame))
-
-    try:
+    def frames() -> Iterator[np.ndarray]:
         observations, _ = env.reset(seed=seed)
-        emit()
+        yield render_frame(base, **frame_kw)
         steps = 0
         while env.agents and (max_steps is None or steps < max_steps):
-            actions = act(observations)
-            observations, _, _, _, _ = env.step(actions)
+            observations, _, _, _, _ = env.step(act(observations))
             steps += 1
-            emit()
-    finally:
-        if writer is not None:
-            writer.close()
+            yield render_frame(base, **frame_kw)
+
     if writer is None:
-        _write_gif(images, out, rate)
+        return save_frames_gif(frames(), out, rate)
+    try:
+        for frame in frames():
+            writer.append_data(frame)
+    finally:
+        writer.close()
     return out
