@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -153,9 +154,8 @@ def test_imitation_config_errors_name_the_fault(overrides, match):
     ],
 )
 def test_warm_start_configs_round_trip(name, teacher, objective):
-    from tests.test_training import CONFIGS
-
-    cfg = load_config(CONFIGS / f"{name}.toml")
+    configs = Path(__file__).resolve().parents[2] / "training" / "configs"
+    cfg = load_config(configs / f"{name}.toml")
     assert cfg.imitation.teacher == teacher and cfg.run.name == name
     assert load_teacher(cfg.imitation.teacher).__name__ == teacher.split(":")[1]
     assert cfg.swarm_config.objective == objective and cfg.env["n_robots"] == 15
