@@ -1,61 +1,22 @@
 """Physical and control parameters of the kinematic world.
 
-Contract
---------
-* :class:`WorldParams` is a frozen, validated value: every field is a finite positive number and
-  the geometric rules below hold, or construction raises ``ValueError`` naming the field and the
-  rule it breaks. Nothing is clamped.
-* Defaults are the paper's 15-robot setting (``R_range = 2.5``, ``R_mission = 1.5``,
-  ``R_transfer = 1.0`` metres) with ARGoS's 10 ticks/s. :meth:`WorldParams.from_ranges` builds a
-  parameter set for other ranges, scaling the collision, repulsion, skin and margin lengths with
-  them.
+:class:`WorldParams` is a frozen, validated value: every field is a finite positive number and
+the geometric rules below hold, or construction raises ``ValueError`` naming the field and the
+rule it breaks (nothing is clamped). Defaults: the paper's 15-robot setting at 10 ticks/s.
 
-Geometric rules (each checked in ``__post_init__``)
---------------------------------------------------
-* ``R_mission < R_range`` -- idle links have slack below the communication range.
-* ``R_transfer < R_range / 2`` -- two robots both within ``R_transfer`` of an initiator are within
-  ``R_range`` of each other, so an operation's new links can exist.
-* ``commit_margin < R_range - 2 * R_transfer`` -- the env commits an operation when its new links
-  are within ``R_range - commit_margin``; robots drawn to ``R_transfer`` must be able to meet that.
-* ``r_collision < R_transfer``.
-* ``r_repulsion > r_collision + 2 * v_max * dt`` -- any pair that could come closer than
-  ``r_collision`` within one tick is already inside the repulsion radius, so the world's collision
-  guard (see :mod:`swarm_env.world.safety`) sees every pair that matters.
-* ``k_repulsion > v_max`` -- near ``r_collision`` repulsion outweighs the rest of the command.
-* ``attract_ratio < 1``.
-* ``r_repulsion < attract_ratio * R_transfer`` -- an attracted robot can reach its target distance
-  from the anchor without being repelled by it.
+Geometric rules
+---------------
+* ``R_mission < R_range``; ``r_collision < R_transfer``; ``attract_ratio < 1``.
+* ``R_transfer < R_range / 2`` and ``commit_margin < R_range - 2 * R_transfer``: robots drawn to
+  ``R_transfer`` of an initiator can meet the commit test (new links ``<= R_range -
+  commit_margin``).
+* ``r_repulsion > r_collision + 2 * v_max * dt``: a pair that can come closer than
+  ``r_collision`` within one tick is inside the collision guard's candidate radius.
+* ``k_repulsion > v_max``; ``r_repulsion < attract_ratio * R_transfer``.
 
-The same rules in terms of what :meth:`WorldParams.from_ranges` is given
-----------------------------------------------------------------------
-``from_ranges`` (and so :class:`~swarm_env.env.config.SwarmConfig`, whose ``world_options`` are
-its overrides) derives ``r_collision = 0.25 R_transfer``, ``r_repulsion = 0.4 R_transfer``,
-``pair_skin = 0.5 R_transfer`` and ``commit_margin = 0.05 R_range`` (:data:`DERIVED_LENGTHS`)
-and keeps ``k_repulsion = 1`` m/s and ``attract_ratio = 0.8``. With none of them overridden the
-rules above are exactly:
-
-* ``R_mission < R_range``;
-* ``R_transfer < (R_range - commit_margin) / 2 = 0.475 * R_range`` (the two commit rules
-  together; 1.1875 m at ``R_range = 2.5``, stricter than ``R_range / 2``);
-* ``v_max * dt < (r_repulsion - r_collision) / 2 = 0.075 * R_transfer`` (0.075 m at
-  ``R_transfer = 1``; at the default ``v_max * dt = 0.05`` m it needs ``R_transfer > 2/3`` m);
-* ``v_max < k_repulsion = 1`` m/s;
-* ``r_collision < R_transfer``, ``attract_ratio < 1`` and ``r_repulsion < attract_ratio *
-  R_transfer`` always hold (0.25 < 1, 0.8 < 1, 0.4 < 0.8).
-
-A broken rule is reported for the option that was set (the first of the rule's options that is
-off its default or derived value), with each derived length spelt out as its formula, e.g.
-``from_ranges(2.5, 1.5, 1.2)`` raises ``R_transfer = 1.2 is invalid: R_transfer must be <
-(R_range - commit_margin) / 2 = 0.475 * R_range = 1.1875 (...)``. An overridden length is the
-caller's and its rule is stated for it (``commit_margin = 0.6 is invalid: commit_margin must be <
-R_range - 2 * R_transfer ...``).
-
-Coordinates
------------
-:attr:`WorldParams.max_coordinate` bounds the magnitude of positions the dynamics can resolve
-in float64 (``2**28`` m, about 2.7e8 m, at the defaults): below it ``np.spacing`` of a
-coordinate is at most ``2**-20`` of :attr:`WorldParams.resolution_length` (the smallest of a
-full-speed tick, the commit margin and the collision distance).
+:meth:`WorldParams.from_ranges` derives the lengths it is not given (:data:`DERIVED_LENGTHS`) and
+reports a broken rule for the option the caller set, with each derived length spelt out as its
+formula (docs/architecture.md, world, lists the rules in those terms).
 """
 
 from __future__ import annotations
@@ -86,19 +47,15 @@ class WorldParams:
     dt : float
         Duration of one tick (s).
     r_collision : float
-        Collision distance (m): robot centres closer than this count as a collision. The default
-        0.25 m is ``0.25 * R_transfer`` (a Khepera IV is 0.14 m across).
+        Collision distance (m): robot centres closer than this count as a collision.
     r_repulsion : float
-        Radius (m) of the short-range repulsion between any two robots (default 0.4 m, ``1.6 *
-        r_collision``; the v0 env used 0.5 m: too wide to fit 119 leaves within ``R_range`` of
-        one hub at the 15-robot distances).
+        Radius (m) of the short-range repulsion between any two robots.
     commit_margin : float
-        Margin (m) used by the environment: an operation's new links must be within
-        ``R_range - commit_margin`` before it commits (default ``0.05 * R_range``).
+        An operation commits once its new links are within ``R_range - commit_margin`` (m).
     pair_skin : float
         Skin (m) of the Verlet candidate-pair list for repulsion: pairs within ``r_repulsion +
         pair_skin`` are listed and the list is rebuilt before any robot can have moved
-        ``pair_skin / 2`` since (default 0.5 m).
+        ``pair_skin / 2`` since.
     k_spring : float
         Gain (1/s) of the spring on each tree edge's length: each endpoint moves at
         ``k_spring * (distance - target)`` along the edge.
@@ -117,8 +74,7 @@ class WorldParams:
     Raises
     ------
     ValueError
-        If a field is not a finite positive number or a geometric rule of the module docstring
-        fails; the message names the field and the rule.
+        A field not a finite positive number, or a broken rule (module docstring).
 
     Examples
     --------
@@ -135,7 +91,7 @@ class WorldParams:
     v_max: float = 0.5  # m/s, speed limit
     dt: float = 0.1  # s, tick length (ARGoS: 10 ticks/s)
     r_collision: float = 0.25  # m, collision distance (0.25 * R_transfer)
-    r_repulsion: float = 0.4  # m, repulsion radius (1.6 * r_collision; 0.5 in the v0 env)
+    r_repulsion: float = 0.4  # m, repulsion radius (0.4 * R_transfer)
     commit_margin: float = 0.125  # m, commit when new links <= R_range - margin (0.05 * R_range)
     pair_skin: float = 0.5  # m, Verlet skin of the repulsion candidate list
     k_spring: float = 1.0  # 1/s, edge-length spring gain
@@ -155,7 +111,7 @@ class WorldParams:
             object.__setattr__(self, f.name, float(value))
         values = {f.name: getattr(self, f.name) for f in fields(self)}
         changed = frozenset(k for k, v in values.items() if v != _DEFAULTS[k])
-        _check_rules(values, frozenset(), changed)
+        _raise_broken(values, frozenset(), changed)
 
     @property
     def attract_target(self) -> float:
@@ -165,20 +121,13 @@ class WorldParams:
     @property
     def resolution_length(self) -> float:
         """The smallest length (m) the dynamics must resolve: ``min(v_max * dt, commit_margin,
-        r_collision)`` -- one tick's move at full speed, the commit test's margin, the collision
-        distance (0.05 m at the defaults)."""
+        r_collision)``."""
         return min(self.v_max * self.dt, self.commit_margin, self.r_collision)
 
     @property
     def max_coordinate(self) -> float:
-        """Exclusive bound (m) on ``|x|`` and ``|y|`` of any position (``2**28`` at the defaults).
-
-        The largest power of two below which float64's spacing ``np.spacing(|x|)`` is at most
-        ``COORDINATE_RESOLUTION * resolution_length``: every coordinate of magnitude below it
-        resolves a full-speed tick, the commit margin and the collision distance to about a
-        millionth of themselves. Beyond it the controller's small moves round away (at ``1e15``
-        the spacing is 0.125 m, more than a whole tick's move, and no robot can move at all).
-        """
+        """Exclusive bound (m) on ``|x|`` and ``|y|`` of any position: the largest power of two
+        below which ``np.spacing(|x|) <= COORDINATE_RESOLUTION * resolution_length``."""
         _, e = math.frexp(COORDINATE_RESOLUTION * self.resolution_length)
         # frexp: s = m * 2**e with 0.5 <= m < 1; spacing(x) = 2**(floor(log2 x) - 52) <= s
         # exactly when floor(log2 x) <= e - 1 + 52, i.e. x < 2**(e + 52).
@@ -188,19 +137,11 @@ class WorldParams:
     def from_ranges(
         cls, R_range: float, R_mission: float, R_transfer: float, **overrides: Any
     ) -> WorldParams:
-        """Parameters for other ranges, with the derived lengths scaled as in the defaults.
+        """Parameters for other ranges: the :data:`DERIVED_LENGTHS` not in ``overrides`` are
+        scaled from the ranges, every other field keeps its default unless overridden.
 
-        ``r_collision = 0.25 * R_transfer``, ``r_repulsion = 0.4 * R_transfer``, ``pair_skin = 0.5 *
-        R_transfer`` and ``commit_margin = 0.05 * R_range`` (:data:`DERIVED_LENGTHS`) unless given
-        in ``overrides``; every other field keeps its default unless overridden.
-
-        Raises
-        ------
-        ValueError
-            As the constructor, but a rule broken through a derived length is reported in terms
-            of the arguments given (see the module docstring's table): e.g. ``from_ranges(2.5,
-            1.5, 1.2)`` names ``R_transfer`` and ``R_transfer < 0.475 * R_range``, not the
-            derived ``commit_margin``.
+        ``ValueError`` as the constructor, a rule broken through a derived length stated in
+        terms of the arguments given (``from_ranges(2.5, 1.5, 1.2)`` names ``R_transfer``).
         """
         values: dict[str, Any] = dict(_DEFAULTS)
         values.update(R_range=R_range, R_mission=R_mission, R_transfer=R_transfer, **overrides)
@@ -211,7 +152,7 @@ class WorldParams:
         # Unknown fields, bad kinds and non-positive values are left to the constructor.
         if values.keys() == _DEFAULTS.keys() and all(map(_positive_real, values.values())):
             plain = {k: float(v) for k, v in values.items()}
-            _check_rules(plain, derived, _changed(plain, frozenset(DERIVED_LENGTHS)))
+            _raise_broken(plain, derived, _changed(plain, frozenset(DERIVED_LENGTHS)))
         return cls(**values)
 
 
@@ -226,8 +167,8 @@ DERIVED_LENGTHS: Mapping[str, tuple[float, str]] = MappingProxyType(
     }
 )
 
-#: Safety factor of :attr:`WorldParams.max_coordinate`: float64's spacing at the coordinates may
-#: be at most this fraction (``2**-20``, about 1e-6) of :attr:`WorldParams.resolution_length`.
+#: :attr:`WorldParams.max_coordinate`'s bound on float64's spacing, relative to
+#: :attr:`WorldParams.resolution_length`.
 COORDINATE_RESOLUTION = 2.0**-20
 
 _DEFAULTS: Mapping[str, float] = MappingProxyType(
@@ -236,9 +177,7 @@ _DEFAULTS: Mapping[str, float] = MappingProxyType(
 
 
 def _positive_real(v: Any) -> bool:
-    return (
-        not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) and v > 0
-    )
+    return not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) and v > 0
 
 
 def _changed(p: Mapping[str, float], scaled: frozenset[str]) -> frozenset[str]:
@@ -259,23 +198,10 @@ def _g(x: float) -> str:
     return f"{x:.6g}"
 
 
-def _check_rules(p: Mapping[str, float], derived: frozenset[str], changed: frozenset[str]) -> None:
-    """Raise ``ValueError`` for the first broken geometric rule, in the terms of what was set.
+def _raise_broken(p: Mapping[str, float], derived: frozenset[str], changed: frozenset[str]) -> None:
+    """Raise ``ValueError`` for the first broken rule, stated for the first of its options in
+    ``changed`` (fields off their baseline), ``derived`` lengths spelt out as formulas."""
 
-    ``p`` holds every field's value, ``derived`` the lengths :meth:`WorldParams.from_ranges`
-    derived (not given), ``changed`` the fields off their baseline. A rule is stated for the
-    option most likely set by the caller (the first of its candidates that is in ``changed``),
-    with derived lengths spelt out as their formulas, so that no message names only a value the
-    caller never chose. The inequalities are the same whichever way a message is phrased.
-    """
-    msg = _broken_rule(p, derived, changed)
-    if msg is not None:
-        raise ValueError(msg)
-
-
-def _broken_rule(
-    p: Mapping[str, float], derived: frozenset[str], changed: frozenset[str]
-) -> str | None:
     def d(name: str) -> str:
         if name in derived:
             factor, base = DERIVED_LENGTHS[name]
@@ -290,13 +216,9 @@ def _broken_rule(
         p["k_repulsion"],
         p["attract_ratio"],
     )
-    hint = (
-        "; derived lengths can be set explicitly (SwarmConfig: world_options)"
-        if derived
-        else ""
-    )
+    hint = "; derived lengths can be set explicitly (SwarmConfig: world_options)" if derived else ""
     if not Rm < R:
-        return f"R_mission = {Rm!r} is invalid: R_mission must be < R_range ({R!r})"
+        raise ValueError(f"R_mission = {Rm!r} is invalid: R_mission must be < R_range ({R!r})")
 
     commit_why = (
         "robots drawn to R_transfer of an initiator can end 2 * R_transfer apart, and an "
@@ -306,31 +228,33 @@ def _broken_rule(
         if not (Rt < R / 2 and cm < R - 2 * Rt):
             f = DERIVED_LENGTHS["commit_margin"][0]
             if "R_range" in changed and "R_transfer" not in changed:
-                return (
+                raise ValueError(
                     f"R_range = {R!r} is invalid: R_range must be > 2 * R_transfer / {1 - f:g} = "
                     f"{_g(2 * Rt / (1 - f))} (R_transfer = {Rt!r}, {d('commit_margin')}): "
                     f"{commit_why}{hint}"
                 )
-            return (
+            raise ValueError(
                 f"R_transfer = {Rt!r} is invalid: R_transfer must be < (R_range - commit_margin) "
                 f"/ 2 = {(1 - f) / 2:g} * R_range = {_g((R - cm) / 2)} (R_range = {R!r}, "
                 f"{d('commit_margin')}): {commit_why}{hint}"
             )
     else:
         if not Rt < R / 2:
-            return (
+            raise ValueError(
                 f"R_transfer = {Rt!r} is invalid: R_transfer must be < R_range / 2 ({R / 2!r}): "
                 "two robots within R_transfer of an initiator must be within R_range of each other"
             )
         if not cm < R - 2 * Rt:
-            return (
+            raise ValueError(
                 f"commit_margin = {cm!r} is invalid: commit_margin must be < R_range - 2 * "
                 f"R_transfer ({_g(R - 2 * Rt)}; R_range = {R!r}, R_transfer = {Rt!r}) so that "
                 f"operations can commit: {commit_why}"
             )
 
     if not rc < Rt:
-        return f"r_collision = {rc!r} is invalid: r_collision must be < R_transfer ({Rt!r})"
+        raise ValueError(
+            f"r_collision = {rc!r} is invalid: r_collision must be < R_transfer ({Rt!r})"
+        )
 
     if not rr > rc + 2 * v * dt:
         why = (
@@ -343,24 +267,24 @@ def _broken_rule(
         if changed & {"v_max", "dt"} or not changed & {"r_repulsion", "r_collision", "R_transfer"}:
             scaled = f"{fr:g} * R_transfer = " if both else ""
             bound = f"(r_repulsion - r_collision) / 2 = {scaled}{_g((rr - rc) / 2)}"
-            return (
+            raise ValueError(
                 f"v_max * dt = {_g(v * dt)} (v_max = {v!r}, dt = {dt!r}) is invalid: v_max * dt "
                 f"must be < {bound} (R_transfer = {Rt!r}, {d('r_repulsion')}, {d('r_collision')}) "
                 f"{why}{hint}"
             )
         if "r_repulsion" in changed and "r_repulsion" not in derived:
-            return (
+            raise ValueError(
                 f"r_repulsion = {rr!r} is invalid: r_repulsion must be > r_collision + 2 * v_max "
                 f"* dt ({_g(rc + 2 * v * dt)}; {d('r_collision')}, v_max = {v!r}, dt = {dt!r}) "
                 f"{why}{hint}"
             )
         if "r_collision" in changed and "r_collision" not in derived:
-            return (
+            raise ValueError(
                 f"r_collision = {rc!r} is invalid: r_collision must be < r_repulsion - 2 * v_max "
                 f"* dt ({_g(rr - 2 * v * dt)}; {d('r_repulsion')}, v_max = {v!r}, dt = {dt!r}) "
                 f"{why}{hint}"
             )
-        return (
+        raise ValueError(
             f"R_transfer = {Rt!r} is invalid: R_transfer must be > v_max * dt / {fr:g} = "
             f"{_g(v * dt / fr)} (v_max = {v!r}, dt = {dt!r}, {d('r_repulsion')}, "
             f"{d('r_collision')}) {why}{hint}"
@@ -369,14 +293,16 @@ def _broken_rule(
     if not kr > v:
         why = "so that repulsion can outweigh the rest of the command before two robots collide"
         if "k_repulsion" in changed and "v_max" not in changed:
-            return f"k_repulsion = {kr!r} is invalid: k_repulsion must be > v_max ({v!r}) {why}"
-        return (
+            raise ValueError(
+                f"k_repulsion = {kr!r} is invalid: k_repulsion must be > v_max ({v!r}) {why}"
+            )
+        raise ValueError(
             f"v_max = {v!r} is invalid: v_max must be < k_repulsion ({kr!r}"
             f"{'' if 'k_repulsion' in changed else ', its default'}) {why}"
         )
 
     if not a < 1:
-        return (
+        raise ValueError(
             f"attract_ratio = {a!r} is invalid: attract_ratio must be < 1 (attracted robots end "
             "strictly within R_transfer)"
         )
@@ -384,17 +310,16 @@ def _broken_rule(
     if not rr < a * Rt:
         why = "so that the anchor does not repel a robot drawn toward it"
         if "r_repulsion" in changed and "r_repulsion" not in derived:
-            return (
+            raise ValueError(
                 f"r_repulsion = {rr!r} is invalid: r_repulsion must be < attract_ratio * "
                 f"R_transfer ({_g(a * Rt)}; attract_ratio = {a!r}, R_transfer = {Rt!r}) {why}"
             )
         if "attract_ratio" in changed:
-            return (
+            raise ValueError(
                 f"attract_ratio = {a!r} is invalid: attract_ratio must be > r_repulsion / "
                 f"R_transfer ({_g(rr / Rt)}; {d('r_repulsion')}, R_transfer = {Rt!r}) {why}"
             )
-        return (
+        raise ValueError(
             f"R_transfer = {Rt!r} is invalid: R_transfer must be > r_repulsion / attract_ratio "
             f"({_g(rr / a)}; {d('r_repulsion')}, attract_ratio = {a!r}) {why}{hint}"
         )
-    return None
