@@ -6,37 +6,23 @@ Given positions ``x`` with every tree edge ``<= R_range`` and any finite velocit
 filter (:func:`swarm_env.world._kernels.safety_filter`, run inside every tick; validated for
 outside callers by :func:`safety_filter`) returns velocities ``v'`` such that after the step
 ``x + v' * dt`` every tree edge is still ``<= R_range``. It is *local*: only robots on a
-violating edge are slowed, so one stretched edge does not freeze the swarm.
+violating edge are slowed, each joined by tree edges between slowed robots to an endpoint of an
+edge the unfiltered command violates.
 
-Algorithm
----------
-1. Integrate tentatively and find the violating edges.
-2. Halve the moves of both endpoints of every violating edge; re-integrate; repeat up to
-   ``max_halvings`` times.
-3. Then set the moves of both endpoints of every still-violating edge to exactly zero, and repeat
-   until no edge violates.
-
-Why it terminates and why it is correct: moves only shrink. An edge whose two endpoints both
-stand still keeps its previous length exactly (``x + 0.0 * dt == x`` in floating point), which was
-``<= R_range`` by the precondition, so it cannot violate; hence every pass of step 3 zeroes at
-least one robot that still moved, and step 3 ends after at most ``N`` passes. If a violation
-persists with both ends still, the precondition was false: the kernel reports it and the world
-raises :class:`ConnectivityViolation`. The final test is the world's own check
-(:func:`edge_lengths`' metric on the accepted positions ``x + v' * dt``, integrated per real
-component), so a filtered step can never fail that check.
-
-A robot is slowed only when it is on an edge that violates at that pass; an edge that violates
-at a later pass but not at the first has an endpoint slowed before. So every slowed robot is joined
-by tree edges between slowed robots to an endpoint of an edge violated by the unfiltered command.
+Algorithm: halve the moves of both endpoints of every violating edge and re-integrate, up to
+``max_halvings`` times; then set the moves of both endpoints of every still-violating edge to
+zero, until none violates. It terminates and is correct because moves only shrink and an edge
+with both endpoints still keeps its length exactly (``x + 0.0 * dt == x``), which was ``<=
+R_range``: each zeroing pass stops a robot that still moved, so at most ``N`` passes. A
+violation that persists with both ends still means the precondition was false (the world
+raises :class:`ConnectivityViolation`). The final test is the world's own check.
 
 Collision guard: guarded pairs (the world's Verlet candidates) and a floor ``r_min``; a pair
-*violates* when its new distance is below ``r_min`` and below its current distance. Standing
-still keeps the distance, so the same argument covers both constraints at once: no guarded pair
-ends a step closer than ``min(current distance, r_min)``.
+*violates* when its new distance is below ``r_min`` and below its current distance, so no
+guarded pair ends a step closer than ``min(current distance, r_min)`` (the same argument).
 
-Distances are ``hypot(dx, dy)`` of the coordinate differences (:func:`pair_lengths`, libm's
-``hypot`` in numpy and in the kernels alike). NaN never passes a test here (comparisons are
-written so that NaN counts as a violation).
+Distances are ``hypot(dx, dy)`` of the coordinate differences (:func:`pair_lengths`; libm's
+``hypot`` in numpy and the kernels alike). NaN counts as a violation.
 """
 
 from __future__ import annotations
@@ -76,6 +62,17 @@ def edge_lengths(positions: ArrayLike, edges: ArrayLike) -> NDArray[np.float64]:
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     e = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
     return pair_lengths(pos.view(np.complex128)[:, 0], np.ascontiguousarray(e.T).reshape(-1))
+
+
+def long_edge(z: NDArray[np.complex128], ecat: NDArray[np.intp], R: float) -> str | None:
+    """``None`` if every edge of ``ecat`` is ``<= R`` at ``z``, else the first longer one."""
+    if _kernels.edges_within(z, ecat, float(R)):
+        return None
+    d = pair_lengths(z, ecat)
+    k = int(np.argmax(~(d <= R)))
+    return (
+        f"edge {[int(ecat[k]), int(ecat[d.size + k])]} has length {float(d[k])!r} > R_range = {R!r}"
+    )
 
 
 def _as_points(name: str, a: ArrayLike) -> NDArray[np.float64]:
@@ -131,36 +128,13 @@ def safety_filter(
 ) -> tuple[NDArray[np.float64], int]:
     """Shrink commanded velocities locally so that no tree edge exceeds ``R_range`` after ``dt``.
 
-    Parameters
-    ----------
-    positions : array_like, shape (N, 2)
-        Current positions (m); every edge must be ``<= R_range`` now.
-    velocities : array_like, shape (N, 2)
-        Commanded velocities (m/s), any finite values.
-    edges : array_like, shape (E, 2)
-        Tree edges as robot index pairs.
-    R_range : float
-        Communication range (m).
-    dt : float
-        Step length (s).
-    max_halvings : int, optional
-        Halvings before the moves of robots still on violating edges are set to zero.
-    pairs : array_like, shape (P, 2), optional
-        Pairs under the collision guard with floor ``r_min`` (m).
-
-    Returns
-    -------
-    (numpy.ndarray of shape (N, 2), int)
-        New velocities -- ``positions + result * dt`` keeps every edge ``<= R_range`` and no
-        guarded pair closer than ``min(r_min, its distance now)``; rows of robots never on a
-        violating edge or pair are bit-identical to the input, the others are the input times
-        ``2**-k`` for some ``k <= max_halvings``, or zero -- and how many robots were slowed.
-
-    Raises
-    ------
-    ValueError
-        On malformed input (shape, dtype, non-finite values, bad indices, ``R_range`` or ``dt``
-        not positive), or if an edge is longer than ``R_range`` already (the precondition).
+    ``positions``, ``velocities``: ``(N, 2)`` (m, m/s), finite, every edge ``<= R_range`` now;
+    ``edges`` and ``pairs`` (guarded, floor ``r_min`` m): ``(E, 2)`` robot index pairs.
+    Returns the new velocities -- ``positions + result * dt`` keeps every edge ``<= R_range``
+    and no guarded pair closer than ``min(r_min, its distance now)``; rows of robots never on a
+    violating edge or pair are the input bit for bit, the others the input times ``2**-k``,
+    ``k <= max_halvings``, or zero -- and how many robots were slowed. ``ValueError`` on
+    malformed input or if an edge is longer than ``R_range`` already (the precondition).
 
     Examples
     --------
@@ -189,13 +163,9 @@ def safety_filter(
     if max_halvings < 0:
         raise ValueError(f"max_halvings must be >= 0, got {max_halvings}")
     z = pos.view(np.complex128)[:, 0]
-    d = pair_lengths(z, ecat)
-    if not (d <= R_range).all():
-        k = int(np.argmax(~(d <= R_range)))
-        raise ValueError(
-            f"precondition failed: edge {[int(ecat[k]), int(ecat[d.size + k])]} has length "
-            f"{float(d[k])!r} > R_range = {R_range!r} before the step"
-        )
+    long = long_edge(z, ecat, R_range)
+    if long is not None:
+        raise ValueError(f"precondition failed: {long} before the step")
     v = vel.copy().view(np.complex128)[:, 0]
     zz = z.take(pcat)
     dp = zz[: pcat.size // 2] - zz[pcat.size // 2 :]

@@ -10,26 +10,18 @@ Contract
   :mod:`swarm_env.world.controller`) -> safety filter with collision guard (the algorithm of
   :mod:`swarm_env.world.safety`) -> integrate -> check; between calls only the Verlet pair list
   is rebuilt when due. :meth:`World.tick` is one tick of it.
-* Invariants after every tick: every tree edge ``<= R_range`` (the filter proves it and its
-  final test is the world's check, :meth:`World.check`'s metric; a failure raises
-  :class:`~swarm_env.world.safety.ConnectivityViolation`, a bug, never an outcome of control);
-  every speed ``<= v_max`` (up to the rounding of one scaling); no pair of robots is closer than
-  ``min(r_collision, its distance before the tick)``, so the minimum pairwise distance never
-  drops below ``min(r_collision, the initial minimum)`` (the collision guard; see
-  :class:`~swarm_env.world.params.WorldParams` for the rule that makes its candidate list
-  complete).
+* Invariants after every tick: every tree edge ``<= R_range`` (else
+  :class:`~swarm_env.world.safety.ConnectivityViolation`, a bug); every speed ``<= v_max`` (up
+  to the rounding of one scaling); no pair of robots closer than ``min(r_collision, its
+  distance before the tick)`` (the collision guard).
 * :attr:`World.positions` is a read-only view that ticks update in place; copy it to keep a
   snapshot. :meth:`World.set_positions` teleports (validated).
 * Determinism: for the same inputs (initial state, then the same sequence of ``tick`` /
   ``advance`` and ``set_edges`` calls) the trajectory is the same bit for bit on a given
   machine, in whatever order or orientation the edges are given, and however the ticks are
   split into ``advance`` calls.
-* Cost per tick: O(N + E + P) compiled work (P the Verlet candidate pairs), a pair-list
-  rebuild when the robots may have moved half the skin (at most every ``pair_skin / (2 v_max
-  dt)`` ticks), and a few passes over the robots the filter slows when it engages;
-  ``set_edges``: one sort of the 2E half-edge keys and O(N + E) table work.
 * Copies (:func:`copy.copy`, :func:`copy.deepcopy`, pickling) are independent worlds that
-  continue exactly as the original would (the internal views are rebuilt, never copied).
+  continue exactly as the original would.
 """
 
 from __future__ import annotations
@@ -42,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from swarm_env.world import _kernels
 from swarm_env.world.controller import Attraction, CandidatePairs, attraction, edge_tables, gains
 from swarm_env.world.params import WorldParams
-from swarm_env.world.safety import ConnectivityViolation, _as_points, as_index_pairs, pair_lengths
+from swarm_env.world.safety import ConnectivityViolation, _as_points, as_index_pairs, long_edge
 
 __all__ = ["World"]
 
@@ -53,7 +45,6 @@ _NO_OWNER = np.zeros(0, dtype=np.int64)
 def _require_distinct(pos: NDArray[np.float64]) -> None:
     """Raise ``ValueError`` if two robots share a position (bearings would be undefined)."""
     if pos.shape[0] > 1:
-        # Sort the rows and compare neighbours (np.unique(axis=0) does the same, slower).
         srt = pos[np.lexsort((pos[:, 1], pos[:, 0]))]
         if (srt[1:] == srt[:-1]).all(axis=1).any():
             raise ValueError("positions: two robots are at exactly the same point")
@@ -87,21 +78,13 @@ class World:
     ticks : int
         Ticks advanced so far (``time = ticks * dt``).
     last_slowed : int
-        Robots the safety filter or the collision guard slowed in the last tick (0 in the common
-        case; a diagnostic, e.g. for ``infos``).
+        Robots the safety filter or the collision guard slowed in the last tick.
 
     Raises
     ------
     ValueError
         On malformed positions or edges (shape, dtype, non-finite, index out of range, self-loop,
-        duplicate edge), two robots at the same point, or an edge longer than ``R_range``; the
-        message names the fault.
-
-    Notes
-    -----
-    An environment commits an operation when its new links are within ``R_range -
-    commit_margin``, measured with :func:`swarm_env.world.safety.edge_lengths` (the world's own
-    metric), then calls :meth:`set_edges`.
+        duplicate edge), two robots at the same point, or an edge longer than ``R_range``.
 
     Examples
     --------
@@ -136,13 +119,10 @@ class World:
         self.last_slowed = 0
         self._set_edges(edges, error=ValueError)
 
-    # ------------------------------------------------------------------ copies and pickling
-    #: Attributes that are views of others (rebuilt, never copied: a copied view would be a
-    #: separate array, and a tick would no longer move what ``positions`` shows).
+    #: Views of other attributes: rebuilt, never copied (a copied view would be a separate array).
     _VIEWS = ("_z", "_pos_ro", "_vel_ro")
 
     def _bind_views(self) -> None:
-        """(Re)create the views of ``_pos`` and ``_vel`` that the ticks and the properties use."""
         self._z = self._pos.view(np.complex128)[:, 0]
         self._pos_ro = self._pos.view()
         self._pos_ro.flags.writeable = False
@@ -164,7 +144,6 @@ class World:
         """An independent copy (as :func:`copy.deepcopy`): a world shares no buffers."""
         return copy.deepcopy(self)
 
-    # ------------------------------------------------------------------ state
     @property
     def positions(self) -> NDArray[np.float64]:
         """Read-only ``(N, 2)`` view of the positions (m), updated in place by every tick."""
@@ -186,14 +165,8 @@ class World:
         return self.ticks * self.params.dt
 
     def set_positions(self, positions: ArrayLike) -> None:
-        """Teleport every robot (e.g. on reset); every current edge must stay ``<= R_range``.
-
-        Raises
-        ------
-        ValueError
-            On a shape other than ``(N, 2)``, non-finite values, two robots at the same point,
-            or an edge longer than ``R_range`` at the new positions.
-        """
+        """Teleport every robot; ``ValueError`` on a shape other than ``(N, 2)``, non-finite
+        values, two robots at the same point, or an edge longer than ``R_range`` there."""
         pos = _as_points("positions", positions)
         if pos.shape != self._pos.shape:
             raise ValueError(f"positions must have shape {self._pos.shape}, got {pos.shape}")
@@ -204,12 +177,8 @@ class World:
         self._pairs.invalidate()
 
     def set_edges(self, edges: ArrayLike) -> None:
-        """Replace the tree edges after a topology change and derive the controller's tables.
-
-        The caller guarantees every new edge is ``<= R_range`` at the current positions; if one
-        is not, :class:`ConnectivityViolation` is raised (a bug upstream) and nothing changes.
-        Malformed edges raise ``ValueError``.
-        """
+        """Replace the tree edges (every one ``<= R_range`` now, else
+        :class:`ConnectivityViolation` and nothing changes; malformed: ``ValueError``)."""
         self._set_edges(edges, error=ConnectivityViolation)
 
     def _set_edges(self, edges: ArrayLike, error: type[Exception]) -> None:
@@ -224,21 +193,14 @@ class World:
     def _require_within(
         self, z: NDArray[np.complex128], ecat: NDArray[np.intp], error: type[Exception], what: str
     ) -> None:
-        R = self.params.R_range
-        if _kernels.edges_within(z, ecat, R):
-            return
-        d = pair_lengths(z, ecat)
-        k = int(np.argmax(~(d <= R)))
-        raise error(
-            f"{what}: edge {[int(ecat[k]), int(ecat[d.size + k])]} has length {float(d[k])!r} > "
-            f"R_range = {R!r}"
-        )
+        long = long_edge(z, ecat, self.params.R_range)
+        if long is not None:
+            raise error(f"{what}: {long}")
 
     def check(self) -> None:
         """Raise :class:`ConnectivityViolation` if any tree edge is longer than ``R_range`` now."""
         self._require_within(self._z, self._tables.ecat, ConnectivityViolation, "check")
 
-    # ------------------------------------------------------------------ dynamics
     def _set_attraction(self, attract_pairs: ArrayLike | None) -> Attraction:
         """Install attraction pairs (compared by value: the caller may reuse and mutate its
         array); return the tables, re-derived only when the pairs or the tree changed."""
@@ -258,10 +220,7 @@ class World:
         return self._att
 
     def command(self, attract_pairs: ArrayLike | None = None) -> NDArray[np.float64]:
-        """The controller's speed-limited command ``(N, 2)`` now, before the safety filter.
-
-        Does not advance time (the repulsion candidate list may be rebuilt).
-        """
+        """The controller's speed-limited command ``(N, 2)`` now, before the safety filter."""
         att = self._set_attraction(attract_pairs)
         self._pairs.update(self._pos)
         out = np.empty(self.n, dtype=np.complex128)
@@ -277,8 +236,7 @@ class World:
         attract_pairs : array_like of int, shape (M, 2), optional
             Rows ``(robot, anchor)``: ``robot`` is drawn to within ``R_transfer`` of ``anchor``
             (to ``attract_ratio * R_transfer``), and a tree edge ``robot - anchor`` becomes a
-            tether (see :mod:`swarm_env.world.controller`). ``None`` or empty: nobody is
-            attracted. Tables are re-derived only when the pairs change.
+            tether (see :mod:`swarm_env.world.controller`). ``None`` or empty: nobody.
 
         Raises
         ------
@@ -311,8 +269,7 @@ class World:
         ValueError
             ``max_ticks < 0``, malformed ``attract_pairs``, or watch arrays of the wrong shape.
         ConnectivityViolation
-            If the safety filter's precondition fails (a tree edge already exceeds ``R_range``
-            and cannot be repaired by standing still) or a tick fails the check (a bug).
+            If the safety filter's precondition or a tick's check fails (a bug).
         """
         max_ticks = int(max_ticks)
         if max_ticks < 0:
