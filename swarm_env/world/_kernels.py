@@ -9,20 +9,13 @@ Contract
   Verlet pair list must be rebuilt (``REBUILD``: the caller rebuilds it and calls again), after
   a tick in which a watched group became ready (``READY``), or, having moved nothing in that
   tick, when the filter's precondition fails (``VIOLATION``: a bug upstream).
-* The world's lengths are ``math.hypot(dx, dy)`` of the coordinate differences -- libm's
-  ``hypot``, the function ``np.hypot`` calls (tested bit for bit), so
-  :func:`swarm_env.world.safety.edge_lengths` measures exactly what the filter and the check
-  decide on. Those decisions first compare the squared length ``dx * dx + dy * dy`` with the
-  squared bound widened by the relative margin ``_SQ_MARGIN`` (far above the few ulps between
-  the two) and take ``hypot`` only within it, so they are exactly ``hypot``'s. The control law
-  itself uses ``sqrt(dx * dx + dy * dy)`` and ``math.atan2``; a half-edge's twin takes the
-  bearing ``+- pi`` (within rounding of its own ``atan2``).
-* Every other operation is ``+ - * /`` and comparisons in a fixed order, with no fast-math: the
-  same inputs give the same bits on a given machine.
-* The bearing sort around a robot is stable: neighbours at exactly the same bearing keep their
-  index order (ascending far end), so no tie needs outside help.
-
-Every kernel is compiled with ``cache=True`` (once per machine, then loaded).
+* The world's lengths are ``math.hypot(dx, dy)`` (libm's, as ``np.hypot``; tested bit for bit),
+  so :func:`swarm_env.world.safety.edge_lengths` measures what the filter and the check decide
+  on; those decisions pre-test the squared length against the squared bound widened by
+  ``_SQ_MARGIN`` and take ``hypot`` only within it. The control law uses ``sqrt(dx * dx + dy *
+  dy)`` and ``math.atan2`` (a half-edge's twin takes the bearing ``+- pi``).
+* Everything else is ``+ - * /`` and comparisons in a fixed order, no fast-math: the same inputs
+  give the same bits on a given machine. The bearing sort is stable (ties keep index order).
 """
 
 from __future__ import annotations
@@ -206,37 +199,23 @@ def _command(z, t, a, pcat, g, vel, s) -> float:  # type: ignore[no-untyped-def]
 def command(z, t, a, pcat, g, vel) -> float:  # type: ignore[no-untyped-def]
     """The controller's command at positions ``z`` into ``vel`` (speed ``<= g.v_max``).
 
-    ``t``, ``a``, ``g``: the fields of :class:`~swarm_env.world.controller.EdgeTables`,
+    ``t``, ``a``, ``g``: :class:`~swarm_env.world.controller.EdgeTables`,
     :class:`~swarm_env.world.controller.Attraction` and :class:`~swarm_env.world.controller.Gains`
-    as plain tuples (numba dispatches those several times faster than named tuples), ``pcat``:
-    the candidate pairs ``[firsts, seconds]``. Returns a bound on the top
-    speed (exact up to the rounding of a square root).
+    as plain tuples, ``pcat``: the candidate pairs ``[firsts, seconds]``. Returns a bound on the
+    top speed (exact up to the rounding of a square root).
     """
     return _command(z, t, a, pcat, g, vel, _scratch(t[2].size, pcat.size // 2))
 
 
 @njit(cache=True)
-def safety_filter(
-    z: NDArray[np.complex128],
-    v: NDArray[np.complex128],
-    ecat: NDArray[np.intp],
-    pcat: NDArray[np.intp],
-    old_sq: NDArray[np.float64],
-    R: float,
-    r_min: float,
-    dt: float,
-    max_halvings: int,
-    new: NDArray[np.complex128],
-    stuck: NDArray[np.intp],
-) -> int:
+def safety_filter(z, v, ecat, pcat, old_sq, R, r_min, dt, max_halvings, new, stuck) -> int:  # type: ignore[no-untyped-def]
     """The safety filter with collision guard (:mod:`swarm_env.world.safety`), in place.
 
     ``ecat`` and ``pcat`` are the edges and the guarded pairs as ``[firsts, seconds]``,
     ``old_sq`` the pairs' current squared lengths (``dx * dx + dy * dy``). Shrinks ``v``, writes
     the accepted positions ``z + v * dt`` (per component) into ``new`` and returns how many
     robots were slowed; or, if a violation persists with every robot on it standing still,
-    ``-1 - m`` with those ``m`` robots in ``stuck[:m]``. After the first pass, a pass costs
-    O(robots slowed + their constraints).
+    ``-1 - m`` with those ``m`` robots in ``stuck[:m]``.
     """
     n = z.size
     e = ecat.size // 2
@@ -374,11 +353,9 @@ def run_ticks(  # type: ignore[no-untyped-def]
     ``z``, ``vel``: positions and the last tick's velocities (complex); ``t``, ``a``, ``pcat``,
     ``g`` as for :func:`command`. Watched groups: pairs ``watch[w] = (u, v)`` of group
     ``owner[w]`` in ``0 .. n_groups - 1``; a group is ready when all its pairs have ``dx * dx +
-    dy * dy <= limit2`` (the scheduler's commit test, the same IEEE operations). ``io`` (float):
-    ``[travel, slowed, stuck]`` -- ``travel`` bounds the move of any robot since the pair list
-    was built (in and out; the list is complete while ``travel <= half_skin``), the last
-    tick's slowed count, and on ``VIOLATION`` how many robots are listed in ``stuck`` (0: the
-    check failed after a filtered step -- a bug of the filter).
+    dy * dy <= limit2``. ``io`` (float, in and out): ``[travel, slowed, stuck]`` -- the bound
+    on any robot's move since the pair list was built, the last tick's slowed count, and on
+    ``VIOLATION`` how many robots are listed in ``stuck`` (0: a filtered step failed the check).
     """
     n = z.size
     s = _scratch(t[2].size, pcat.size // 2)
@@ -413,13 +390,9 @@ def run_ticks(  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def edge_tables(key: NDArray[np.int64], n: int) -> tuple:  # type: ignore[type-arg]
-    """``(dup, hc, hcat, twin, gbounds)`` (see :class:`swarm_env.world.controller.EdgeTables`)
-    from the sorted half-edge keys ``c * n + q``; ``dup`` is the smallest repeated key (a
-    repeated edge), or -1, and then the rest is valid.
-
-    The twin of ``(c -> q)`` is ``(q -> c)``: the half-edges into ``q``, in index order, have
-    increasing centres, as ``q``'s own group.
-    """
+    """``(dup, hc, hcat, twin, gbounds)`` (:class:`swarm_env.world.controller.EdgeTables`) from
+    the sorted half-edge keys ``c * n + q``; ``dup`` is the smallest repeated key, or -1 (and
+    then the rest is valid)."""
     h = key.size
     dup = -1
     for i in range(1, h):
@@ -457,15 +430,7 @@ def edge_tables(key: NDArray[np.int64], n: int) -> tuple:  # type: ignore[type-a
 
 
 @njit(cache=True)
-def attraction_tables(
-    au: NDArray[np.intp],
-    aa: NDArray[np.intp],
-    hkey: NDArray[np.int64],
-    twin: NDArray[np.intp],
-    n: int,
-    k_mission: float,
-    k_transfer: float,
-) -> tuple:  # type: ignore[type-arg]
+def attraction_tables(au, aa, hkey, twin, n, k_mission, k_transfer) -> tuple:  # type: ignore[no-untyped-def, type-arg]
     """``(ha, kt, floor, pull)`` (see :class:`swarm_env.world.controller.Attraction`) for the
     pairs ``au[q] -> aa[q]``."""
     h = hkey.size
@@ -500,8 +465,7 @@ def attraction_tables(
 @njit(cache=True)
 def dense_pairs(points: NDArray[np.float64], r2: float) -> NDArray[np.intp]:
     """``close_pairs`` by brute force, as ``[firsts, seconds]``: pairs ``i < j`` in row-major
-    order with ``dx * dx + dy * dy <= r2`` -- scipy's ``pdist(points, "sqeuclidean")``, whose
-    squared distances are these very operations (tested bit for bit)."""
+    order with ``dx * dx + dy * dy <= r2`` (scipy's ``pdist(points, "sqeuclidean")``)."""
     n = points.shape[0]
     cap = n * (n - 1) // 2
     first = np.empty(cap, dtype=np.intp)

@@ -20,12 +20,7 @@ Control law (velocity of robot ``i``; ``u_ij`` the unit vector from ``i`` to ``j
   bearing; a neighbour ``p`` whose angular neighbours around ``i`` are at bearings ``a`` (before
   it) and ``b`` (after it) is pushed tangentially, at ``k_bearing * R_mission * err`` m/s, toward
   the bisector of the arc from ``a`` to ``b`` (``err`` = that bisector's bearing minus ``p``'s, in
-  rad) -- Laplacian smoothing on the circle, the gradient of the spread of the angular gaps. For
-  degree 2 the bisector is the antipode of the other neighbour (a straight line through ``i``);
-  for a hub it converges to an even star. The errors around ``i`` sum to zero, so the term does
-  not spin a star, and ``i`` itself takes the opposite of the pushes it gives (zero net force,
-  as for a bending energy): without that reaction a bent path inflates like a scaled polygon
-  instead of straightening.
+  rad); ``i`` itself takes the opposite of the pushes it gives (zero net force).
 * **Attraction** for each ``(robot, anchor)`` pair: ``k_attract * max(d - attract_target, 0) *
   u_robot,anchor`` on the robot, ``attract_target = attract_ratio * R_transfer``. If
   ``robot - anchor`` is a tree edge its spring becomes a *tether*: target ``R_transfer`` and
@@ -33,20 +28,13 @@ Control law (velocity of robot ``i``; ``u_ij`` the unit vector from ``i`` to ``j
   back out toward ``R_mission`` once inside ``R_transfer``.
 * The sum so far is scaled down per robot to speed ``<= v_max``.
 * **Repulsion** between *any* two robots closer than ``r_repulsion``: each is pushed away at
-  ``k_repulsion * (r_repulsion - d) / (r_repulsion - r_collision)`` (``k_repulsion`` at ``d =
-  r_collision``, growing below it). It is added *after* the clip above, so once it exceeds
-  ``v_max`` (before ``r_collision``, since ``k_repulsion > v_max``) nothing else can push the pair
-  together; then the total is clipped to ``v_max`` again.
+  ``k_repulsion * (r_repulsion - d) / (r_repulsion - r_collision)``, added *after* the clip
+  above (so near ``r_collision`` nothing else can push the pair together); then the total is
+  clipped to ``v_max`` again.
 
-Per-robot positive scaling keeps every term's direction, so the spring and bearing terms still
-descend their energies after clipping (and after the safety filter, which also only scales).
-
-Candidate pairs for repulsion come from :class:`CandidatePairs`, a Verlet list: all pairs within
-``r_repulsion + pair_skin``, rebuilt before any pair can have closed by the skin (tracked with
-the largest speed of each tick). Small swarms rebuild by brute force in a compiled loop, large
-ones with a k-d tree (``cKDTree.query_pairs``; the crossover ``DENSE_PAIRS_MAX_N`` was measured
-with ``benchmarks/bench_world.py --pairs``). The order of the pairs matters (a robot's repulsion
-terms are summed in it); it depends only on the positions.
+Candidate pairs for repulsion come from :class:`CandidatePairs`, a Verlet list of all pairs
+within ``r_repulsion + pair_skin`` (brute force up to ``DENSE_PAIRS_MAX_N`` robots, a k-d tree
+above); its order, in which a robot's repulsion terms are summed, depends only on the positions.
 """
 
 from __future__ import annotations
@@ -72,20 +60,16 @@ __all__ = [
     "gains",
 ]
 
-#: Largest N for which candidate pairs are found by brute force rather than a k-d tree
-#: (measured, one thread: the two cost the same near N = 150-200).
+#: Largest N for which candidate pairs are found by brute force rather than a k-d tree (the
+#: crossover of ``benchmarks/bench_world.py --pairs``).
 DENSE_PAIRS_MAX_N = 200
 
 _EMPTY = np.zeros(0, dtype=np.intp)
 
 
 class EdgeTables(NamedTuple):
-    """Half-edge tables of an edge set, a function of the set alone (not of edge order or
-    orientation).
-
-    Half-edges ``(c -> q)`` are sorted by ``(c, q)``, so each centre's are one index range;
-    sorting them by ``(centre, bearing)`` (per tick) keeps each range.
-    """
+    """Half-edge tables of an edge set (not of edge order or orientation): half-edges ``(c ->
+    q)`` sorted by ``(c, q)``, so each centre's are one index range."""
 
     ecat: NDArray[np.intp]  #: the edges as ``[firsts, seconds]`` (for the filter and the check)
     hkey: NDArray[np.int64]  #: sorted keys ``c * n + q``
@@ -145,12 +129,6 @@ def gains(p: WorldParams) -> Gains:
     )
 
 
-def duplicate_pair(key: int, n: int) -> list[int]:
-    """The edge ``[lo, hi]`` of a repeated half-edge key."""
-    c, q = divmod(int(key), n)
-    return [min(c, q), max(c, q)]
-
-
 def edge_tables(ecat: NDArray[np.intp], n: int) -> EdgeTables:
     """The :class:`EdgeTables` of the edges ``ecat = [u.., v..]``.
 
@@ -160,10 +138,11 @@ def edge_tables(ecat: NDArray[np.intp], n: int) -> EdgeTables:
     key = np.multiply(ecat, n, dtype=np.int64)
     key[:m] += ecat[m:]
     key[m:] += ecat[:m]
-    key.sort()  # numpy's sort: numba's is several times slower
+    key.sort()  # numpy's sort (not numba's)
     dup, *rest = _kernels.edge_tables(key, n)
     if dup >= 0:
-        raise ValueError(f"edges: duplicate edge {duplicate_pair(dup, n)}")
+        c, q = divmod(int(dup), n)
+        raise ValueError(f"edges: duplicate edge {[min(c, q), max(c, q)]}")
     return EdgeTables(ecat, key, *rest)
 
 
@@ -186,11 +165,9 @@ def _pair_cat(points: NDArray[np.float64], r: float) -> NDArray[np.intp]:
 def close_pairs(points: NDArray[np.float64], r: float) -> NDArray[np.intp]:
     """All pairs ``(i, j)``, ``i < j``, with ``|p_i - p_j| <= r``, as an ``(P, 2)`` array.
 
-    Brute force for ``N <= DENSE_PAIRS_MAX_N`` (``dx * dx + dy * dy <= r * r``, in row-major
-    order: scipy's ``pdist(points, "sqeuclidean")`` test, bit for bit), a k-d tree above. The row
-    order is deterministic (it depends only on ``points``) but not sorted above the crossover;
-    the set agrees between the two methods up to the rounding of a distance within an ulp of
-    ``r``.
+    Brute force (``dx * dx + dy * dy <= r * r``, row-major) for ``N <= DENSE_PAIRS_MAX_N``, a k-d
+    tree above (rows in an order that depends only on ``points``); the two sets agree up to the
+    rounding of a distance within an ulp of ``r``.
     """
     cat = _pair_cat(np.ascontiguousarray(points, dtype=np.float64), r)
     m = cat.size // 2
@@ -203,14 +180,9 @@ def half_skin(p: WorldParams) -> float:
 
 
 class CandidatePairs:
-    """Verlet list of robot pairs that may be within ``r_repulsion`` (see module docstring).
-
-    ``pcat`` holds the pairs' first robots then their second robots. ``travel`` bounds how far
-    any robot has moved since the last build (the tick adds ``max speed * dt``). The list is
-    complete while ``travel <= pair_skin / 2`` (two robots then closed by at most the skin), so
-    :meth:`update` rebuilds only beyond that: rarely once the swarm has settled, at worst every
-    ``pair_skin / (2 * v_max * dt)`` ticks.
-    """
+    """Verlet list of robot pairs that may be within ``r_repulsion``, as ``pcat = [firsts,
+    seconds]``; complete while ``travel`` (a bound on any robot's move since the last build)
+    is at most :attr:`half_skin`, and :meth:`update` rebuilds only beyond that."""
 
     def __init__(self, params: WorldParams) -> None:
         self.radius = params.r_repulsion + params.pair_skin
