@@ -10,7 +10,7 @@ Contract
   a tick in which a watched group became ready (``READY``), or, having moved nothing in that
   tick, when the filter's precondition fails (``VIOLATION``: a bug upstream).
 * The world's lengths are ``math.hypot(dx, dy)`` (libm's, as ``np.hypot``; tested bit for bit),
-  so :func:`swarm_env.world.safety.edge_lengths` measures what the filter and the check decide
+  so :func:`swarm_env.world.safety.pair_lengths` measures what the filter and the check decide
   on; those decisions pre-test the squared length against the squared bound widened by
   ``_SQ_MARGIN`` and take ``hypot`` only within it. The control law uses ``sqrt(dx * dx + dy *
   dy)`` and ``math.atan2`` (a half-edge's twin takes the bearing ``+- pi``).

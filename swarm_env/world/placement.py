@@ -1,20 +1,11 @@
 """Seeded initial states: connected random placements, random spanning trees, realised trees.
 
-Every function takes a ``numpy.random.Generator`` and draws from it only, so the same generator
-state gives bit-identical results. Bad arguments raise ``ValueError`` naming the fault; a
-placement that cannot be found within its bounded tries raises ``ValueError`` saying what failed
-and what to change. Results are ``(N, 2)`` float64 arrays (m) or :class:`Tree` values.
-
-* :func:`random_connected_positions` -- robot ``i`` lands uniformly in the disk of radius
-  ``R_mission`` around a uniformly chosen earlier robot, at least ``min_separation`` (default
-  ``r_repulsion``) from all others; rejection sampling, bounded candidates per robot.
-* :func:`random_spanning_tree` -- a uniformly random spanning tree of the disk graph of a radius
-  (Wilson's algorithm, compiled).
-* :func:`realise_tree` -- positions realising a given tree: every tree edge ``<= R_mission``, no
-  two robots closer than ``min_separation`` (default ``r_collision``); a node of degree above
-  ``4 R (R + s) / s**2`` (``R = R_mission``, ``s = min_separation``) is refused at once.
-
-The sampling details and the capacity argument are in docs/topology.md.
+Every function draws from the ``numpy.random.Generator`` it is given only, so the same generator
+state gives bit-identical results. Bad arguments, and a placement not found within its bounded
+tries, raise ``ValueError`` saying what failed and what to change. Results are ``(N, 2)``
+float64 arrays (m) or :class:`Tree` values. The sampling details and the capacity bound of
+:func:`realise_tree` (``4 R (R + s) / s**2`` neighbours of one robot, ``R = R_mission``, ``s =
+min_separation``) are in docs/topology.md.
 """
 
 from __future__ import annotations
@@ -49,11 +40,15 @@ def _check_common(n: object, rng: object, params: object) -> int:
         raise ValueError(f"n must be an integer >= 1, got {n!r}") from None
     if n < 1:
         raise ValueError(f"n must be >= 1, got {n}")
-    if not isinstance(rng, np.random.Generator):
-        raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    _check_rng(rng)
     if not isinstance(params, WorldParams):
         raise ValueError(f"params must be a WorldParams, got {type(params).__name__}")
     return n
+
+
+def _check_rng(rng: object) -> None:
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
 
 
 def _separation(
@@ -178,7 +173,7 @@ def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Gen
     """Uniformly random spanning tree of the disk graph of ``positions`` (``(N, 2)``, ``N >= 1``;
     robots at distance ``<= radius`` are adjacent), by Wilson's algorithm: every spanning tree is
     equally likely, and every edge is ``<= radius`` in the world's metric
-    (:func:`swarm_env.world.safety.edge_lengths`). ``ValueError`` on bad arguments or if the disk
+    (:func:`swarm_env.world.safety.pair_lengths`). ``ValueError`` on bad arguments or if the disk
     graph is disconnected (the message counts components and names a robot unreachable from 0).
     """
     pos = _as_points("positions", positions)
@@ -187,8 +182,7 @@ def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Gen
         raise ValueError("positions must hold at least one robot (N >= 1)")
     if not (math.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be finite and > 0, got {radius!r}")
-    if not isinstance(rng, np.random.Generator):
-        raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    _check_rng(rng)
     if n == 1:
         return Tree(1, [])
     # Candidates with a little slack, then the exact test in the world's own metric, so that every
@@ -236,20 +230,6 @@ _WALK_BLOCK = 4096
 
 
 @njit(cache=True)
-def _sort_rows(indptr: NDArray[np.int64], indices: NDArray[np.int64]) -> None:
-    """Sort each CSR row of ``indices`` in place (insertion sort: rows are short, often sorted)."""
-    for i in range(indptr.shape[0] - 1):
-        lo = indptr[i]
-        for p in range(lo + 1, indptr[i + 1]):
-            v = indices[p]
-            q = p - 1
-            while q >= lo and indices[q] > v:
-                indices[q + 1] = indices[q]
-                q -= 1
-            indices[q + 1] = v
-
-
-@njit(cache=True)
 def _graph(
     pairs: NDArray[np.intp], n: int
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
@@ -272,7 +252,8 @@ def _graph(
         fill[a] += 1
         indices[fill[b]] = a
         fill[b] += 1
-    _sort_rows(indptr, indices)
+    for i in range(n):
+        indices[indptr[i] : indptr[i + 1]].sort()
     seen = np.zeros(n, dtype=np.bool_)
     seen[0] = True
     stack = np.empty(n, dtype=np.int64)
@@ -338,14 +319,11 @@ def realise_tree(
     at least ``min_separation`` apart (in ``[r_collision, R_mission)``, default
     ``params.r_collision``).
 
-    Breadth-first from a node of maximum degree (at the origin): a node's unplaced neighbours are
-    spread evenly with its parent around it (the even star the controller holds), at radius
-    ``0.8..0.97 * R_mission`` with random jitter, or, for a hub too crowded for one ring, on
-    concentric rings ``1.05 * min_separation`` apart. A candidate too close to a placed robot is
-    redrawn, first near its slot, then anywhere in the annulus ``[min_separation, 0.97 R_mission]``
-    (``tries_per_robot`` candidates); if a robot cannot be placed the whole placement restarts,
-    at most ``max_restarts`` times. ``ValueError`` on bad arguments, at once if a node's degree
-    exceeds the capacity bound (module docstring), or when the restarts run out.
+    Breadth-first from a node of maximum degree (at the origin), each node's children spread
+    evenly with its parent around it (concentric rings for a crowded hub), ``tries_per_robot``
+    candidates per robot, the whole placement restarted at most ``max_restarts`` times.
+    ``ValueError`` on bad arguments, at once if a node's degree exceeds the capacity bound
+    (module docstring), or when the restarts run out.
     """
     if not isinstance(tree, Tree):
         raise ValueError(f"tree must be a Tree, got {type(tree).__name__}")

@@ -36,7 +36,6 @@ from swarm_env.world._kernels import MAX_HALVINGS
 __all__ = [
     "MAX_HALVINGS",
     "ConnectivityViolation",
-    "edge_lengths",
     "pair_lengths",
     "safety_filter",
 ]
@@ -55,13 +54,6 @@ def pair_lengths(z: NDArray[np.complex128], cat: NDArray[np.intp]) -> NDArray[np
     zz = z.take(cat)
     d = zz[:m] - zz[m:]
     return np.hypot(d.real, d.imag)
-
-
-def edge_lengths(positions: ArrayLike, edges: ArrayLike) -> NDArray[np.float64]:
-    """Lengths of ``edges`` at ``positions`` (``(N, 2)``), exactly as the world measures them."""
-    pos = np.ascontiguousarray(positions, dtype=np.float64)
-    e = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
-    return pair_lengths(pos.view(np.complex128)[:, 0], np.ascontiguousarray(e.T).reshape(-1))
 
 
 def long_edge(z: NDArray[np.complex128], ecat: NDArray[np.intp], R: float) -> str | None:

@@ -5,7 +5,7 @@ edge within ``R_range``, the speed limit, the collision guard, determinism) at e
 to the slow oracles of ``tests/oracles/world_control.py``: the command to ``CMD_ATOL`` (another
 order of sums, other roundings), the tables and the safety filter exactly (integer work,
 constants and halvings decided by the same metric). Distances are measured as the world
-measures them (:func:`swarm_env.world.safety.edge_lengths`, ``np.hypot``); where a test uses
+measures them (:func:`edge_lengths`, ``np.hypot``); where a test uses
 another formula it says so.
 """
 
@@ -36,11 +36,18 @@ from swarm_env.world.placement import (
     random_spanning_tree,
     realise_tree,
 )
-from swarm_env.world.safety import MAX_HALVINGS, ConnectivityViolation, edge_lengths, safety_filter
+from swarm_env.world.safety import MAX_HALVINGS, ConnectivityViolation, pair_lengths, safety_filter
 from swarm_env.world.world import World
 
 P = WorldParams()
 FAST = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def edge_lengths(positions, edges) -> np.ndarray:
+    """Lengths of ``edges`` at ``positions`` (``(N, 2)``), exactly as the world measures them."""
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    e = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
+    return pair_lengths(pos.view(np.complex128)[:, 0], np.ascontiguousarray(e.T).reshape(-1))
 
 
 # ---------------------------------------------------------------------------- helpers
