@@ -3,14 +3,11 @@
 Contract
 --------
 The commanded velocity of every robot (speed ``<= v_max``) is a function of the positions, the
-edge *set* and the attraction pairs alone (not of the order or orientation the edges came in).
-It is computed by :func:`swarm_env.world._kernels.command` (inside every tick of
-:func:`swarm_env.world._kernels.run_ticks`) from tables derived here: :class:`EdgeTables` once
-per edge set, :class:`Attraction` once per set of attraction pairs (and tree), :class:`Gains`
-once per :class:`~swarm_env.world.params.WorldParams`. Positions and velocities are complex
-(``x + iy``): an ``(N, 2)`` float64 array and its ``(N,)`` complex128 view are the same memory.
-Robots must be at distinct positions (the world guarantees it). When two neighbours of a robot
-have exactly the same bearing they are ordered by index.
+edge *set* and the attraction pairs alone. :func:`swarm_env.world._kernels.command` computes it
+from tables derived here (:class:`EdgeTables` per edge set, :class:`Attraction` per set of
+attraction pairs, :class:`Gains` per :class:`~swarm_env.world.params.WorldParams`). Positions
+and velocities are complex (``x + iy``, the ``(N,)`` complex128 view of an ``(N, 2)`` array),
+robots at distinct positions; neighbours at exactly the same bearing are ordered by index.
 
 Control law (velocity of robot ``i``; ``u_ij`` the unit vector from ``i`` to ``j``)
 -----------------------------------------------------------------------------------
@@ -80,13 +77,8 @@ class EdgeTables(NamedTuple):
 
 
 class Attraction(NamedTuple):
-    """Attraction pairs split into tethers (tree edges) and pulls, for one edge set.
-
-    Attraction along a tree edge is folded into the half-edge coefficients: ``ha`` are its
-    half-edges ``robot -> anchor`` (in pair order); their springs and their twins' become
-    tethers (gain ``k_spring * R_transfer``, floor 0; the others ``k_spring * R_mission``,
-    ``-inf``).
-    """
+    """Attraction pairs split into tethers (on tree edges: the half-edge springs, in pair order,
+    and their twins' become tethers) and pulls, for one edge set."""
 
     ha: NDArray[np.intp]  #: half-edges ``robot -> anchor`` of the pairs on tree edges
     kt: NDArray[np.float64]  #: per half-edge: ``k_spring`` times the spring's target length

@@ -2,24 +2,19 @@
 
 Contract
 --------
-* :class:`World` owns the positions ``(N, 2)`` float64 (m) and the current tree edges ``(E, 2)``.
-  It knows nothing of operations or rewards: the environment changes the edges with
-  :meth:`World.set_edges` and says who is drawn to whom with ``tick(attract_pairs)``.
+* :class:`World` owns the positions ``(N, 2)`` float64 (m) and the current tree edges ``(E, 2)``;
+  the environment changes the edges (:meth:`World.set_edges`) and the attraction pairs.
 * One physics: :meth:`World.advance` runs whole ticks in one compiled call
-  (:func:`swarm_env.world._kernels.run_ticks`): controller (the law of
-  :mod:`swarm_env.world.controller`) -> safety filter with collision guard (the algorithm of
-  :mod:`swarm_env.world.safety`) -> integrate -> check; between calls only the Verlet pair list
-  is rebuilt when due. :meth:`World.tick` is one tick of it.
+  (:func:`swarm_env.world._kernels.run_ticks`): controller (:mod:`swarm_env.world.controller`)
+  -> safety filter with collision guard (:mod:`swarm_env.world.safety`) -> integrate -> check.
 * Invariants after every tick: every tree edge ``<= R_range`` (else
   :class:`~swarm_env.world.safety.ConnectivityViolation`, a bug); every speed ``<= v_max`` (up
   to the rounding of one scaling); no pair of robots closer than ``min(r_collision, its
   distance before the tick)`` (the collision guard).
-* :attr:`World.positions` is a read-only view that ticks update in place; copy it to keep a
-  snapshot. :meth:`World.set_positions` teleports (validated).
-* Determinism: for the same inputs (initial state, then the same sequence of ``tick`` /
-  ``advance`` and ``set_edges`` calls) the trajectory is the same bit for bit on a given
-  machine, in whatever order or orientation the edges are given, and however the ticks are
-  split into ``advance`` calls.
+* :attr:`World.positions` is a read-only view that ticks update in place.
+* Determinism: the same inputs give the same trajectory bit for bit on a given machine, in
+  whatever order or orientation the edges are given and however the ticks are split into
+  ``advance`` calls.
 * Copies (:func:`copy.copy`, :func:`copy.deepcopy`, pickling) are independent worlds that
   continue exactly as the original would.
 """
@@ -229,22 +224,7 @@ class World:
         return out.view(np.float64).reshape(self.n, 2)
 
     def tick(self, attract_pairs: ArrayLike | None = None) -> None:
-        """Advance one ``dt``: ``advance(1, attract_pairs)``.
-
-        Parameters
-        ----------
-        attract_pairs : array_like of int, shape (M, 2), optional
-            Rows ``(robot, anchor)``: ``robot`` is drawn to within ``R_transfer`` of ``anchor``
-            (to ``attract_ratio * R_transfer``), and a tree edge ``robot - anchor`` becomes a
-            tether (see :mod:`swarm_env.world.controller`). ``None`` or empty: nobody.
-
-        Raises
-        ------
-        ValueError
-            On malformed ``attract_pairs``.
-        ConnectivityViolation
-            If a tree edge exceeds ``R_range`` (a bug).
-        """
+        """Advance one ``dt``: ``advance(1, attract_pairs)``."""
         self.advance(1, attract_pairs)
 
     def advance(
@@ -256,13 +236,15 @@ class World:
         n_groups: int = 0,
         limit2: float = 0.0,
     ) -> int:
-        """Up to ``max_ticks`` ticks with fixed ``attract_pairs`` (see :meth:`tick`); stop after
-        a tick in which a watched group of edges is short. Returns the number of ticks run.
+        """Up to ``max_ticks`` ticks with fixed ``attract_pairs``; stop after a tick in which a
+        watched group of edges is short. Returns the number of ticks run.
 
-        ``watch`` is an ``(W, 2)`` int64 array of robot pairs, ``owner[w]`` the group (``0 ..
-        n_groups - 1``) of pair ``w``; a group is ready when every pair of it has ``dx * dx + dy
-        * dy <= limit2`` (the environment's commit test, the same IEEE operations). With
-        ``n_groups = 0`` all ``max_ticks`` run.
+        ``attract_pairs``: ``(M, 2)`` rows ``(robot, anchor)``, ``robot`` drawn to
+        ``attract_ratio * R_transfer`` of ``anchor`` (a tree edge ``robot - anchor`` becomes a
+        tether, :mod:`swarm_env.world.controller`); ``None`` or empty: nobody. ``watch``:
+        ``(W, 2)`` int64 robot pairs, ``owner[w]`` the group (``0 .. n_groups - 1``) of pair
+        ``w``; a group is ready when every pair of it has ``dx * dx + dy * dy <= limit2`` (the
+        environment's commit test). With ``n_groups = 0`` all ``max_ticks`` run.
 
         Raises
         ------
