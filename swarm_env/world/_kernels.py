@@ -2,13 +2,10 @@
 
 Contract
 --------
-* :func:`run_ticks` is the world's physics: up to ``max_ticks`` whole ticks in one call, each
-  the command (:func:`command`: the law of :mod:`swarm_env.world.controller`), the safety
-  filter with collision guard (:func:`safety_filter`: the algorithm and proof of
-  :mod:`swarm_env.world.safety`), then the move. It stops early only before a tick when the
-  Verlet pair list must be rebuilt (``REBUILD``: the caller rebuilds it and calls again), after
-  a tick in which a watched group became ready (``READY``), or, having moved nothing in that
-  tick, when the filter's precondition fails (``VIOLATION``: a bug upstream).
+* :func:`run_ticks` is the world's physics: whole ticks of the command (:func:`command`, the law
+  of :mod:`swarm_env.world.controller`), the safety filter with collision guard
+  (:func:`safety_filter`, :mod:`swarm_env.world.safety`) and the move, stopping early only with
+  the statuses below.
 * The world's lengths are ``math.hypot(dx, dy)`` (libm's, as ``np.hypot``; tested bit for bit),
   so :func:`swarm_env.world.safety.pair_lengths` measures what the filter and the check decide
   on; those decisions pre-test the squared length against the squared bound widened by
@@ -211,11 +208,10 @@ def command(z, t, a, pcat, g, vel) -> float:  # type: ignore[no-untyped-def]
 def safety_filter(z, v, ecat, pcat, old_sq, R, r_min, dt, max_halvings, new, stuck) -> int:  # type: ignore[no-untyped-def]
     """The safety filter with collision guard (:mod:`swarm_env.world.safety`), in place.
 
-    ``ecat`` and ``pcat`` are the edges and the guarded pairs as ``[firsts, seconds]``,
-    ``old_sq`` the pairs' current squared lengths (``dx * dx + dy * dy``). Shrinks ``v``, writes
-    the accepted positions ``z + v * dt`` (per component) into ``new`` and returns how many
-    robots were slowed; or, if a violation persists with every robot on it standing still,
-    ``-1 - m`` with those ``m`` robots in ``stuck[:m]``.
+    ``ecat``, ``pcat``: edges and guarded pairs as ``[firsts, seconds]``, ``old_sq`` the pairs'
+    current ``dx * dx + dy * dy``. Shrinks ``v``, writes the accepted positions ``z + v * dt``
+    into ``new`` and returns how many robots were slowed; or, if a violation persists with every
+    robot on it standing still, ``-1 - m`` with those ``m`` robots in ``stuck[:m]``.
     """
     n = z.size
     e = ecat.size // 2

@@ -53,23 +53,17 @@ class WorldParams:
     commit_margin : float
         An operation commits once its new links are within ``R_range - commit_margin`` (m).
     pair_skin : float
-        Skin (m) of the Verlet candidate-pair list for repulsion: pairs within ``r_repulsion +
-        pair_skin`` are listed and the list is rebuilt before any robot can have moved
-        ``pair_skin / 2`` since.
+        Skin (m) of the Verlet list of repulsion candidates (pairs within ``r_repulsion + skin``).
     k_spring : float
-        Gain (1/s) of the spring on each tree edge's length: each endpoint moves at
-        ``k_spring * (distance - target)`` along the edge.
+        Gain (1/s) of the spring on each tree edge's length (:mod:`swarm_env.world.controller`).
     k_bearing : float
-        Gain (1/s) of the bearing spreading: a neighbour ``p`` of robot ``i`` moves tangentially
-        around ``i`` at ``k_bearing * angle_error * |p - i|``.
+        Gain (1/s) of the bearing spreading (:mod:`swarm_env.world.controller`).
     k_repulsion : float
-        Repulsion speed (m/s) at distance ``r_collision``; it falls linearly to zero at
-        ``r_repulsion`` (and keeps growing below ``r_collision``).
+        Repulsion speed (m/s) at ``r_collision``, falling linearly to zero at ``r_repulsion``.
     k_attract : float
         Gain (1/s) of the attraction of a robot toward its anchor.
     attract_ratio : float
-        An attracted robot is drawn to ``attract_ratio * R_transfer`` from its anchor
-        (dimensionless, in ``(0, 1)``), so that it ends strictly within ``R_transfer``.
+        An attracted robot is drawn to ``attract_ratio * R_transfer`` from its anchor (``< 1``).
 
     Raises
     ------

@@ -10,19 +10,11 @@ violating edge are slowed, each joined by tree edges between slowed robots to an
 edge the unfiltered command violates.
 
 Algorithm: halve the moves of both endpoints of every violating edge and re-integrate, up to
-``max_halvings`` times; then set the moves of both endpoints of every still-violating edge to
-zero, until none violates. It terminates and is correct because moves only shrink and an edge
-with both endpoints still keeps its length exactly (``x + 0.0 * dt == x``), which was ``<=
-R_range``: each zeroing pass stops a robot that still moved, so at most ``N`` passes. A
-violation that persists with both ends still means the precondition was false (the world
-raises :class:`ConnectivityViolation`). The final test is the world's own check.
-
-Collision guard: guarded pairs (the world's Verlet candidates) and a floor ``r_min``; a pair
-*violates* when its new distance is below ``r_min`` and below its current distance, so no
-guarded pair ends a step closer than ``min(current distance, r_min)`` (the same argument).
-
-Distances are ``hypot(dx, dy)`` of the coordinate differences (:func:`pair_lengths`; libm's
-``hypot`` in numpy and the kernels alike). NaN counts as a violation.
+``max_halvings`` times; then set them to zero, until none violates (at most ``N`` passes: an
+edge with both endpoints still keeps its length exactly). The collision guard is the same for
+guarded pairs (the world's Verlet candidates), which violate when they end closer than both
+``r_min`` and their current distance. Distances are :func:`pair_lengths`' (``hypot``); NaN
+counts as a violation. The proof is in docs/architecture.md (world).
 """
 
 from __future__ import annotations
@@ -118,7 +110,7 @@ def safety_filter(
     pairs: ArrayLike = _NO_PAIRS,
     r_min: float = 0.0,
 ) -> tuple[NDArray[np.float64], int]:
-    """Shrink commanded velocities locally so that no tree edge exceeds ``R_range`` after ``dt``.
+    """Shrink commanded velocities so that no tree edge exceeds ``R_range`` after ``dt``.
 
     ``positions``, ``velocities``: ``(N, 2)`` (m, m/s), finite, every edge ``<= R_range`` now;
     ``edges`` and ``pairs`` (guarded, floor ``r_min`` m): ``(E, 2)`` robot index pairs.

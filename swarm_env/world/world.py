@@ -62,18 +62,10 @@ class World:
     positions : array_like, shape (N, 2)
         Initial positions (m), finite, ``N >= 1``.
     edges : array_like, shape (E, 2)
-        Tree edges as robot index pairs (any simple graph is accepted; the environment passes
-        spanning trees). Every edge must be ``<= R_range`` long.
+        Tree edges as robot index pairs (any simple graph), each ``<= R_range`` long.
 
-    Attributes
-    ----------
-    params : WorldParams
-    n : int
-        Number of robots.
-    ticks : int
-        Ticks advanced so far (``time = ticks * dt``).
-    last_slowed : int
-        Robots the safety filter or the collision guard slowed in the last tick.
+    Attributes ``params``, ``n`` (robots), ``ticks`` (advanced so far) and ``last_slowed``
+    (robots the safety filter or the collision guard slowed in the last tick).
 
     Raises
     ------
