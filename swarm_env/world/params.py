@@ -203,13 +203,8 @@ def _raise_broken(p: Mapping[str, float], derived: frozenset[str], changed: froz
         return f"{name} = {_g(p[name])}"
 
     R, Rm, Rt, v, dt = p["R_range"], p["R_mission"], p["R_transfer"], p["v_max"], p["dt"]
-    rc, rr, cm, kr, a = (
-        p["r_collision"],
-        p["r_repulsion"],
-        p["commit_margin"],
-        p["k_repulsion"],
-        p["attract_ratio"],
-    )
+    rc, rr, cm = p["r_collision"], p["r_repulsion"], p["commit_margin"]
+    kr, a = p["k_repulsion"], p["attract_ratio"]
     hint = "; derived lengths can be set explicitly (SwarmConfig: world_options)" if derived else ""
     if not Rm < R:
         raise ValueError(f"R_mission = {Rm!r} is invalid: R_mission must be < R_range ({R!r})")

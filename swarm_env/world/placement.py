@@ -17,7 +17,7 @@ from collections import deque
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial.distance import pdist
 
@@ -192,7 +192,12 @@ def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Gen
     pairs = pairs[pair_lengths(z, np.ascontiguousarray(pairs.T).reshape(-1)) <= radius]
     indptr, indices, reached = _graph(pairs, n)
     if not reached.all():
-        _raise_disconnected(pairs, n, radius, int(np.argmin(reached)))
+        adj = csr_matrix((np.ones(indices.size, dtype=np.int8), indices, indptr), shape=(n, n))
+        raise ValueError(
+            f"disk graph of radius {radius} is disconnected "
+            f"({connected_components(adj, directed=False)[0]} components; robot "
+            f"{int(np.argmin(reached))} is not connected to robot 0): no spanning tree exists"
+        )
     root = int(rng.integers(n))
     in_tree = np.zeros(n, dtype=np.bool_)
     in_tree[root] = True
@@ -211,17 +216,6 @@ def random_spanning_tree(positions: ArrayLike, radius: float, rng: np.random.Gen
     v = ind.tolist()
     # A spanning tree by construction: Tree's validation would only repeat what Wilson proves.
     return Tree._trusted(n, tuple(tuple(v[p[i] : p[i + 1]]) for i in range(n)))
-
-
-def _raise_disconnected(pairs: NDArray[np.intp], n: int, radius: float, lost: int) -> None:
-    a = np.concatenate((pairs[:, 0], pairs[:, 1]))
-    b = np.concatenate((pairs[:, 1], pairs[:, 0]))
-    adj = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n)).tocsr()
-    ncomp, _ = connected_components(adj, directed=False)
-    raise ValueError(
-        f"disk graph of radius {radius} is disconnected ({ncomp} components; robot {lost} "
-        "is not connected to robot 0): no spanning tree exists"
-    )
 
 
 # The walk's uniforms come in blocks of _WALK_BLOCK draws, each drawn when the walk first needs

@@ -25,12 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from swarm_env.world import _kernels
 from swarm_env.world._kernels import MAX_HALVINGS
 
-__all__ = [
-    "MAX_HALVINGS",
-    "ConnectivityViolation",
-    "pair_lengths",
-    "safety_filter",
-]
+__all__ = ["MAX_HALVINGS", "ConnectivityViolation", "pair_lengths", "safety_filter"]
 
 _NO_PAIRS = np.zeros((0, 2), dtype=np.intp)
 
