@@ -144,7 +144,10 @@ def test_v1_ids_are_refused_naming_v2() -> None:
     # v1 is reproducible from commit 66409c7 only (docs/CHANGELOG.md); this checkout says so.
     with pytest.raises(VersionNotFound, match="Available version: v2"):
         pettingzoo.make("parallel", "SwarmTopo/Star-v1")
-    with pytest.raises(gymnasium.error.DeprecatedEnv, match="SwarmTopo/Star-v2"):
+    with (
+        pytest.warns(DeprecationWarning, match="out of date"),
+        pytest.raises(gymnasium.error.DeprecatedEnv, match="SwarmTopo/Star-v2"),
+    ):
         gymnasium.make("SwarmTopo/Star-v1")
 
 
