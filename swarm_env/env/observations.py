@@ -1,5 +1,8 @@
 """Neighbour slots and the 2-hop local observation, built for every robot at once.
 
+Over 450 lines because the slot order, the layout and its encodings are one contract, used by
+the observation, the mask and the actions alike.
+
 Contract
 --------
 **Slot order** (shared by observation and action; depends on geometry only, never on robot ids):

@@ -1,4 +1,8 @@
-"""The PettingZoo parallel environment :class:`SwarmEnv` and its factory :func:`parallel_env`."""
+"""The PettingZoo parallel environment :class:`SwarmEnv` and its factory :func:`parallel_env`.
+
+Over 450 lines because the class docstring is the env's whole user contract (spaces, actions,
+rewards, episode end, arguments, infos) and the class is PettingZoo's API in one place.
+"""
 
 from __future__ import annotations
 

@@ -1,5 +1,9 @@
 """Algebraic connectivity (λ2, the Fiedler value) of trees and of general graphs.
 
+Over 450 lines because the tree kernel (a compiled inertia count, bisected) carries its own
+validation, and the general-graph path (dense and sparse) shares it; docs/topology.md has the
+method.
+
 * :func:`algebraic_connectivity` ``(tree)``: λ2 of the Laplacian ``L = D - A`` of a tree; reads
   only ``tree.n`` and ``tree.edge_array()``. O(n) per shift, about 15 shifts per call (about 50
   when λ2 is multiple); accurate to a few 1e-14 relative even where λ2 is tiny. ``n = 1`` raises

@@ -1,5 +1,8 @@
 """The world's compiled (numba) kernels: the tick, the control law, the safety filter, tables.
 
+Over 450 lines because the whole tick is compiled in one place (one physics): splitting it would
+only spread one computation over several files.
+
 Contract
 --------
 * :func:`run_ticks` is the world's physics: whole ticks of the command (:func:`command`, the law
