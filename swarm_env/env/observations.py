@@ -401,7 +401,8 @@ class ObservationLayout:
     def bounds(
         self, n_robots: int, task_low: np.ndarray, task_high: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``(low, high)`` float32 vectors of the observation Box for a swarm of ``n_robots``."""
+        """``(low, high)`` float32 vectors of the observation Box for swarms of up to ``n_robots``
+        (the env passes ``max(N, MAX_SUPPORTED_ROBOTS)``, so its spaces do not depend on N)."""
         dmax = self.encode_degree(n_robots - 1)
         low = np.zeros(self.size, np.float32)
         high = np.ones(self.size, np.float32)

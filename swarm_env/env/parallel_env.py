@@ -17,7 +17,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from swarm_env.env.actions import ActionCodec, as_int
-from swarm_env.env.config import SwarmConfig
+from swarm_env.env.config import MAX_SUPPORTED_ROBOTS, SwarmConfig
 from swarm_env.env.observations import ObservationLayout, TreeArrays, neighbor_slots
 from swarm_env.env.scheduler import Scheduler
 from swarm_env.tasks import TASK_DIM, TaskState, make_task
@@ -206,7 +206,9 @@ class SwarmEnv(ParallelEnv):
             )
         task_low = np.minimum(task, 0).astype(np.float32)
         task_high = np.maximum(task, 1).astype(np.float32)
-        low, high = self.layout.bounds(N, task_low, task_high)
+        # Bounds for the largest supported swarm, so that the spaces do not depend on N (up to
+        # it): one model trains, resumes and fine-tunes at any N.
+        low, high = self.layout.bounds(max(N, MAX_SUPPORTED_ROBOTS), task_low, task_high)
         A = self.codec.n_actions
         self.observation_spaces = {
             a: spaces.Dict(

@@ -576,7 +576,7 @@ def test_saturating_degrees_reach_the_observation_and_its_bounds() -> None:
     lin, sat = (float(obs_by[e][1][0]) for e in ("linear", "saturating"))
     assert lin == pytest.approx(deg / 8) and sat == pytest.approx(deg / (deg + 4)) and sat < 1
     high = SwarmEnv(n_robots=200, degree_encoding="saturating").observation_space("robot_0")
-    assert float(high["observation"].high[0]) == pytest.approx(199 / 203)
+    assert float(high["observation"].high[0]) == pytest.approx(999 / 1003)  # N-free: N <= 1000
     with pytest.raises(ValueError, match="degree_encoding"):
         parallel_env(degree_encoding="log")
 
@@ -778,3 +778,19 @@ def test_step_arrays_rejects_bad_actions_naming_the_fault() -> None:
     assert env.step_arrays(zeros).truncated
     with pytest.raises(RuntimeError, match=r"step_arrays\(\) called after the episode ended"):
         env.step_arrays(zeros)
+
+
+@pytest.mark.parametrize("encoding", ["linear", "saturating", "relative"])
+def test_spaces_do_not_depend_on_the_swarm_size(encoding: str) -> None:
+    # Up to MAX_SUPPORTED_ROBOTS the spaces are the same at every N, so a model trained at one
+    # size resumes and fine-tunes at another; above it the degree bounds grow with N.
+    def space(n: int):
+        return SwarmEnv(n_robots=n, degree_encoding=encoding).observation_space("robot_0")
+
+    assert all(space(n) == space(15) for n in (2, 8, 60, 250, 1000))
+    with pytest.warns(UserWarning):
+        big = space(1500)
+    assert big != space(15) and big["observation"].shape == space(15)["observation"].shape
+    env = SwarmEnv(n_robots=60, degree_encoding=encoding)
+    obs, _ = env.reset(seed=1)
+    assert all(space(15).contains(o) for o in obs.values())

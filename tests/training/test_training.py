@@ -573,6 +573,22 @@ def test_model_records_its_task(trained):
         target_kind(not_a_model)
 
 
+def test_resume_at_another_swarm_size(trained, tmp_path):
+    # A checkpoint trained at one size resumes at another (the safe resume loads weights into a
+    # model built from the config, and the spaces do not depend on N); SB3's own load path once
+    # died here with "Observation spaces do not match".
+    ckpt = trained.run_dir / "checkpoints" / "model_1000_steps.zip"
+    cfg = tmp_path / "bigger.json"
+    data = tiny_data(tmp_path) | {"timesteps": 1500}
+    data["env"] = data["env"] | {"n_robots": N + 3}
+    data["run"] = data["run"] | {"name": "bigger"}
+    cfg.write_text(json.dumps(data))
+    assert train_mod.main(["--config", str(cfg), "--resume", str(ckpt)]) == 0
+    (run,) = sorted(tmp_path.glob("bigger-*"))
+    assert json.loads((run / "config.json").read_text())["env"]["n_robots"] == N + 3
+    assert json.loads((run / "summary.json").read_text())["timesteps"] >= 1500
+
+
 def test_resume_continues_from_a_checkpoint(trained):
     ckpt = trained.run_dir / "checkpoints" / "model_1000_steps.zip"
     code = train_mod.main(["--resume", str(ckpt), "--timesteps", "3000"])
