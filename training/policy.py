@@ -312,6 +312,21 @@ class PPOPolicy:
             )
         return agents, obs, masks
 
+    def probabilities(
+        self, observations: Mapping[str, Mapping[str, np.ndarray]]
+    ) -> tuple[list[str], np.ndarray, np.ndarray, Any]:
+        """``(agents, observations, masks, probs)``: :meth:`batch` plus every robot's masked
+        action distribution, ``probs`` an ``(R, A)`` CPU torch tensor."""
+        import torch
+
+        agents, obs, masks = self.batch(observations)
+        with torch.no_grad():
+            dist = self.policy.get_distribution(
+                torch.as_tensor(obs, device=self.policy.device), action_masks=masks
+            )
+            probs = dist.distribution.probs.cpu()
+        return agents, obs, masks, probs
+
     def __repr__(self) -> str:
         return f"PPOPolicy(name={self.name!r}, obs_dim={self.obs_dim}, n_actions={self.n_actions})"
 
@@ -351,14 +366,8 @@ class SampledPPOPolicy:
 
         if not observations:
             return {}
-        agents, obs, masks = self.base.batch(observations)
-        policy = self.base.policy
-        with torch.no_grad():
-            dist = policy.get_distribution(
-                torch.as_tensor(obs, device=policy.device), action_masks=masks
-            )
-            probs = dist.distribution.probs.cpu()
-            actions = torch.multinomial(probs, 1, generator=self._gen).reshape(-1)
+        agents, _, _, probs = self.base.probabilities(observations)
+        actions = torch.multinomial(probs, 1, generator=self._gen).reshape(-1)
         return dict(zip(agents, actions.tolist(), strict=True))
 
     def __repr__(self) -> str:
@@ -416,17 +425,10 @@ class UnwaitPPOPolicy:
     def act(self, observations: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, int]:
         """Every robot's most probable legal action, or (after ``wait`` idle steps) with
         probability ``p`` its most probable operation."""
-        import torch
-
         if not observations:
             return {}
-        agents, obs, masks = self.base.batch(observations)
-        policy = self.base.policy
-        with torch.no_grad():
-            dist = policy.get_distribution(
-                torch.as_tensor(obs, device=policy.device), action_masks=masks
-            )
-            probs = dist.distribution.probs.cpu().numpy()
+        agents, obs, masks, probs = self.base.probabilities(observations)
+        probs = probs.numpy()
         # The argmax of the masked distribution: what PPOPolicy (SB3's mode()) returns.
         actions = probs.argmax(axis=1)
         can_operate = masks[:, 1:].any(axis=1)
