@@ -152,3 +152,25 @@ def tree_and_legal_operation(
         raise ValueError(f"no operation is legal on fewer than 3 nodes; got min_n = {min_n}")
     t = draw(trees(min_n, max_n))
     return t, draw(legal_operation(t, kinds))
+
+
+# ------------------------------------------------------------------ fixed trees for tests
+def caterpillar(spine: int, legs: int) -> Tree:
+    """A path of ``spine`` nodes with ``legs`` leaves on every spine node."""
+    edges = [(i, i + 1) for i in range(spine - 1)]
+    k = spine
+    for i in range(spine):
+        for _ in range(legs):
+            edges.append((i, k))
+            k += 1
+    return Tree(k, edges)
+
+
+def spider_of(legs: int, length: int) -> Tree:
+    """A centre 0 with ``legs`` bare legs of ``length`` robots each."""
+    edges = []
+    for leg in range(legs):
+        first = 1 + leg * length
+        edges.append((0, first))
+        edges += [(first + i, first + i + 1) for i in range(length - 1)]
+    return Tree(1 + legs * length, edges)

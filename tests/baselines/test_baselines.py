@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from strategies import tree_and_legal_operation, trees
+from strategies import spider_of, tree_and_legal_operation, trees
 
 from baselines.base import DecentralisedPolicy, LocalView, Policy
 from baselines.line import LinePolicy
@@ -405,21 +405,11 @@ def test_line_policy_reaches_a_path_from_random_trees(n, seed):
     assert progress == bound  # excess falls by one exactly at each transfer onto a leaf
 
 
-def _spider(legs: int, length: int) -> Tree:
-    """A centre 0 with ``legs`` bare legs of ``length`` robots each."""
-    edges = []
-    for leg in range(legs):
-        first = 1 + leg * length
-        edges.append((0, first))
-        edges += [(first + i, first + i + 1) for i in range(length - 1)]
-    return Tree(1 + legs * length, edges)
-
-
 @pytest.mark.parametrize("seed", [0, 1])
 def test_line_policy_walks_a_long_spider_without_backtracking(seed):
     # Three legs of 5: no leaf within two hops of the centre, so the branching must walk down a
     # leg: 4 pushes to the robot beside the leg's leaf, then one transfer onto that leaf.
-    env = make_env(16, target="min", initial_tree=_spider(3, 5))
+    env = make_env(16, target="min", initial_tree=spider_of(3, 5))
     terminated, history = run(env, LinePolicy.for_env(env), seed=seed)
     assert terminated and is_path(env.tree)
     assert _line_counts(history) == (1, 4)
@@ -433,7 +423,7 @@ class _Forgetful(LinePolicy):
 
 
 def test_the_sender_memory_is_what_stops_the_walk_from_cycling():
-    env = make_env(16, target="min", initial_tree=_spider(3, 5), max_steps=150)
+    env = make_env(16, target="min", initial_tree=spider_of(3, 5), max_steps=150)
     terminated, history = run(env, _Forgetful.for_env(env), seed=0)
     assert not terminated and not is_path(env.tree)
     assert _line_counts(history)[1] > 20

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from strategies import tree_and_legal_operation, trees
+from strategies import spider_of, tree_and_legal_operation, trees
 
 from baselines.line import LinePolicy, peel_bound
 from swarm_env.env.parallel_env import parallel_env
@@ -75,15 +75,6 @@ def _is_path(t: Tree) -> bool:
     return t.n <= 2 or int(t.degrees().max()) <= 2
 
 
-def _spider(legs: int, length: int) -> Tree:
-    edges = []
-    for leg in range(legs):
-        first = 1 + leg * length
-        edges.append((0, first))
-        edges += [(first + i, first + i + 1) for i in range(length - 1)]
-    return Tree(1 + legs * length, edges)
-
-
 def _caterpillar(spine: int, hairs: list[int]) -> Tree:
     """A spine ``0 .. spine-1`` with ``hairs[i]`` leaves on spine robot ``i``."""
     edges = [(i, i + 1) for i in range(spine - 1)]
@@ -100,7 +91,7 @@ def test_peel_bound_on_known_trees():
     assert peel_bound(Tree.path(2)) == 0 and peel_bound(Tree.path(9)) == 0
     assert peel_bound(Tree.star(9)) == 6 == excess_degree(Tree.star(9))
     # Three bare legs of 5: the centre's one unit of excess needs a leaf, five hops away.
-    assert excess_degree(_spider(3, 5)) == 1 and peel_bound(_spider(3, 5)) == 5
+    assert excess_degree(spider_of(3, 5)) == 1 and peel_bound(spider_of(3, 5)) == 5
     # A caterpillar's internal robots form a path: the bound is the excess.
     cat = _caterpillar(6, [2, 0, 3, 1, 0, 2])
     assert peel_bound(cat) == excess_degree(cat) > 0
@@ -155,7 +146,7 @@ def test_a_caterpillar_takes_exactly_the_excess(hairs):
 def test_a_spider_meets_the_peel_bound(legs, length, seed):
     # The centre has no leaf and no neighbour with a spare leaf: the excess walks down one leg
     # without backtracking (length - 1 pushes per unit) and lands on its leaf.
-    tree = _spider(legs, length)
+    tree = spider_of(legs, length)
     _, end, commits = _run(tree, tree.n, seed=seed)
     onto_leaf, pushes = _counts(commits)
     assert _is_path(end) and onto_leaf == excess_degree(tree)

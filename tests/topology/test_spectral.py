@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from oracles.topology_spectral import inertia as expected_inertia
 from oracles.topology_spectral import spectrum as eig
-from strategies import trees
+from strategies import caterpillar, trees
 
 from swarm_env.topology import spectral
 from swarm_env.topology.spectral import (
@@ -41,17 +41,6 @@ def spider(legs: list[int]) -> Tree:
         for _ in range(length):
             edges.append((prev, k))
             prev, k = k, k + 1
-    return Tree(k, edges)
-
-
-def caterpillar(spine: int, hairs: int) -> Tree:
-    """A path of ``spine`` nodes with ``hairs`` leaves on every spine node."""
-    edges = [(i, i + 1) for i in range(spine - 1)]
-    k = spine
-    for i in range(spine):
-        for _ in range(hairs):
-            edges.append((i, k))
-            k += 1
     return Tree(k, edges)
 
 

@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 from oracles import world_control as oracle
 from scipy.spatial.distance import pdist
 from scipy.stats import chisquare
-from strategies import trees
+from strategies import caterpillar, trees
 
 from swarm_env.topology.tree import Tree
 from swarm_env.world import _kernels
@@ -51,16 +51,6 @@ def edge_lengths(positions, edges) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- helpers
-def caterpillar(spine: int, legs: int) -> Tree:
-    edges = [(i, i + 1) for i in range(spine - 1)]
-    k = spine
-    for i in range(spine):
-        for _ in range(legs):
-            edges.append((i, k))
-            k += 1
-    return Tree(k, edges)
-
-
 def broom(handle: int, bristles: int) -> Tree:
     edges = [(i, i + 1) for i in range(handle - 1)]
     edges += [(handle - 1, handle + j) for j in range(bristles)]
