@@ -69,7 +69,6 @@ from swarm_env.topology.tree import Tree
 __all__ = [
     "ARRANGEMENTS",
     "SERIES",
-    "TARGET_KINDS",
     "ArrangementCriteria",
     "EpisodeRecord",
     "EpisodeRecorder",
@@ -89,8 +88,6 @@ __all__ = [
     "straightness_error",
 ]
 
-#: The tasks' goal kinds (:func:`swarm_env.tasks.goals`: ``"star"``, ``"path"``) and ``"tree"``.
-TARGET_KINDS: tuple[str, ...] = (*goals(), "tree")
 _TWO_PI = 2.0 * math.pi
 
 #: Per-step series of an :class:`EpisodeRecord`, in column order (one sample per env step,
@@ -331,8 +328,9 @@ class Target:
     tree: Tree | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in TARGET_KINDS:
-            raise ValueError(f"target kind {self.kind!r} is invalid: must be one of {TARGET_KINDS}")
+        kinds = (*goals(), "tree")  # read now: a task registered later counts too
+        if self.kind not in kinds:
+            raise ValueError(f"target kind {self.kind!r} is invalid: must be one of {kinds}")
         if self.tree is not None and not isinstance(self.tree, Tree):
             raise TypeError(f"target tree must be a Tree, got {type(self.tree).__name__}")
         if self.kind == "tree" and self.tree is None:
