@@ -107,7 +107,7 @@ class LinePolicy(DecentralisedPolicy):
 
     Examples
     --------
-    >>> from swarm_env.env.parallel_env import parallel_env
+    >>> from swarm_env.topology_v2 import parallel_env
     >>> env = parallel_env(n_robots=10, target="min", max_steps=800)
     >>> obs, _ = env.reset(seed=2)
     >>> policy = LinePolicy.for_env(env)

@@ -173,7 +173,7 @@ class StarPolicy(DecentralisedPolicy):
 
     Examples
     --------
-    >>> from swarm_env.env.parallel_env import parallel_env
+    >>> from swarm_env.topology_v2 import parallel_env
     >>> env = parallel_env(n_robots=8, target="max", max_steps=400)
     >>> obs, _ = env.reset(seed=3)
     >>> policy = StarPolicy.for_env(env)

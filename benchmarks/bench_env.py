@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from swarm_env.env.actions import sample_masked  # noqa: E402
-from swarm_env.env.parallel_env import parallel_env  # noqa: E402
+from swarm_env.topology_v2 import parallel_env  # noqa: E402
 
 SIZES = (15, 30, 60, 120, 250, 1000)
 

@@ -76,9 +76,9 @@ from evaluation.runner import (  # noqa: E402
     preset_options,
     run_policy,
 )
-from swarm_env.env.parallel_env import parallel_env  # noqa: E402
 from swarm_env.topology.prufer import tree_from_prufer  # noqa: E402
 from swarm_env.topology.tree import Tree  # noqa: E402
+from swarm_env.topology_v2 import parallel_env  # noqa: E402
 
 FAMILIES: tuple[str, ...] = ("disk", "uniform")
 _KINDS = ("path", "star")

@@ -72,10 +72,11 @@ from typing import Any, Protocol
 import numpy as np
 
 from evaluation.metrics import ArrangementCriteria, EpisodeRecord, EpisodeRecorder, Target
-from swarm_env.env.parallel_env import SwarmEnv, parallel_env
+from swarm_env.env.parallel_env import SwarmEnv
 from swarm_env.tasks import goals
 from swarm_env.topology.prufer import tree_from_prufer
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 from swarm_env.world.safety import ConnectivityViolation
 
 __all__ = [

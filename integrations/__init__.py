@@ -13,7 +13,7 @@ Contract
   ``scripts/setup_integrations.sh`` builds the venvs, ``docs/integrations.md`` says which
   library lives in which venv and why).
 * The dependency points one way: ``swarm_env`` never imports ``integrations`` (nor any of these
-  libraries); the adapters use only the env's public API (``swarm_env.parallel_env``,
+  libraries); the adapters use only the env's public API (``swarm_env.topology_v2.parallel_env``,
   ``swarm_env.topology_v2.env``, the observation dict ``{"observation", "action_mask"}``, the
   ``ops_illegal`` infos).
 """

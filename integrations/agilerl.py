@@ -24,8 +24,9 @@ AgileRL groups agents by the id's prefix before the last ``_``: all robots are g
 
 Contract
 --------
-* :class:`AgileRLSwarmEnv` wraps ``swarm_env.parallel_env(**options)``: same agents, actions,
-  rewards and episode ends; ``observation_space(agent)`` is the env's ``"observation"`` Box.
+* :class:`AgileRLSwarmEnv` wraps ``swarm_env.topology_v2.parallel_env(**options)``: same
+  agents, actions, rewards and episode ends; ``observation_space(agent)`` is the env's
+  ``"observation"`` Box.
 * :class:`SwarmDummyVecEnv` is AgileRL's ``PzDummyVecEnv`` whose infos after an automatic
   reset carry the new episode's masks (``PzDummyVecEnv`` returns the last step's infos with the
   reset observation, so the first action of every later episode would be chosen under the
@@ -71,10 +72,10 @@ def _split(obs: dict, infos: dict) -> tuple[dict, dict]:
 
 
 class AgileRLSwarmEnv(ParallelEnv):
-    """``swarm_env.parallel_env(**options)`` with each robot's mask in its infos, as a list."""
+    """``topology_v2.parallel_env(**options)`` with each robot's mask in its infos, as a list."""
 
     def __init__(self, **options: Any) -> None:
-        self.env = swarm_env.parallel_env(**options)
+        self.env = swarm_env.topology_v2.parallel_env(**options)
         self.possible_agents = list(self.env.possible_agents)
         self.metadata = self.env.metadata
         self.render_mode = self.env.render_mode

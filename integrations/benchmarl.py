@@ -20,7 +20,8 @@ Contract
 --------
 * ``SwarmTask.TOPOLOGY.get_task(config)``: ``config`` holds :class:`~swarm_env.SwarmConfig`
   fields (``n_robots``, ``max_steps``, ``objective``, ``target``, ...); ``max_steps`` is
-  required (BenchMARL needs the episode limit). The env is ``swarm_env.parallel_env(**config)``.
+  required (BenchMARL needs the episode limit). The env is
+  ``swarm_env.topology_v2.parallel_env(**config)``.
 * The task supports discrete actions only.
 * :func:`make_experiment` builds a ``benchmarl.experiment.Experiment`` for ``"mappo"`` or
   ``"ippo"`` with BenchMARL's yaml defaults, CPU devices, no loggers, no evaluation or video,
@@ -83,7 +84,7 @@ class SwarmTaskClass(TaskClass):
             raise ValueError("SwarmTask config needs max_steps (BenchMARL needs the episode limit)")
         config = copy.deepcopy(dict(self.config))
         return lambda: PettingZooWrapper(
-            swarm_env.parallel_env(**config),
+            swarm_env.topology_v2.parallel_env(**config),
             use_mask=True,
             categorical_actions=True,
             return_state=True,

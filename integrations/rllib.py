@@ -10,8 +10,9 @@ Usage
 Contract
 --------
 * :func:`make_env` ``(env_config)`` is the env RLlib samples: the swarm env
-  (:func:`swarm_env.parallel_env` of ``env_config``) behind :class:`RLlibObservations`, behind
-  RLlib's own ``ParallelPettingZooEnv``. It is registered with Tune as :data:`ENV_NAME`.
+  (:func:`swarm_env.topology_v2.parallel_env` of ``env_config``) behind
+  :class:`RLlibObservations`, behind RLlib's own ``ParallelPettingZooEnv``. It is registered
+  with Tune as :data:`ENV_NAME`.
 * :class:`RLlibObservations` gives RLlib the observation layout its action-masking RLModule
   reads: ``{"observations": float32 Box, "action_mask": float32 Box(0, 1)}`` (RLlib's names;
   the env's are ``"observation"`` and an ``int8`` mask). Everything else passes through.
@@ -55,7 +56,7 @@ from ray.rllib.examples.rl_modules.classes.action_masking_rlm import (
 )
 from ray.tune.registry import register_env
 
-from swarm_env import parallel_env
+from swarm_env.topology_v2 import parallel_env
 
 __all__ = [
     "ENV_NAME",

@@ -28,9 +28,9 @@ key                               shape, dtype            what it is
 
 Contract
 --------
-* :func:`make_env` builds ``PettingZooWrapper(swarm_env.parallel_env(**options), use_mask=True,
-  categorical_actions=True, return_state=True)``; ``torchrl.envs.utils.check_env_specs``
-  passes on it.
+* :func:`make_env` builds ``PettingZooWrapper(swarm_env.topology_v2.parallel_env(**options),
+  use_mask=True, categorical_actions=True, return_state=True)``;
+  ``torchrl.envs.utils.check_env_specs`` passes on it.
 * :func:`make_actor` is a ``ProbabilisticActor`` with a ``MaskedCategorical`` over
   ``MASK_KEY``: it samples only legal actions, and writes ``LOG_PROB_KEY``.
 * :func:`make_critic` is a per-robot value head: ``centralised=True`` (MAPPO) reads every
@@ -86,7 +86,7 @@ ILLEGAL_KEY = (GROUP, "info", "ops_illegal")
 def make_env(seed: int | None = None, **options: Any) -> PettingZooWrapper:
     """The env with ``options`` (:class:`~swarm_env.SwarmConfig` fields) as a TorchRL env."""
     return PettingZooWrapper(
-        swarm_env.parallel_env(**options),
+        swarm_env.topology_v2.parallel_env(**options),
         use_mask=True,
         categorical_actions=True,
         return_state=True,

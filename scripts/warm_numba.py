@@ -24,7 +24,7 @@ def main() -> None:
     t0 = time.perf_counter()
     print("swarmtopo: compiling numba kernels (once per machine, up to a minute)...", flush=True)
     from swarm_env.env.actions import sample_masked
-    from swarm_env.env.parallel_env import parallel_env
+    from swarm_env.topology_v2 import parallel_env
 
     rng = np.random.default_rng(0)
     for options in (

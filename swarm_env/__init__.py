@@ -2,48 +2,65 @@
 
 Importing it registers the ids of :mod:`swarm_env.registry` (``pettingzoo.make("parallel",
 "SwarmTopo/Star-v2")``, ``gymnasium.make(...)``) and nothing of the env itself: never numba,
-scipy, matplotlib or torch. The exports load on first use: :func:`parallel_env` (the
-``ParallelEnv``, :class:`~swarm_env.env.parallel_env.SwarmEnv`), :func:`aec_env` /
-:func:`raw_env` (the AEC form wrapped / unwrapped; :func:`swarm_env.topology_v2.env`, renamed
-because ``swarm_env.env`` is the subpackage), :class:`SwarmConfig` (every option, validated) and
-:func:`paper_distances`.
+scipy, matplotlib or torch.
+
+Build the env one of two documented ways: ``pettingzoo.make("parallel", "SwarmTopo/Star-v2")``
+(or ``"aec"``), or the versioned module, as PettingZoo's own envs are built::
+
+    from swarm_env import topology_v2
+    env = topology_v2.parallel_env(n_robots=15)     # .env(...) / .raw_env(...): the AEC form
+
+The exports load on first use: :class:`SwarmConfig` (every option, validated) and
+:func:`paper_distances`. ``swarm_env.parallel_env``, ``swarm_env.aec_env`` and
+``swarm_env.raw_env`` are **deprecated** aliases of ``topology_v2.parallel_env`` / ``.env`` /
+``.raw_env`` (a ``DeprecationWarning`` on each use): they do not say which env version they build.
 """
 
 from __future__ import annotations
 
 import importlib
+import warnings
 from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any
 
 from swarm_env.registry import ENV_IDS, paper_distances  # registers the ids
 
 if TYPE_CHECKING:
+    from swarm_env import topology_v2
     from swarm_env.env.config import SwarmConfig
-    from swarm_env.topology_v2 import env as aec_env
-    from swarm_env.topology_v2 import parallel_env, raw_env
 
 try:
     __version__: str = version("swarmtopo")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
-__all__ = ["ENV_IDS", "SwarmConfig", "__version__", "aec_env", "paper_distances", "parallel_env"]
-__all__ += ["raw_env"]
+__all__ = ["ENV_IDS", "SwarmConfig", "__version__", "paper_distances", "topology_v2"]
 
 _LAZY = {
-    "parallel_env": ("swarm_env.topology_v2", "parallel_env"),
-    "aec_env": ("swarm_env.topology_v2", "env"),
-    "raw_env": ("swarm_env.topology_v2", "raw_env"),
     "SwarmConfig": ("swarm_env.env.config", "SwarmConfig"),
+    "topology_v2": ("swarm_env.topology_v2", None),
 }
+# Deprecated: unversioned names for the current version's constructors (warn on every use, so
+# they are never cached in the module's globals).
+_DEPRECATED = {"parallel_env": "parallel_env", "aec_env": "env", "raw_env": "raw_env"}
 
 
 def __getattr__(name: str) -> Any:
+    if name in _DEPRECATED:
+        attr = _DEPRECATED[name]
+        warnings.warn(
+            f"swarm_env.{name} is deprecated: build the env with "
+            f"swarm_env.topology_v2.{attr}(...) or pettingzoo.make(...), which name its version",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(importlib.import_module("swarm_env.topology_v2"), attr)
     try:
         module, attr = _LAZY[name]
     except KeyError:
         raise AttributeError(f"module 'swarm_env' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module), attr)
+    mod = importlib.import_module(module)
+    value = mod if attr is None else getattr(mod, attr)
     globals()[name] = value
     return value
 

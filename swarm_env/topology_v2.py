@@ -27,7 +27,7 @@ docstring of :class:`swarm_env.env.parallel_env.SwarmEnv`; `docs/spaces.md` and
 
 This module is the versioned face of the environment, after PettingZoo's own env modules:
 
-* `parallel_env(**kwargs)` -- the native :class:`~pettingzoo.ParallelEnv`
+* `parallel_env(config=None, **kwargs)` -- the native :class:`~pettingzoo.ParallelEnv`
   (:class:`~swarm_env.env.parallel_env.SwarmEnv`);
 * `raw_env(**kwargs)` -- the AEC form, `parallel_to_aec_wrapper(parallel_env(...))`;
 * `env(**kwargs)` -- `raw_env` wrapped as PettingZoo wraps its envs:
@@ -54,15 +54,18 @@ from pettingzoo.utils import wrappers
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.env import AECEnv
 
+from swarm_env.env.config import SwarmConfig
 from swarm_env.env.parallel_env import SwarmEnv
-from swarm_env.env.parallel_env import parallel_env as _make_parallel
 
 __all__ = ["env", "parallel_env", "raw_env"]
 
 
-def parallel_env(**kwargs: Any) -> SwarmEnv:
-    """The native parallel environment; ``kwargs`` are :class:`SwarmConfig` fields."""
-    return _make_parallel(**kwargs)
+def parallel_env(config: SwarmConfig | None = None, **kwargs: Any) -> SwarmEnv:
+    """The native parallel environment: a :class:`SwarmEnv` from a :class:`SwarmConfig` and/or
+    its fields as keywords (``parallel_env(config=cfg, max_steps=100)`` overrides fields of
+    ``cfg``). This and ``pettingzoo.make("parallel", "SwarmTopo/...-v2")`` are the documented
+    ways to build the env."""
+    return SwarmEnv(config, **kwargs)
 
 
 def raw_env(**kwargs: Any) -> AECEnv:

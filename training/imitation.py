@@ -128,7 +128,7 @@ def collect_demonstrations(
     **teacher_kwargs: Any,
 ) -> Demonstrations:
     """Run ``teacher`` for at least ``frames`` frames of whole episodes (see module doc)."""
-    from swarm_env.env.parallel_env import parallel_env
+    from swarm_env.topology_v2 import parallel_env
 
     if isinstance(frames, bool) or not isinstance(frames, int | np.integer) or frames < 1:
         raise ValueError(f"frames must be an integer >= 1, got {frames!r}")

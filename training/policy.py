@@ -719,7 +719,7 @@ def check_pickles(path: str | Path) -> None:
 
 def _spaces(env_options: Mapping[str, Any]) -> tuple[Any, Any]:
     """The per-robot observation Box and action space of the env a record describes."""
-    from swarm_env.env.parallel_env import parallel_env
+    from swarm_env.topology_v2 import parallel_env
 
     env = parallel_env(**env_options)
     try:

@@ -64,7 +64,8 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from swarm_env.env.parallel_env import SwarmEnv, parallel_env
+from swarm_env.env.parallel_env import SwarmEnv
+from swarm_env.topology_v2 import parallel_env
 
 __all__ = ["SwarmVecEnv"]
 
@@ -312,7 +313,7 @@ class SwarmVecEnv(VecEnv):
         Number of independent env copies ``k >= 1``.
     env_kwargs : mapping, optional
         Fields of :class:`~swarm_env.env.config.SwarmConfig` for every copy (passed to
-        :func:`swarm_env.env.parallel_env.parallel_env`); default: the env's defaults.
+        :func:`swarm_env.topology_v2.parallel_env`); default: the env's defaults.
     n_workers : int
         ``0`` (default): step every copy in this process. ``w >= 1``: ``w`` subprocesses,
         each owning a contiguous block of copies (``w <= n_copies``).

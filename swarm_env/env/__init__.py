@@ -1,6 +1,7 @@
 """The PettingZoo environment: configuration, actions, observations, scheduling, the env class.
 
-* :class:`SwarmEnv` / :func:`parallel_env` -- the ``ParallelEnv`` (:mod:`.parallel_env`);
+* :class:`SwarmEnv` -- the ``ParallelEnv`` (:mod:`.parallel_env`; build it with
+  :func:`swarm_env.topology_v2.parallel_env` or ``pettingzoo.make``);
 * :class:`SwarmConfig` -- every option, validated (:mod:`.config`);
 * :class:`ActionCodec` -- action encoding and the vectorised legality mask (:mod:`.actions`);
 * :class:`ObservationLayout` -- named fields of the observation vector (:mod:`.observations`).
@@ -9,6 +10,6 @@
 from swarm_env.env.actions import ActionCodec
 from swarm_env.env.config import SwarmConfig
 from swarm_env.env.observations import ObservationLayout
-from swarm_env.env.parallel_env import SwarmEnv, parallel_env
+from swarm_env.env.parallel_env import SwarmEnv
 
-__all__ = ["ActionCodec", "ObservationLayout", "SwarmConfig", "SwarmEnv", "parallel_env"]
+__all__ = ["ActionCodec", "ObservationLayout", "SwarmConfig", "SwarmEnv"]

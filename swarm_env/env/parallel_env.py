@@ -33,7 +33,7 @@ from swarm_env.world.placement import (
 )
 from swarm_env.world.world import World
 
-__all__ = ["ResetArrays", "StepArrays", "SwarmEnv", "observe_swarm", "parallel_env"]
+__all__ = ["ResetArrays", "StepArrays", "SwarmEnv", "observe_swarm"]
 
 _RESET_OPTIONS = ("initial_tree", "positions")
 _INT_TYPES = (int, np.integer)  # the types an action dict's values take the fast path with
@@ -163,7 +163,7 @@ class SwarmEnv(ParallelEnv):
 
     ## Example
 
-    >>> from swarm_env.env.parallel_env import parallel_env
+    >>> from swarm_env.topology_v2 import parallel_env
     >>> env = parallel_env(n_robots=15, target="max")
     >>> obs, infos = env.reset(seed=42)
     >>> len(env.agents), obs["robot_0"]["action_mask"].dtype
@@ -804,9 +804,3 @@ def _options(options: Mapping[str, Any]) -> dict[str, Any]:
             f"unknown SwarmConfig option(s) {unknown}; valid options are {sorted(names)}"
         )
     return out
-
-
-def parallel_env(config: SwarmConfig | None = None, **options: Any) -> SwarmEnv:
-    """A :class:`SwarmEnv` from a :class:`SwarmConfig` and/or its fields as keywords
-    (``parallel_env(config=cfg, max_steps=100)`` overrides fields of ``cfg``)."""
-    return SwarmEnv(config, **options)

@@ -16,7 +16,6 @@ from baselines.line import LinePolicy
 from baselines.planner import PlannerPolicy, decompose, detour, resolve_target, to_action
 from baselines.simple import NoOpPolicy, RandomPolicy
 from baselines.star import StarPolicy, beats
-from swarm_env.env.parallel_env import parallel_env
 from swarm_env.registry import paper_distances
 from swarm_env.topology.bounds import excess_degree, internal_nodes
 from swarm_env.topology.operations import (
@@ -27,6 +26,7 @@ from swarm_env.topology.operations import (
 )
 from swarm_env.topology.prufer import prufer_sequence, tree_from_prufer
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 
 DECENTRALISED = (StarPolicy, LinePolicy, RandomPolicy, NoOpPolicy)
 

@@ -19,11 +19,11 @@ from hypothesis import strategies as st
 from strategies import spider_of, tree_and_legal_operation, trees
 
 from baselines.line import LinePolicy, peel_bound
-from swarm_env.env.parallel_env import parallel_env
 from swarm_env.topology.bounds import excess_degree
 from swarm_env.topology.operations import LeafTransfer, SuperLeafTransfer
 from swarm_env.topology.prufer import tree_from_prufer
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 
 
 def _run(tree: Tree | str, n: int, seed: int, max_steps: int = 400):

@@ -15,12 +15,12 @@ import pytest
 
 from baselines.base import LocalView
 from baselines.star import StarPolicy
-from swarm_env.env.parallel_env import parallel_env
 from swarm_env.topology.bounds import internal_nodes
 from swarm_env.topology.operations import Leafization
 from swarm_env.topology.prufer import tree_from_prufer
 from swarm_env.topology.shapes import make_shape
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 
 H1, A, P, B, H2 = range(5)
 

@@ -21,8 +21,8 @@ from baselines.tree import (
     match_all,
     match_slots,
 )
-from swarm_env.env.parallel_env import parallel_env
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 
 
 def random_tree(n: int, rng: np.random.Generator) -> Tree:

@@ -14,7 +14,6 @@ from strategies import trees
 
 from swarm_env.env.actions import KIND_NAMES, ActionCodec, sample_masked
 from swarm_env.env.observations import TreeArrays, neighbor_slots
-from swarm_env.env.parallel_env import parallel_env
 from swarm_env.env.scheduler import _footprint
 from swarm_env.topology.operations import (
     Leafization,
@@ -23,6 +22,7 @@ from swarm_env.topology.operations import (
     SuperLeafTransfer,
 )
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 
 # ---------------------------------------------------------------------------- encoding
 

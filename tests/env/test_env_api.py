@@ -18,11 +18,11 @@ from swarm_env.env.parallel_env import (
     StepArrays,
     SwarmEnv,
     observe_swarm,
-    parallel_env,
 )
 from swarm_env.tasks import TASK_DIM
 from swarm_env.topology.operations import LeafTransfer, SuperLeafTransfer
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 
 # ---------------------------------------------------------------------------- conformance
 # PettingZoo's stock tests (parallel_api_test, api_test, seed, max_cycles, render, state) are

@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from swarm_env.env.config import SwarmConfig
-from swarm_env.env.parallel_env import SwarmEnv, parallel_env
+from swarm_env.env.parallel_env import SwarmEnv
 from swarm_env.tasks.lambda2 import star_lambda2
 from swarm_env.topology.spectral import path_lambda2
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 
 
 def test_defaults_are_the_documented_ones() -> None:

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from swarm_env.env.actions import sample_masked
-from swarm_env.env.parallel_env import parallel_env
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 from swarm_env.world.world import World
 
 

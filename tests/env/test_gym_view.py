@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 import swarm_env
 from swarm_env.env.actions import sample_masked
 from swarm_env.env.gym_view import SwarmGymEnv
-from swarm_env.env.parallel_env import parallel_env
+from swarm_env.topology_v2 import parallel_env
 
 
 @pytest.mark.parametrize("env_id", swarm_env.ENV_IDS)

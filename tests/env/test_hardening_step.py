@@ -13,8 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm_env.env.parallel_env import parallel_env
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 
 N = 6
 

@@ -164,7 +164,7 @@ def test_import_registers_and_stays_light() -> None:
         "assert not heavy, heavy\n"
         "assert 'swarm_env.env.parallel_env' not in sys.modules\n"
         "assert isinstance(swarm_env.__version__, str)\n"
-        "swarm_env.parallel_env\n"
+        "swarm_env.topology_v2.parallel_env\n"
         "assert 'matplotlib' not in sys.modules\n"
     )
     env = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -172,9 +172,13 @@ def test_import_registers_and_stays_light() -> None:
 
 
 def test_package_exports() -> None:
-    assert swarm_env.parallel_env is topology_v2.parallel_env
-    assert swarm_env.aec_env is topology_v2.env
-    assert swarm_env.raw_env is topology_v2.raw_env
+    assert swarm_env.topology_v2 is topology_v2
+    # The unversioned aliases still work but warn, naming the versioned constructor.
+    aliases = [("parallel_env", "parallel_env"), ("aec_env", "env"), ("raw_env", "raw_env")]
+    for alias, name in aliases:
+        with pytest.warns(DeprecationWarning, match=rf"swarm_env\.topology_v2\.{name}\("):
+            assert getattr(swarm_env, alias) is getattr(topology_v2, name)
+    assert "parallel_env" not in swarm_env.__all__
     assert swarm_env.SwarmConfig().n_robots == 15
     assert swarm_env.env.__name__ == "swarm_env.env"  # the subpackage keeps its name
     with pytest.raises(AttributeError, match="no attribute"):

@@ -39,8 +39,8 @@ from evaluation.runner import (
     settle_step,
 )
 from evaluation.summary import Stat, markdown_table, summarise
-from swarm_env.env.parallel_env import parallel_env
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 
 ALL_POLICIES = ["star", "line", "planner", "random", "noop"]
 

@@ -20,7 +20,7 @@ N = 5
 def test_masks_are_in_infos_as_agilerl_reads_them():
     env = adapter.AgileRLSwarmEnv(n_robots=N, max_steps=20)
     obs, infos = env.reset(seed=0)
-    native = swarm_env.parallel_env(n_robots=N)
+    native = swarm_env.topology_v2.parallel_env(n_robots=N)
     native_obs, native_infos = native.reset(seed=0)
     for a in env.possible_agents:
         assert obs[a].shape == native.observation_space(a)["observation"].shape

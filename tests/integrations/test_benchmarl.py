@@ -18,7 +18,7 @@ def test_task_builds_the_env_with_masks():
     task = adapter.SwarmTask.TOPOLOGY.get_task({"n_robots": N, "max_steps": 20})
     env = task.get_env_fun(num_envs=1, continuous_actions=False, seed=0, device="cpu")()
     check_env_specs(env)
-    native = swarm_env.parallel_env(n_robots=N)
+    native = swarm_env.topology_v2.parallel_env(n_robots=N)
     D = native.observation_space("robot_0")["observation"].shape[0]
     A = native.action_space("robot_0").n
     assert task.group_map(env) == {"robot": [f"robot_{i}" for i in range(N)]}

@@ -21,7 +21,7 @@ OPTIONS = {"n_robots": N, "max_steps": 15}
 def test_env_shows_tianshou_its_masks():
     env = adapter.make_env(**OPTIONS)
     obs, _ = env.reset(seed=0)
-    native = swarm_env.parallel_env(**OPTIONS)
+    native = swarm_env.topology_v2.parallel_env(**OPTIONS)
     D = native.observation_space("robot_0")["observation"].shape[0]
     A = native.action_space("robot_0").n
     assert obs["agent_id"] == "robot_0"

@@ -34,7 +34,7 @@ def test_specs_and_keys(env):
 def swarm_probe():
     import swarm_env
 
-    e = swarm_env.parallel_env(n_robots=N)
+    e = swarm_env.topology_v2.parallel_env(n_robots=N)
     space = e.observation_space("robot_0")
     return {"D": space["observation"].shape[0], "A": e.action_space("robot_0").n}
 

@@ -13,7 +13,6 @@ from hypothesis import strategies as st
 
 from swarm_env import registry
 from swarm_env.env.config import SwarmConfig
-from swarm_env.env.parallel_env import parallel_env
 from swarm_env.tasks import (
     TASK_DIM,
     TASK_FEATURES,
@@ -29,6 +28,7 @@ from swarm_env.tasks.coverage import CoverageTask, coverage_area
 from swarm_env.tasks.lambda2 import Lambda2Task
 from swarm_env.topology.spectral import algebraic_connectivity, path_lambda2
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 
 
 def state(tree: Tree, *, pending: int = 0, lam: float | None = None, pos=None, r=None) -> TaskState:

@@ -10,9 +10,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from swarm_env.env.parallel_env import parallel_env
 from swarm_env.tasks import TASK_DIM, Task, TaskState, base, register
 from swarm_env.tasks.coverage import convex_hull_area
+from swarm_env.topology_v2 import parallel_env
 
 
 class HullTask(Task):

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from evaluation import runner
-from swarm_env.env.parallel_env import parallel_env
+from swarm_env.topology_v2 import parallel_env
 from training.policy import PPOPolicy, UnwaitPPOPolicy
 
 STAR = Path(__file__).resolve().parents[2] / "models" / "star.zip"

@@ -18,7 +18,7 @@ from sb3_contrib import MaskablePPO
 
 from baselines.line import LinePolicy
 from baselines.simple import NoOpPolicy
-from swarm_env.env.parallel_env import parallel_env
+from swarm_env.topology_v2 import parallel_env
 from training import train as train_mod
 from training.config import ConfigError, TrainConfig, load_config
 from training.imitation import agreement, collect_demonstrations, load_teacher, pretrain

@@ -27,7 +27,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from evaluation import runner
-from swarm_env.env.parallel_env import parallel_env
+from swarm_env.topology_v2 import parallel_env
 from training.policy import (
     MATCH_OPTIONS,
     RECORD_OPTIONS,

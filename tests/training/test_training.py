@@ -17,7 +17,7 @@ import pytest
 import torch
 from sb3_contrib.common.maskable.utils import get_action_masks, is_masking_supported
 
-from swarm_env.env.parallel_env import parallel_env
+from swarm_env.topology_v2 import parallel_env
 from training import train as train_mod
 from training.config import ConfigError, TrainConfig, load_config, parse_override
 from training.policy import (

@@ -19,8 +19,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from swarm_env.env.parallel_env import parallel_env
 from swarm_env.topology.tree import Tree
+from swarm_env.topology_v2 import parallel_env
 from swarm_env.world import placement
 from swarm_env.world.controller import close_pairs
 from swarm_env.world.params import WorldParams

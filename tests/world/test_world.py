@@ -1180,7 +1180,7 @@ def test_advance_validates_its_arguments() -> None:
 
 
 def test_env_runs_a_steps_ticks_in_few_world_calls(monkeypatch) -> None:
-    from swarm_env.env.parallel_env import parallel_env
+    from swarm_env.topology_v2 import parallel_env
 
     calls, ticks = [0], [0]
     advance = World.advance
