@@ -30,12 +30,12 @@ tests check both against ``Operation.check`` and ``Operation.involved`` by brute
 
 from __future__ import annotations
 
-import operator
 from typing import Any
 
 import numpy as np
 from numba import njit
 
+from swarm_env._checks import as_int
 from swarm_env.topology.errors import InvalidOperationError
 from swarm_env.topology.operations import (
     Leafization,
@@ -258,17 +258,6 @@ class ActionCodec:
                 "every robot the operation rewires must be free"
             )
         return None
-
-
-def as_int(value: Any, what: str) -> int:
-    """``value`` as an ``int`` (numpy integers too); ``TypeError`` starting with ``what`` for a
-    bool or a non-integer (the one integer check of actions and seeds)."""
-    if isinstance(value, bool | np.bool_):
-        raise TypeError(f"{what}, got the bool {value!r}")
-    try:
-        return operator.index(value)
-    except TypeError:
-        raise TypeError(f"{what}, got {value!r} of type {type(value).__name__}") from None
 
 
 @njit(cache=True)

@@ -19,7 +19,6 @@ Contract
 from __future__ import annotations
 
 import math
-import operator
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 from scipy.sparse.csgraph import connected_components
 
+from swarm_env._checks import int_at_least
 from swarm_env.env.observations import DEGREE_ENCODINGS
 from swarm_env.tasks import get_task, task_names
 from swarm_env.topology.errors import InvalidTreeError
@@ -45,18 +45,6 @@ SLOT_VISIBILITY: tuple[str, ...] = ("internal_first", "nearest")
 MAX_SUPPORTED_ROBOTS = 1000
 _TREE_NAMES = ("random", "path", "star")
 _RENDER_MODES = (None, "human", "rgb_array")
-
-
-def _int(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool | np.bool_):
-        raise TypeError(f"{name} must be an integer, got the bool {value!r}")
-    try:
-        v = operator.index(value)
-    except TypeError:
-        raise TypeError(f"{name} must be an integer, got {value!r}") from None
-    if v < minimum:
-        raise ValueError(f"{name} = {v} is invalid: {name} must be >= {minimum}")
-    return v
 
 
 def _real(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -202,7 +190,7 @@ class SwarmConfig:
 
     def __post_init__(self) -> None:
         put = object.__setattr__
-        self._fix(_int, "n_robots", minimum=2)
+        self._fix(int_at_least, "n_robots", minimum=2)
         if self.n_robots > MAX_SUPPORTED_ROBOTS:
             warnings.warn(
                 f"n_robots = {self.n_robots} is outside the supported range 2.."
@@ -214,9 +202,9 @@ class SwarmConfig:
                 stacklevel=3,  # the caller of SwarmConfig(...)
             )
         self._fix(_real, "R_range", "R_mission", "R_transfer", "v_max", "dt", positive=True)
-        self._fix(_int, "ticks_per_step", minimum=1)
-        self._fix(_int, "max_neighbors", minimum=2)
-        self._fix(_int, "max_steps", minimum=1)
+        self._fix(int_at_least, "ticks_per_step", minimum=1)
+        self._fix(int_at_least, "max_neighbors", minimum=2)
+        self._fix(int_at_least, "max_steps", minimum=1)
         self._fix(_choice, "slot_visibility", options=SLOT_VISIBILITY)
         self._fix(_choice, "degree_encoding", options=DEGREE_ENCODINGS)
         self._fix(_real, "op_timeout", positive=True)

@@ -16,7 +16,8 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from swarm_env.env.actions import ActionCodec, as_int
+from swarm_env._checks import as_int
+from swarm_env.env.actions import ActionCodec
 from swarm_env.env.config import MAX_SUPPORTED_ROBOTS, SwarmConfig
 from swarm_env.env.observations import ObservationLayout, TreeArrays, neighbor_slots
 from swarm_env.env.scheduler import Scheduler

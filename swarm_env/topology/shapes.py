@@ -13,31 +13,18 @@ must be integers (``TypeError`` otherwise, ``bool`` refused), ``n >= 2`` and ``l
 
 from __future__ import annotations
 
-import operator
 from collections.abc import Callable
-from typing import Any
 
+from swarm_env._checks import int_at_least
 from swarm_env.topology.tree import Tree
 
 __all__ = ["SHAPES", "binary", "broom", "caterpillar", "make_shape", "spider"]
 
 
-def _int(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool):
-        raise TypeError(f"{name} must be an integer, got bool {value!r}")
-    try:
-        v = operator.index(value)
-    except TypeError:
-        raise TypeError(f"{name} must be an integer, got {type(value).__name__}") from None
-    if v < minimum:
-        raise ValueError(f"{name} = {v} is invalid: must be >= {minimum}")
-    return v
-
-
 def caterpillar(n: int) -> Tree:
     """Spine path ``0 .. s-1``, ``s = n // 2``, with legs ``(i % s, s + i)`` for ``i < n - s``:
     one leaf on every spine node (two on node 0 for odd ``n``); the leaves are ``s .. n-1``."""
-    n = _int("n", n, 2)
+    n = int_at_least("n", n, 2)
     spine = n // 2
     legs = [(i % spine, spine + i) for i in range(n - spine)]
     return Tree(n, [(i, i + 1) for i in range(spine - 1)] + legs)
@@ -45,7 +32,7 @@ def caterpillar(n: int) -> Tree:
 
 def broom(n: int) -> Tree:
     """Handle path ``0 .. h-1``, ``h = n // 2``, with bristles ``(h-1, j)`` for ``h <= j < n``."""
-    n = _int("n", n, 2)
+    n = int_at_least("n", n, 2)
     h = n // 2
     return Tree(n, [(i, i + 1) for i in range(h - 1)] + [(h - 1, j) for j in range(h, n)])
 
@@ -53,7 +40,7 @@ def broom(n: int) -> Tree:
 def binary(n: int) -> Tree:
     """Complete-ish binary tree in heap order: node ``i``'s parent is ``(i - 1) // 2`` (maximum
     degree 3)."""
-    n = _int("n", n, 2)
+    n = int_at_least("n", n, 2)
     return Tree(n, [((i - 1) // 2, i) for i in range(1, n)])
 
 
@@ -61,8 +48,8 @@ def spider(n: int, legs: int = 3) -> Tree:
     """``legs`` paths from centre 0 whose lengths differ by at most one (the first
     ``(n-1) % legs`` are one longer), each on consecutive labels after the previous one's; the
     centre has degree ``min(legs, n - 1)``."""
-    n = _int("n", n, 2)
-    legs = _int("legs", legs, 1)
+    n = int_at_least("n", n, 2)
+    legs = int_at_least("legs", legs, 1)
     base, extra = divmod(n - 1, legs)
     edges: list[tuple[int, int]] = []
     nxt = 1
