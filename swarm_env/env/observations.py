@@ -129,22 +129,11 @@ def neighbor_slots(
     E2 = len(src)
     if E2 == 0:
         return np.full((N, K), N, np.int64), np.full((N, K), K, np.int64)
-    pos = np.asarray(positions, np.float64)
-    d = pos[dst] - pos[src]
-    dist = np.hypot(d[:, 0], d[:, 1])
-    ang = np.arctan2(d[:, 1], d[:, 0])
-    ang[ang < 0] += _TWO_PI
+    pos = np.ascontiguousarray(positions, np.float64)
+    # Visible, when a robot has more than K neighbours: the first K by (leaf?, distance), ties
+    # by bearing ("internal_first"), or by distance alone ("nearest").
     truncate = arrays.max_degree > K
-    if truncate:
-        # Visible = the first K of each robot's neighbours by (leaf?, distance), ties by
-        # bearing. Distances are < span, so adding span to leaves' ranks all of them last.
-        rank_key = dist
-        if visibility == "internal_first":
-            span = float(dist.max()) * 2.0 + 1.0
-            rank_key = dist + span * (np.take(deg, dst) == 1)
-    # src, dst: int64 from TreeArrays; distances and bearings float64 (of float64 positions).
-    key1, key2 = (rank_key, ang) if truncate else (ang, dist)
-    return _slots(src, dst, key1, key2, ang, dist, truncate, N, K)
+    return _slots(pos, src, dst, deg, truncate, visibility == "internal_first", N, K)
 
 
 @njit(cache=True)
@@ -187,17 +176,21 @@ def _directed(e: np.ndarray, n: int) -> tuple:  # type: ignore[type-arg]
 
 @njit(cache=True)
 def _slots(
+    pos: np.ndarray,
     src: np.ndarray,
     dst: np.ndarray,
-    key1: np.ndarray,
-    key2: np.ndarray,
-    ang: np.ndarray,
-    dist: np.ndarray,
+    deg: np.ndarray,
     truncate: bool,
+    internal_first: bool,
     N: int,
     K: int,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The grouping and sorting of :func:`neighbor_slots`: ``(slots, back)``.
+    """The keys, grouping and sorting of :func:`neighbor_slots`: ``(slots, back)``.
+
+    Per directed edge ``e``: its length ``dist`` and bearing ``ang`` in ``[0, 2 pi)``; the keys
+    are ``(ang, dist)``, or with ``truncate`` ``(dist, ang)``, where ``internal_first`` adds
+    ``span = 2 max(dist) + 1`` to a leaf neighbour's distance (distances are < span, so that
+    ranks every leaf after every internal neighbour).
 
     Each robot keeps its first ``K`` directed edges by ``(key1, key2, edge index)`` in a list
     sorted by insertion (stable; at most ``K`` shifts per edge even at a hub). With
@@ -206,6 +199,24 @@ def _slots(
     :func:`neighbor_slots` has indexed ``positions`` with ``src`` and ``dst``.
     """
     E2 = len(src)
+    dist = np.empty(E2)
+    ang = np.empty(E2)
+    for e in range(E2):
+        dx = pos[dst[e], 0] - pos[src[e], 0]
+        dy = pos[dst[e], 1] - pos[src[e], 1]
+        dist[e] = np.hypot(dx, dy)
+        a = np.arctan2(dy, dx)
+        ang[e] = a + _TWO_PI if a < 0 else a
+    if truncate:
+        key1 = dist
+        if internal_first:
+            span = dist.max() * 2.0 + 1.0
+            key1 = np.empty(E2)
+            for e in range(E2):
+                key1[e] = dist[e] + span * (1.0 if deg[dst[e]] == 1 else 0.0)
+        key2 = ang
+    else:
+        key1, key2 = ang, dist
     count = np.zeros(N, np.int64)
     kept = np.empty((N, K), np.int64)  # robot i's kept edges, sorted, in kept[i, :count[i]]
     for e in range(E2):

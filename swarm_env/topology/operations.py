@@ -52,7 +52,9 @@ def _label(op: Operation, x: Any, name: str) -> int:
 
 def _store_labels(op: Operation, *names: str) -> None:
     for name in names:
-        object.__setattr__(op, name, _label(op, getattr(op, name), name))
+        x = getattr(op, name)
+        if type(x) is not int:  # plain ints (the env's requests) are stored already
+            object.__setattr__(op, name, _label(op, x, name))
 
 
 def _in_range(op: Operation, tree: Tree, *names: str) -> None:

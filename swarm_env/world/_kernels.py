@@ -388,10 +388,17 @@ def run_ticks(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def edge_tables(key: NDArray[np.int64], n: int) -> tuple:  # type: ignore[type-arg]
-    """``(dup, hc, hcat, twin, gbounds)`` (:class:`swarm_env.world.controller.EdgeTables`) from
-    the sorted half-edge keys ``c * n + q``; ``dup`` is the smallest repeated key, or -1 (and
-    then the rest is valid)."""
+def edge_tables(ecat: NDArray[np.intp], n: int) -> tuple:  # type: ignore[type-arg]
+    """``(dup, hkey, hc, hcat, twin, gbounds)`` (:class:`swarm_env.world.controller.EdgeTables`)
+    of the edges ``ecat = [u.., v..]``: ``hkey`` the sorted half-edge keys ``c * n + q`` (both
+    orientations of every edge); ``dup`` is the smallest repeated key, or -1 (and then the rest
+    is valid)."""
+    m = ecat.size // 2
+    key = np.empty(2 * m, np.int64)
+    for i in range(m):
+        key[i] = ecat[i] * n + ecat[m + i]
+        key[m + i] = ecat[m + i] * n + ecat[i]
+    key.sort()  # the keys are distinct unless dup >= 0, so any sort gives the same order
     h = key.size
     dup = -1
     for i in range(1, h):
@@ -417,7 +424,7 @@ def edge_tables(key: NDArray[np.int64], n: int) -> tuple:  # type: ignore[type-a
     gbounds = bounds[: ng + 1].copy()
     twin = np.empty(h, dtype=np.intp)
     if dup >= 0:
-        return dup, hc, hcat, twin, gbounds
+        return dup, key, hc, hcat, twin, gbounds
     cursor = np.zeros(n, dtype=np.intp)
     for g in range(ng):
         cursor[hc[gbounds[g]]] = gbounds[g]
@@ -425,7 +432,7 @@ def edge_tables(key: NDArray[np.int64], n: int) -> tuple:  # type: ignore[type-a
         q = hcat[k]
         twin[k] = cursor[q]
         cursor[q] += 1
-    return dup, hc, hcat, twin, gbounds
+    return dup, key, hc, hcat, twin, gbounds
 
 
 @njit(cache=True)

@@ -126,12 +126,7 @@ def edge_tables(ecat: NDArray[np.intp], n: int) -> EdgeTables:
 
     Raises ``ValueError`` naming a duplicate edge (in either orientation).
     """
-    m = ecat.size // 2
-    key = np.multiply(ecat, n, dtype=np.int64)
-    key[:m] += ecat[m:]
-    key[m:] += ecat[:m]
-    key.sort()  # numpy's sort (not numba's)
-    dup, *rest = _kernels.edge_tables(key, n)
+    dup, key, *rest = _kernels.edge_tables(ecat, n)
     if dup >= 0:
         c, q = divmod(int(dup), n)
         raise ValueError(f"edges: duplicate edge {[min(c, q), max(c, q)]}")
