@@ -1,19 +1,12 @@
 """swarmtopo's environment package: connectivity-aware topology control of robot swarms.
 
-Importing it registers the ids of :mod:`swarm_env.registry` (``pettingzoo.make("parallel",
-"SwarmTopo/Star-v2")``, ``gymnasium.make(...)``) and nothing of the env itself: never numba,
-scipy, matplotlib or torch.
-
-Build the env one of two documented ways: ``pettingzoo.make("parallel", "SwarmTopo/Star-v2")``
-(or ``"aec"``), or the versioned module, as PettingZoo's own envs are built::
-
-    from swarm_env import topology_v2
-    env = topology_v2.parallel_env(n_robots=15)     # .env(...) / .raw_env(...): the AEC form
-
-The exports load on first use: :class:`SwarmConfig` (every option, validated) and
-:func:`paper_distances`. ``swarm_env.parallel_env``, ``swarm_env.aec_env`` and
-``swarm_env.raw_env`` are **deprecated** aliases of ``topology_v2.parallel_env`` / ``.env`` /
-``.raw_env`` (a ``DeprecationWarning`` on each use): they do not say which env version they build.
+Importing it registers the ids of :mod:`swarm_env.registry` and nothing of the env itself (never
+numba, scipy, matplotlib or torch). Build the env with ``pettingzoo.make("parallel",
+"SwarmTopo/Star-v2")`` (or ``"aec"``) or, as PettingZoo's own envs, with the versioned module:
+``from swarm_env import topology_v2; env = topology_v2.parallel_env(n_robots=15)`` (``.env`` /
+``.raw_env``: the AEC form). Loaded on first use: :class:`SwarmConfig` (every option,
+validated), :func:`paper_distances`. Deprecated (a ``DeprecationWarning`` on each use, as they
+do not name a version): ``swarm_env.parallel_env``, ``aec_env``, ``raw_env``.
 """
 
 from __future__ import annotations
@@ -40,8 +33,7 @@ _LAZY = {
     "SwarmConfig": ("swarm_env.env.config", "SwarmConfig"),
     "topology_v2": ("swarm_env.topology_v2", None),
 }
-# Deprecated: unversioned names for the current version's constructors (warn on every use, so
-# they are never cached in the module's globals).
+# Unversioned names of the current constructors: never cached, so every use warns.
 _DEPRECATED = {"parallel_env": "parallel_env", "aec_env": "env", "raw_env": "raw_env"}
 
 

@@ -1,7 +1,6 @@
-"""The one integer check of the package's public inputs (config fields, actions, seeds, shape
-sizes): bools are refused even though ``bool`` is an ``int`` subclass (``True`` as a seed or an
-action is a bug, not 1), numpy integers and 0-d integer arrays are accepted via
-``operator.index``, and every message starts with the caller's subject."""
+"""The one integer check of public inputs (config fields, actions, seeds, shape sizes): bools are
+refused (``True`` as a seed is a bug, not 1), numpy integers pass via ``operator.index``, and
+each message starts with the caller's subject."""
 
 from __future__ import annotations
 
@@ -14,8 +13,7 @@ __all__ = ["as_int", "int_at_least"]
 
 
 def as_int(value: Any, what: str) -> int:
-    """``value`` as an ``int``; ``TypeError`` starting with ``what`` (e.g. ``"seed must be an
-    integer"``) for a bool or a non-integer."""
+    """``value`` as an ``int``; ``TypeError`` starting with ``what`` for a bool or non-integer."""
     if isinstance(value, bool | np.bool_):
         raise TypeError(f"{what}, got the bool {value!r}")
     try:
@@ -25,8 +23,7 @@ def as_int(value: Any, what: str) -> int:
 
 
 def int_at_least(name: str, value: Any, minimum: int) -> int:
-    """``value`` as an ``int`` >= ``minimum``: ``TypeError`` as :func:`as_int` (subject
-    ``"<name> must be an integer"``), ``ValueError`` naming ``name`` and the bound."""
+    """``value`` as an ``int`` >= ``minimum`` (else ``ValueError`` naming ``name``, the bound)."""
     v = as_int(value, f"{name} must be an integer")
     if v < minimum:
         raise ValueError(f"{name} = {v} is invalid: {name} must be >= {minimum}")

@@ -146,12 +146,12 @@ class Scheduler:
             self.tick_count += k
             if not n_pend:
                 continue
-            state, removed, added, rows = _settle(
-                world.positions, self.tick_count, self.timeout_ticks, limit2, self.locked,
-                self.edges, rows,
-            )  # fmt: skip
-            if not state.size:  # none ready or due
-                continue
+            state = np.empty(n_pend, _I64)
+            pos = world.positions
+            if not _check(pos, rows.added, rows.add_owner, rows.start, self.tick_count,
+                          self.timeout_ticks, limit2, state):  # fmt: skip
+                continue  # none ready or due (the common case: no arrays to hand back)
+            removed, added, rows = _settle(state, self.locked, self.edges, rows)
             self._rows = _Rows._make(rows)
             kept: list[Operation] = []
             ended: list[Operation] = []
@@ -296,23 +296,16 @@ def _keep_rows(
 
 @njit(cache=True)
 def _settle(
-    positions: np.ndarray,
-    tick: int,
-    timeout: int,
-    limit2: float,
+    state: np.ndarray,
     locked: np.ndarray,
     edges: np.ndarray,
     rows: tuple,  # type: ignore[type-arg]
 ) -> tuple:  # type: ignore[type-arg]
-    """After a tick: unlock the robots of the operations that end (:func:`_check`), switch the
-    committed ones' edges in ``edges`` and drop the ended ones' rows. Returns ``(state,
-    committed removed edges, committed added edges, kept rows)``; ``state`` is empty and
-    nothing changes when none is ready or due."""
+    """After a tick in which :func:`_check` found operations ready or due (``state``: 0 kept, 1
+    committed, 2 aborted, per operation): unlock the robots of those that end, switch the
+    committed ones' edges in ``edges`` and drop the ended ones' rows. Returns ``(committed
+    removed edges, committed added edges, kept rows)``."""
     attract, att_owner, removed, added, add_owner, start = rows
-    state = np.empty(start.size, np.int64)
-    none = np.empty((0, 2), np.int64)
-    if not _check(positions, added, add_owner, start, tick, timeout, limit2, state):
-        return state[:0].copy(), none, none, (attract, att_owner, removed, added, add_owner, start)
     for r in range(att_owner.size):
         if state[att_owner[r]] != 0:
             locked[attract[r, 0]] = False
@@ -320,9 +313,8 @@ def _settle(
     removed_kept, _, removed_done = _keep_rows(state, removed, add_owner)
     added_kept, add_owner, added_done = _keep_rows(state, added, add_owner)
     _replace_rows(edges, removed_done, added_done, locked.size)
-    start = start[state == 0]
-    kept = (attract, att_owner, removed_kept, added_kept, add_owner, start)
-    return state, removed_done, added_done, kept
+    kept = (attract, att_owner, removed_kept, added_kept, add_owner, start[state == 0])
+    return removed_done, added_done, kept
 
 
 @njit(cache=True)
