@@ -124,16 +124,14 @@ def neighbor_slots(
         raise ValueError(
             f"visibility = {visibility!r} is invalid: must be 'internal_first' or 'nearest'"
         )
-    N = len(positions)
-    src, dst, deg = arrays.src, arrays.dst, arrays.degrees
-    E2 = len(src)
-    if E2 == 0:
-        return np.full((N, K), N, np.int64), np.full((N, K), K, np.int64)
+    N = arrays.n
     pos = np.ascontiguousarray(positions, np.float64)
-    # Visible, when a robot has more than K neighbours: the first K by (leaf?, distance), ties
-    # by bearing ("internal_first"), or by distance alone ("nearest").
-    truncate = arrays.max_degree > K
-    return _slots(pos, src, dst, deg, truncate, visibility == "internal_first", N, K)
+    if pos.shape != (N, 2):  # the kernel indexes it without bounds checks
+        raise ValueError(f"positions must have shape ({N}, 2) for a tree of {N}, got {pos.shape}")
+    if N < 2:
+        return np.full((N, K), N, np.int64), np.full((N, K), K, np.int64)
+    first = visibility == "internal_first"
+    return _slots(pos, arrays.src, arrays.dst, arrays.degrees, arrays.max_degree > K, first, N, K)
 
 
 @njit(cache=True)
@@ -185,19 +183,13 @@ def _slots(
     N: int,
     K: int,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The keys, grouping and sorting of :func:`neighbor_slots`: ``(slots, back)``.
-
-    Per directed edge ``e``: its length ``dist`` and bearing ``ang`` in ``[0, 2 pi)``; the keys
-    are ``(ang, dist)``, or with ``truncate`` ``(dist, ang)``, where ``internal_first`` adds
-    ``span = 2 max(dist) + 1`` to a leaf neighbour's distance (distances are < span, so that
-    ranks every leaf after every internal neighbour).
-
-    Each robot keeps its first ``K`` directed edges by ``(key1, key2, edge index)`` in a list
-    sorted by insertion (stable; at most ``K`` shifts per edge even at a hub). With
-    ``truncate`` (keys: visibility key, bearing) the kept lists are then stably re-sorted by
-    ``(ang, dist)``; without it the keys already are ``(ang, dist)``. No bounds checks:
-    :func:`neighbor_slots` has indexed ``positions`` with ``src`` and ``dst``.
-    """
+    """The keys, grouping and sorting of :func:`neighbor_slots`: ``(slots, back)``. Keys per
+    directed edge: ``(ang, dist)`` (bearing in ``[0, 2 pi)``, length), with ``truncate``
+    ``(dist, ang)``, where ``internal_first`` adds ``2 max(dist) + 1`` to leaves' ``dist``
+    (ranking every leaf after every internal neighbour). Each robot keeps its first ``K``
+    directed edges by ``(key1, key2, edge index)`` in a list sorted by insertion (stable; at
+    most ``K`` shifts per edge even at a hub); with ``truncate`` the kept lists are then stably
+    re-sorted by ``(ang, dist)``."""
     E2 = len(src)
     dist = np.empty(E2)
     ang = np.empty(E2)

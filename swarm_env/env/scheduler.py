@@ -147,9 +147,8 @@ class Scheduler:
             if not n_pend:
                 continue
             state = np.empty(n_pend, _I64)
-            pos = world.positions
-            if not _check(pos, rows.added, rows.add_owner, rows.start, self.tick_count,
-                          self.timeout_ticks, limit2, state):  # fmt: skip
+            if not _check(world.positions, rows.added, rows.add_owner, rows.start,
+                          self.tick_count, self.timeout_ticks, limit2, state):  # fmt: skip
                 continue  # none ready or due (the common case: no arrays to hand back)
             removed, added, rows = _settle(state, self.locked, self.edges, rows)
             self._rows = _Rows._make(rows)

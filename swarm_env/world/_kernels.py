@@ -390,16 +390,26 @@ def run_ticks(  # type: ignore[no-untyped-def]
 @njit(cache=True)
 def edge_tables(ecat: NDArray[np.intp], n: int) -> tuple:  # type: ignore[type-arg]
     """``(dup, hkey, hc, hcat, twin, gbounds)`` (:class:`swarm_env.world.controller.EdgeTables`)
-    of the edges ``ecat = [u.., v..]``: ``hkey`` the sorted half-edge keys ``c * n + q`` (both
-    orientations of every edge); ``dup`` is the smallest repeated key, or -1 (and then the rest
-    is valid)."""
+    of the edges ``ecat = [u.., v..]`` (indices in ``0 .. n-1``, checked by the caller):
+    ``hkey`` the sorted half-edge keys ``c * n + q`` (both orientations of every edge); ``dup``
+    is the smallest repeated key, or -1 (and then the rest is valid)."""
     m = ecat.size // 2
-    key = np.empty(2 * m, np.int64)
-    for i in range(m):
-        key[i] = ecat[i] * n + ecat[m + i]
-        key[m + i] = ecat[m + i] * n + ecat[i]
-    key.sort()  # the keys are distinct unless dup >= 0, so any sort gives the same order
-    h = key.size
+    h = 2 * m
+    # Stable counting sorts by q, then by c: O(n + h) at any degree (numba's sort is slow).
+    c_of, q_of = ecat.astype(np.int64), np.concatenate((ecat[m:], ecat[:m])).astype(np.int64)
+    order = np.arange(h)
+    for digit in (q_of, c_of):
+        fill = np.zeros(n + 1, np.int64)
+        for i in range(h):
+            fill[digit[i] + 1] += 1
+        for v in range(n):
+            fill[v + 1] += fill[v]
+        nxt = np.empty(h, np.int64)
+        for i in order:
+            nxt[fill[digit[i]]] = i
+            fill[digit[i]] += 1
+        order = nxt
+    key = c_of[order] * n + q_of[order]
     dup = -1
     for i in range(1, h):
         if key[i] == key[i - 1]:
