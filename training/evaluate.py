@@ -86,7 +86,7 @@ def evaluate_team(
         raise TypeError(f"venv must be a SwarmVecEnv, got {type(venv).__name__}")
     if isinstance(n_episodes, bool) or int(n_episodes) != n_episodes or n_episodes < 1:
         raise ValueError(f"n_episodes = {n_episodes!r} is invalid: must be an integer >= 1")
-    k, n = venv.n_copies, venv.n_robots
+    k, first = venv.n_copies, venv.first_rows.tolist()  # a copy's episode is on its first row
     share = np.array([(n_episodes + i) // k for i in range(k)], dtype=np.int64)
     got: list[list[tuple[float, int, bool]]] = [[] for _ in range(k)]
     obs = venv.reset()
@@ -97,8 +97,8 @@ def evaluate_team(
         actions, _ = model.predict(obs, deterministic=deterministic, action_masks=masks)
         obs, _, dones, infos = venv.step(actions)
         for c in range(k):
-            info = infos[c * n]
-            if dones[c * n] and "episode" in info and len(got[c]) < share[c]:
+            info = infos[first[c]]
+            if dones[first[c]] and "episode" in info and len(got[c]) < share[c]:
                 ep = info["episode"]
                 got[c].append((float(ep["r"]), int(ep["l"]), bool(info.get("is_success", False))))
     else:

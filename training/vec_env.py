@@ -1,38 +1,62 @@
-"""``SwarmVecEnv``: k copies of the N-robot swarm env as k·N Stable-Baselines3 envs.
+"""``SwarmVecEnv``: env copies of swarms (of one size or several) as one Stable-Baselines3 VecEnv.
 
 Contract
 --------
-* Row ``r`` of every batch is robot ``r % N`` (``robot_{r % N}``) of env copy ``r // N``. One
-  shared policy therefore acts for every robot of every copy, each on its own observation.
+* Copies and rows. The VecEnv holds ``k`` env copies; copy ``c`` has ``N_c`` robots and owns the
+  ``N_c`` consecutive rows ``row_starts[c] .. row_starts[c + 1] - 1`` of every batch, row
+  ``row_starts[c] + i`` being its robot ``i`` (``robot_i``). SB3 sees ``sum(N_c)`` envs. One
+  shared policy acts for every robot of every copy, each on its own observation.
+
+  - ``SwarmVecEnv(k, env_kwargs)``: ``k`` copies of one env, all of ``N`` robots; then row ``r``
+    is robot ``r % N`` of copy ``r // N`` (``row_starts = [0, N, 2N, ...]``).
+  - ``SwarmVecEnv(env_kwargs=..., sizes=[8, 15, 30, 60])``: **mixed N**, one copy per entry,
+    copy ``c`` built with ``{**env_kwargs, "n_robots": sizes[c]}`` (repeat a size for more
+    copies of it).
+  - ``SwarmVecEnv(env_kwargs=..., copy_kwargs=[{...}, ...])``: one copy per mapping, copy ``c``
+    built with ``{**env_kwargs, **copy_kwargs[c]}`` (``sizes`` is the case
+    ``copy_kwargs = [{"n_robots": s}, ...]``).
+
+  ``n_copies`` may be left out with ``sizes`` / ``copy_kwargs``; if given it must equal their
+  length. Every copy must have the same observation and action spaces (the env's spaces do not
+  depend on N up to ``MAX_SUPPORTED_ROBOTS``, but ``max_neighbors``, ``degree_encoding`` or an
+  ``objective`` with other task features change them): copies whose spaces differ are refused
+  with a ``ValueError`` naming the two copies and the option(s) that make the difference.
+  :attr:`sizes` is ``N_c`` per copy, :attr:`n_robots` the common ``N`` (``None`` for mixed
+  sizes), :attr:`row_starts` the ``(k + 1,)`` row offsets, :attr:`copy_of_row` the copy of each
+  row.
 * ``observation_space`` is the env's ``"observation"`` Box only: the action mask is not part of
-  the policy's input. :meth:`SwarmVecEnv.action_masks` returns the ``(k·N, A)`` bool masks of
+  the policy's input. :meth:`SwarmVecEnv.action_masks` returns the ``(rows, A)`` bool masks of
   the *current* observations, rows lined up with the observation rows. sb3-contrib's
   ``MaskablePPO`` finds them through ``has_attr("action_masks")`` and
   ``np.stack(env_method("action_masks"))`` (``sb3_contrib.common.maskable.utils``); both are
   answered here, by the VecEnv itself, not by the copies.
 * Rewards: every row gets its robot's reward, i.e. the team reward of its copy.
-* All N robots act every step: each copy is stepped by ``SwarmEnv.step_arrays`` (the same step
-  as its dict ``step``, without the per-agent dicts), whose N robots end together. When a
-  copy's episode ends (termination or truncation) it is reset at once, and for each of its N
-  rows ``dones`` is true, ``infos[r]["terminal_observation"]`` is that robot's last observation,
-  ``infos[r]["TimeLimit.truncated"]`` is ``truncated and not terminated`` (SB3 then bootstraps
-  from the terminal value: a time limit is not a terminal state), and the returned observation
-  and mask are the reset copy's first ones. The reset's infos go to ``reset_infos``.
-* Episode statistics, VecMonitor-style but **once per copy, not N times**: when a copy ends,
-  only its first row (robot 0) carries ``infos[r]["episode"] = {"r", "l", "t"}`` -- the
-  episode's team return (the sum of the shared reward, what each robot received), its length
-  in env steps (not frames) and the wall time since the VecEnv started -- and
-  ``infos[r]["is_success"]`` (the episode terminated, i.e. met its target; always false for
-  objectives that never terminate, such as coverage). SB3's ``ep_info_buffer`` and
-  ``rollout/ep_rew_mean`` thus average episodes, not robots. The env's own per-robot infos
-  (``lambda2_tree``, ``coverage``, ...) are passed through in every row.
+* All robots of a copy act every step: each copy is stepped by ``SwarmEnv.step_arrays`` (the
+  same step as its dict ``step``, without the per-agent dicts), whose robots end together.
+  When a copy's episode ends (termination or truncation) it is reset at once, and for each of
+  its rows ``dones`` is true, ``infos[r]["terminal_observation"]`` is that robot's last
+  observation, ``infos[r]["TimeLimit.truncated"]`` is ``truncated and not terminated`` (SB3
+  then bootstraps from the terminal value: a time limit is not a terminal state), and the
+  returned observation and mask are the reset copy's first ones. Copies end independently
+  (of different sizes or options, they end at different steps). The reset's infos go to
+  ``reset_infos``.
+* Episode statistics, VecMonitor-style but **once per copy, not once per robot**: when a copy
+  ends, only its first row (robot 0, row ``row_starts[c]``) carries ``infos[r]["episode"] =
+  {"r", "l", "t"}`` -- the episode's team return (the sum of the shared reward, what each
+  robot received), its length in env steps (not frames) and the wall time since the VecEnv
+  started -- and ``infos[r]["is_success"]`` (the episode terminated, i.e. met its target;
+  always false for objectives that never terminate, such as coverage). SB3's
+  ``ep_info_buffer`` and ``rollout/ep_rew_mean`` thus average episodes, not robots. The env's
+  own per-robot infos (``lambda2_tree``, ``coverage``, ...) are passed through in every row.
 * Seeding: ``seed(s)`` (which SB3 calls with the algorithm's seed) gives copy ``i`` the seed
   ``s + i`` for its next reset; ``seed(None)`` draws a random base. Later resets (automatic or
   by :meth:`reset` without a new ``seed``) continue each copy's own generator, so the copies
   follow independent seeded streams and are never clones. Without any seed the copies seed
-  themselves from OS entropy. Equal seeds and equal actions give equal trajectories.
+  themselves from OS entropy. Equal seeds and equal actions give equal trajectories; copy
+  ``i`` of a mixed VecEnv follows exactly the trajectory of a lone env of its options reset
+  with ``seed = s + i`` and given the same actions.
 * ``n_workers = 0`` (default) steps the copies in this process; ``n_workers = w >= 1`` spreads
-  them over ``w`` subprocesses in contiguous blocks, talking over pipes like SB3's
+  them over ``w`` subprocesses in contiguous blocks of copies, talking over pipes like SB3's
   ``SubprocVecEnv`` (workers ignore SIGINT, so Ctrl-C reaches the trainer only). A worker's
   exception is re-raised here as ``RuntimeError`` carrying the worker's traceback.
 * ``get_attr`` / ``set_attr`` / ``env_method`` address rows; a row's attribute is its copy's,
@@ -48,6 +72,7 @@ Contract
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import signal
 import time
@@ -75,35 +100,42 @@ _MASK_METHOD = "action_masks"
 class _Copies:
     """A block of env copies stepped in the current process (the engine of local and workers).
 
-    Each copy ``c`` owns rows ``c*N .. c*N + N - 1`` of this block's arrays.
+    Copy ``c`` is built with ``copy_kwargs[c]`` and owns rows ``starts[c] .. starts[c + 1] - 1``
+    of this block's arrays.
     """
 
-    def __init__(self, env_kwargs: Mapping[str, Any], n_copies: int, t0: float) -> None:
-        self.envs: list[SwarmEnv] = [parallel_env(**env_kwargs) for _ in range(n_copies)]
-        self.n = self.envs[0].n
-        self.agents = list(self.envs[0].possible_agents)
-        self.obs_dim = int(self.envs[0].observation_space(self.agents[0])["observation"].shape[0])
-        self.n_actions = int(self.envs[0].action_space(self.agents[0]).n)
+    def __init__(self, copy_kwargs: Sequence[Mapping[str, Any]], t0: float) -> None:
+        self.envs: list[SwarmEnv] = [parallel_env(**kw) for kw in copy_kwargs]
+        self.sizes = [env.n for env in self.envs]
+        self.starts = np.concatenate([[0], np.cumsum(self.sizes)]).astype(int).tolist()
+        self.rows = self.starts[-1]
+        agent = self.envs[0].possible_agents[0]
+        self.obs_dim = int(self.envs[0].observation_space(agent)["observation"].shape[0])
+        self.n_actions = int(self.envs[0].action_space(agent).n)
         self.t0 = t0
+        n_copies = len(self.envs)
         self.ep_return = np.zeros(n_copies)
         self.ep_length = np.zeros(n_copies, np.int64)
-        self._none_accepted = np.zeros(self.n, bool)  # a reset's accepted flags
+        # A reset's accepted flags, per swarm size.
+        self._none_accepted = {n: np.zeros(n, bool) for n in set(self.sizes)}
+
+    def _slice(self, c: int) -> slice:
+        return slice(self.starts[c], self.starts[c + 1])
 
     # The arrays are allocated afresh each call: SB3 keeps references to returned batches
     # (``_last_obs``) while the next step runs, so reusing a buffer would rewrite its history.
     def reset(
         self, seeds: Sequence[int | None], options: Sequence[Mapping[str, Any] | None]
     ) -> tuple[np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        rows = len(self.envs) * self.n
-        o = np.empty((rows, self.obs_dim), np.float32)
-        m = np.empty((rows, self.n_actions), bool)
+        o = np.empty((self.rows, self.obs_dim), np.float32)
+        m = np.empty((self.rows, self.n_actions), bool)
         infos: list[dict[str, Any]] = []
         for c, env in enumerate(self.envs):
             res = env.reset_arrays(seed=seeds[c], options=dict(options[c]) if options[c] else None)
-            sl = slice(c * self.n, (c + 1) * self.n)
+            sl = self._slice(c)
             o[sl] = res.observations
             m[sl] = res.action_masks
-            infos.extend(env.robot_infos(res.info, self._none_accepted))
+            infos.extend(env.robot_infos(res.info, self._none_accepted[env.n]))
         self.ep_return[:] = 0.0
         self.ep_length[:] = 0
         return o, m, infos
@@ -118,8 +150,7 @@ class _Copies:
         list[dict[str, Any]],
         dict[int, list[dict[str, Any]]],
     ]:
-        n = self.n
-        rows = len(self.envs) * n
+        rows = self.rows
         o = np.empty((rows, self.obs_dim), np.float32)
         m = np.empty((rows, self.n_actions), bool)
         rewards = np.empty(rows, np.float32)
@@ -127,7 +158,7 @@ class _Copies:
         infos: list[dict[str, Any]] = []
         reset_infos: dict[int, list[dict[str, Any]]] = {}
         for c, env in enumerate(self.envs):
-            sl = slice(c * n, (c + 1) * n)
+            sl = self._slice(c)
             # The array fast path: the same step as env.step, without per-agent dicts.
             res = env.step_arrays(actions[sl])
             o[sl] = res.observations
@@ -155,7 +186,7 @@ class _Copies:
                 rres = env.reset_arrays()
                 o[sl] = rres.observations
                 m[sl] = rres.action_masks
-                reset_infos[c] = env.robot_infos(rres.info, self._none_accepted)
+                reset_infos[c] = env.robot_infos(rres.info, self._none_accepted[env.n])
             infos.extend(row_infos)
         return o, m, rewards, dones, infos, reset_infos
 
@@ -196,15 +227,13 @@ class _Copies:
         raise ValueError(f"unknown command {cmd!r}")
 
 
-def _worker(
-    remote: Any, parent_remote: Any, env_kwargs: dict[str, Any], n_copies: int, t0: float
-) -> None:
+def _worker(remote: Any, parent_remote: Any, copy_kwargs: list[dict[str, Any]], t0: float) -> None:
     """Subprocess loop: build a block of copies, then answer ``(cmd, data)`` messages."""
     # Ctrl-C is for the trainer, which then closes the workers in order.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent_remote.close()
     try:
-        block = _Copies(env_kwargs, n_copies, t0)
+        block = _Copies(copy_kwargs, t0)
     except BaseException as e:  # noqa: BLE001 -- every failure must reach the parent
         remote.send(("error", (repr(e), traceback.format_exc())))
         remote.close()
@@ -229,8 +258,8 @@ def _worker(
 class _LocalGroup:
     """In-process block with the send/recv shape of a worker (the call happens in recv)."""
 
-    def __init__(self, env_kwargs: Mapping[str, Any], n_copies: int, t0: float) -> None:
-        self.block = _Copies(env_kwargs, n_copies, t0)
+    def __init__(self, copy_kwargs: Sequence[Mapping[str, Any]], t0: float) -> None:
+        self.block = _Copies(copy_kwargs, t0)
         self._pending: tuple[str, Any] | None = None
 
     def send(self, cmd: str, data: Any) -> None:
@@ -249,9 +278,7 @@ class _LocalGroup:
 class _RemoteGroup:
     """A block of copies in a subprocess, reached over a pipe."""
 
-    def __init__(
-        self, ctx: Any, env_kwargs: dict[str, Any], n_copies: int, t0: float, index: int
-    ) -> None:
+    def __init__(self, ctx: Any, copy_kwargs: list[dict[str, Any]], t0: float, index: int) -> None:
         self.index = index
         # Replies still owed by the worker: an interrupt (Ctrl-C) between send and recv must
         # not leave a reply in the pipe that close() would mistake for its own.
@@ -260,7 +287,7 @@ class _RemoteGroup:
         # daemon: a crashed trainer must not leave workers behind.
         self.process = ctx.Process(
             target=_worker,
-            args=(work_remote, self.remote, env_kwargs, n_copies, t0),
+            args=(work_remote, self.remote, copy_kwargs, t0),
             daemon=True,
         )
         self.process.start()
@@ -305,15 +332,22 @@ class _RemoteGroup:
 
 
 class SwarmVecEnv(VecEnv):
-    """``n_copies`` swarm envs of N robots each, seen by SB3 as ``n_copies * N`` envs.
+    """Env copies of swarms (one size or several), seen by SB3 as one env per robot row.
 
     Parameters
     ----------
-    n_copies : int
-        Number of independent env copies ``k >= 1``.
+    n_copies : int, optional
+        Number of independent env copies ``k >= 1``. Default: the length of ``sizes`` or
+        ``copy_kwargs`` if given (it must equal it if both are given), else 1.
     env_kwargs : mapping, optional
         Fields of :class:`~swarm_env.env.config.SwarmConfig` for every copy (passed to
         :func:`swarm_env.topology_v2.parallel_env`); default: the env's defaults.
+    sizes : sequence of int, optional
+        Mixed N: one copy per entry, copy ``c`` with ``n_robots = sizes[c]`` (overriding
+        ``env_kwargs``). Not with ``copy_kwargs``.
+    copy_kwargs : sequence of mappings, optional
+        One copy per entry, copy ``c`` built with ``{**env_kwargs, **copy_kwargs[c]}``. Not
+        with ``sizes``.
     n_workers : int
         ``0`` (default): step every copy in this process. ``w >= 1``: ``w`` subprocesses,
         each owning a contiguous block of copies (``w <= n_copies``).
@@ -326,8 +360,9 @@ class SwarmVecEnv(VecEnv):
     Raises
     ------
     ValueError, TypeError
-        For a bad ``n_copies``/``n_workers``/``start_method``, or invalid ``env_kwargs`` (the
-        env's own messages).
+        For a bad ``n_copies``/``sizes``/``copy_kwargs``/``n_workers``/``start_method``,
+        invalid env options (the env's own messages), or copies whose spaces differ (the
+        message names the copies and the options that differ).
 
     Examples
     --------
@@ -336,21 +371,26 @@ class SwarmVecEnv(VecEnv):
     >>> obs.shape, venv.action_masks().shape
     ((10, 336), (10, 177))
     >>> venv.close()
+    >>> mixed = SwarmVecEnv(env_kwargs={"max_steps": 10}, sizes=[4, 6], seed=0)
+    >>> mixed.reset().shape, mixed.row_starts.tolist(), mixed.n_robots
+    ((10, 336), [0, 4, 10], None)
+    >>> mixed.close()
     """
 
     def __init__(
         self,
-        n_copies: int = 1,
+        n_copies: int | None = None,
         env_kwargs: Mapping[str, Any] | None = None,
         *,
+        sizes: Sequence[int] | None = None,
+        copy_kwargs: Sequence[Mapping[str, Any]] | None = None,
         n_workers: int = 0,
         start_method: str | None = None,
         seed: int | None = None,
     ) -> None:
-        if isinstance(n_copies, bool) or not isinstance(n_copies, int | np.integer):
-            raise TypeError(f"n_copies must be an integer, got {n_copies!r}")
-        if n_copies < 1:
-            raise ValueError(f"n_copies = {n_copies} is invalid: n_copies must be >= 1")
+        kwargs = dict(env_kwargs or {})
+        copies = _copy_options(n_copies, kwargs, sizes, copy_kwargs)
+        n_copies = len(copies)
         if isinstance(n_workers, bool) or not isinstance(n_workers, int | np.integer):
             raise TypeError(f"n_workers must be an integer, got {n_workers!r}")
         if not 0 <= n_workers <= n_copies:
@@ -358,26 +398,21 @@ class SwarmVecEnv(VecEnv):
                 f"n_workers = {n_workers} is invalid: n_workers must be in 0 .. n_copies "
                 f"({n_copies})"
             )
-        kwargs = dict(env_kwargs or {})
-        # A probe env validates the kwargs here (before any worker starts) and gives the spaces.
-        probe = parallel_env(**kwargs)
-        if probe.render_mode == "human" and n_copies > 1:
-            probe.close()
-            raise ValueError("render_mode='human' opens one window per copy; use n_copies = 1")
-        agents = list(probe.possible_agents)
-        obs_space = probe.observation_space(agents[0])["observation"]
-        act_space = probe.action_space(agents[0])
-        if not isinstance(act_space, spaces.Discrete):
-            raise TypeError(f"SwarmVecEnv needs a Discrete action space, got {act_space}")
-        for a in agents[1:]:
-            if probe.observation_space(a)["observation"] != obs_space:
-                raise ValueError(f"robot {a} has a different observation space from {agents[0]}")
-        self.n_robots = probe.n
-        self.n_copies = int(n_copies)
+        # Probe envs validate every copy's options here (before any worker starts) and give
+        # the spaces, which must be the same for every robot of every copy.
+        obs_space, act_space, copy_sizes = _common_spaces(copies)
+        self.sizes: tuple[int, ...] = tuple(copy_sizes)
+        #: The common swarm size of the copies; ``None`` when they differ (mixed N).
+        self.n_robots: int | None = self.sizes[0] if len(set(self.sizes)) == 1 else None
+        self.n_copies = n_copies
         self.n_workers = int(n_workers)
         self.env_kwargs = kwargs
-        self.agents = agents
-        probe.close()
+        #: The options each copy is built with (``env_kwargs`` and its own overrides).
+        self.copy_kwargs: list[dict[str, Any]] = copies
+        self.row_starts: np.ndarray = np.concatenate([[0], np.cumsum(self.sizes)]).astype(int)
+        self.row_starts.flags.writeable = False
+        self._copy_of_row = np.repeat(np.arange(n_copies), self.sizes)
+        self._copy_of_row.flags.writeable = False
 
         self._t0 = time.perf_counter()
         self.env_seconds = 0.0
@@ -386,12 +421,10 @@ class SwarmVecEnv(VecEnv):
         self._waiting = False
         # Copies per group, contiguous: group g holds copies starts[g] .. starts[g+1] - 1.
         if n_workers == 0:
-            sizes = [self.n_copies]
-            self._groups: list[_LocalGroup | _RemoteGroup] = [
-                _LocalGroup(kwargs, self.n_copies, self._t0)
-            ]
+            blocks = [n_copies]
+            self._groups: list[_LocalGroup | _RemoteGroup] = [_LocalGroup(copies, self._t0)]
         else:
-            sizes = [len(b) for b in np.array_split(np.arange(self.n_copies), n_workers)]
+            blocks = [len(b) for b in np.array_split(np.arange(n_copies), n_workers)]
             if start_method is None:
                 avail = mp.get_all_start_methods()
                 start_method = "forkserver" if "forkserver" in avail else "spawn"
@@ -403,16 +436,19 @@ class SwarmVecEnv(VecEnv):
             ctx = mp.get_context(start_method)
             self._groups = []
             try:
-                for g, size in enumerate(sizes):
-                    self._groups.append(_RemoteGroup(ctx, kwargs, size, self._t0, g))
+                first = 0
+                for g, size in enumerate(blocks):
+                    block = copies[first : first + size]
+                    self._groups.append(_RemoteGroup(ctx, block, self._t0, g))
+                    first += size
             except BaseException:
                 for grp in self._groups:
                     grp.close()
                 raise
-        self._starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self._starts = np.concatenate([[0], np.cumsum(blocks)]).astype(int)
         self._pending_seeds: list[int | None] = [None] * self.n_copies
         self._pending_options: list[dict[str, Any] | None] = [None] * self.n_copies
-        rows = self.n_copies * self.n_robots
+        rows = int(self.row_starts[-1])
         self._masks = np.ones((rows, act_space.n), bool)
         # The base constructor reads ``render_mode`` through get_attr, which needs num_envs.
         self.num_envs = rows
@@ -427,6 +463,16 @@ class SwarmVecEnv(VecEnv):
             if not 0 <= r < self.num_envs:
                 raise IndexError(f"env index {r} out of range 0 .. {self.num_envs - 1}")
         return rows
+
+    def _copies_of(self, rows: Sequence[int]) -> list[int]:
+        """The distinct copies of ``rows``, in order of first appearance."""
+        return list(dict.fromkeys(int(self._copy_of_row[r]) for r in rows))
+
+    def _group_rows(self, g: int) -> slice:
+        """The rows of group ``g``'s copies."""
+        return slice(
+            int(self.row_starts[self._starts[g]]), int(self.row_starts[self._starts[g + 1]])
+        )
 
     def _by_group(self, copies: Iterable[int]) -> dict[int, list[int]]:
         """Global copy indices -> {group: [local copy indices]} (order kept)."""
@@ -458,7 +504,7 @@ class SwarmVecEnv(VecEnv):
         if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
             raise TypeError(f"seed must be an integer or None, got {seed!r}")
         self._pending_seeds = [int(seed) + i for i in range(self.n_copies)]
-        return [s for s in self._pending_seeds for _ in range(self.n_robots)]
+        return [self._pending_seeds[c] for c in self._copy_of_row.tolist()]
 
     def set_options(self, options: list[dict] | dict | None = None) -> None:
         """Reset options (``initial_tree``, ``positions``) for the next :meth:`reset`.
@@ -517,8 +563,7 @@ class SwarmVecEnv(VecEnv):
             a = a.astype(np.int64)
         t, cpu = time.perf_counter(), time.process_time()
         for g, grp in enumerate(self._groups):
-            n0, n1 = int(self._starts[g]), int(self._starts[g + 1])
-            grp.send("step", a[n0 * self.n_robots : n1 * self.n_robots])
+            grp.send("step", a[self._group_rows(g)])
         self._waiting = True
         self.env_seconds += time.perf_counter() - t
         self.env_cpu_seconds += time.process_time() - cpu
@@ -541,17 +586,16 @@ class SwarmVecEnv(VecEnv):
             resets = {
                 int(self._starts[g]) + c: v for g, r in enumerate(results) for c, v in r[5].items()
             }
-        n = self.n_robots
         for c, rinfos in resets.items():
-            self.reset_infos[c * n : (c + 1) * n] = rinfos
+            self.reset_infos[self.row_starts[c] : self.row_starts[c + 1]] = rinfos
         self._masks = masks
         self.env_seconds += time.perf_counter() - t
         self.env_cpu_seconds += time.process_time() - cpu
         return obs, rewards, dones, infos
 
     def action_masks(self) -> np.ndarray:
-        """``(k·N, A)`` bool masks of the current observations (a copy), row ``r`` = robot
-        ``r % N`` of copy ``r // N``."""
+        """``(rows, A)`` bool masks of the current observations (a copy), row for row as the
+        observations (row ``row_starts[c] + i`` = robot ``i`` of copy ``c``)."""
         return self._masks.copy()
 
     def has_attr(self, attr_name: str) -> bool:
@@ -565,16 +609,13 @@ class SwarmVecEnv(VecEnv):
             # Row-wise callables, consistent with env_method("action_masks").
             return [(lambda r=r: self._masks[r].copy()) for r in rows]
         self._check_open()
-        n = self.n_robots
-        copies = list(dict.fromkeys(r // n for r in rows))
-        vals = self._per_copy("get_attr", lambda local: (attr_name, local), copies)
-        return [vals[r // n] for r in rows]
+        vals = self._per_copy("get_attr", lambda local: (attr_name, local), self._copies_of(rows))
+        return [vals[int(self._copy_of_row[r])] for r in rows]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         self._check_open()
         rows = self._rows(indices)
-        copies = list(dict.fromkeys(r // self.n_robots for r in rows))
-        self._per_copy("set_attr", lambda local: (attr_name, value, local), copies)
+        self._per_copy("set_attr", lambda local: (attr_name, value, local), self._copies_of(rows))
 
     def env_method(
         self,
@@ -588,12 +629,12 @@ class SwarmVecEnv(VecEnv):
             masks = self._masks
             return [masks[r] for r in rows]
         self._check_open()
-        n = self.n_robots
-        copies = list(dict.fromkeys(r // n for r in rows))
         vals = self._per_copy(
-            "env_method", lambda local: (method_name, method_args, method_kwargs, local), copies
+            "env_method",
+            lambda local: (method_name, method_args, method_kwargs, local),
+            self._copies_of(rows),
         )
-        return [vals[r // n] for r in rows]
+        return [vals[int(self._copy_of_row[r])] for r in rows]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         # The copies are PettingZoo envs, never wrapped in gymnasium wrappers.
@@ -621,5 +662,131 @@ class SwarmVecEnv(VecEnv):
 
     @property
     def copy_of_row(self) -> np.ndarray:
-        """``(k·N,)`` int array: the copy each row belongs to."""
-        return np.repeat(np.arange(self.n_copies), self.n_robots)
+        """``(rows,)`` int array: the copy each row belongs to."""
+        return self._copy_of_row.copy()
+
+    @property
+    def first_rows(self) -> np.ndarray:
+        """``(n_copies,)`` int array: each copy's first row (robot 0, where its episode
+        statistics are reported)."""
+        return self.row_starts[:-1].copy()
+
+
+# ---------------------------------------------------------------------- construction helpers
+def _copy_options(
+    n_copies: int | None,
+    env_kwargs: dict[str, Any],
+    sizes: Sequence[int] | None,
+    copy_kwargs: Sequence[Mapping[str, Any]] | None,
+) -> list[dict[str, Any]]:
+    """Each copy's env options (``env_kwargs`` with its overrides), after checking the shape
+    of the arguments (the env checks the values)."""
+    if n_copies is not None and (
+        isinstance(n_copies, bool) or not isinstance(n_copies, int | np.integer)
+    ):
+        raise TypeError(f"n_copies must be an integer, got {n_copies!r}")
+    if n_copies is not None and n_copies < 1:
+        raise ValueError(f"n_copies = {n_copies} is invalid: n_copies must be >= 1")
+    if sizes is not None and copy_kwargs is not None:
+        raise ValueError(
+            "give sizes or copy_kwargs, not both (sizes = [N, ...] is copy_kwargs = "
+            "[{'n_robots': N}, ...])"
+        )
+    per: list[dict[str, Any]] | None = None
+    if sizes is not None:
+        if isinstance(sizes, str | Mapping) or not isinstance(sizes, Iterable):
+            raise TypeError(f"sizes must be a sequence of swarm sizes, got {sizes!r}")
+        per = []
+        for i, s in enumerate(sizes):
+            if isinstance(s, bool) or not isinstance(s, int | np.integer):
+                raise TypeError(f"sizes[{i}] must be an integer, got {s!r}")
+            per.append({"n_robots": int(s)})
+        what = "sizes"
+    elif copy_kwargs is not None:
+        if isinstance(copy_kwargs, str | Mapping) or not isinstance(copy_kwargs, Iterable):
+            raise TypeError(f"copy_kwargs must be a sequence of mappings, got {copy_kwargs!r}")
+        per = []
+        for i, kw in enumerate(copy_kwargs):
+            if not isinstance(kw, Mapping):
+                raise TypeError(f"copy_kwargs[{i}] must be a mapping, got {kw!r}")
+            per.append(dict(kw))
+        what = "copy_kwargs"
+    if per is None:
+        return [dict(env_kwargs) for _ in range(1 if n_copies is None else int(n_copies))]
+    if not per:
+        raise ValueError(f"{what} is empty: give at least one copy")
+    if n_copies is not None and n_copies != len(per):
+        raise ValueError(
+            f"n_copies = {n_copies} contradicts {what}, which gives {len(per)} copies (leave "
+            "n_copies out)"
+        )
+    return [{**env_kwargs, **p} for p in per]
+
+
+def _common_spaces(copies: Sequence[Mapping[str, Any]]) -> tuple[spaces.Box, spaces.Discrete, list]:
+    """The observation Box and action space every robot of every copy shares, and each copy's
+    size; ``ValueError`` naming the copies and options if they differ."""
+    probes: list[SwarmEnv] = []
+    try:
+        for kw in copies:
+            probes.append(parallel_env(**kw))
+        if sum(p.render_mode == "human" for p in probes) and len(probes) > 1:
+            raise ValueError("render_mode='human' opens one window per copy; use n_copies = 1")
+        first = probes[0]
+        agent = first.possible_agents[0]
+        obs_space = first.observation_space(agent)["observation"]
+        act_space = first.action_space(agent)
+        if not isinstance(act_space, spaces.Discrete):
+            raise TypeError(f"SwarmVecEnv needs a Discrete action space, got {act_space}")
+        for c, probe in enumerate(probes):
+            for a in probe.possible_agents:
+                o, s = probe.observation_space(a)["observation"], probe.action_space(a)
+                if o == obs_space and s == act_space:
+                    continue
+                if c == 0:
+                    raise ValueError(f"robot {a} has a different observation space from {agent}")
+                raise ValueError(_space_message(copies, 0, c, (obs_space, act_space), (o, s)))
+        return obs_space, act_space, [p.n for p in probes]
+    finally:
+        for p in probes:
+            p.close()
+
+
+def _space_message(
+    copies: Sequence[Mapping[str, Any]], c0: int, c1: int, want: tuple, got: tuple
+) -> str:
+    """Why copies ``c0`` and ``c1`` have different spaces: the options that, changed alone in
+    copy ``c0``, give copy ``c1``'s spaces (else every option they differ in)."""
+    a, b = parallel_env(**copies[c0]), parallel_env(**copies[c1])
+    ca, cb = a.config, b.config
+    a.close()
+    b.close()
+    differ = [
+        f.name
+        for f in dataclasses.fields(ca)
+        if not _same(getattr(ca, f.name), getattr(cb, f.name))
+    ]
+    causes = []
+    for name in differ:
+        env = parallel_env(config=dataclasses.replace(ca, **{name: getattr(cb, name)}))
+        agent = env.possible_agents[0]
+        spaces_of = (env.observation_space(agent)["observation"], env.action_space(agent))
+        env.close()
+        if spaces_of != want:
+            causes.append(name)
+    shown = causes or differ
+    detail = ", ".join(f"{k} = {getattr(ca, k)!r} vs {getattr(cb, k)!r}" for k in shown)
+
+    def describe(sp: tuple) -> str:
+        return f"observation {sp[0].shape}, actions {sp[1]}"
+
+    return (
+        f"copies {c0} and {c1} have different spaces ({describe(want)} vs {describe(got)}): "
+        f"they differ in {detail}; every copy of a SwarmVecEnv must have the same spaces"
+    )
+
+
+def _same(x: Any, y: Any) -> bool:
+    if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        return isinstance(x, np.ndarray) and isinstance(y, np.ndarray) and np.array_equal(x, y)
+    return bool(x == y)
