@@ -7,8 +7,12 @@ Contract
   ``timesteps`` and the tables ``[env]`` (fields of
   :class:`~swarm_env.env.config.SwarmConfig`), ``[vec_env]`` (:class:`VecConfig`), ``[ppo]``
   (:class:`PPOConfig`), ``[run]`` (:class:`RunConfig`) and ``[imitation]``
-  (:class:`ImitationConfig`, an optional behaviour-cloning warm start). Every key is
-  optional; a missing key takes the documented default.
+  (:class:`ImitationConfig`, an optional behaviour-cloning warm start), and optionally an array
+  of tables ``[[curriculum]]`` (stages, see :class:`TrainConfig`). Every key is optional; a
+  missing key takes the documented default.
+* Swarm sizes. ``[env] n_robots`` with ``[vec_env] n_copies`` gives ``n_copies`` copies of one
+  size; ``[vec_env] sizes = [8, 15, 30, 60]`` gives one copy per entry (**mixed N**; then
+  ``env.n_robots`` must be unset). The *rows* (SB3 envs) are the sum of the copies' sizes.
 * Overrides ``"section.key=value"`` (``--set`` on the command line) are applied to the raw
   mapping before validation. The value is parsed as a TOML value (``3e-4``, ``true``,
   ``[64, 64]``, ``"max"``); text that is not valid TOML is taken as a bare string
@@ -36,6 +40,7 @@ from swarm_env.env.config import SwarmConfig
 
 __all__ = [
     "ConfigError",
+    "Stage",
     "ImitationConfig",
     "PPOConfig",
     "RunConfig",
@@ -103,6 +108,20 @@ def _layers(path: str, v: Any) -> tuple[int, ...]:
     if isinstance(v, str) or not isinstance(v, Sequence):
         raise ConfigError(f"{path} must be a list of layer widths, got {v!r}")
     return tuple(_int(f"{path}[{i}]", w, 1) for i, w in enumerate(v))
+
+
+def _sizes(path: str, v: Any) -> tuple[int, ...]:
+    """A non-empty list of swarm sizes (each >= 2, the env's minimum)."""
+    if isinstance(v, str) or not isinstance(v, Sequence) or not v:
+        raise ConfigError(f"{path} must be a non-empty list of swarm sizes, got {v!r}")
+    return tuple(_int(f"{path}[{i}]", n, 2) for i, n in enumerate(v))
+
+
+def _layout(sizes: Sequence[int]) -> str:
+    """``"8 x 15"`` for uniform sizes, else the list: how a stage's rows come about."""
+    if len(set(sizes)) == 1:
+        return f"{len(sizes)} x {sizes[0]}"
+    return f"sizes {list(sizes)}"
 
 
 def _unknown(path: str, keys: Sequence[str], valid: Sequence[str]) -> None:
@@ -231,7 +250,12 @@ class VecConfig:
     Parameters
     ----------
     n_copies : int
-        Env copies ``k >= 1``; SB3 sees ``k * n_robots`` envs (8).
+        Env copies ``k >= 1``; SB3 sees ``k * n_robots`` envs (8; with ``sizes``: their
+        number, and if given it must equal it).
+    sizes : list of int or None
+        Mixed N: one copy per entry, of that many robots (each ``>= 2``; repeat a size for
+        more copies of it), e.g. ``[8, 15, 30, 60]``; SB3 sees ``sum(sizes)`` envs. ``None``
+        (default): ``n_copies`` copies of ``env.n_robots`` robots.
     n_workers : int
         ``0``: copies step in the training process (default, best on 2 cores); ``w``: in ``w``
         subprocesses, ``0 <= w <= n_copies``.
@@ -239,13 +263,26 @@ class VecConfig:
         Worker start method; ``None``: forkserver where available.
     """
 
-    n_copies: int = 8
+    n_copies: int | None = None
+    sizes: tuple[int, ...] | None = None
     n_workers: int = 0
     start_method: str | None = None
 
     def __post_init__(self) -> None:
         p = "vec_env."
-        _int(p + "n_copies", self.n_copies, 1)
+        if self.n_copies is not None:
+            _int(p + "n_copies", self.n_copies, 1)
+        if self.sizes is None:
+            object.__setattr__(self, "n_copies", 8 if self.n_copies is None else self.n_copies)
+        else:
+            sizes = _sizes(p + "sizes", self.sizes)
+            object.__setattr__(self, "sizes", sizes)
+            if self.n_copies is not None and self.n_copies != len(sizes):
+                raise ConfigError(
+                    f"{p}n_copies = {self.n_copies} contradicts {p}sizes, which gives "
+                    f"{len(sizes)} copies: leave n_copies out (--set {p}n_copies=none)"
+                )
+            object.__setattr__(self, "n_copies", len(sizes))
         _int(p + "n_workers", self.n_workers, 0)
         if self.n_workers > self.n_copies:
             raise ConfigError(
@@ -363,8 +400,31 @@ _SECTIONS: dict[str, type] = {
     "run": RunConfig,
     "imitation": ImitationConfig,
 }
-_TOP = ("seed", "timesteps", "env", "vec_env", "ppo", "run", "imitation")
+_TOP = ("seed", "timesteps", "env", "vec_env", "ppo", "run", "imitation", "curriculum")
+_STAGE_KEYS = ("until", "n_robots", "sizes")
 _ENV_FIELDS = tuple(f.name for f in dataclasses.fields(SwarmConfig))
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One resolved stage of a run (:attr:`TrainConfig.stages`).
+
+    Attributes
+    ----------
+    index : int
+        Position in the curriculum (0 without one).
+    start, end : int
+        The stage trains while the model's frame count is in ``[start, end)``; ``end`` is the
+        stage's ``until`` (the run's ``timesteps`` for the last stage). PPO collects whole
+        rollouts, so a stage ends at the first rollout boundary at or past ``end``.
+    sizes : tuple of int
+        The copies' swarm sizes (their sum is the run's row count).
+    """
+
+    index: int
+    start: int
+    end: int
+    sizes: tuple[int, ...]
 
 
 @dataclass(frozen=True)
@@ -378,8 +438,20 @@ class TrainConfig:
     timesteps : int
         Total training frames (SB3 timesteps: one robot's step is one frame), >= 1.
     env : mapping
-        :class:`SwarmConfig` fields for every copy (validated by building one).
+        :class:`SwarmConfig` fields for every copy (validated by building one per size).
+        Unset ``n_robots`` with ``vec_env.sizes``.
     vec_env, ppo, run, imitation : VecConfig, PPOConfig, RunConfig, ImitationConfig
+    curriculum : list of tables
+        Optional stages (``[[curriculum]]`` in TOML), run in order on one model. PPO's rollout
+        buffer holds ``n_steps`` x rows frames, so **every stage has the rows of the
+        [vec_env] layout** (``n_copies * env.n_robots``, or ``sum(vec_env.sizes)``). A stage's
+        keys: ``until`` (frames): the stage trains until the model has this many frames in
+        total, strictly increasing, below ``timesteps``; required on every stage but the last,
+        which runs to ``timesteps`` and must not have it. Its copies: ``n_robots = n``
+        (``rows / n`` copies of ``n`` robots; ``n`` must divide the rows), or ``sizes = [...]``
+        (one copy per entry, summing to the rows), or neither (the [vec_env] layout). A stage
+        whose rows differ is refused, giving both row counts. Empty (default): one stage, the
+        [vec_env] layout.
     """
 
     seed: int = 0
@@ -389,6 +461,7 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     run: RunConfig = field(default_factory=RunConfig)
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
+    curriculum: tuple[Mapping[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         _int("seed", self.seed, 0)
@@ -405,23 +478,148 @@ class TrainConfig:
                 f"env.render_mode = {swarm.render_mode!r} is invalid for training: must be unset"
             )
         object.__setattr__(self, "env", dict(self.env))
-        rollout = self.ppo.n_steps * self.vec_env.n_copies * swarm.n_robots
+        if self.vec_env.sizes is not None and "n_robots" in self.env:
+            raise ConfigError(
+                f"env.n_robots = {self.env['n_robots']!r} and vec_env.sizes = "
+                f"{list(self.vec_env.sizes)} both give the swarm size: unset env.n_robots "
+                "(--set env.n_robots=none)"
+            )
+        object.__setattr__(self, "curriculum", self._check_curriculum())
+        for n in sorted({n for st in self.stages for n in st.sizes} - {swarm.n_robots}):
+            try:
+                SwarmConfig(**{**self.env, "n_robots": n})
+            except (TypeError, ValueError) as e:
+                raise ConfigError(f"env with n_robots = {n}: {e}") from None
+        rollout = self.ppo.n_steps * self.n_envs
         if self.ppo.batch_size > rollout:
+            if self.vec_env.sizes is None:
+                how = (
+                    f"ppo.n_steps * vec_env.n_copies * env.n_robots = {self.ppo.n_steps} * "
+                    f"{self.vec_env.n_copies} * {swarm.n_robots} = {rollout}"
+                )
+            else:
+                how = (
+                    f"ppo.n_steps * sum(vec_env.sizes) = {self.ppo.n_steps} * {self.n_envs} "
+                    f"= {rollout}"
+                )
             raise ConfigError(
                 f"ppo.batch_size = {self.ppo.batch_size} is invalid: must be <= the rollout size "
-                f"ppo.n_steps * vec_env.n_copies * env.n_robots = {self.ppo.n_steps} * "
-                f"{self.vec_env.n_copies} * {swarm.n_robots} = {rollout}"
+                + how
             )
+
+    def _check_curriculum(self) -> tuple[dict[str, Any], ...]:
+        """The validated stages, as given (lists for sizes); see the class doc."""
+        cur = self.curriculum
+        if isinstance(cur, str | Mapping) or not isinstance(cur, Sequence):
+            raise ConfigError(
+                f"curriculum must be a list of tables ([[curriculum]] in TOML), got {cur!r}"
+            )
+        rows = self.n_envs
+        base = self.copy_sizes
+        out: list[dict[str, Any]] = []
+        last_until = 0
+        for i, stage in enumerate(cur):
+            p = f"curriculum[{i}]"
+            if not isinstance(stage, Mapping):
+                raise ConfigError(f"{p} must be a table, got {stage!r}")
+            _unknown(p, list(stage), _STAGE_KEYS)
+            st: dict[str, Any] = {}
+            if i < len(cur) - 1:
+                if stage.get("until") is None:
+                    raise ConfigError(
+                        f"{p}.until is missing: every stage but the last needs the frame count "
+                        "it runs until"
+                    )
+                until = _int(f"{p}.until", stage["until"], 1)
+                if until <= last_until:
+                    raise ConfigError(
+                        f"{p}.until = {until} is invalid: must be > the previous stage's "
+                        f"until ({last_until})"
+                    )
+                if until >= self.timesteps:
+                    raise ConfigError(
+                        f"{p}.until = {until} is invalid: must be < timesteps "
+                        f"({self.timesteps}), which the last stage runs to"
+                    )
+                st["until"] = last_until = until
+            elif stage.get("until") is not None:
+                raise ConfigError(
+                    f"{p}.until = {stage['until']!r}: the last stage runs to timesteps "
+                    f"({self.timesteps}); leave its until out"
+                )
+            if "n_robots" in stage and "sizes" in stage:
+                raise ConfigError(f"{p}: give n_robots or sizes, not both")
+            if "n_robots" in stage:
+                n = _int(f"{p}.n_robots", stage["n_robots"], 2)
+                if rows % n:
+                    raise ConfigError(
+                        f"{p}.n_robots = {n} does not divide the {rows} rows of the [vec_env] "
+                        f"layout ({_layout(base)}), which every stage must keep (PPO's rollout "
+                        f"buffer is ppo.n_steps x rows); give sizes = [...] summing to {rows}"
+                    )
+                st["n_robots"] = n
+            elif "sizes" in stage:
+                sizes = _sizes(f"{p}.sizes", stage["sizes"])
+                if sum(sizes) != rows:
+                    raise ConfigError(
+                        f"{p}.sizes = {list(sizes)} has {sum(sizes)} rows, the [vec_env] layout "
+                        f"({_layout(base)}) has {rows}: every stage must keep them (PPO's "
+                        "rollout buffer is ppo.n_steps x rows)"
+                    )
+                st["sizes"] = list(sizes)
+            out.append(st)
+        return tuple(out)
+
+    @property
+    def copy_sizes(self) -> tuple[int, ...]:
+        """The [vec_env] layout: each copy's swarm size (``vec_env.sizes``, else
+        ``n_copies`` times ``env.n_robots``)."""
+        if self.vec_env.sizes is not None:
+            return tuple(self.vec_env.sizes)
+        return (self.swarm_config.n_robots,) * self.vec_env.n_copies
+
+    @property
+    def stages(self) -> tuple[Stage, ...]:
+        """The stages to run, resolved (one, the [vec_env] layout, without a curriculum)."""
+        if not self.curriculum:
+            return (Stage(0, 0, self.timesteps, self.copy_sizes),)
+        rows = self.n_envs
+        out, start = [], 0
+        for i, st in enumerate(self.curriculum):
+            if "sizes" in st:
+                sizes = tuple(st["sizes"])
+            elif "n_robots" in st:
+                sizes = (st["n_robots"],) * (rows // st["n_robots"])
+            else:
+                sizes = self.copy_sizes
+            end = st.get("until", self.timesteps)
+            out.append(Stage(i, start, end, sizes))
+            start = end
+        return tuple(out)
+
+    @property
+    def trained_sizes(self) -> list[int]:
+        """Every swarm size the run trains at (all stages), ascending."""
+        return sorted({n for st in self.stages for n in st.sizes})
+
+    def stage_at(self, frames: int) -> Stage:
+        """The stage a model with ``frames`` frames trains in (the last one from its end)."""
+        for st in self.stages:
+            if frames < st.end:
+                return st
+        return self.stages[-1]
 
     @property
     def swarm_config(self) -> SwarmConfig:
-        """The env configuration every copy is built with."""
+        """The env configuration every copy is built with (each with its own ``n_robots`` under
+        ``vec_env.sizes`` or a curriculum)."""
         return SwarmConfig(**self.env)
 
     @property
     def n_envs(self) -> int:
-        """SB3 envs: ``n_copies * n_robots``."""
-        return self.vec_env.n_copies * self.swarm_config.n_robots
+        """SB3 envs (rows): ``n_copies * n_robots``, or ``sum(vec_env.sizes)``; the same in
+        every stage."""
+        return sum(self.copy_sizes)
 
     @property
     def rollout_size(self) -> int:
@@ -444,6 +642,8 @@ class TrainConfig:
                 kwargs[key] = data[key]
         if "env" in data:
             kwargs["env"] = data["env"]
+        if "curriculum" in data:
+            kwargs["curriculum"] = data["curriculum"]
         for name, klass in _SECTIONS.items():
             if name not in data:
                 continue
