@@ -485,6 +485,12 @@ class TrainConfig:
                 "(--set env.n_robots=none)"
             )
         object.__setattr__(self, "curriculum", self._check_curriculum())
+        for st in self.stages:
+            if self.vec_env.n_workers > len(st.sizes):
+                raise ConfigError(
+                    f"vec_env.n_workers = {self.vec_env.n_workers} is invalid: curriculum"
+                    f"[{st.index}] has only {len(st.sizes)} copies (n_workers <= copies)"
+                )
         for n in sorted({n for st in self.stages for n in st.sizes} - {swarm.n_robots}):
             try:
                 SwarmConfig(**{**self.env, "n_robots": n})

@@ -40,7 +40,8 @@ their config set; the rest is in their side file ``NAME_meta.json``, key ``"mode
 that change what a robot observes, what its actions do or how the world moves; a policy loaded
 for an env (``PPOPolicy.load(path, env=env)`` or :meth:`PPOPolicy.check_env`) raises
 ``ValueError`` naming each differing option and the benchmark's ``--env`` flags that match.
-``n_robots`` is recorded but never compared (models run at any N); the reward's costs and
+``n_robots`` is recorded but never compared (models run at any N; a model trained at several
+sizes records the largest, and every size under ``"sizes"``); the reward's costs and
 scale, ``lambda2_tol``, ``max_steps`` and ``illegal_action`` are recorded only:
 they do not change what a trained policy does, and the harness measures its own metrics.
 
@@ -474,15 +475,23 @@ def env_record(config: Any) -> dict[str, Any]:
 
 def task_record(cfg: Any, argv: Any = None) -> dict[str, Any]:
     """The record ``training.train`` saves with a model of the ``TrainConfig`` ``cfg``: format,
-    env version, the full env (:func:`env_record`), the network, the config and the command."""
+    env version, the full env (:func:`env_record`), the swarm sizes it trains at
+    (``"sizes"``, ascending), the network, the config and the command.
+
+    A model trained at several sizes (``vec_env.sizes``, a curriculum) records the largest as
+    the env's ``n_robots`` (the env's spaces are the same at every size up to
+    ``MAX_SUPPORTED_ROBOTS``, and ``n_robots`` is never compared) and all of them in
+    ``"sizes"``."""
     from swarm_env.env.config import SwarmConfig
     from swarm_env.env.parallel_env import SwarmEnv
 
     data = cfg.to_dict()
+    sizes = list(cfg.trained_sizes)
     return {
         "format": RECORD_FORMAT,
         "env_version": SwarmEnv.metadata["name"],
-        "env": env_record(SwarmConfig(**cfg.env)),
+        "env": env_record(SwarmConfig(**{**cfg.env, "n_robots": max(sizes)})),
+        "sizes": sizes,
         "policy": {"net_arch": data["ppo"]["net_arch"], "activation": data["ppo"]["activation"]},
         "config": data,
         "command": list(argv) if argv is not None else None,

@@ -74,8 +74,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from training.config import ConfigError, TrainConfig, load_config, read_config_file
-from training.policy import _first_line, load_checkpoint_state, task_record
+from training.config import ConfigError, Stage, TrainConfig, load_config, read_config_file
+from training.policy import _first_line, load_checkpoint_state, read_model_zip, task_record
 from training.signals import Stop, stop_on_signals
 
 __all__ = [
@@ -98,6 +98,7 @@ _EPISODE_FIELDS = (
     "lambda2_tree",
     "coverage",
     "wall_s",
+    "n_robots",
 )
 
 
@@ -202,6 +203,8 @@ class EpisodeLog(BaseCallback):
         self._lambda2: list[float] = []
         self._coverage: list[float] = []
         self._env0 = 0.0
+        #: The curriculum stage being trained (logged as ``curriculum/stage``), or ``None``.
+        self.stage: int | None = None
 
     def _on_training_start(self) -> None:
         new = not self.path.exists()
@@ -211,12 +214,14 @@ class EpisodeLog(BaseCallback):
             self._writer.writerow(_EPISODE_FIELDS)
         self._env0 = self.training_env.env_seconds
         self._t0 = time.perf_counter()
+        # (Re)read per learn() call: a curriculum stage brings another VecEnv.
+        self._first_rows = self.training_env.first_rows.tolist()
+        self._sizes = list(self.training_env.sizes)
 
     def _on_step(self) -> bool:
         infos = self.locals["infos"]
-        n = self.training_env.n_robots
         # Only a copy's first row carries "episode" (one record per copy episode).
-        for r in range(0, len(infos), n):
+        for c, r in enumerate(self._first_rows):
             ep = infos[r].get("episode")
             if ep is None:
                 continue
@@ -227,13 +232,14 @@ class EpisodeLog(BaseCallback):
             self._writer.writerow(
                 (
                     self.num_timesteps,
-                    r // n,
+                    c,
                     f"{ep['r']:.6g}",
                     ep["l"],
                     int(bool(infos[r].get("is_success", False))),
                     f"{l2:.6g}",
                     f"{cov:.6g}",
                     f"{time.perf_counter() - self.t_start:.3f}",
+                    self._sizes[c],
                 )
             )
         return True
@@ -246,6 +252,8 @@ class EpisodeLog(BaseCallback):
             )
         if self._lambda2:
             self.logger.record("rollout/ep_final_lambda2", float(np.nanmean(self._lambda2)))
+        if self.stage is not None:
+            self.logger.record("curriculum/stage", self.stage)
         if self._coverage and not np.all(np.isnan(self._coverage)):
             self.logger.record("rollout/ep_final_coverage", float(np.nanmean(self._coverage)))
         self._lambda2.clear()
@@ -269,7 +277,7 @@ def _read_episodes(path: Path) -> dict[str, np.ndarray]:
         with path.open(newline="") as f:
             for row in csv.DictReader(f):
                 for k in _EPISODE_FIELDS:
-                    cols[k].append(float(row[k]))
+                    cols[k].append(float(row.get(k) or "nan"))  # (older runs lack n_robots)
     return {k: np.asarray(v, float) for k, v in cols.items()}
 
 
@@ -370,20 +378,17 @@ def _check_resumed_env(path: Path, cfg: TrainConfig) -> None:
 
 
 def _copy_episodes(src: Path, dst: Path, upto: int) -> None:
-    """Copy ``src`` episode rows with ``timesteps <= upto`` into a new ``dst``."""
+    """Copy ``src`` episode rows with ``timesteps <= upto`` into a new ``dst``, in this
+    version's columns (a column an older run lacks, ``n_robots``, is ``nan``)."""
     if not src.exists():
         return
     with src.open(newline="") as f, dst.open("w", newline="") as g:
-        reader = csv.reader(f)
+        reader = csv.DictReader(f)
         writer = csv.writer(g)
-        header = next(reader, None)
-        if header is None:
-            return
-        writer.writerow(header)
-        i = header.index("timesteps")
+        writer.writerow(_EPISODE_FIELDS)
         for row in reader:
-            if int(row[i]) <= upto:
-                writer.writerow(row)
+            if int(row["timesteps"]) <= upto:
+                writer.writerow([row.get(k) or "nan" for k in _EPISODE_FIELDS])
 
 
 def _warm_start(model: Any, teacher: type, cfg: TrainConfig, run_dir: Path) -> dict[str, Any]:
@@ -391,8 +396,10 @@ def _warm_start(model: Any, teacher: type, cfg: TrainConfig, run_dir: Path) -> d
     from training.imitation import collect_demonstrations, pretrain
 
     im = cfg.imitation
+    # At the first copy's size (one size only: the demonstrations are whole episodes).
+    env = {**cfg.env, "n_robots": cfg.stages[0].sizes[0]}
     demos = collect_demonstrations(
-        teacher, cfg.env, im.frames, gamma=cfg.ppo.gamma, seed_base=im.seed_base
+        teacher, env, im.frames, gamma=cfg.ppo.gamma, seed_base=im.seed_base
     )
     rep = pretrain(
         model,
@@ -476,13 +483,22 @@ def train(
         resume = Path(resume)
         check_checkpoint(resume)  # before anything is built or written
 
-    venv = SwarmVecEnv(
-        cfg.vec_env.n_copies,
-        cfg.env,
-        n_workers=cfg.vec_env.n_workers,
-        start_method=cfg.vec_env.start_method,
-    )
+    def make_venv(stage: Stage) -> SwarmVecEnv:
+        return SwarmVecEnv(
+            env_kwargs=cfg.env,
+            sizes=stage.sizes,
+            n_workers=cfg.vec_env.n_workers,
+            start_method=cfg.vec_env.start_method,
+        )
+
+    # A resumed run starts in the stage of its checkpoint's frame count (the count is checked
+    # again when the checkpoint is loaded).
+    frames0 = read_model_zip(resume).get("num_timesteps", 0) if resume is not None else 0
+    stage = cfg.stage_at(frames0 if type(frames0) is int else 0)
+    venv = make_venv(stage)
     interrupted = False
+    stages_run: list[dict[str, Any]] = []
+    env_used = cpu_used = 0.0  # env time of the stages' VecEnvs already closed
     imitation: dict[str, Any] | None = None
     wall = cpu = 0.0
     frames = 0
@@ -534,7 +550,8 @@ def train(
         # Saved with every checkpoint (SB3 stores JSON-able attributes in the zip's "data"):
         # the env version and options, network, config and command (training.policy loads
         # and checks the model from this record, never from the zip's pickles).
-        model.swarmtopo_task = task_record(cfg, argv)
+        record = task_record(cfg, argv)
+        model.swarmtopo_task = record
         if teacher is not None:  # set only for a new run
             imitation = _warm_start(model, teacher, cfg, run_dir)
         # TensorBoard events go to tb/, the CSV (progress.csv) into the run folder.
@@ -570,16 +587,63 @@ def train(
             cbs.append(progress)
         cbs.extend(callbacks)
         env0, env_cpu0 = venv.env_seconds, venv.env_cpu_seconds
+        curriculum = bool(cfg.curriculum)
         if remaining > 0:
             try:
                 with _stop_on_signals():
-                    model.learn(
-                        total_timesteps=remaining,
-                        callback=CallbackList(cbs),
-                        log_interval=cfg.run.log_interval,
-                        reset_num_timesteps=resume is None,
-                        progress_bar=False,
-                    )
+                    first_learn = True
+                    for st in cfg.stages:
+                        if model.num_timesteps >= st.end:
+                            continue  # done before the checkpoint this run resumed from
+                        if st.index != stage.index:
+                            # The next stage: its copies, the same rows, so PPO's rollout
+                            # buffer (n_steps x rows) stays valid; set_env makes the next
+                            # learn() reset the new copies, seeded apart from earlier ones.
+                            new = make_venv(st)
+                            model.set_env(new, force_reset=True)
+                            env_used += venv.env_seconds - env0
+                            cpu_used += venv.env_cpu_seconds - env_cpu0
+                            venv.close()
+                            venv, stage = new, st
+                            env0, env_cpu0 = 0.0, 0.0
+                            model.set_random_seed(cfg.seed + model.num_timesteps)
+                        if curriculum:
+                            # Saved with every checkpoint of the stage (and the final model).
+                            model.swarmtopo_task = record | {
+                                "stage": {
+                                    "index": st.index,
+                                    "of": len(cfg.stages),
+                                    "sizes": list(st.sizes),
+                                    "until": st.end,
+                                }
+                            }
+                            episode_log.stage = st.index
+                            print(
+                                f"curriculum stage {st.index} of {len(cfg.stages)}: copies "
+                                f"{list(st.sizes)} from {model.num_timesteps} to {st.end} frames",
+                                file=sys.stderr,
+                            )
+                        entry = {
+                            "stage": st.index,
+                            "sizes": list(st.sizes),
+                            "start_timesteps": int(model.num_timesteps),
+                            "end_timesteps": None,
+                            "wall_s": None,
+                        }
+                        stages_run.append(entry)
+                        t_stage = time.perf_counter()
+                        try:
+                            model.learn(
+                                total_timesteps=st.end - model.num_timesteps,
+                                callback=CallbackList(cbs),
+                                log_interval=cfg.run.log_interval,
+                                reset_num_timesteps=first_learn and resume is None,
+                                progress_bar=False,
+                            )
+                        finally:
+                            entry["end_timesteps"] = int(model.num_timesteps)
+                            entry["wall_s"] = round(time.perf_counter() - t_stage, 3)
+                        first_learn = False
             except KeyboardInterrupt as e:
                 interrupted = True
                 if progress is not None and hasattr(progress, "pbar"):
@@ -598,8 +662,10 @@ def train(
         wall = time.perf_counter() - t_start
         frames = model.num_timesteps - start_steps
         cpu = time.process_time() - cpu_start
-        env_share = (venv.env_seconds - env0) / wall if wall > 0 else float("nan")
-        env_cpu_share = (venv.env_cpu_seconds - env_cpu0) / cpu if cpu > 0 else float("nan")
+        env_s = env_used + venv.env_seconds - env0
+        env_cpu_s = cpu_used + venv.env_cpu_seconds - env_cpu0
+        env_share = env_s / wall if wall > 0 else float("nan")
+        env_cpu_share = env_cpu_s / cpu if cpu > 0 else float("nan")
         ckpt_dir = run_dir / "checkpoints"
         if interrupted:
             ckpt_dir.mkdir(exist_ok=True)
@@ -635,6 +701,10 @@ def train(
             "frames_per_cpu_s": round(result.frames / cpu, 1) if cpu > 0 else None,
             "env_cpu_share": round(env_cpu_share, 4),
             "interrupted": result.interrupted,
+            # The swarm sizes trained at, and each stage this run trained (one without a
+            # curriculum): its copies' sizes and the frame counts it ran from and to.
+            "sizes": cfg.trained_sizes,
+            "stages": stages_run,
             "imitation": imitation,
             "finished_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         },
