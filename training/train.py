@@ -21,13 +21,22 @@ Contract
   ``run.checkpoint_freq`` frames), ``model.zip`` (the final model), ``progress.csv`` and
   ``tb/`` (SB3's CSV and TensorBoard logs, also printed to stdout), ``episodes.csv`` (one row
   per finished episode of any copy: frames so far, copy, return, length, success, final tree
-  λ2 and coverage), ``learning_curve.png`` and ``summary.json`` (frames, wall time, frames/s,
-  the share of wall time spent in the env, whether it was interrupted). With an
+  λ2 and coverage, wall time, the copy's ``n_robots``), ``learning_curve.png`` and
+  ``summary.json`` (frames, wall time, frames/s, the share of wall time spent in the env,
+  whether it was interrupted, the swarm sizes and the stages trained). With an
   ``[imitation]`` teacher (and no ``--resume``), the policy is first behaviour-cloned
   (:mod:`training.imitation`): ``bc_model.zip`` is the cloned model before any PPO update and
   ``imitation.json`` (also under ``"imitation"`` in ``summary.json``) records the
   demonstrations, the agreement with the teacher and the time taken, which the PPO wall time
   and frames/s do not include.
+* Mixed N and curricula (:class:`~training.config.TrainConfig`): the copies may have several
+  sizes (``vec_env.sizes``), and ``[[curriculum]]`` stages run in order on one model, each
+  with its own copies and the same row count. Between stages the VecEnv is swapped with
+  ``model.set_env`` (same ``num_envs``, so PPO's ``n_steps x rows`` rollout buffer stays
+  valid), the copies are re-seeded with ``seed + frames``, and learning continues with
+  ``reset_num_timesteps=False``. Each checkpoint records its stage (``"stage"`` in the model's
+  ``swarmtopo_task``), ``progress.csv`` logs ``curriculum/stage``, and ``summary.json`` lists
+  the stages this run trained; ``--resume`` starts in the checkpoint's stage.
 * Episode statistics count each copy's episode once (not once per robot; see
   :mod:`training.vec_env`): ``rollout/ep_rew_mean`` is the mean team return per episode.
   ``time/env_share`` is the wall-time fraction spent stepping/resetting the env copies.

@@ -780,8 +780,12 @@ def _space_message(
     def describe(sp: tuple) -> str:
         return f"observation {sp[0].shape}, actions {sp[1]}"
 
+    if want[0].shape == got[0].shape and want[1] == got[1]:
+        what = f"observation bounds, observation {want[0].shape}"
+    else:
+        what = f"{describe(want)} vs {describe(got)}"
     return (
-        f"copies {c0} and {c1} have different spaces ({describe(want)} vs {describe(got)}): "
+        f"copies {c0} and {c1} have different spaces ({what}): "
         f"they differ in {detail}; every copy of a SwarmVecEnv must have the same spaces"
     )
 
