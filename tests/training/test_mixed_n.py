@@ -445,3 +445,20 @@ def test_resume_a_model_of_15_robots_at_30(tmp_path):
     assert {r["n_robots"] for r in episodes if int(r["timesteps"]) > 750} == {"30"}
     assert {r["n_robots"] for r in episodes if int(r["timesteps"]) <= 750} == {"15"}
     assert model_record(run30 / "model.zip")["env"]["n_robots"] == 30
+
+
+def test_evaluate_team_counts_each_copy_episode_once_at_mixed_n():
+    from training.evaluate import evaluate_team
+
+    class Idle:
+        def predict(
+            self, obs, state=None, episode_start=None, deterministic=True, action_masks=None
+        ):
+            return np.zeros(len(obs), dtype=np.int64), None
+
+    # Coverage never terminates: every episode lasts its copy's max_steps.
+    copies = [{"n_robots": 3, "max_steps": 3}, {"n_robots": 5, "max_steps": 5}]
+    venv = SwarmVecEnv(env_kwargs=BASE, copy_kwargs=copies, seed=0)
+    ev = evaluate_team(Idle(), venv, n_episodes=4)
+    assert sorted(ev.lengths.tolist()) == [3, 3, 5, 5]  # two per copy, never once per robot
+    venv.close()
