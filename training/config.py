@@ -48,6 +48,7 @@ __all__ = [
 ]
 
 _ACTIVATIONS = ("tanh", "relu")
+_POLICIES = ("mlp", "slots")  # [ppo] policy: the MLPs, or training.slot_policy
 _DEVICES = ("cpu", "cuda", "auto")
 _START_METHODS = ("fork", "forkserver", "spawn")
 _NONE_WORDS = ("none", "null")
@@ -150,6 +151,12 @@ class PPOConfig:
         Hidden layers of the actor and critic MLPs, separate networks (``[128, 128]`` for both).
     activation : {"tanh", "relu"}
         Hidden activation ("tanh").
+    policy : {"mlp", "slots"}
+        The network: ``"mlp"`` (the MLPs above) or ``"slots"``, the slot-equivariant network
+        of :mod:`training.slot_policy` (which ignores ``net_arch``).
+    slot_dim, heads, layers : int
+        The slot network's token width (>= 2, divisible by ``heads``; 32), attention heads
+        (>= 1; 4) and attention blocks (>= 0; 2). Unused by the MLP.
     """
 
     learning_rate: float = 3e-4
@@ -166,6 +173,10 @@ class PPOConfig:
     normalize_advantage: bool = True
     net_arch: Any = (128, 128)
     activation: str = "tanh"
+    policy: str = "mlp"
+    slot_dim: int = 32
+    heads: int = 4
+    layers: int = 2
 
     def __post_init__(self) -> None:
         p = "ppo."
@@ -201,6 +212,15 @@ class PPOConfig:
         else:
             put(self, "net_arch", _layers(p + "net_arch", arch))
         put(self, "activation", _choice(p + "activation", self.activation, _ACTIVATIONS))
+        put(self, "policy", _choice(p + "policy", self.policy, _POLICIES))
+        put(self, "slot_dim", _int(p + "slot_dim", self.slot_dim, 2))
+        put(self, "heads", _int(p + "heads", self.heads, 1))
+        put(self, "layers", _int(p + "layers", self.layers, 0))
+        if self.slot_dim % self.heads:
+            raise ConfigError(
+                f"{p}slot_dim = {self.slot_dim} is invalid: must be divisible by "
+                f"{p}heads = {self.heads}"
+            )
 
     def policy_kwargs(self) -> dict[str, Any]:
         """``policy_kwargs`` for ``MaskablePPO``: separate actor/critic MLPs of ``net_arch``."""
@@ -219,7 +239,7 @@ class PPOConfig:
         out = {
             f.name: getattr(self, f.name)
             for f in dataclasses.fields(self)
-            if f.name not in ("net_arch", "activation")
+            if f.name not in ("net_arch", "activation", "policy", "slot_dim", "heads", "layers")
         }
         return out
 

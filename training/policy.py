@@ -77,6 +77,7 @@ __all__ = [
     "RECORD_FORMAT",
     "RECORD_OPTIONS",
     "SAMPLED_PREFIX",
+    "SLOT_RECORD_KEYS",
     "SPEC_PREFIX",
     "SampledPPOPolicy",
     "TASK_ATTRIBUTE",
@@ -93,6 +94,7 @@ __all__ = [
     "match_options",
     "mismatch_message",
     "model_record",
+    "network_record",
     "observation_options",
     "pickle_globals",
     "read_model_zip",
@@ -483,10 +485,58 @@ def task_record(cfg: Any, argv: Any = None) -> dict[str, Any]:
         "format": RECORD_FORMAT,
         "env_version": SwarmEnv.metadata["name"],
         "env": env_record(SwarmConfig(**cfg.env)),
-        "policy": {"net_arch": data["ppo"]["net_arch"], "activation": data["ppo"]["activation"]},
+        "policy": network_record(cfg),
         "config": data,
         "command": list(argv) if argv is not None else None,
     }
+
+
+def network_record(cfg: Any) -> dict[str, Any]:
+    """The record's ``"policy"`` entry of the ``TrainConfig`` ``cfg``: ``{"net_arch",
+    "activation"}`` for the MLP; for ``[ppo] policy = "slots"`` (:mod:`training.slot_policy`)
+    ``{"kind": "slots"}`` and that network's keyword arguments (:data:`SLOT_RECORD_KEYS`)."""
+    ppo = cfg.to_dict()["ppo"]
+    if ppo.get("policy", "mlp") != "slots":
+        return {"net_arch": ppo["net_arch"], "activation": ppo["activation"]}
+    from swarm_env.env.config import SwarmConfig
+    from swarm_env.tasks import TASK_DIM
+
+    net = {k: ppo[k] for k in ("slot_dim", "heads", "layers", "activation")}
+    return {
+        "kind": "slots",
+        "max_neighbors": SwarmConfig(**cfg.env).max_neighbors,
+        "task_dim": TASK_DIM,
+        **net,
+    }
+
+
+#: The keys of a slot network's ``"policy"`` record, besides ``"kind": "slots"``, and the least
+#: value of each integer one.
+SLOT_RECORD_KEYS: dict[str, int | None] = {
+    "max_neighbors": 2,
+    "task_dim": 0,
+    "slot_dim": 2,
+    "heads": 1,
+    "layers": 0,
+    "activation": None,
+}
+
+
+def _slot_record_fault(net: Mapping[str, Any]) -> str | None:
+    """What is wrong with a ``"kind": "slots"`` policy record, or ``None``."""
+    keys = set(net) - {"kind"}
+    if keys != set(SLOT_RECORD_KEYS):
+        return f"needs exactly the keys {sorted(SLOT_RECORD_KEYS)}, has {sorted(keys)}"
+    for key, least in SLOT_RECORD_KEYS.items():
+        v = net[key]
+        if least is None:
+            if v not in _ACTIVATIONS:
+                return f"{key} = {v!r} is not one of {_ACTIVATIONS}"
+        elif type(v) is not int or v < least:
+            return f"{key} = {v!r} is not an integer >= {least}"
+    if net["slot_dim"] % net["heads"]:
+        return f"slot_dim = {net['slot_dim']} is not divisible by heads = {net['heads']}"
+    return None
 
 
 def _side_file(p: Path) -> Path:
@@ -534,6 +584,11 @@ def model_record(path: str | Path) -> dict[str, Any]:
     if missing:
         raise ValueError(f"{where} of {str(p)!r} lacks {missing}")
     net = record.get("policy")
+    if isinstance(net, Mapping) and "kind" in net:
+        fault = "kind must be 'slots'" if net["kind"] != "slots" else _slot_record_fault(net)
+        if fault is not None:
+            raise ValueError(f"{where} of {str(p)!r} does not give the slot network: {fault}")
+        return record
     if (
         not isinstance(net, Mapping)
         or net.get("activation") not in _ACTIVATIONS
@@ -644,6 +699,7 @@ _ALLOWED_GLOBALS: dict[str, frozenset[str] | None] = {
     "gymnasium.spaces.dict": frozenset({"Dict"}),
     "torch.nn.modules.activation": frozenset({"Tanh", "ReLU"}),
     "sb3_contrib.common.maskable.policies": frozenset({"MaskableActorCriticPolicy"}),
+    "training.slot_policy": frozenset({"SlotActorCriticPolicy"}),  # named, never unpickled
     "sb3_contrib.common.maskable.buffers": frozenset({"MaskableRolloutBuffer"}),
     "stable_baselines3.common.utils": frozenset(
         {"ConstantSchedule", "FloatSchedule", "LinearSchedule"}
@@ -753,9 +809,17 @@ def _build_policy(p: Path, record: Mapping[str, Any], device: str) -> Any:
     from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 
     obs_space, act_space = _spaces(record["env"])
-    policy = MaskableActorCriticPolicy(
-        obs_space, act_space, lr_schedule=lambda _: 0.0, **_policy_kwargs(record["policy"])
-    )
+    net = record["policy"]
+    try:
+        if net.get("kind") == "slots":
+            from training.slot_policy import from_record
+
+            cls, kwargs = from_record(net)
+        else:
+            cls, kwargs = MaskableActorCriticPolicy, _policy_kwargs(net)
+        policy = cls(obs_space, act_space, lr_schedule=lambda _: 0.0, **kwargs)
+    except ValueError as e:  # a slot record whose layout is not the recorded env's spaces
+        raise ValueError(f"cannot build the network of {str(p)!r}: {e}") from None
     try:
         state = _read_weights(p, "policy.pth", device)
         policy.load_state_dict(state)

@@ -75,7 +75,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from training.config import ConfigError, TrainConfig, load_config, read_config_file
-from training.policy import _first_line, load_checkpoint_state, task_record
+from training.policy import _first_line, load_checkpoint_state, network_record, task_record
 from training.signals import Stop, stop_on_signals
 
 __all__ = [
@@ -492,10 +492,16 @@ def train(
     progress: Any = None
     try:
         ppo = cfg.ppo
+        policy: Any = "MlpPolicy"
+        policy_kwargs = ppo.policy_kwargs()
+        if ppo.policy == "slots":  # training.slot_policy, built from its model record's entry
+            from training.slot_policy import from_record
+
+            policy, policy_kwargs = from_record(network_record(cfg))
         model = MaskablePPO(
-            "MlpPolicy",
+            policy,
             venv,
-            policy_kwargs=ppo.policy_kwargs(),
+            policy_kwargs=policy_kwargs,
             seed=cfg.seed,
             device=cfg.run.device,
             verbose=0,
