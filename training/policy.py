@@ -25,9 +25,10 @@ as JSON, leaves every ``:serialized:`` entry undecoded as a pickle (it only list
 each would import, with :mod:`pickletools`, which executes nothing, and refuses a file whose
 pickles name anything beyond numpy, gymnasium spaces, torch activations and SB3 classes),
 rebuilds the ``MaskableActorCriticPolicy`` from the project's own record (:func:`model_record`:
-``net_arch``, ``activation``; the spaces from the recorded env) and loads ``policy.pth`` with
-``torch.load(..., weights_only=True)``. ``trust_pickles=True`` (spec ``ppo-unsafe:PATH``) is
-the opt-in for a trusted file: ``MaskablePPO.load``, which unpickles everything.
+``net_arch``, ``activation``, or :mod:`training.slot_policy`'s entry; the spaces from the
+recorded env) and loads ``policy.pth`` with ``torch.load(..., weights_only=True)``.
+``trust_pickles=True`` (spec ``ppo-unsafe:PATH``) is the opt-in for a trusted file:
+``MaskablePPO.load``, which unpickles everything.
 
 Models carry their env
 ----------------------
@@ -548,8 +549,9 @@ def model_record(path: str | Path) -> dict[str, Any]:
     ``NAME_meta.json``), without torch and without unpickling anything.
 
     Returns ``{"format", "env_version", "env": {every RECORD_OPTIONS value}, "policy":
-    {"net_arch", "activation"}, ...}``. Raises ``FileNotFoundError`` for a missing file and
-    ``ValueError`` naming the path and what is missing or contradictory."""
+    {"net_arch", "activation"} (or a slot network's entry, :func:`network_record`), ...}``.
+    Raises ``FileNotFoundError`` for a missing file and ``ValueError`` naming the path and what
+    is missing or contradictory."""
     p = Path(path)
     task = read_model_zip(p).get(TASK_ATTRIBUTE)
     if not isinstance(task, Mapping) or not isinstance(task.get("env"), Mapping):
