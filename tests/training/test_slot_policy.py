@@ -206,6 +206,7 @@ def trained(tmp_path_factory):
             "out": str(tmp_path_factory.mktemp("runs")),
             "name": "slots",
             "progress_bar": False,
+            "checkpoint_freq": 600,
         },
     }
     return train_mod.train(load_config(data=data), config_source="slots.toml")
@@ -264,6 +265,14 @@ def test_the_same_weights_act_at_15_and_60_robots(trained):
         assert infos[env.possible_agents[0]]["ops_illegal_total"] == 0
         env.close()
     assert all(torch.equal(a, b) for a, b in zip(params, pol.policy.parameters(), strict=True))
+
+
+def test_a_slot_checkpoint_resumes_safely(trained):
+    ckpt = trained.run_dir / "checkpoints" / "model_600_steps.zip"
+    assert train_mod.main(["--resume", str(ckpt), "--timesteps", "1800"]) == 0
+    (run,) = sorted(trained.run_dir.parent.glob("slots-resume-*"))
+    assert json.loads((run / "summary.json").read_text())["timesteps"] >= 1800
+    assert model_record(run / "model.zip")["policy"] == model_record(ckpt)["policy"]
 
 
 @pytest.mark.parametrize(
