@@ -84,7 +84,13 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from training.config import ConfigError, Stage, TrainConfig, load_config, read_config_file
-from training.policy import _first_line, load_checkpoint_state, read_model_zip, task_record
+from training.policy import (
+    _first_line,
+    load_checkpoint_state,
+    network_record,
+    read_model_zip,
+    task_record,
+)
 from training.signals import Stop, stop_on_signals
 
 __all__ = [
@@ -517,10 +523,16 @@ def train(
     progress: Any = None
     try:
         ppo = cfg.ppo
+        policy: Any = "MlpPolicy"
+        policy_kwargs = ppo.policy_kwargs()
+        if ppo.policy == "slots":  # training.slot_policy, built from its model record's entry
+            from training.slot_policy import from_record
+
+            policy, policy_kwargs = from_record(network_record(cfg))
         model = MaskablePPO(
-            "MlpPolicy",
+            policy,
             venv,
-            policy_kwargs=ppo.policy_kwargs(),
+            policy_kwargs=policy_kwargs,
             seed=cfg.seed,
             device=cfg.run.device,
             verbose=0,
