@@ -446,9 +446,10 @@ def edge_tables(ecat: NDArray[np.intp], n: int) -> tuple:  # type: ignore[type-a
 
 
 @njit(cache=True)
-def attraction_tables(au, aa, hkey, twin, n, k_mission, k_transfer) -> tuple:  # type: ignore[no-untyped-def, type-arg]
+def attraction_tables(pairs, hkey, twin, n, k_mission, k_transfer) -> tuple:  # type: ignore[no-untyped-def, type-arg]
     """``(ha, kt, floor, pull)`` (see :class:`swarm_env.world.controller.Attraction`) for the
-    pairs ``au[q] -> aa[q]``."""
+    pairs ``au[q] -> aa[q]`` (``pairs[q] = (au[q], aa[q])``)."""
+    au, aa = pairs[:, 0], pairs[:, 1]
     h = hkey.size
     m = au.size
     ha = np.empty(m, dtype=np.intp)

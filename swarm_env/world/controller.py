@@ -133,12 +133,11 @@ def edge_tables(ecat: NDArray[np.intp], n: int) -> EdgeTables:
     return EdgeTables(ecat, key, *rest)
 
 
-def attraction(
-    t: EdgeTables, au: NDArray[np.intp], aa: NDArray[np.intp], n: int, p: WorldParams
-) -> Attraction:
-    """The :class:`Attraction` of the pairs ``au[q] -> aa[q]`` on the edges of ``t``."""
+def attraction(t: EdgeTables, pairs: NDArray[np.intp], n: int, p: WorldParams) -> Attraction:
+    """The :class:`Attraction` of the ``(M, 2)`` C-ordered pairs ``robot -> anchor`` on the edges
+    of ``t``."""
     k_mission, k_transfer = p.k_spring * p.R_mission, p.k_spring * p.R_transfer
-    return Attraction(*_kernels.attraction_tables(au, aa, t.hkey, t.twin, n, k_mission, k_transfer))
+    return Attraction(*_kernels.attraction_tables(pairs, t.hkey, t.twin, n, k_mission, k_transfer))
 
 
 def _pair_cat(points: NDArray[np.float64], r: float) -> NDArray[np.intp]:

@@ -202,8 +202,7 @@ class World:
                 self._att = None
         if self._att is None:
             a = self._attract if self._attract is not None else np.zeros((0, 2), dtype=np.intp)
-            au, aa = np.ascontiguousarray(a[:, 0]), np.ascontiguousarray(a[:, 1])
-            self._att = attraction(self._tables, au, aa, self.n, self.params)
+            self._att = attraction(self._tables, a, self.n, self.params)
         return self._att
 
     def command(self, attract_pairs: ArrayLike | None = None) -> NDArray[np.float64]:
