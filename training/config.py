@@ -694,7 +694,8 @@ def _jsonable(o: Any) -> Any:
 
 # ---------------------------------------------------------------------- files and overrides
 def read_config_file(path: str | Path) -> dict[str, Any]:
-    """Read a ``.toml`` or ``.json`` config file into a plain mapping (not yet validated)."""
+    """Read a ``.toml`` or ``.json`` config file, or the ``"config"`` of a model card ``.md``
+    (:mod:`training.model_card`), into a plain mapping (not yet validated)."""
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"config file {str(p)!r} does not exist")
@@ -709,11 +710,23 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
             if not isinstance(data, dict):
                 raise ConfigError(f"{p}: the top level of a JSON config must be an object")
             return data
+        if suffix == ".md":  # a model card (training.model_card): the config its run resolved
+            from training.model_card import read_card
+
+            data = read_card(p).get("config")
+            if not isinstance(data, dict):
+                raise ConfigError(f'model card {str(p)!r} has no "config" object')
+            return data
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: invalid TOML: {e}") from None
     except json.JSONDecodeError as e:
         raise ConfigError(f"{p}: invalid JSON: {e}") from None
-    raise ConfigError(f"config file {str(p)!r}: unsupported format {suffix!r} (use .toml or .json)")
+    except ValueError as e:  # a model card's CardError names the file and the fault
+        raise ConfigError(str(e)) from None
+    raise ConfigError(
+        f"config file {str(p)!r}: unsupported format {suffix!r} (use .toml, .json or a model "
+        "card .md)"
+    )
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

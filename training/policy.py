@@ -36,7 +36,8 @@ A model saved by ``python -m training.train`` records (attribute ``swarmtopo_tas
 zip's ``data``, format 2) the env version (``SwarmEnv.metadata["name"]``), every
 :data:`RECORD_OPTIONS` value it was trained with, defaults included, its network, and the
 training config and command. (Format 1 models, the shipped ones, recorded only the env options
-their config set; the rest is in their side file ``NAME_meta.json``, key ``"model_record"``.)
+their config set; the rest is in their model card ``NAME.md`` (:mod:`training.model_card`),
+key ``"model_record"``, or for a model converted before cards, ``NAME_meta.json``, same key.)
 :func:`env_mismatch` compares a record with an env's config on :data:`MATCH_OPTIONS`, those
 that change what a robot observes, what its actions do or how the world moves; a policy loaded
 for an env (``PPOPolicy.load(path, env=env)`` or :meth:`PPOPolicy.check_env`) raises
@@ -72,6 +73,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from training.model_card import CardError, card_path, read_card
 
 __all__ = [
     "MATCH_OPTIONS",
@@ -550,12 +553,24 @@ def _slot_record_fault(net: Mapping[str, Any]) -> str | None:
 
 
 def _side_file(p: Path) -> Path:
-    return p.with_name(f"{p.stem}_meta.json")
+    """Where a format-1 zip's record lives: its card ``NAME.md`` (:mod:`training.model_card`),
+    else, for a model converted before cards existed, its old side file ``NAME_meta.json``."""
+    card = card_path(p)
+    return card if card.is_file() else p.with_name(f"{p.stem}_meta.json")
+
+
+def _side_record(side: Path) -> dict[str, Any]:
+    """The ``"model_record"`` of a card or an old ``_meta.json`` (both hold it under that key;
+    ``FileNotFoundError``, :class:`~training.model_card.CardError`, ``KeyError`` or
+    ``TypeError`` for a file that does not hold one)."""
+    data = read_card(side) if side.suffix == ".md" else json.loads(side.read_text())
+    return dict(data["model_record"])
 
 
 def model_record(path: str | Path) -> dict[str, Any]:
-    """A model's record, from the zip's JSON (and, for a format-1 model, its side file
-    ``NAME_meta.json``), without torch and without unpickling anything.
+    """A model's record, from the zip's JSON (and, for a format-1 model, its card ``NAME.md``
+    under ``"model_record"``, or where it has none the older side file ``NAME_meta.json``,
+    same key), without torch and without unpickling anything.
 
     Returns ``{"format", "env_version", "env": {every RECORD_OPTIONS value}, "policy":
     {"net_arch", "activation"} (or a slot network's entry, :func:`network_record`), ...}``.
@@ -573,11 +588,12 @@ def model_record(path: str | Path) -> dict[str, Any]:
     else:
         side = _side_file(p)
         try:
-            record = dict(json.loads(side.read_text())["model_record"])
-        except (OSError, KeyError, TypeError, ValueError):
+            record = _side_record(side)
+        except (OSError, KeyError, TypeError, ValueError) as e:
+            why = f" ({e})" if isinstance(e, CardError) else ""
             raise ValueError(
                 f"{str(p)!r} records only the env options its config set (format 1), not its "
-                f'env version and defaults, and {str(side)!r} has no "model_record" '
+                f'env version and defaults, and {str(side)!r} has no "model_record"{why} '
                 "(docs/training.md, 'Loading models safely')"
             ) from None
         where = repr(str(side))
@@ -916,7 +932,7 @@ def read_model_zip(path: str | Path) -> dict[str, Any]:
 
 def training_env(path: str | Path) -> dict[str, Any]:
     """The env options a model saved by ``training.train`` was trained with, defaults
-    included (:func:`model_record`; from the zip and its side file, without torch)."""
+    included (:func:`model_record`; from the zip and its card, without torch)."""
     return dict(model_record(path)["env"])
 
 

@@ -23,7 +23,9 @@ Contract
   per finished episode of any copy: frames so far, copy, return, length, success, final tree
   λ2 and coverage, wall time, the copy's ``n_robots``), ``learning_curve.png`` and
   ``summary.json`` (frames, wall time, frames/s, the share of wall time spent in the env,
-  whether it was interrupted, the swarm sizes and the stages trained). With an
+  whether it was interrupted, the swarm sizes and the stages trained), and last
+  ``model_card.md`` (:mod:`training.model_card`: all of those JSON files in one record, the
+  env and training in prose, and the held-out benchmark command, "not evaluated yet"). With an
   ``[imitation]`` teacher (and no ``--resume``), the policy is first behaviour-cloned
   (:mod:`training.imitation`): ``bc_model.zip`` is the cloned model before any PPO update and
   ``imitation.json`` (also under ``"imitation"`` in ``summary.json``) records the
@@ -76,7 +78,7 @@ import platform
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -731,7 +733,24 @@ def train(
         },
     )
     plot_learning_curve(run_dir)
+    _write_model_card(run_dir, model.swarmtopo_task)  # the final model's record (its stage)
     return result
+
+
+def _write_model_card(run_dir: Path, record: Mapping[str, Any]) -> Path:
+    """``model_card.md`` beside ``model.zip`` (:mod:`training.model_card`): the record of the
+    run's JSON files, sections saying the model is not evaluated yet and how to evaluate it.
+    The run's JSON files stay: the card is what ``models/NAME.md`` becomes when shipped."""
+    from training.model_card import default_sections, run_card_record, write_card
+
+    card = run_card_record(run_dir, record)
+    model = str(run_dir / "model.zip")
+    return write_card(
+        run_dir / "model_card.md",
+        card,
+        default_sections(card, model, curves=["learning_curve.png"]),
+        title=f"Model card: {run_dir.name}/model.zip",
+    )
 
 
 # ---------------------------------------------------------------------- CLI
