@@ -47,7 +47,8 @@ def run_once(
     if start == "scratch":
         cmd += ["--config", str(config), "--timesteps", str(frames)]
     else:
-        cmd += ["--config", str(model.with_name(model.stem + "_config.json"))]
+        # The config its run resolved, from its model card (training.train reads a card's).
+        cmd += ["--config", str(model.with_name(model.stem + ".md"))]
         cmd += ["--resume", str(model), "--timesteps", str(_trained_frames(model) + frames)]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     subprocess.run(cmd, cwd=ROOT, env=env, check=True, capture_output=True)

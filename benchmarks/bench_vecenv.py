@@ -144,9 +144,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _model_copies(model: Path) -> int:
-    import json
+    from training.model_card import card_path, read_card
 
-    cfg = json.loads(model.with_name(model.stem + "_config.json").read_text())
+    cfg = read_card(card_path(model))["config"]
     return int(cfg["vec_env"]["n_copies"])
 
 

@@ -28,6 +28,7 @@ from hypothesis import strategies as st
 
 from evaluation import runner
 from swarm_env.topology_v2 import parallel_env
+from training.model_card import read_card
 from training.policy import (
     MATCH_OPTIONS,
     RECORD_OPTIONS,
@@ -159,7 +160,7 @@ def test_a_crafted_checkpoint_is_refused_by_resume_and_its_code_never_runs(tmp_p
 
     crafted, marker = _evil_zip(tmp_path)
     out = tmp_path / "runs"
-    argv = ["--config", str(MODELS / "star_config.json"), "--resume", str(crafted), "--out",
+    argv = ["--config", str(MODELS / "star.md"), "--resume", str(crafted), "--out",
             str(out), "--set", "vec_env.n_copies=1", "--set", "ppo.batch_size=120"]  # fmt: skip
     assert train_mod.main(argv) == 2
     err = capsys.readouterr().err
@@ -266,7 +267,7 @@ def test_a_format_1_model_needs_its_side_record(tmp_path):
     bare = shutil.copy(MODELS / "line.zip", tmp_path / "line.zip")
     with pytest.raises(ValueError, match='has no "model_record"'):
         model_record(bare)
-    meta = json.loads((MODELS / "line_meta.json").read_text())
+    meta = {"model_record": read_card(MODELS / "line.md")["model_record"]}
     side = tmp_path / "line_meta.json"
     side.write_text(json.dumps(meta))
     assert model_record(bare)["env"] == model_record(MODELS / "line.zip")["env"]
@@ -289,7 +290,7 @@ def test_safe_resume_state_equals_the_pickle_path(tmp_path):
     from training.policy import load_checkpoint_state
     from training.vec_env import SwarmVecEnv
 
-    cfg = load_config(MODELS / "star_config.json")
+    cfg = load_config(MODELS / "star.md")
     venv = SwarmVecEnv(1, cfg.env)
     try:
         model = MaskablePPO("MlpPolicy", venv, policy_kwargs=cfg.ppo.policy_kwargs(), n_steps=8,
@@ -345,7 +346,7 @@ def test_resume_refuses_a_checkpoint_of_another_env(tmp_path, capsys):
     out = tmp_path / "runs"
     # star.zip (relative encoding, λ2 max) resumed under the line config (linear, λ2 min): the
     # network fits, the env does not.
-    argv = ["--config", str(MODELS / "line_config.json"), "--resume", str(MODELS / "star.zip"),
+    argv = ["--config", str(MODELS / "line.md"), "--resume", str(MODELS / "star.zip"),
             "--out", str(out), "--set", "vec_env.n_copies=1",
             "--set", "ppo.batch_size=120"]  # fmt: skip
     assert train_mod.main(argv) == 2
