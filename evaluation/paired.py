@@ -7,7 +7,7 @@ Usage
     python -m evaluation.paired results/results.csv --reference star
     python -m evaluation.paired a/results.csv b/results.csv --reference star-winner \\
         --group 'recipe=ppo:runs/s0.zip,ppo:runs/s1.zip,ppo:runs/s2.zip' \\
-        --target 'success>=0.98' --target 'steps_diff<=0' --csv paired.csv --md paired.md
+        --target 'success>=0.98' --target 'steps_diff<=0' --csv-out paired.csv --md paired.md
 
 Contract
 --------
@@ -55,7 +55,10 @@ Contract
   trees, so the spread of the seed means alone misses it), with Welch-Satterthwaite degrees of
   freedom: with 3 seeds the interval is wide, as it should be; with identical seeds it is the
   one-seed t-interval. A bootstrap over 3 seeds has only 10 distinct resamples and would
-  undercover.
+  undercover. For the success rates and their difference the pooled interval is widened to
+  cover every seed's own (Wilson / Newcombe) interval and kept in range, so that seeds all at
+  100 % do not pool to a zero-width interval. Counts are summed; medians and p-values are not
+  pooled.
 * **Targets** (``"NAME OP VALUE"``, ``OP`` one of ``>= <= > < ==``; NAME a numeric column of
   a result row, e.g. ``success``, ``success_diff``, ``success_diff_lo``, ``mean_diff``,
   ``mean_diff_all``, or ``<metric>_diff`` / ``<metric>_diff_all`` for ``mean_diff`` /
