@@ -453,7 +453,10 @@ def _cap(row: Mapping[str, str], column: str) -> float:
         raise PairingError(f"{row['_where']}: no max_steps value, so there is no cap to count at")
     if column in _STEP_COLUMNS:
         return steps
-    return steps * _float(row.get("step_duration", ""))
+    duration = _float(row.get("step_duration", ""))
+    if math.isnan(duration):
+        raise PairingError(f"{row['_where']}: no step_duration value, so no cap in seconds")
+    return steps * duration
 
 
 def _success(ep: _Episode) -> float:
@@ -765,8 +768,12 @@ def _pooled_row(
         f"{r['policy']}: {r['dropped_why']}" for r in rows if r["dropped_why"]
     )
     for q in _POOLED:
-        values = {r["policy"]: pt[q] for r, pt in members if q in pt}
-        est, lo, hi = two_level_interval(values, st.confidence) if values else (math.nan,) * 3
+        values = {r["policy"]: pt.get(q, {}) for r, pt in members}
+        # Undefined unless every seed has a value: a mean over some seeds is not the recipe's.
+        if all(values.values()):
+            est, lo, hi = two_level_interval(values, st.confidence)
+        else:
+            est, lo, hi = math.nan, math.nan, math.nan
         out[q] = est
         if q in ("success", "ref_success", "success_diff"):
             # A proportion: the interval also covers every seed's own (Wilson / Newcombe) one,

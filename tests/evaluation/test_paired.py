@@ -385,6 +385,23 @@ def test_identical_training_seeds_pool_to_the_one_seed_interval(tmp_path):
     )
 
 
+def test_a_seed_that_never_succeeds_leaves_the_pooled_both_section_undefined(tmp_path):
+    rows = training_seed_rows([0, 1, 2], seeds=range(12))
+    rows = [
+        {**r, "success": 0.0, "topology_step": math.nan} if r["policy"].endswith("s2.zip") else r
+        for r in rows
+    ]
+    out = run(rows, tmp_path, groups={"r": ("ppo:*",)})
+    pooled = out[3]
+    assert out[2]["success"] == 0.0 and out[2]["metric_pairs"] == 0
+    assert math.isnan(pooled["mean_diff"]) and math.isnan(pooled["mean_diff_t_lo"])
+    # Over all pairs the failing seed counts at the cap (100 steps), so the pooled mean is defined.
+    expected = np.mean([out[0]["mean_diff_all"], out[1]["mean_diff_all"], out[2]["mean_diff_all"]])
+    assert pooled["mean_diff_all"] == pytest.approx(expected)
+    assert 0.0 <= pooled["success_lo"] <= pooled["success"] <= pooled["success_hi"] <= 1.0
+    assert -1.0 <= pooled["success_diff_lo"] < pooled["success_diff_hi"] <= 1.0
+
+
 # ------------------------------------------------------------------------------ bad input
 def base_rows():
     return [episode(p, s, ref_steps(s)) for p in ("star", "other") for s in range(5)]
