@@ -1057,7 +1057,7 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m evaluation.paired",
         description="Compare policies with a reference policy, paired by seed (the same initial "
-        "tree), with 95 %% confidence intervals; multi-seed groups get a pooled row.",
+        "tree), with 95 % confidence intervals; multi-seed groups get a pooled row.",
     )
     ap.add_argument("csv", nargs="+", help="results.csv files of python -m evaluation.benchmark")
     ap.add_argument("--reference", required=True, help="the reference policy, e.g. star")
