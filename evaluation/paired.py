@@ -54,11 +54,12 @@ Contract
   about a recipe) to the spread *between trees*, which every seed shares (they run on the same
   trees, so the spread of the seed means alone misses it), with Welch-Satterthwaite degrees of
   freedom: with 3 seeds the interval is wide, as it should be; with identical seeds it is the
-  one-seed t-interval. A bootstrap over 3 seeds has only 10 distinct resamples and would
-  undercover. For the success rates and their difference the pooled interval is widened to
-  cover every seed's own (Wilson / Newcombe) interval and kept in range, so that seeds all at
-  100 % do not pool to a zero-width interval. Counts are summed; medians and p-values are not
-  pooled.
+  one-seed t-interval. With 3 seeds it is approximate (a simulation with a seed effect as
+  large as the tree effect covers 92 %; the tests). A bootstrap over 3 seeds has only 10
+  distinct resamples and would undercover. For the success rates and their difference the
+  pooled interval is widened to cover every seed's own (Wilson / Newcombe) interval and kept in
+  range, so that seeds all at 100 % do not pool to a zero-width interval. Counts are summed;
+  medians and p-values are not pooled.
 * **Targets** (``"NAME OP VALUE"``, ``OP`` one of ``>= <= > < ==``; NAME a numeric column of
   a result row, e.g. ``success``, ``success_diff``, ``success_diff_lo``, ``mean_diff``,
   ``mean_diff_all``, or ``<metric>_diff`` / ``<metric>_diff_all`` for ``mean_diff`` /

@@ -193,21 +193,34 @@ def test_two_level_interval_adds_the_seed_spread():
     assert (lo, hi) == pytest.approx((base.mean() - half, base.mean() + half))
 
 
-def test_two_level_interval_covers_where_pooling_the_pairs_does_not():
-    """Seeds differ (a seed effect): the pooled-pairs t-interval undercovers, ours does not."""
+@pytest.mark.parametrize(
+    ("seed_sd", "ours_at_least", "naive_below"), [(1.0, 0.92, 0.5), (0.0, 0.95, 0.9)]
+)
+def test_two_level_interval_covers_where_pooling_the_pairs_does_not(
+    seed_sd, ours_at_least, naive_below
+):
+    """3 seeds x 50 shared trees, 1,000 simulated recipes whose true mean difference is 0.
+
+    Measured: with a seed effect as large as the tree effect, 0.924 against 0.333 for a
+    t-interval over the 150 pooled pairs (so with 3 seeds the Welch-Satterthwaite interval falls
+    a little short of 95 %); with no seed effect, 0.968 against 0.824 (the pooled pairs also
+    miss the tree effect the seeds share).
+    """
     rng = np.random.default_rng(4)
     ours = naive = 0
-    sims = 400
+    sims = 1000
     for _ in range(sims):
-        seed_eff = rng.normal(0.0, 1.0, 3)
-        tree_eff = rng.normal(0.0, 1.0, 50)
-        x = seed_eff[:, None] + tree_eff[None, :] + rng.normal(0.0, 1.0, (3, 50))
+        x = (
+            rng.normal(0.0, seed_sd, 3)[:, None]
+            + rng.normal(0.0, 1.0, 50)[None, :]
+            + rng.normal(0.0, 1.0, (3, 50))
+        )
         _, lo, hi = two_level_interval({s: dict(enumerate(x[s].tolist())) for s in range(3)})
         ours += lo <= 0.0 <= hi
         nlo, nhi = t_interval(x.ravel())
         naive += nlo <= 0.0 <= nhi
-    assert ours / sims >= 0.93
-    assert naive / sims < 0.8
+    assert ours / sims >= ours_at_least
+    assert naive / sims < naive_below
 
 
 # --------------------------------------------------------------------------- synthetic CSVs
