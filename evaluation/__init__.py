@@ -8,6 +8,8 @@
   in parallel, ``results.csv``, ``summary.md`` and plots.
 * :mod:`evaluation.summary`, :mod:`evaluation.plots` -- the table and the figures
   (matplotlib is imported only when plotting).
+* :mod:`evaluation.paired` -- ``python -m evaluation.paired``: paired-by-seed comparisons
+  against a reference policy with 95 % intervals, per training seed and pooled.
 
 Definitions and usage: ``docs/evaluation.md``.
 """
