@@ -155,7 +155,7 @@ def _observations(record: dict, seeds=(10_000, 10_001, 10_002)) -> list[dict]:
 
 
 def test_every_shipped_model_is_a_zip_its_card_and_its_curves():
-    assert len(SHIPPED) == 8
+    assert len(SHIPPED) == 9  # the eight models of env v1 and star_mixed (v2)
     left = sorted(p.name for p in MODELS.iterdir() if p.suffix == ".json")
     assert left == []  # the side files are gone: the cards replace them
     for name in SHIPPED:
@@ -241,7 +241,8 @@ def test_a_card_is_a_config_for_the_trainer(tmp_path):
         card = read_card(MODELS / f"{name}.md")
         got = load_config(MODELS / f"{name}.md")
         assert got == load_config(data=card["config"])
-        assert got.env["n_robots"] == card["model_record"]["env"]["n_robots"]
+        # A mixed-N model's record names its largest training size (its config: the sizes).
+        assert max(got.trained_sizes) == card["model_record"]["env"]["n_robots"]
     bare = tmp_path / "bare.md"
     write_card(bare, {"model_record": {}}, {})
     with pytest.raises(ConfigError, match=re.escape(repr(str(bare))) + ' has no "config"'):
