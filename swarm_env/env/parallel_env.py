@@ -207,6 +207,7 @@ class SwarmEnv(ParallelEnv):
             )
         task_low = np.minimum(task, 0).astype(np.float32)
         task_high = np.maximum(task, 1).astype(np.float32)
+        self._task_bounds = (task_low, task_high)
         # Bounds for the largest supported swarm, so that the spaces do not depend on N (up to
         # it): one model trains, resumes and fine-tunes at any N.
         low, high = self.layout.bounds(max(N, MAX_SUPPORTED_ROBOTS), task_low, task_high)
@@ -324,6 +325,7 @@ class SwarmEnv(ParallelEnv):
         self._last_commits: tuple[Operation, ...] = ()
         self._last_aborts: tuple[Operation, ...] = ()
         self._accepted = np.zeros(self.n, bool)
+        self.task.reset(rng, tree)
         self._set_tree()
         self._observe()
         self._potential = self.task.potential(self._task_state())
@@ -397,6 +399,9 @@ class SwarmEnv(ParallelEnv):
         ``act`` (overwritten); returns ``(reward, terminated, truncated)``."""
         cfg = self.config
         codec = self.codec
+        if self.task.begin_step(self._steps + 1):
+            # The task changed (e.g. a switched target): the change itself earns no reward.
+            self._potential = self.task.potential(self._task_state())
 
         # Illegal (masked-out) requests: refused before scheduling.
         legal = self._mask[np.arange(self.n), act] != 0
@@ -619,6 +624,8 @@ class SwarmEnv(ParallelEnv):
         """Recompute the positions snapshot, slots, masks and observations after a change."""
         self._positions = np.array(self._world.positions)
         self._metrics: dict[str, float] = {}  # metrics of these positions, once computed
+        if self.task.dynamic:
+            self._task = self._dynamic_features()
         self._slots, self._mask, self._obs = observe_swarm(
             self.codec,
             self.layout,
@@ -629,6 +636,16 @@ class SwarmEnv(ParallelEnv):
             self.config.R_range,
             visibility=self.config.slot_visibility,
         )
+
+    def _dynamic_features(self) -> np.ndarray:
+        f = np.asarray(self.task.observe(self._task_state()), dtype=np.float32)
+        lo, hi = self._task_bounds
+        if f.shape != lo.shape or not (np.all(f >= lo) and np.all(f <= hi)):
+            raise ValueError(
+                f"task {self.task.name!r} observed features {f.tolist()} outside the bounds "
+                f"[{lo.tolist()}, {hi.tolist()}] of its observation space"
+            )
+        return f
 
     def _obs_dict(self) -> dict[str, dict[str, np.ndarray]]:
         # The returned masks are a copy: a caller writing into them cannot change legality.

@@ -12,8 +12,16 @@ it, and the env asks it rather than testing its name:
   operation costs (a potential difference: it leaves the optimal policies unchanged).
   ``done(state)`` = ``target_met(state)`` and ``state.n_pending == 0``.
 * ``task_features()``: ``(TASK_DIM,)`` float32, read-only, the task part of every robot's
-  observation, laid out as :data:`TASK_FEATURES`; nothing global and nothing that depends on
-  ``N``. Each feature's observation bounds are ``[min(f, 0), max(f, 1)]``.
+  observation, laid out as :data:`TASK_FEATURES`; nothing that depends on ``N``. Each feature's
+  observation bounds are ``[min(f, 0), max(f, 1)]`` of the features at construction.
+* Episode hooks (defaults do nothing): ``reset(rng, tree)`` after the initial tree is drawn,
+  before the first observation (a goal-conditioned task draws its goal from the env's ``rng``
+  here); ``begin_step(step)`` before step ``step`` (1, 2, ...) takes effect, ``True`` if the task
+  changed (a switched target): the env then re-takes ``Φ`` of the current state, so the change
+  itself earns no reward. A task with :attr:`Task.dynamic` set is asked ``observe(state)`` for
+  its features before every observation; they must stay within the bounds above (the env
+  raises ``ValueError`` otherwise). Such a feature is a team-level broadcast, stated in the
+  task's docstring.
 * :attr:`Task.metrics`: env metrics the potential reads from ``state.metrics`` (names of the
   ``info_metrics="full"`` infos, e.g. ``"coverage"``), computed every step and reported in the
   infos. :attr:`Task.presets`: its registered ids (``SwarmTopo/<name>-<version>``,
@@ -33,8 +41,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-#: Names of the task features, in order (the same layout for every task).
-TASK_FEATURES = ("objective_lambda2", "objective_coverage", "target", "r_sense_over_R_range")
+#: Names of the task features, in order (the same layout for every task). ``aux`` is
+#: ``r_sense / R_range`` for the coverage tasks, the goal task's λ2 signal, else 0.
+TASK_FEATURES = ("objective_lambda2", "objective_coverage", "target", "aux")
 #: Length of :meth:`Task.task_features`.
 TASK_DIM: int = len(TASK_FEATURES)
 
@@ -84,6 +93,8 @@ class Task(ABC):
     #: The string targets it accepts (``SwarmConfig.target`` defaults to ``"max"``).
     targets: ClassVar[tuple[str, ...]] = ("max",)
     metrics: ClassVar[tuple[str, ...]] = ()
+    #: Whether the features change during an episode (then :meth:`observe` gives them).
+    dynamic: ClassVar[bool] = False
     presets: ClassVar[Mapping[str, Preset]] = {}
     goals: ClassVar[tuple[Goal, ...]] = ()
 
@@ -129,6 +140,18 @@ class Task(ABC):
 
     @abstractmethod
     def task_features(self) -> np.ndarray: ...
+
+    def reset(self, rng: np.random.Generator, tree: Any) -> None:
+        """Start an episode from ``tree`` (a goal-conditioned task draws its goal here)."""
+        return None
+
+    def begin_step(self, step: int) -> bool:
+        """Before step ``step`` takes effect: whether the task changed (module docstring)."""
+        return False
+
+    def observe(self, state: TaskState) -> np.ndarray:
+        """The features of a :attr:`dynamic` task in ``state`` (others: ``task_features()``)."""
+        return self.task_features()
 
 
 _TASKS: dict[str, type[Task]] = {}
