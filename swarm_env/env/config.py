@@ -95,10 +95,13 @@ class SwarmConfig:
     op_timeout : float
         A pending operation that has not committed after this long aborts, ``>= dt`` [10 s].
     objective : str
-        A registered task (:mod:`swarm_env.tasks`): ``"lambda2"`` [default] or ``"coverage"``.
-    target : {"max", "min"} or float
+        A registered task (:mod:`swarm_env.tasks`): ``"lambda2"`` [default], ``"coverage"``,
+        ``"coverage_floor"``, ``"switch"`` or ``"lambda2_goal"`` (``docs/rewards.md``).
+    target : str or float
         Checked by the task [``"max"``]: ``"lambda2"`` takes ``"max"`` (star), ``"min"`` (path)
-        or a λ2 in ``[2(1 - cos(π/N)), star_lambda2(N)]``, ``"coverage"`` only ``"max"``.
+        or a λ2 in ``[2(1 - cos(π/N)), star_lambda2(N)]``, ``"coverage"`` only ``"max"``,
+        ``"coverage_floor"`` the floor c in ``(0, star_lambda2(N)]``, ``"switch"``
+        ``"star_path"`` / ``"path_star"`` / ``"random"``, ``"lambda2_goal"`` only ``"random"``.
     lambda2_tol : float
         ``0 < lambda2_tol < 1``: a float λ2 target is met when ``|λ2 - λ2*| <= lambda2_tol *
         λ2*`` [1e-3] (``docs/rewards.md``).

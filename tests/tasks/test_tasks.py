@@ -359,6 +359,9 @@ def test_registry_ids_are_the_tasks_presets() -> None:
         "SwarmTopo/Line-v2",
         "SwarmTopo/StarScaled-v2",
         "SwarmTopo/Coverage-v2",
+        "SwarmTopo/CoverageFloor-v2",
+        "SwarmTopo/Switch-v2",
+        "SwarmTopo/Lambda2Goal-v2",
     }
     assert issubclass(Lambda2Task, Task) and Lambda2Task.presets["StarScaled"].paper_scaled
 
