@@ -1,6 +1,6 @@
 """Baseline policies: the policy protocol, the rule-based star and line formations, the
-decentralised executor for any target tree, the centralised Prüfer planner, and the trivial
-random and no-op policies.
+decentralised executor for any target tree, the switching rule (star, then path or back), the
+centralised Prüfer planner, and the trivial random and no-op policies.
 
 Every policy has ``name``, ``centralised``, ``reset(seed=None)`` and
 ``act(observations) -> {agent: action}``; see :mod:`baselines.base` and ``docs/baselines.md``.
@@ -11,6 +11,7 @@ from baselines.line import LinePolicy
 from baselines.planner import PlannerPolicy
 from baselines.simple import NoOpPolicy, RandomPolicy
 from baselines.star import StarPolicy
+from baselines.switch import SwitchPolicy
 from baselines.tree import TreePolicy
 
 __all__ = [
@@ -22,5 +23,6 @@ __all__ = [
     "Policy",
     "RandomPolicy",
     "StarPolicy",
+    "SwitchPolicy",
     "TreePolicy",
 ]
