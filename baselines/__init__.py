@@ -1,5 +1,6 @@
 """Baseline policies: the policy protocol, the rule-based star and line formations, the
-decentralised executor for any target tree, the switching rule (star, then path or back), the
+decentralised executor for any target tree, the switching rule (star, then path or back), the floor rule
+(star until the λ2 floor), the
 centralised Prüfer planner, and the trivial random and no-op policies.
 
 Every policy has ``name``, ``centralised``, ``reset(seed=None)`` and
@@ -7,6 +8,7 @@ Every policy has ``name``, ``centralised``, ``reset(seed=None)`` and
 """
 
 from baselines.base import DecentralisedPolicy, LocalView, Policy
+from baselines.floor import FloorPolicy
 from baselines.line import LinePolicy
 from baselines.planner import PlannerPolicy
 from baselines.simple import NoOpPolicy, RandomPolicy
@@ -16,6 +18,7 @@ from baselines.tree import TreePolicy
 
 __all__ = [
     "DecentralisedPolicy",
+    "FloorPolicy",
     "LinePolicy",
     "LocalView",
     "NoOpPolicy",

@@ -20,7 +20,8 @@ Contract
   ``--lambda2-tol`` (default 0.05, its preset's).
 * Policies: ``star``, ``line``, ``noop``, ``random``, ``ppo:PATH`` (resolved as by
   :mod:`evaluation.benchmark`, so a learned policy is refused in an env it was not trained
-  for), ``switch`` (:class:`~baselines.switch.SwitchPolicy`) and ``planner`` (``lambda2_goal``
+  for), ``switch`` (:class:`~baselines.switch.SwitchPolicy`), ``floor``
+  (``coverage_floor`` only: :class:`~baselines.floor.FloorPolicy`) and ``planner`` (``lambda2_goal``
   only: :class:`~baselines.planner.PlannerPolicy` toward the task's goal tree, centralised).
 * Each row (:func:`run_task_episode`): the final tree λ2 and coverage, ``above_floor`` (final
   λ2 >= c), ``success`` (``coverage_floor``: above the floor; the others: the env terminated,
@@ -56,6 +57,12 @@ TASKS: dict[str, dict[str, Any]] = {
 
 
 def _policy(name: str, env: Any, seed: int) -> Any:
+    if name == "floor":
+        if env.config.objective != "coverage_floor":
+            raise ValueError("policy 'floor' runs on coverage_floor only (it reads its flag)")
+        from baselines.floor import FloorPolicy
+
+        return FloorPolicy.for_env(env)
     if name == "switch":
         from baselines.switch import SwitchPolicy
 
@@ -208,10 +215,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:  # every name is checked before any episode runs
         for policy in args.policies:
-            if policy not in ("switch", "planner"):
+            if policy not in ("switch", "planner", "floor"):
                 resolve_policy(policy)
             elif policy == "planner" and args.task != "lambda2_goal":
                 raise ValueError("policy 'planner' runs on lambda2_goal only")
+            elif policy == "floor" and args.task != "coverage_floor":
+                raise ValueError("policy 'floor' runs on coverage_floor only")
     except (ValueError, KeyError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

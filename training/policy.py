@@ -637,18 +637,41 @@ def _is_net_arch(arch: Any) -> bool:
     return sizes(arch)
 
 
+def _task_of(env: Mapping[str, Any]) -> Any:
+    from swarm_env.env.config import SwarmConfig
+    from swarm_env.tasks import get_task
+
+    try:
+        return get_task(env.get("objective", SwarmConfig.objective))
+    except (KeyError, ValueError):
+        return None
+
+
 def match_options(env: Mapping[str, Any]) -> dict[str, Any]:
     """The recorded options an evaluation env must match (:data:`MATCH_OPTIONS`; ``r_sense``
-    only for a coverage model)."""
-    keys = [k for k in MATCH_OPTIONS if k != "r_sense" or env.get("objective") == "coverage"]
+    only for a model of a task that reads coverage)."""
+    task = _task_of(env)
+    covers = task is not None and "coverage" in task.metrics
+    keys = [k for k in MATCH_OPTIONS if k != "r_sense" or covers]
     return {k: env[k] for k in keys if k in env}
 
 
 def env_mismatch(env: Mapping[str, Any], config: Any) -> dict[str, tuple[Any, Any]]:
     """``{option: (recorded, config's)}`` for each :func:`match_options` entry of a recorded
-    env that a ``SwarmConfig`` differs in."""
+    env that a ``SwarmConfig`` differs in. A model trained at ``target = "random"`` of a
+    goal-conditioned task (:attr:`~swarm_env.tasks.base.Task.goal_conditioned`: the target is
+    drawn per episode and shown in the task features) serves every target of that task."""
     out = {}
+    task = _task_of(env)
+    any_target = (
+        task is not None
+        and getattr(task, "goal_conditioned", False)
+        and env.get("target") == "random"
+        and getattr(config, "objective", None) == env.get("objective")
+    )
     for k, v in match_options(env).items():
+        if k == "target" and any_target:
+            continue
         got = getattr(config, k)
         if isinstance(got, Mapping):
             got = dict(got)

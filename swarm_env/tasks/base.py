@@ -95,6 +95,9 @@ class Task(ABC):
     metrics: ClassVar[tuple[str, ...]] = ()
     #: Whether the features change during an episode (then :meth:`observe` gives them).
     dynamic: ClassVar[bool] = False
+    #: Whether ``target = "random"`` draws the task's parameter per episode and shows it in the
+    #: features, so one policy trained on it serves every target of the task.
+    goal_conditioned: ClassVar[bool] = False
     presets: ClassVar[Mapping[str, Preset]] = {}
     goals: ClassVar[tuple[Goal, ...]] = ()
 

@@ -58,6 +58,7 @@ class Lambda2GoalTask(Task):
         )
     }
     dynamic = True
+    goal_conditioned = True
 
     def __init__(self, config: Any) -> None:
         from swarm_env.topology.tree import Tree

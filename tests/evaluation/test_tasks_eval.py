@@ -19,6 +19,7 @@ from evaluation.tasks import run_task_episode, summarise
         (["switch", "--policies", "switch", "--params", "0.1"], "takes no --params"),
         (["switch", "--policies", "switch", "--seeds", "0"], "--seeds"),
         (["switch", "--policies", "planner"], "lambda2_goal only"),
+        (["lambda2_goal", "--policies", "floor"], "coverage_floor only"),
         (["switch", "--policies", "nosuchpolicy"], "nosuchpolicy"),
     ],
 )

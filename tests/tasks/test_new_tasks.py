@@ -13,11 +13,13 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
+from baselines.floor import FloorPolicy
 from baselines.planner import PlannerPolicy
+from baselines.star import StarPolicy
 from baselines.switch import SwitchPolicy
 from swarm_env import topology_v2
 from swarm_env.tasks.coverage import coverage_area
-from swarm_env.tasks.coverage_floor import FLOOR_WEIGHT
+from swarm_env.tasks.coverage_floor import FLOOR_RANGE, FLOOR_WEIGHT
 from swarm_env.tasks.lambda2 import is_path, is_star
 from swarm_env.tasks.lambda2_goal import lambda2_signal
 from swarm_env.tasks.switching import flip_window
@@ -188,7 +190,40 @@ def test_floor_potential(c: float) -> None:
         cover = coverage_area(env.positions, r) / (15 * math.pi * r * r)
         expected = cover - FLOOR_WEIGHT * max(0.0, math.log(c / lam))
         assert info["robot_0"]["potential"] == pytest.approx(expected, rel=1e-12, abs=1e-12)
-        assert _task_features(obs).tolist() == pytest.approx([1, 1, c, r / env.config.R_range])
+        signal = float(lam >= c)
+        assert _task_features(obs).tolist() == pytest.approx([1, 1, c, signal])
+
+
+def test_floor_signal_follows_lambda2() -> None:
+    # From a path (λ2 below the floor) the star rule raises λ2; the signal turns 1 exactly when
+    # λ2 reaches the floor, in every robot's observation.
+    env = topology_v2.parallel_env(
+        objective="coverage_floor", target=0.3, n_robots=10, max_steps=150, initial_tree="path"
+    )
+    obs, info = env.reset(seed=0)
+    policy = StarPolicy.for_env(env)
+    policy.reset(0)
+    seen = set()
+    while env.agents:
+        lam = info["robot_0"]["lambda2_tree"]
+        feats = np.stack([o["observation"][-4:] for o in obs.values()])
+        assert np.all(feats[:, 3] == float(lam >= 0.3))
+        seen.add(float(lam >= 0.3))
+        obs, _, _, _, info = env.step(policy.act(obs))
+    assert seen == {0.0, 1.0}
+
+
+def test_random_floor_is_seeded_and_in_range() -> None:
+    env = topology_v2.parallel_env(objective="coverage_floor", target="random", n_robots=12)
+    floors = []
+    for seed in range(20):
+        obs, _ = env.reset(seed=seed)
+        floors.append(env.task.floor)
+        assert _task_features(obs)[2] == pytest.approx(env.task.floor)
+    assert all(FLOOR_RANGE[0] <= c <= FLOOR_RANGE[1] for c in floors)
+    assert len(set(floors)) == 20
+    again = [env.reset(seed=s) and env.task.floor for s in range(20)]
+    assert again == floors
 
 
 def test_floor_episodes_never_terminate() -> None:
@@ -203,7 +238,7 @@ def test_floor_episodes_never_terminate() -> None:
     assert steps == 15 and any(trunc.values()) and not any(term.values())
 
 
-@pytest.mark.parametrize("bad", ["max", 0.0, -0.1, 1.5, math.inf])
+@pytest.mark.parametrize("bad", ["max", "min", 0.0, -0.1, 1.5, math.inf])
 def test_floor_rejects_bad_floors(bad) -> None:
     with pytest.raises(ValueError, match="target"):
         topology_v2.parallel_env(objective="coverage_floor", target=bad, n_robots=15)
@@ -214,15 +249,16 @@ TASK_KW = [
     {"objective": "switch", "target": "random", "max_steps": 60},
     {"objective": "lambda2_goal", "target": "random", "lambda2_tol": 0.05},
     {"objective": "coverage_floor", "target": 0.1},
+    {"objective": "coverage_floor", "target": "random"},
 ]
 
 
-@pytest.mark.parametrize("kw", TASK_KW, ids=lambda kw: kw["objective"])
+@pytest.mark.parametrize("kw", TASK_KW, ids=lambda kw: f"{kw['objective']}-{kw['target']}")
 def test_parallel_api_of_the_new_tasks(kw) -> None:
     parallel_api_test(topology_v2.parallel_env(n_robots=8, **kw), num_cycles=80)
 
 
-@pytest.mark.parametrize("kw", TASK_KW, ids=lambda kw: kw["objective"])
+@pytest.mark.parametrize("kw", TASK_KW, ids=lambda kw: f"{kw['objective']}-{kw['target']}")
 def test_seed_determinism_of_the_new_tasks(kw) -> None:
     parallel_seed_test(lambda: topology_v2.parallel_env(n_robots=8, **kw), num_cycles=40)
 
@@ -233,3 +269,34 @@ def test_dynamic_features_outside_their_bounds_are_refused() -> None:
     env.task.observe = lambda state: np.array([1, 0, 0.5, 2.0], np.float32)
     with pytest.raises(ValueError, match="outside the bounds"):
         env.step(_noop(env))
+
+
+# ----------------------------------------------------------------------- FloorPolicy
+def test_floor_rule_stops_at_the_floor() -> None:
+    env = topology_v2.parallel_env(
+        objective="coverage_floor", target=0.15, n_robots=12, max_steps=200, initial_tree="path"
+    )
+    for seed in range(2):
+        obs, info = env.reset(seed=seed)
+        policy = FloorPolicy.for_env(env)
+        policy.reset(seed)
+        was_above = False
+        while env.agents:
+            actions = policy.act(obs)
+            above = info["robot_0"]["lambda2_tree"] >= 0.15
+            if above:  # the whole team waits once the flag says the floor holds
+                assert set(actions.values()) == {0}
+            was_above |= above
+            obs, _, _, _, info = env.step(actions)
+        lam = info["robot_0"]["lambda2_tree"]
+        assert was_above and lam >= 0.15 and not is_star(env.tree)  # stopped short of the star
+
+
+def test_floor_rule_refuses_other_tasks() -> None:
+    env = topology_v2.parallel_env(objective="switch", target="star_path", n_robots=8)
+    obs, _ = env.reset(seed=0)
+    policy = FloorPolicy.for_env(env)
+    policy.reset(0)
+    obs["robot_0"]["observation"][-1] = 0.5  # not a 0/1 flag
+    with pytest.raises(ValueError, match="coverage_floor"):
+        policy.act(obs)

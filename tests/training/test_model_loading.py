@@ -354,3 +354,22 @@ def test_resume_refuses_a_checkpoint_of_another_env(tmp_path, capsys):
     assert "degree_encoding = 'relative' (episode: 'linear')" in err
     assert "--set 'env.degree_encoding=\"relative\"'" in err and "target" in err
     assert not out.exists()
+
+
+def test_a_goal_conditioned_model_serves_every_target_of_its_task():
+    from swarm_env.env.config import SwarmConfig
+    from training.policy import env_record
+
+    trained = env_record(SwarmConfig(objective="coverage_floor", target="random", n_robots=15))
+    for c in (0.1, 0.2, 0.4):
+        assert env_mismatch(trained, SwarmConfig(objective="coverage_floor", target=c)) == {}
+    # Only of its own task, and only when trained on per-episode targets.
+    other = env_mismatch(trained, SwarmConfig(objective="coverage", target="max"))
+    assert set(other) == {"objective", "target"}
+    fixed = env_record(SwarmConfig(objective="coverage_floor", target=0.1, n_robots=15))
+    assert env_mismatch(fixed, SwarmConfig(objective="coverage_floor", target=0.2)) == {
+        "target": (0.1, 0.2)
+    }
+    # The floor task reads coverage, so r_sense is compared for it as for coverage models.
+    wrong_r = SwarmConfig(objective="coverage_floor", target=0.1, r_sense=1.5)
+    assert set(env_mismatch(fixed, wrong_r)) == {"r_sense"}
