@@ -1,7 +1,7 @@
 """Baseline policies: the policy protocol, the rule-based star and line formations, the
-decentralised executor for any target tree, the switching rule (star, then path or back), the floor rule
-(star until the λ2 floor), the
-centralised Prüfer planner, and the trivial random and no-op policies.
+decentralised executor for any target tree, the switching rule (star, then path or back), the
+floor rule (star until the λ2 floor), the centralised Prüfer planner, and the trivial random and
+no-op policies.
 
 Every policy has ``name``, ``centralised``, ``reset(seed=None)`` and
 ``act(observations) -> {agent: action}``; see :mod:`baselines.base` and ``docs/baselines.md``.
