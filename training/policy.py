@@ -42,8 +42,10 @@ key ``"model_record"``, or for a model converted before cards, ``NAME_meta.json`
 that change what a robot observes, what its actions do or how the world moves; a policy loaded
 for an env (``PPOPolicy.load(path, env=env)`` or :meth:`PPOPolicy.check_env`) raises
 ``ValueError`` naming each differing option and the benchmark's ``--env`` flags that match.
-``n_robots`` is recorded but never compared (models run at any N; a model trained at several
-sizes records the largest, and every size under ``"sizes"``); the reward's costs and
+A model trained at ``target = "random"`` of a goal-conditioned task is not compared on
+``target`` (:func:`match_options`). ``n_robots`` is recorded but never compared (models run at
+any N; a model trained at several sizes records the largest, and every size under
+``"sizes"``); the reward's costs and
 scale, ``lambda2_tol``, ``max_steps`` and ``illegal_action`` are recorded only:
 they do not change what a trained policy does, and the harness measures its own metrics.
 
@@ -649,29 +651,26 @@ def _task_of(env: Mapping[str, Any]) -> Any:
 
 def match_options(env: Mapping[str, Any]) -> dict[str, Any]:
     """The recorded options an evaluation env must match (:data:`MATCH_OPTIONS`; ``r_sense``
-    only for a model of a task that reads coverage)."""
+    only for a model of a task that reads coverage; no ``target`` for a model trained at
+    ``target = "random"`` of a goal-conditioned task
+    (:attr:`~swarm_env.tasks.base.Task.goal_conditioned`: the target is drawn per episode and
+    shown in the task features, so the model serves every target of its task)."""
     task = _task_of(env)
     covers = task is not None and "coverage" in task.metrics
-    keys = [k for k in MATCH_OPTIONS if k != "r_sense" or covers]
+    any_target = task is not None and task.goal_conditioned and env.get("target") == "random"
+    keys = [
+        k
+        for k in MATCH_OPTIONS
+        if (k != "r_sense" or covers) and (k != "target" or not any_target)
+    ]
     return {k: env[k] for k in keys if k in env}
 
 
 def env_mismatch(env: Mapping[str, Any], config: Any) -> dict[str, tuple[Any, Any]]:
     """``{option: (recorded, config's)}`` for each :func:`match_options` entry of a recorded
-    env that a ``SwarmConfig`` differs in. A model trained at ``target = "random"`` of a
-    goal-conditioned task (:attr:`~swarm_env.tasks.base.Task.goal_conditioned`: the target is
-    drawn per episode and shown in the task features) serves every target of that task."""
+    env that a ``SwarmConfig`` differs in."""
     out = {}
-    task = _task_of(env)
-    any_target = (
-        task is not None
-        and getattr(task, "goal_conditioned", False)
-        and env.get("target") == "random"
-        and getattr(config, "objective", None) == env.get("objective")
-    )
     for k, v in match_options(env).items():
-        if k == "target" and any_target:
-            continue
         got = getattr(config, k)
         if isinstance(got, Mapping):
             got = dict(got)

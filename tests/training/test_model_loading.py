@@ -365,7 +365,7 @@ def test_a_goal_conditioned_model_serves_every_target_of_its_task():
         assert env_mismatch(trained, SwarmConfig(objective="coverage_floor", target=c)) == {}
     # Only of its own task, and only when trained on per-episode targets.
     other = env_mismatch(trained, SwarmConfig(objective="coverage", target="max"))
-    assert set(other) == {"objective", "target"}
+    assert other == {"objective": ("coverage_floor", "coverage")}
     fixed = env_record(SwarmConfig(objective="coverage_floor", target=0.1, n_robots=15))
     assert env_mismatch(fixed, SwarmConfig(objective="coverage_floor", target=0.2)) == {
         "target": (0.1, 0.2)
