@@ -8,6 +8,8 @@ Usage
         --sizes 15 30 --params 0.05 0.1 0.2 --seeds 200 --seed-base 10000 --max-steps 200
     python -m evaluation.tasks switch --policies switch --sizes 15 30 --seeds 200
     python -m evaluation.tasks lambda2_goal --policies planner --sizes 15 30 --seeds 200
+    python -m evaluation.tasks coverage_floor --from-csv a/tasks.csv b/tasks.csv \
+        --reference floor --out combined        # summarise saved rows, paired, Pareto plot
 
 Contract
 --------
@@ -26,9 +28,14 @@ Contract
 * Each row (:func:`run_task_episode`): the final tree λ2 and coverage, ``above_floor`` (final
   λ2 >= c), ``success`` (``coverage_floor``: above the floor; the others: the env terminated,
   i.e. the goal was met), ``steps``, ``flip_step`` and ``steps_after_flip`` (``switch``),
-  ``target_lambda2`` (``lambda2_goal``), committed operations and ``link_losses`` (tree links
-  longer than ``R_range`` at the end). ``--out DIR`` writes ``DIR/tasks.csv``; the printed table
-  (:func:`summarise`) gives success with Wilson 95 % intervals and the mean final coverage.
+  ``target_lambda2`` (``lambda2_goal``), ``steps_to_goal`` (``switch``: steps after the flip;
+  ``lambda2_goal``: steps; ``nan`` where the goal was not reached), committed operations,
+  ``link_losses`` (tree links longer than ``R_range`` at the end), ``initial_lambda2`` and
+  ``initial_tree`` (the edge array, hex: what pairs check).
+* Outputs. ``--out DIR`` writes ``DIR/tasks.csv`` (and for ``coverage_floor``
+  ``DIR/pareto.png``, :func:`plot_pareto`). The printed table (:func:`summarise`) gives success
+  with Wilson 95 % intervals and the mean final coverage; ``--reference P`` adds every policy
+  paired against ``P`` (:func:`paired`). ``--from-csv`` re-reads saved rows instead of running.
 """
 
 from __future__ import annotations
@@ -46,7 +53,16 @@ import numpy as np
 from evaluation.metrics import link_losses
 from evaluation.paired import t_interval, wilson_interval
 
-__all__ = ["TASKS", "main", "run_task_episode", "summarise"]
+__all__ = [
+    "PAIRED_METRIC",
+    "TASKS",
+    "main",
+    "paired",
+    "plot_pareto",
+    "read_rows",
+    "run_task_episode",
+    "summarise",
+]
 
 #: The tasks this benchmark runs, and the env options each fixes.
 TASKS: dict[str, dict[str, Any]] = {
@@ -109,6 +125,8 @@ def run_task_episode(
     kwargs.update(env_options or {})
     env = parallel_env(**kwargs)
     obs, infos = env.reset(seed=seed)
+    start = infos[env.possible_agents[0]]
+    initial = (float(start["lambda2_tree"]), env.tree.edge_array().tobytes())
     pol = _policy(policy, env, seed)
     pol.reset(seed)
     steps, terminated = 0, False
@@ -128,12 +146,15 @@ def run_task_episode(
         "seed": seed,
         "max_steps": max_steps,
         "steps": steps,
+        "initial_lambda2": initial[0],
+        "initial_tree": initial[1].hex(),
         "final_lambda2": lam,
         "final_coverage": coverage_area(env.positions, env.config.r_sense),
         "above_floor": float(lam >= param) if task == "coverage_floor" else math.nan,
         "terminated": float(terminated),
         "flip_step": math.nan,
         "steps_after_flip": math.nan,
+        "steps_to_goal": math.nan,
         "target_lambda2": math.nan,
         "committed": int(info["ops_committed_total"]),
         "link_losses": link_losses(env.positions, env.tree.edge_array(), env.config.R_range),
@@ -143,6 +164,9 @@ def run_task_episode(
         row["steps_after_flip"] = steps - env.task.flip_step + 1 if terminated else math.nan
     if task == "lambda2_goal":
         row["target_lambda2"] = env.task.target_value
+        row["steps_to_goal"] = float(steps) if terminated else math.nan
+    if task == "switch":
+        row["steps_to_goal"] = row["steps_after_flip"]
     ok = row["above_floor"] if task == "coverage_floor" else row["terminated"]
     row["success"] = float(ok == 1.0 and row["link_losses"] == 0)
     env.close()
@@ -151,19 +175,20 @@ def run_task_episode(
 
 def summarise(rows: Sequence[dict[str, Any]]) -> str:
     """A markdown table: per task × policy × N × param, episodes, success [Wilson 95 %], mean
-    final coverage and λ2, and (``switch``) mean steps after the flip [t 95 %]."""
+    final coverage and λ2, and the mean ``steps_to_goal`` [t 95 %] of the episodes that reached
+    their goal (``switch``: steps after the flip; ``lambda2_goal``: steps)."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["task"], r["policy"], r["n"], r["param"]), []).append(r)
     out = [
         "| task | policy | N | param | episodes | success [95 % CI] | coverage [m²] | final λ2 "
-        "| steps after flip [95 % CI] |",
+        "| steps to goal [95 % CI] |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for (task, pol, n, param), rs in groups.items():
         k = int(sum(r["success"] for r in rs))
         lo, hi = wilson_interval(k, len(rs))
-        after = [r["steps_after_flip"] for r in rs if not math.isnan(r["steps_after_flip"])]
+        after = [r["steps_to_goal"] for r in rs if not math.isnan(r["steps_to_goal"])]
         if len(after) >= 2:
             a_lo, a_hi = t_interval(after)
             after_s = f"{np.mean(after):.1f} [{a_lo:.1f}, {a_hi:.1f}]"
@@ -178,11 +203,114 @@ def summarise(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+#: The metric each task's paired comparison reads, and whether larger is better.
+PAIRED_METRIC = {
+    "coverage_floor": "final_coverage",
+    "switch": "steps_to_goal",
+    "lambda2_goal": "steps_to_goal",
+}
+
+
+def paired(rows: Sequence[dict[str, Any]], reference: str) -> str:
+    """A markdown table of every other policy against ``reference``, paired by ``(N, param,
+    seed)``: success of each side, and the mean paired difference (policy − reference) of
+    :data:`PAIRED_METRIC` with its t 95 % interval. For ``coverage_floor`` the difference is
+    over the pairs where **both** end above the floor (a policy that breaks the floor earns no
+    coverage credit) and the count of those pairs is given; for the others over the pairs where
+    both reached the goal. Rows of a pair must start from the same tree (``initial_tree``), else
+    ``ValueError`` names the seed."""
+    by: dict[tuple, dict[str, dict[str, Any]]] = {}
+    for r in rows:
+        by.setdefault((r["task"], r["n"], r["param"], r["seed"]), {})[r["policy"]] = r
+    policies = sorted({r["policy"] for r in rows} - {reference})
+    out = [
+        f"| task | policy − {reference} | N | param | pairs | success (policy / ref) "
+        "| both ok | mean diff [95 % CI] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    groups: dict[tuple, list[tuple[dict[str, Any], dict[str, Any]]]] = {}
+    for (task, n, param, seed), pols in by.items():
+        ref = pols.get(reference)
+        if ref is None:
+            continue
+        for pol in policies:
+            r = pols.get(pol)
+            if r is None:
+                continue
+            if r["initial_tree"] != ref["initial_tree"]:
+                raise ValueError(
+                    f"seed {seed} (N = {n}): {pol} and {reference} did not start from the same "
+                    "tree; their rows are not a pair"
+                )
+            groups.setdefault((task, pol, n, param), []).append((r, ref))
+    for (task, pol, n, param), pairs in sorted(groups.items(), key=lambda kv: str(kv[0])):
+        metric = PAIRED_METRIC[task]
+        ok = [(a, b) for a, b in pairs if a["success"] == 1.0 and b["success"] == 1.0]
+        diffs = [a[metric] - b[metric] for a, b in ok]
+        if len(diffs) >= 2:
+            lo, hi = t_interval(diffs)
+            d = f"{np.mean(diffs):+.2f} [{lo:+.2f}, {hi:+.2f}]"
+        else:
+            d = "-"
+        sa = np.mean([a["success"] for a, _ in pairs])
+        sb = np.mean([b["success"] for _, b in pairs])
+        p = "-" if math.isnan(param) else f"{param:g}"
+        out.append(
+            f"| {task} | {pol} | {n} | {p} | {len(pairs)} | {sa:.3f} / {sb:.3f} | {len(ok)} | {d} |"
+        )
+    return "\n".join(out)
+
+
+def plot_pareto(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
+    """The (final λ2, final coverage) picture of ``coverage_floor`` rows: one marker per policy
+    × floor (the means), one panel per N, the floors as vertical lines. Returns ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in rows if r["task"] == "coverage_floor"]
+    sizes = sorted({r["n"] for r in rows})
+    floors = sorted({r["param"] for r in rows})
+    policies = sorted({r["policy"] for r in rows})
+    fig, axes = plt.subplots(1, len(sizes), figsize=(5.5 * len(sizes), 4.2), squeeze=False)
+    markers = "osD^v<>pPX*"
+    for ax, n in zip(axes[0], sizes, strict=True):
+        for j, c in enumerate(floors):
+            color = plt.cm.viridis(j / max(len(floors) - 1, 1))
+            ax.axvline(c, color=color, lw=0.8, ls=":")
+            for i, pol in enumerate(policies):
+                rs = [r for r in rows if r["n"] == n and r["param"] == c and r["policy"] == pol]
+                if not rs:
+                    continue
+                lam = np.mean([r["final_lambda2"] for r in rs])
+                cov = np.mean([r["final_coverage"] for r in rs])
+                ok = np.mean([r["success"] for r in rs])
+                ax.scatter(
+                    lam,
+                    cov,
+                    marker=markers[i % len(markers)],
+                    color=color,
+                    label=f"{pol}, c = {c:g}",
+                    edgecolors="k" if ok >= 0.95 else "none",
+                )
+        ax.set_xscale("log")
+        ax.set_xlabel("final λ2 of the tree (mean)")
+        ax.set_ylabel("final coverage [m²] (mean)")
+        ax.set_title(f"coverage_floor, N = {n} (black edge: ≥ 95 % above the floor)")
+    axes[0][-1].legend(fontsize=6, ncol=2, loc="best")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _parser() -> argparse.ArgumentParser:
     doc = (__doc__ or "").split("\n")[0]
     p = argparse.ArgumentParser(prog="python -m evaluation.tasks", description=doc)
     p.add_argument("task", choices=tuple(TASKS))
-    p.add_argument("--policies", nargs="+", required=True)
+    p.add_argument("--policies", nargs="+", default=None)
     p.add_argument("--sizes", nargs="+", type=int, default=[15])
     p.add_argument("--params", nargs="+", type=float, default=None)
     p.add_argument("--seeds", type=int, default=20)
@@ -191,6 +319,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--lambda2-tol", type=float, default=0.05)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--reference", default=None, help="also print every policy paired against it")
+    p.add_argument(
+        "--from-csv",
+        type=Path,
+        nargs="+",
+        default=None,
+        help="summarise these tasks.csv files (rows of TASK; --policies filters), run nothing",
+    )
     return p
 
 
@@ -199,8 +335,65 @@ def _run(job: tuple) -> dict[str, Any]:
     return run_task_episode(task, policy, n, seed, **kw)
 
 
+_TEXT_COLUMNS = ("task", "policy", "initial_tree")
+_INT_COLUMNS = ("n", "seed", "max_steps", "steps", "committed", "link_losses")
+
+
+def read_rows(paths: Sequence[str | Path]) -> list[dict[str, Any]]:
+    """The rows of ``tasks.csv`` files, with their numbers parsed back."""
+    rows = []
+    for path in paths:
+        with open(path, newline="") as fh:
+            for r in csv.DictReader(fh):
+                rows.append(
+                    {
+                        k: v if k in _TEXT_COLUMNS else int(v) if k in _INT_COLUMNS else float(v)
+                        for k, v in r.items()
+                    }
+                )
+    return rows
+
+
+def _report(rows: Sequence[dict[str, Any]], args: argparse.Namespace) -> int:
+    if not rows:
+        print(f"error: no {args.task} rows", file=sys.stderr)
+        return 2
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        with open(args.out / "tasks.csv", "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        if args.task == "coverage_floor":
+            plot_pareto(rows, args.out / "pareto.png")
+    print(summarise(rows))
+    if args.reference is not None:
+        if args.reference not in {r["policy"] for r in rows}:
+            print(f"error: --reference {args.reference!r} ran in none of the rows", file=sys.stderr)
+            return 2
+        try:
+            print()
+            print(paired(rows, args.reference))
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.from_csv is not None:
+        try:
+            rows = [r for r in read_rows(args.from_csv) if r["task"] == args.task]
+        except (OSError, KeyError, ValueError) as e:
+            print(f"error: cannot read {args.from_csv}: {e}", file=sys.stderr)
+            return 2
+        if args.policies:
+            rows = [r for r in rows if r["policy"] in args.policies]
+        return _report(rows, args)
+    if not args.policies:
+        print("--policies is required (unless --from-csv)", file=sys.stderr)
+        return 2
     if args.task == "coverage_floor" and not args.params:
         print("coverage_floor needs --params (the λ2 floors c)", file=sys.stderr)
         return 2
@@ -245,14 +438,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, KeyError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        with open(args.out / "tasks.csv", "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-    print(summarise(rows))
-    return 0
+    return _report(rows, args)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import math
 
+import numpy as np
 import pytest
 
 from evaluation import tasks
@@ -43,10 +44,25 @@ def test_rows_pair_by_seed_and_floor_success_is_the_floor() -> None:
 
 
 def test_switch_rows_record_the_flip(tmp_path, capsys) -> None:
-    assert tasks.main(
-        ["switch", "--policies", "switch", "noop", "--sizes", "8", "--seeds", "2",
-         "--max-steps", "200", "--out", str(tmp_path)]
-    ) == 0
+    assert (
+        tasks.main(
+            [
+                "switch",
+                "--policies",
+                "switch",
+                "noop",
+                "--sizes",
+                "8",
+                "--seeds",
+                "2",
+                "--max-steps",
+                "200",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     with open(tmp_path / "tasks.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 4
@@ -71,3 +87,72 @@ def test_planner_meets_the_goal_and_summary_counts_it() -> None:
 def test_unknown_task_is_named() -> None:
     with pytest.raises(ValueError, match="task = 'nope' is invalid"):
         run_task_episode("nope", "star", 10, 0)
+
+
+def test_paired_table_and_saved_rows(tmp_path, capsys) -> None:
+    argv = [
+        "coverage_floor",
+        "--policies",
+        "floor",
+        "star",
+        "--sizes",
+        "10",
+        "--params",
+        "0.2",
+        "--seeds",
+        "3",
+        "--max-steps",
+        "80",
+        "--out",
+        str(tmp_path),
+    ]
+    assert tasks.main(argv) == 0
+    first = capsys.readouterr().out
+    assert (tmp_path / "pareto.png").stat().st_size > 0
+    rows = tasks.read_rows([tmp_path / "tasks.csv"])
+    assert (
+        len(rows) == 6 and isinstance(rows[0]["n"], int) and rows[0]["policy"] in ("floor", "star")
+    )
+    # Re-reading the saved rows gives the same summary, and the pairs' differences are exact.
+    assert (
+        tasks.main(
+            ["coverage_floor", "--from-csv", str(tmp_path / "tasks.csv"), "--reference", "floor"]
+        )
+        == 0
+    )
+    again = capsys.readouterr().out
+    assert again.startswith(first.strip())
+    by = {(r["policy"], r["seed"]): r for r in rows}
+    diffs = [
+        by["star", s]["final_coverage"] - by["floor", s]["final_coverage"]
+        for s in (10000, 10001, 10002)
+    ]
+    assert (
+        f"| coverage_floor | star | 10 | 0.2 | 3 | 1.000 / 1.000 | 3 | {np.mean(diffs):+.2f}"
+        in again
+    )
+
+
+def test_paired_refuses_rows_from_different_trees() -> None:
+    a = run_task_episode("coverage_floor", "star", 10, 1, param=0.2, max_steps=20)
+    b = run_task_episode("coverage_floor", "noop", 10, 2, param=0.2, max_steps=20) | {"seed": 1}
+    with pytest.raises(ValueError, match="seed 1 .* not start from the same tree"):
+        tasks.paired([a, b], "star")
+
+
+def test_reference_must_have_run(capsys) -> None:
+    argv = [
+        "switch",
+        "--policies",
+        "noop",
+        "--sizes",
+        "6",
+        "--seeds",
+        "1",
+        "--max-steps",
+        "20",
+        "--reference",
+        "switch",
+    ]
+    assert tasks.main(argv) == 2
+    assert "--reference 'switch' ran in none" in capsys.readouterr().err
