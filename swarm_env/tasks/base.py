@@ -42,7 +42,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 #: Names of the task features, in order (the same layout for every task). ``aux`` is
-#: ``r_sense / R_range`` for the coverage tasks, the goal task's λ2 signal, else 0.
+#: ``r_sense / R_range`` for coverage, the team-level λ2 flag or signal for ``coverage_floor`` and
+#: ``lambda2_goal``, else 0.
 TASK_FEATURES = ("objective_lambda2", "objective_coverage", "target", "aux")
 #: Length of :meth:`Task.task_features`.
 TASK_DIM: int = len(TASK_FEATURES)
