@@ -23,7 +23,8 @@ Contract
 * Policies: ``star``, ``line``, ``noop``, ``random``, ``ppo:PATH`` (resolved as by
   :mod:`evaluation.benchmark`, so a learned policy is refused in an env it was not trained
   for), ``switch`` (:class:`~baselines.switch.SwitchPolicy`), ``floor``
-  (``coverage_floor`` only: :class:`~baselines.floor.FloorPolicy`) and ``planner`` (``lambda2_goal``
+  (``coverage_floor`` only: :class:`~baselines.floor.FloorPolicy`), ``signal``
+  (``lambda2_goal`` only: :class:`~baselines.signal.SignalPolicy`) and ``planner`` (``lambda2_goal``
   only: :class:`~baselines.planner.PlannerPolicy` toward the task's goal tree, centralised).
 * Each row (:func:`run_task_episode`): the final tree λ2 and coverage, ``above_floor`` (final
   λ2 >= c), ``success`` (``coverage_floor``: above the floor; the others: the env terminated,
@@ -79,6 +80,12 @@ def _policy(name: str, env: Any, seed: int) -> Any:
         from baselines.floor import FloorPolicy
 
         return FloorPolicy.for_env(env)
+    if name == "signal":
+        if env.config.objective != "lambda2_goal":
+            raise ValueError("policy 'signal' runs on lambda2_goal only (it reads its signal)")
+        from baselines.signal import SignalPolicy
+
+        return SignalPolicy.for_env(env)
     if name == "switch":
         from baselines.switch import SwitchPolicy
 
@@ -408,10 +415,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:  # every name is checked before any episode runs
         for policy in args.policies:
-            if policy not in ("switch", "planner", "floor"):
+            if policy not in ("switch", "planner", "floor", "signal"):
                 resolve_policy(policy)
-            elif policy == "planner" and args.task != "lambda2_goal":
-                raise ValueError("policy 'planner' runs on lambda2_goal only")
+            elif policy in ("planner", "signal") and args.task != "lambda2_goal":
+                raise ValueError(f"policy {policy!r} runs on lambda2_goal only")
             elif policy == "floor" and args.task != "coverage_floor":
                 raise ValueError("policy 'floor' runs on coverage_floor only")
     except (ValueError, KeyError) as e:

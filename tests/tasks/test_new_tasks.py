@@ -15,6 +15,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from baselines.floor import FloorPolicy
 from baselines.planner import PlannerPolicy
+from baselines.signal import SignalPolicy
 from baselines.star import StarPolicy
 from baselines.switch import SwitchPolicy
 from swarm_env import topology_v2
@@ -300,3 +301,32 @@ def test_floor_rule_refuses_other_tasks() -> None:
     obs["robot_0"]["observation"][-1] = 0.5  # not a 0/1 flag
     with pytest.raises(ValueError, match="coverage_floor"):
         policy.act(obs)
+
+
+# ----------------------------------------------------------------------- SignalPolicy
+def test_signal_rule_moves_lambda2_toward_the_target() -> None:
+    env = topology_v2.parallel_env(
+        objective="lambda2_goal", target="random", n_robots=12, max_steps=200, lambda2_tol=0.05
+    )
+    met = 0
+    for seed in range(6):
+        obs, info = env.reset(seed=seed)
+        policy = SignalPolicy.for_env(env)
+        policy.reset(seed)
+        while env.agents:
+            s = float(obs["robot_0"]["observation"][-1])
+            actions = policy.act(obs)
+            if s == 0.5:  # inside the band the whole team waits
+                assert set(actions.values()) == {0}
+            obs, _, term, _, info = env.step(actions)
+        met += any(term.values())
+    assert met >= 4  # a bang-bang rule: most, not necessarily all, targets are met
+
+
+def test_signal_rule_refuses_other_tasks() -> None:
+    env = topology_v2.parallel_env(objective="coverage", n_robots=8)
+    obs, _ = env.reset(seed=0)
+    policy = SignalPolicy.for_env(env)
+    policy.reset(0)
+    with pytest.raises(ValueError, match="lambda2_goal"):
+        policy.act(obs)  # feature 3 is r_sense / R_range = 0.3 here
