@@ -17,6 +17,9 @@ Contract
   ``switch`` and ``lambda2_goal`` episodes stop when the env terminates). The same seed gives
   every policy the same initial tree, positions and (for ``switch`` / ``lambda2_goal``) the same
   flip step or goal, so rows pair by ``(N, param, seed)``.
+* ``--env KEY=VALUE`` sets another ``SwarmConfig`` field for every episode (as in
+  :mod:`evaluation.benchmark`; recorded in the ``env_options`` column), e.g. the
+  ``degree_encoding`` a learned policy was trained with.
 * ``--params`` are the floors ``c`` of ``coverage_floor`` (the env's ``target``); the other two
   tasks have none (``param`` is then ``nan``). ``lambda2_goal`` runs with
   ``--lambda2-tol`` (default 0.05, its preset's).
@@ -165,6 +168,7 @@ def run_task_episode(
         "target_lambda2": math.nan,
         "committed": int(info["ops_committed_total"]),
         "link_losses": link_losses(env.positions, env.tree.edge_array(), env.config.R_range),
+        "env_options": repr(dict(sorted((env_options or {}).items()))),
     }
     if task == "switch":
         row["flip_step"] = env.task.flip_step
@@ -314,6 +318,8 @@ def plot_pareto(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
 
 
 def _parser() -> argparse.ArgumentParser:
+    from evaluation.benchmark import _parse_env_option
+
     doc = (__doc__ or "").split("\n")[0]
     p = argparse.ArgumentParser(prog="python -m evaluation.tasks", description=doc)
     p.add_argument("task", choices=tuple(TASKS))
@@ -325,6 +331,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=200)
     p.add_argument("--lambda2-tol", type=float, default=0.05)
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument(
+        "--env", dest="env_options", action="append", type=_parse_env_option, default=[],
+        metavar="KEY=VALUE",
+        help="extra SwarmConfig field for every episode, TOML value (repeatable), e.g. "
+        "--env 'degree_encoding=\"relative\"' for a model trained so",
+    )
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--reference", default=None, help="also print every policy paired against it")
     p.add_argument(
@@ -342,7 +354,7 @@ def _run(job: tuple) -> dict[str, Any]:
     return run_task_episode(task, policy, n, seed, **kw)
 
 
-_TEXT_COLUMNS = ("task", "policy", "initial_tree")
+_TEXT_COLUMNS = ("task", "policy", "initial_tree", "env_options")
 _INT_COLUMNS = ("n", "seed", "max_steps", "steps", "committed", "link_losses")
 
 
@@ -424,7 +436,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, KeyError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    kw = {"max_steps": args.max_steps, "lambda2_tol": args.lambda2_tol}
+    from evaluation.benchmark import _check_env_options
+
+    try:
+        extra = dict(_check_env_options(dict(args.env_options)))
+        if "lambda2_tol" in extra:
+            raise ValueError("set lambda2_tol with --lambda2-tol")
+    except (ValueError, TypeError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    kw = {"max_steps": args.max_steps, "lambda2_tol": args.lambda2_tol, "env_options": extra}
     jobs = [
         (args.task, policy, n, s, {**kw, "param": c})
         for n in args.sizes

@@ -21,6 +21,9 @@ from evaluation.tasks import run_task_episode, summarise
         (["switch", "--policies", "switch", "--seeds", "0"], "--seeds"),
         (["switch", "--policies", "planner"], "lambda2_goal only"),
         (["lambda2_goal", "--policies", "floor"], "coverage_floor only"),
+        (["switch", "--policies", "switch", "--env", "nosuch=1"], "not a SwarmConfig field"),
+        (["switch", "--policies", "switch", "--env", "target=1"], "set by the benchmark"),
+        (["lambda2_goal", "--policies", "signal", "--env", "lambda2_tol=0.1"], "--lambda2-tol"),
         (["switch", "--policies", "nosuchpolicy"], "nosuchpolicy"),
     ],
 )
