@@ -184,13 +184,19 @@ def run_task_episode(
     return row
 
 
+def _param_key(row: dict[str, Any]) -> float | None:
+    """``param`` as a grouping key: ``None`` for the tasks without one (``nan`` is not equal to
+    itself, so rows read back from a CSV would never group)."""
+    return None if math.isnan(row["param"]) else row["param"]
+
+
 def summarise(rows: Sequence[dict[str, Any]]) -> str:
     """A markdown table: per task × policy × N × param, episodes, success [Wilson 95 %], mean
     final coverage and λ2, and the mean ``steps_to_goal`` [t 95 %] of the episodes that reached
     their goal (``switch``: steps after the flip; ``lambda2_goal``: steps)."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
-        groups.setdefault((r["task"], r["policy"], r["n"], r["param"]), []).append(r)
+        groups.setdefault((r["task"], r["policy"], r["n"], _param_key(r)), []).append(r)
     out = [
         "| task | policy | N | param | episodes | success [95 % CI] | coverage [m²] | final λ2 "
         "| steps to goal [95 % CI] |",
@@ -205,7 +211,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> str:
             after_s = f"{np.mean(after):.1f} [{a_lo:.1f}, {a_hi:.1f}]"
         else:
             after_s = "-"
-        p = "-" if math.isnan(param) else f"{param:g}"
+        p = "-" if param is None else f"{param:g}"
         out.append(
             f"| {task} | {pol} | {n} | {p} | {len(rs)} | {k / len(rs):.3f} [{lo:.3f}, {hi:.3f}] "
             f"| {np.mean([r['final_coverage'] for r in rs]):.2f} "
@@ -232,7 +238,7 @@ def paired(rows: Sequence[dict[str, Any]], reference: str) -> str:
     ``ValueError`` names the seed."""
     by: dict[tuple, dict[str, dict[str, Any]]] = {}
     for r in rows:
-        by.setdefault((r["task"], r["n"], r["param"], r["seed"]), {})[r["policy"]] = r
+        by.setdefault((r["task"], r["n"], _param_key(r), r["seed"]), {})[r["policy"]] = r
     policies = sorted({r["policy"] for r in rows} - {reference})
     out = [
         f"| task | policy − {reference} | N | param | pairs | success (policy / ref) "
@@ -265,7 +271,7 @@ def paired(rows: Sequence[dict[str, Any]], reference: str) -> str:
             d = "-"
         sa = np.mean([a["success"] for a, _ in pairs])
         sb = np.mean([b["success"] for _, b in pairs])
-        p = "-" if math.isnan(param) else f"{param:g}"
+        p = "-" if param is None else f"{param:g}"
         out.append(
             f"| {task} | {pol} | {n} | {p} | {len(pairs)} | {sa:.3f} / {sb:.3f} | {len(ok)} | {d} |"
         )

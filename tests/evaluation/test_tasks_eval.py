@@ -75,7 +75,10 @@ def test_switch_rows_record_the_flip(tmp_path, capsys) -> None:
         assert by["switch", seed]["success"] == "1.0"
         after = float(by["switch", seed]["steps_after_flip"])
         assert 1 <= after <= 200 - float(by["switch", seed]["flip_step"]) + 1
-    assert "| switch | switch | 8 |" in capsys.readouterr().out
+    assert "| switch | switch | 8 | - | 2 |" in capsys.readouterr().out
+    # Read back, the rows of a task without a parameter (param nan) still group together.
+    assert tasks.main(["switch", "--from-csv", str(tmp_path / "tasks.csv")]) == 0
+    assert "| switch | switch | 8 | - | 2 |" in capsys.readouterr().out
 
 
 def test_planner_meets_the_goal_and_summary_counts_it() -> None:
