@@ -278,45 +278,60 @@ def paired(rows: Sequence[dict[str, Any]], reference: str) -> str:
     return "\n".join(out)
 
 
+def _short(policy: str) -> str:
+    """A plot label: ``ppo:DIR/model.zip`` as ``ppo:DIR``, ``ppo:PATH/NAME.zip`` as
+    ``ppo:NAME``, a rule as itself."""
+    kind, sep, path = policy.partition(":")
+    if not sep:
+        return policy
+    p = Path(path)
+    return f"{kind}:{p.parent.name if p.name == 'model.zip' else p.stem}"
+
+
 def plot_pareto(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
-    """The (final λ2, final coverage) picture of ``coverage_floor`` rows: one marker per policy
-    × floor (the means), one panel per N, the floors as vertical lines. Returns ``path``."""
+    """The (final λ2, final coverage) picture of ``coverage_floor`` rows: the mean of each policy
+    (colour) × floor (marker), one panel per N, the floors as dotted lines; a marker with a black
+    edge ended >= 95 % of its episodes above its floor. Returns ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     rows = [r for r in rows if r["task"] == "coverage_floor"]
     sizes = sorted({r["n"] for r in rows})
     floors = sorted({r["param"] for r in rows})
     policies = sorted({r["policy"] for r in rows})
-    fig, axes = plt.subplots(1, len(sizes), figsize=(5.5 * len(sizes), 4.2), squeeze=False)
-    markers = "osD^v<>pPX*"
+    colors = {p: plt.cm.tab10(i % 10) for i, p in enumerate(policies)}
+    markers = {c: "osD^vP*X"[j % 8] for j, c in enumerate(floors)}
+    fig, axes = plt.subplots(1, len(sizes), figsize=(5.5 * len(sizes), 4.6), squeeze=False)
     for ax, n in zip(axes[0], sizes, strict=True):
-        for j, c in enumerate(floors):
-            color = plt.cm.viridis(j / max(len(floors) - 1, 1))
-            ax.axvline(c, color=color, lw=0.8, ls=":")
-            for i, pol in enumerate(policies):
+        for c in floors:
+            ax.axvline(c, color="0.6", lw=0.8, ls=":")
+            for pol in policies:
                 rs = [r for r in rows if r["n"] == n and r["param"] == c and r["policy"] == pol]
                 if not rs:
                     continue
-                lam = np.mean([r["final_lambda2"] for r in rs])
-                cov = np.mean([r["final_coverage"] for r in rs])
-                ok = np.mean([r["success"] for r in rs])
+                ok = np.mean([r["success"] for r in rs]) >= 0.95
                 ax.scatter(
-                    lam,
-                    cov,
-                    marker=markers[i % len(markers)],
-                    color=color,
-                    label=f"{pol}, c = {c:g}",
-                    edgecolors="k" if ok >= 0.95 else "none",
+                    np.mean([r["final_lambda2"] for r in rs]),
+                    np.mean([r["final_coverage"] for r in rs]),
+                    marker=markers[c],
+                    color=colors[pol],
+                    s=50,
+                    edgecolors="k" if ok else "none",
+                    linewidths=1.2,
                 )
         ax.set_xscale("log")
         ax.set_xlabel("final λ2 of the tree (mean)")
         ax.set_ylabel("final coverage [m²] (mean)")
-        ax.set_title(f"coverage_floor, N = {n} (black edge: ≥ 95 % above the floor)")
-    axes[0][-1].legend(fontsize=6, ncol=2, loc="best")
-    fig.tight_layout()
+        ax.set_title(f"coverage_floor, N = {n}")
+    handles = [
+        Line2D([], [], ls="", marker="o", color=colors[p], label=_short(p)) for p in policies
+    ] + [Line2D([], [], ls="", marker=markers[c], color="0.4", label=f"c = {c:g}") for c in floors]
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 6), fontsize=7)
+    fig.suptitle("black edge: >= 95 % of episodes end above the floor c", fontsize=8)
+    fig.tight_layout(rect=(0, 0.12, 1, 0.97))
     path = Path(path)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -338,7 +353,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--lambda2-tol", type=float, default=0.05)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument(
-        "--env", dest="env_options", action="append", type=_parse_env_option, default=[],
+        "--env",
+        dest="env_options",
+        action="append",
+        type=_parse_env_option,
+        default=[],
         metavar="KEY=VALUE",
         help="extra SwarmConfig field for every episode, TOML value (repeatable), e.g. "
         "--env 'degree_encoding=\"relative\"' for a model trained so",
