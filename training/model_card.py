@@ -225,10 +225,20 @@ def run_card_record(run_dir: str | Path, model_record: Mapping[str, Any]) -> dic
 
 
 # ---------------------------------------------------------------------- prose
+#: The tasks benchmarked by ``python -m evaluation.tasks`` rather than the topology benchmark,
+#: and the protocol of each (docs/results.md).
+_TASK_BENCHMARK = {
+    "coverage_floor": "--params 0.1 0.2 0.3 --max-steps 200",
+    "switch": "--max-steps 400",
+    "lambda2_goal": "--max-steps 200",
+}
+
+
 def benchmark_command(record: Mapping[str, Any], model: str) -> str:
     """The held-out benchmark command for the model file ``model`` of the card ``record``:
     its task's protocol (topology targets: N = 15 30 60 120, ``--stop-at topology
-    --max-steps 1000``; coverage: ``--stop-at cap --max-steps 200``), seeds 10000-10049, and
+    --max-steps 1000``; coverage: ``--stop-at cap --max-steps 200``; the tasks of
+    ``evaluation.tasks``: its command at N = 15 30), seeds 10000-10049, and
     the ``--env`` flags of every compared option (``training.policy.match_options``; not the
     objective and target, which the benchmark sets from the model) that differs from the
     env's default."""
@@ -244,6 +254,13 @@ def benchmark_command(record: Mapping[str, Any], model: str) -> str:
         got = getattr(default, k)
         if (dict(got) if isinstance(got, Mapping) else got) != v:
             flags.append(f"--env '{k}={toml_value(v)}'")
+    if env["objective"] in _TASK_BENCHMARK:
+        protocol = _TASK_BENCHMARK[env["objective"]]
+        cmd = (
+            f"python -m evaluation.tasks {env['objective']} --policies ppo:{model} "
+            f"--sizes 15 30 \\\n    {protocol} --seeds 50 --seed-base 10000"
+        )
+        return cmd + (" \\\n    " + " ".join(flags) if flags else "")
     if target_kind_of_env(env) is None:
         stop = "--stop-at cap --max-steps 200"
     else:

@@ -98,3 +98,18 @@ def test_the_refusal_names_flags_a_shell_passes_through(tmp_path) -> None:
     words = shlex.split(hint)
     assert words == ["--env", 'degree_encoding="relative"']
     assert _parse_env_option(words[1]) == ("degree_encoding", "relative")
+
+
+def test_the_floor_model_keeps_any_floor_it_is_given() -> None:
+    # Goal-conditioned: trained on per-episode floors, accepted at each fixed one; it ended above
+    # the floor on 199, 198 and 199 of 200 held-out trees at N = 15 when shipped (its card).
+    from evaluation.tasks import run_task_episode
+
+    for c in (0.1, 0.3):
+        for seed in (10_000, 10_001):
+            row = run_task_episode(
+                "coverage_floor", f"ppo:{MODELS / 'coverage_floor_bc.zip'}", 15, seed,
+                param=c, max_steps=200, env_options={"degree_encoding": "relative"},
+            )  # fmt: skip
+            assert row["success"] == 1.0 and row["final_lambda2"] >= c, (c, seed)
+            assert row["link_losses"] == 0
