@@ -7,6 +7,11 @@ Contract
   started with it ignored (a background job of a shell script), so both take the command's
   Ctrl-C path (save what is done, then stop). On leaving the block the previous handlers are
   back, so a signal during a final save does not cut it short with an exception.
+* A handler's exception is lost when the signal arrives while Python runs a finaliser
+  (``__del__``, a weakref callback: Python prints "Exception ignored in ..." and goes on), so
+  each handled signal is also recorded: :func:`raise_pending` raises it again at a safe point
+  (training calls it every step), so a stop is never lost. Entering and leaving the block
+  clears the record.
 * Outside the main thread signals are not ours to take: the block then changes nothing.
 * No heavy imports (the benchmark uses it without torch).
 """
@@ -18,11 +23,27 @@ import signal
 from collections.abc import Iterator
 from typing import Any
 
-__all__ = ["Stop", "stop_on_signals"]
+__all__ = ["Stop", "raise_pending", "stop_on_signals"]
+
+#: The signals taken inside the current block, in order (see the module docstring).
+_pending: list[int] = []
 
 
 class Stop(KeyboardInterrupt):
     """Raised in the main thread by SIGTERM, so that it takes the Ctrl-C path."""
+
+
+def _interrupt(signum: int) -> KeyboardInterrupt:
+    if signum == signal.SIGINT:
+        return KeyboardInterrupt()
+    return Stop(signal.Signals(signum).name)
+
+
+def raise_pending() -> None:
+    """Raise the interrupt of a signal taken inside the block whose exception was lost (module
+    docstring); nothing if none was taken."""
+    if _pending:
+        raise _interrupt(_pending[-1])
 
 
 @contextlib.contextmanager
@@ -30,17 +51,20 @@ def stop_on_signals() -> Iterator[None]:
     """See the module docstring."""
 
     def stop(signum: int, frame: Any) -> None:
-        raise Stop(signal.Signals(signum).name)
+        _pending.append(signum)
+        raise _interrupt(signum)
 
     try:
         old = {
-            signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+            signal.SIGINT: signal.signal(signal.SIGINT, stop),
             signal.SIGTERM: signal.signal(signal.SIGTERM, stop),
         }
     except ValueError:  # not the main thread
         old = {}
+    _pending.clear()
     try:
         yield
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
+        _pending.clear()

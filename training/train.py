@@ -93,7 +93,7 @@ from training.policy import (
     read_model_zip,
     task_record,
 )
-from training.signals import Stop, stop_on_signals
+from training.signals import Stop, raise_pending, stop_on_signals
 
 __all__ = [
     "EpisodeLog",
@@ -236,6 +236,7 @@ class EpisodeLog(BaseCallback):
         self._sizes = list(self.training_env.sizes)
 
     def _on_step(self) -> bool:
+        raise_pending()  # a SIGTERM / SIGINT whose exception a finaliser swallowed
         infos = self.locals["infos"]
         # Only a copy's first row carries "episode" (one record per copy episode).
         for c, r in enumerate(self._first_rows):

@@ -343,3 +343,26 @@ def test_sigterm_stops_training_like_ctrl_c(tmp_path):
     (ck,) = (run / "checkpoints").glob("model_*_steps_interrupted.zip")
     assert ck.name == f"model_{summary['timesteps']}_steps_interrupted.zip"
     assert "interrupted (SIGTERM)" in err.decode()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_signal_lost_in_a_finaliser_is_raised_at_the_next_safe_point(sig):
+    # A handler that fires while Python runs a __del__ loses its exception ("Exception ignored
+    # in ..."): that is how a SIGTERM once left a training run going. The record keeps it.
+    from training.signals import Stop, raise_pending, stop_on_signals
+
+    class Finaliser:
+        def __del__(self):
+            os.kill(os.getpid(), sig)
+            for _ in range(1000):  # the handler runs at one of these bytecodes, inside __del__
+                pass
+
+    with stop_on_signals():
+        f = Finaliser()
+        del f  # the interrupt is raised inside __del__ and swallowed: had it escaped, the test
+        # would end here with it
+        with pytest.raises(KeyboardInterrupt) as e:
+            raise_pending()
+    assert isinstance(e.value, Stop) == (sig == signal.SIGTERM)
+    raise_pending()  # leaving the block cleared the record: nothing to raise
