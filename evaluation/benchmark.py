@@ -79,7 +79,7 @@ from evaluation.runner import (
 )
 from evaluation.summary import RowJournal, write_csv, write_summary
 from swarm_env.topology.shapes import SHAPES, make_shape
-from training.signals import Stop, stop_on_signals
+from training.signals import Stop, raise_pending, stop_on_signals
 
 __all__ = [
     "EXIT_INTERRUPTED",
@@ -123,6 +123,9 @@ def _job(spec: EpisodeSpec) -> tuple[EpisodeSpec, EpisodeRecord | None, str]:
     try:
         return spec, run_episode(spec), ""
     except Exception:  # reported by the parent, which also writes an error row
+        # An interrupt raised inside numpy (or a finaliser) can come out as another exception:
+        # the signal's record says it was a stop, not a failed episode.
+        raise_pending()
         return spec, None, traceback.format_exc()
 
 
@@ -182,6 +185,7 @@ def _run_all(
     if workers == 1:
         for spec in specs:
             on_done(*_job(spec))
+            raise_pending()
         return
     for var in _THREAD_VARS:
         os.environ.setdefault(var, "1")  # inherited by the spawned workers
@@ -191,6 +195,7 @@ def _run_all(
         futures = [pool.submit(_job, s) for s in specs]
         for fut in cf.as_completed(futures):
             on_done(*fut.result())
+            raise_pending()
     except BaseException:
         # Interrupted (or broken): drop the queued episodes and end the running ones now,
         # rather than letting shutdown() wait for the whole sweep. The executor has no public

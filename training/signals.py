@@ -9,8 +9,10 @@ Contract
   back, so a signal during a final save does not cut it short with an exception.
 * A handler's exception is lost when the signal arrives while Python runs a finaliser
   (``__del__``, a weakref callback: Python prints "Exception ignored in ..." and goes on), so
-  each handled signal is also recorded: :func:`raise_pending` raises it again at a safe point
-  (training calls it every step), so a stop is never lost. Entering and leaving the block
+  and an interrupt raised inside numpy can come out as another exception; so each handled
+  signal is also recorded, and :func:`raise_pending` raises it again at a safe point (training
+  calls it every step, the benchmark after each episode and when an episode raised), so a stop
+  is never lost. Entering and leaving the block
   clears the record.
 * Outside the main thread signals are not ours to take: the block then changes nothing.
 * No heavy imports (the benchmark uses it without torch).
