@@ -251,6 +251,20 @@ def _parse_env_option(text: str) -> tuple[str, Any]:
     return key.strip(), parsed
 
 
+def add_env_option(parser: argparse.ArgumentParser) -> None:
+    """The ``--env KEY=VALUE`` option (repeatable) into ``args.env_options``, as pairs."""
+    parser.add_argument(
+        "--env",
+        dest="env_options",
+        action="append",
+        type=_parse_env_option,
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra SwarmConfig field for every episode, TOML value (repeatable), e.g. "
+        "--env r_sense=1.5",
+    )
+
+
 def run_benchmark(
     policies: Sequence[str] = DEFAULT_POLICIES,
     sizes: Sequence[int] = DEFAULT_SIZES,
@@ -541,16 +555,7 @@ def _parser() -> argparse.ArgumentParser:
         help="start every episode from the env's seeded random tree (default) or from a named "
         "structured shape on 0..N-1 (swarm_env.topology.shapes), placed from the seed",
     )
-    ap.add_argument(
-        "--env",
-        dest="env_options",
-        action="append",
-        type=_parse_env_option,
-        default=[],
-        metavar="KEY=VALUE",
-        help="extra SwarmConfig field for every episode, TOML value (repeatable), e.g. "
-        "--env r_sense=1.5",
-    )
+    add_env_option(ap)
     ap.add_argument(
         "--quick",
         action="store_true",

@@ -86,6 +86,7 @@ __all__ = [
     "PREFIX_HANDLERS",
     "EpisodeSpec",
     "Policy",
+    "check_requires",
     "check_spec",
     "PolicyContext",
     "STOP_AT",
@@ -616,7 +617,10 @@ def _setup(spec: EpisodeSpec) -> tuple[PolicyEntry, str, dict[str, Any], Target 
     return entry, arg, options, target, cap, env_kwargs
 
 
-def _check_requires(spec: EpisodeSpec, entry: PolicyEntry, config: Any) -> None:
+def check_requires(policy: str, entry: PolicyEntry, config: Any) -> None:
+    """``ValueError`` naming each option of ``entry.requires`` (a learned policy's recorded env)
+    that the env config ``config`` differs in, and the flags that match; ``policy`` names it."""
+
     def value(k: str) -> Any:
         v = getattr(config, k)
         return dict(v) if isinstance(v, Mapping) else v
@@ -625,7 +629,7 @@ def _check_requires(spec: EpisodeSpec, entry: PolicyEntry, config: Any) -> None:
     if wrong:
         from training.policy import mismatch_message  # only learned policies require options
 
-        raise ValueError(mismatch_message(spec.policy, wrong))
+        raise ValueError(mismatch_message(policy, wrong))
 
 
 def check_spec(spec: EpisodeSpec) -> None:
@@ -638,7 +642,7 @@ def check_spec(spec: EpisodeSpec) -> None:
     if isinstance(spec.seed, bool) or not isinstance(spec.seed, int) or spec.seed < 0:
         raise ValueError(f"seed = {spec.seed!r} is invalid: must be an integer >= 0")
     entry, _, _, _, cap, env_kwargs = _setup(spec)
-    _check_requires(spec, entry, SwarmConfig(n_robots=spec.n, max_steps=cap, **env_kwargs))
+    check_requires(spec.policy, entry, SwarmConfig(n_robots=spec.n, max_steps=cap, **env_kwargs))
 
 
 def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
@@ -646,7 +650,7 @@ def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
     entry, arg, options, target, cap, env_kwargs = _setup(spec)
     env = parallel_env(n_robots=spec.n, max_steps=cap, **env_kwargs)
     try:
-        _check_requires(spec, entry, env.config)
+        check_requires(spec.policy, entry, env.config)
         return run_policy(
             env,
             lambda ctx: entry.make(dataclasses.replace(ctx, arg=arg)),

@@ -60,6 +60,7 @@ from evaluation.paired import t_interval, wilson_interval
 __all__ = [
     "PAIRED_METRIC",
     "TASKS",
+    "TASK_RULES",
     "main",
     "paired",
     "plot_pareto",
@@ -76,38 +77,37 @@ TASKS: dict[str, dict[str, Any]] = {
 }
 
 
+#: The task references built here (not in the runner's registry), and the one task each runs on
+#: (``None``: any task whose features they read).
+TASK_RULES: dict[str, str | None] = {
+    "floor": "coverage_floor",
+    "signal": "lambda2_goal",
+    "planner": "lambda2_goal",
+    "switch": None,
+}
+
+
+def _check_rule(name: str, task: str) -> None:
+    only = TASK_RULES[name]
+    if only is not None and task != only:
+        raise ValueError(f"policy {name!r} runs on {only} only")
+
+
 def _policy(name: str, env: Any, seed: int) -> Any:
-    if name == "floor":
-        if env.config.objective != "coverage_floor":
-            raise ValueError("policy 'floor' runs on coverage_floor only (it reads its flag)")
-        from baselines.floor import FloorPolicy
+    if name in TASK_RULES:
+        _check_rule(name, env.config.objective)
+        if name == "planner":  # centralised, toward the episode's goal tree
+            from baselines.planner import PlannerPolicy
 
-        return FloorPolicy.for_env(env)
-    if name == "signal":
-        if env.config.objective != "lambda2_goal":
-            raise ValueError("policy 'signal' runs on lambda2_goal only (it reads its signal)")
-        from baselines.signal import SignalPolicy
+            return PlannerPolicy(env, env.task.goal_tree)
+        from baselines import FloorPolicy, SignalPolicy, SwitchPolicy
 
-        return SignalPolicy.for_env(env)
-    if name == "switch":
-        from baselines.switch import SwitchPolicy
-
-        return SwitchPolicy.for_env(env)
-    if name == "planner":
-        if env.config.objective != "lambda2_goal":
-            raise ValueError("policy 'planner' runs on lambda2_goal only (toward its goal tree)")
-        from baselines.planner import PlannerPolicy
-
-        return PlannerPolicy(env, env.task.goal_tree)
-    from evaluation.runner import PolicyContext, resolve_policy
+        cls = {"floor": FloorPolicy, "signal": SignalPolicy, "switch": SwitchPolicy}[name]
+        return cls.for_env(env)
+    from evaluation.runner import PolicyContext, check_requires, resolve_policy
 
     entry, arg = resolve_policy(name)
-    wrong = {k: (v, getattr(env.config, k)) for k, v in entry.requires.items()}
-    wrong = {k: ve for k, ve in wrong.items() if ve[0] != ve[1]}
-    if wrong:
-        from training.policy import mismatch_message
-
-        raise ValueError(mismatch_message(name, wrong))
+    check_requires(name, entry, env.config)
     return entry.make(PolicyContext(env, None, seed, arg))
 
 
@@ -339,7 +339,7 @@ def plot_pareto(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from evaluation.benchmark import _parse_env_option
+    from evaluation.benchmark import add_env_option
 
     doc = (__doc__ or "").split("\n")[0]
     p = argparse.ArgumentParser(prog="python -m evaluation.tasks", description=doc)
@@ -352,16 +352,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=200)
     p.add_argument("--lambda2-tol", type=float, default=0.05)
     p.add_argument("--workers", type=int, default=1)
-    p.add_argument(
-        "--env",
-        dest="env_options",
-        action="append",
-        type=_parse_env_option,
-        default=[],
-        metavar="KEY=VALUE",
-        help="extra SwarmConfig field for every episode, TOML value (repeatable), e.g. "
-        "--env 'degree_encoding=\"relative\"' for a model trained so",
-    )
+    add_env_option(p)
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--reference", default=None, help="also print every policy paired against it")
     p.add_argument(
@@ -452,12 +443,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:  # every name is checked before any episode runs
         for policy in args.policies:
-            if policy not in ("switch", "planner", "floor", "signal"):
+            if policy in TASK_RULES:
+                _check_rule(policy, args.task)
+            else:
                 resolve_policy(policy)
-            elif policy in ("planner", "signal") and args.task != "lambda2_goal":
-                raise ValueError(f"policy {policy!r} runs on lambda2_goal only")
-            elif policy == "floor" and args.task != "coverage_floor":
-                raise ValueError("policy 'floor' runs on coverage_floor only")
     except (ValueError, KeyError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
