@@ -78,6 +78,7 @@ from swarm_env.topology.prufer import tree_from_prufer
 from swarm_env.topology.tree import Tree
 from swarm_env.topology_v2 import parallel_env
 from swarm_env.world.safety import ConnectivityViolation
+from training.signals import raise_pending
 
 __all__ = [
     "DISTANCES",
@@ -502,6 +503,7 @@ def run_policy(
                 rec.add_violation()
                 violation = True
                 break
+            raise_pending()  # a stop deferred out of numba's loader (training.signals)
             rec.add_commits(_commit_involved(before, env))
             last = counters(infos[agent0])
             if any(terms.values()):

@@ -366,3 +366,31 @@ def test_a_signal_lost_in_a_finaliser_is_raised_at_the_next_safe_point(sig):
             raise_pending()
     assert isinstance(e.value, Stop) == (sig == signal.SIGTERM)
     raise_pending()  # leaving the block cleared the record: nothing to raise
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_inside_numba_code_is_deferred_to_the_next_safe_point(sig):
+    # An exception raised in numba's cache loader left it half-built: the process then died of
+    # a segfault or a double free (the CI failure of test_sigterm_stops_training_like_ctrl_c).
+    # Code whose module is numba's must run to its end; the stop comes at raise_pending.
+    from training.signals import Stop, raise_pending, stop_on_signals
+
+    ns = {"__name__": "numba.core.caching_stand_in", "os": os, "sig": sig}
+    exec(  # a function whose frame belongs to a numba module, as the loader's do
+        "def load():\n"
+        "    os.kill(os.getpid(), sig)\n"
+        "    total = 0\n"
+        "    for i in range(100000):\n"
+        "        total += i\n"
+        "    return total\n",
+        ns,
+    )
+    with stop_on_signals():
+        assert ns["load"]() == sum(range(100000))  # ran to its end: nothing raised inside
+        with pytest.raises(KeyboardInterrupt) as e:
+            raise_pending()
+        assert isinstance(e.value, Stop) == (sig == signal.SIGTERM)
+        # Outside numba code the handler still raises at once.
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), sig)
+            time.sleep(5)
