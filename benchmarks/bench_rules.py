@@ -75,8 +75,8 @@ from evaluation.runner import (  # noqa: E402
     env_options_for,
     preset_options,
     run_policy,
+    uniform_initial_tree,
 )
-from swarm_env.topology.prufer import tree_from_prufer  # noqa: E402
 from swarm_env.topology.tree import Tree  # noqa: E402
 from swarm_env.topology_v2 import parallel_env  # noqa: E402
 
@@ -126,15 +126,6 @@ def resolve_rule(name: str) -> Rule:
     raise KeyError(f"unknown rule {name!r}; known: {sorted(RULES)} or 'module:Class@kind'")
 
 
-def uniform_tree(n: int, seed: int) -> Tree:
-    """A uniformly random labelled tree on ``n`` nodes from ``(seed, n)`` (a uniform Prüfer
-    sequence; its own stream, unrelated to the env's draws for the same seed)."""
-    if n <= 2:
-        return Tree.path(n)
-    rng = np.random.default_rng([int(seed), int(n), 0x11E])
-    return tree_from_prufer(rng.integers(0, n, size=n - 2).tolist(), n)
-
-
 class _AbortWatch:
     """The env, seen by :func:`run_policy`, with the abort streaks of every step recorded."""
 
@@ -174,7 +165,7 @@ def run_one(task: tuple[str, str, str, int, int, int | None]) -> dict[str, Any]:
         **env_options_for(rule.kind),
     }
     if family == "uniform":
-        opts["initial_tree"] = uniform_tree(n, seed)
+        opts["initial_tree"] = uniform_initial_tree(n, seed)
     elif family != "disk":
         raise ValueError(f"family = {family!r} is invalid: must be one of {FAMILIES}")
     env = _AbortWatch(parallel_env(n_robots=n, max_steps=cap, **opts))

@@ -22,10 +22,12 @@ Contract
   the CPU count; ``1`` runs in this process). Seeds are ``seed_base .. seed_base + seeds - 1``;
   the same seed gives every policy the same initial positions and tree. Only the lowest seed's
   episodes keep their trajectories (for the pictures).
-* ``--initial-tree`` (default ``random``: the env's seeded random tree) may name a shape of
-  :data:`swarm_env.topology.shapes.SHAPES`; every episode then starts from that shape on
+* ``--initial-tree`` (default ``random``: the env's seeded random tree, a spanning tree of the
+  positions' disk graph) may be ``uniform`` (a uniformly random labelled tree per seed,
+  :func:`~evaluation.runner.uniform_initial_tree`) or name a shape of
+  :data:`swarm_env.topology.shapes.SHAPES`; every episode then starts from that tree on
   ``0..N-1`` (passed as the env's ``initial_tree``), placed in the plane from the seed. The
-  shape is the ``initial_tree`` column of ``results.csv`` and is named in the preamble of
+  name is the ``initial_tree`` column of ``results.csv`` and is named in the preamble of
   ``summary.md`` (one shape per run, so the table itself is unchanged).
 * ``--ray [ADDRESS]`` (``ray_address``) runs the episodes as Ray tasks instead
   (:mod:`evaluation.ray_backend`; docs/ray.md): a private local Ray by default, a running
@@ -76,6 +78,7 @@ from evaluation.runner import (
     check_spec,
     resolve_policy,
     run_episode,
+    uniform_initial_tree,
 )
 from evaluation.summary import RowJournal, write_csv, write_summary
 from swarm_env.topology.shapes import SHAPES, make_shape
@@ -96,7 +99,7 @@ DEFAULT_SIZES = (15, 30, 60)
 #: What ``--quick`` sets (each only where the option was not given explicitly).
 QUICK: dict[str, Any] = {"sizes": [8, 15], "seeds": 3}
 #: What ``--initial-tree`` accepts: the env's random tree or a named structured shape.
-INITIAL_TREES: tuple[str, ...] = ("random", *SHAPES)
+INITIAL_TREES: tuple[str, ...] = ("random", "uniform", *SHAPES)
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
@@ -352,10 +355,12 @@ def run_benchmark(
 
         import_ray()  # fails now, before anything is written, if Ray is missing
 
-    def tree_options(n: int) -> tuple[tuple[str, Any], ...]:
+    def tree_options(n: int, seed: int) -> tuple[tuple[str, Any], ...]:
         # "random" passes nothing, so the env draws its own tree exactly as before the option.
         if initial_tree == "random":
             return ()
+        if initial_tree == "uniform":
+            return (("initial_tree", uniform_initial_tree(n, seed)),)
         return (("initial_tree", make_shape(initial_tree, n)),)
 
     specs = [
@@ -369,7 +374,7 @@ def run_benchmark(
             criteria=criteria,
             record_trajectory=s == 0,
             stop_at=stop_at,
-            env_options=extra + tree_options(int(n)),
+            env_options=extra + tree_options(int(n), seed_base + s),
         )
         for p in policies
         for n in sizes
@@ -552,8 +557,9 @@ def _parser() -> argparse.ArgumentParser:
         "--initial-tree",
         choices=INITIAL_TREES,
         default="random",
-        help="start every episode from the env's seeded random tree (default) or from a named "
-        "structured shape on 0..N-1 (swarm_env.topology.shapes), placed from the seed",
+        help="start every episode from the env's seeded random tree (default), a uniformly "
+        "random labelled tree per seed (uniform) or a named structured shape on 0..N-1 "
+        "(swarm_env.topology.shapes), placed from the seed",
     )
     add_env_option(ap)
     ap.add_argument(

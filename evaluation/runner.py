@@ -97,6 +97,7 @@ __all__ = [
     "preset_options",
     "env_options_for",
     "random_target_tree",
+    "uniform_initial_tree",
     "register_prefix",
     "resolve_policy",
     "run_episode",
@@ -377,6 +378,16 @@ def random_target_tree(n: int, seed: int) -> Tree:
     if n <= 2:
         return Tree.path(n)
     rng = np.random.default_rng([int(seed), int(n), 0x7A5])
+    return tree_from_prufer(rng.integers(0, n, size=n - 2).tolist(), n)
+
+
+def uniform_initial_tree(n: int, seed: int) -> Tree:
+    """A uniformly random labelled tree on ``n`` nodes to start from (a uniform Prüfer
+    sequence), seeded from ``(seed, n)`` on a stream of its own: unrelated to the env's draws
+    and to :func:`random_target_tree` for the same seed, so a target is not the start."""
+    if n <= 2:
+        return Tree.path(n)
+    rng = np.random.default_rng([int(seed), int(n), 0x11E])
     return tree_from_prufer(rng.integers(0, n, size=n - 2).tolist(), n)
 
 

@@ -509,6 +509,30 @@ def test_benchmark_initial_tree_broom(tmp_path, capsys):
         run_benchmark(["star"], [8], 1, tmp_path / "y", initial_tree="spiral")
 
 
+def test_benchmark_initial_tree_uniform_draws_one_labelled_tree_per_seed(tmp_path, capsys):
+    from evaluation.runner import random_target_tree, uniform_initial_tree
+    from swarm_env.topology import internal_nodes
+
+    out = tmp_path / "uniform"
+    argv = ["--policies", "star", "--sizes", "12", "--seeds", "3", "--workers", "1"]
+    argv += ["--initial-tree", "uniform", "--stop-at", "topology", "--no-plots", "--no-progress"]
+    assert benchmark_main([*argv, "--out", str(out)]) == 0
+    capsys.readouterr()
+    with open(out / "results.csv", newline="") as f:
+        rows = {int(r["seed"]): r for r in csv.DictReader(f)}
+    assert sorted(rows) == [0, 1, 2]
+    trees = {s: uniform_initial_tree(12, s) for s in rows}
+    for s, r in rows.items():
+        assert r["initial_tree"] == "uniform" and r["error"] == "" and r["success"] == "1.0"
+        assert float(r["lower_bound"]) == internal_nodes(trees[s]) - 1  # this seed's tree
+    edges = {s: {tuple(sorted(e)) for e in t.edges()} for s, t in trees.items()}
+    assert len({frozenset(e) for e in edges.values()}) == 3  # one tree per seed
+    # Its stream is not the random target's: a tree-building policy has work to do.
+    assert all(
+        edges[s] != {tuple(sorted(e)) for e in random_target_tree(12, s).edges()} for s in rows
+    )
+
+
 def test_planner_reaches_a_random_labelled_target():
     rec = runner_mod.run_episode(
         runner_mod.EpisodeSpec("planner", 7, 3, planner_target="random", max_steps=300)
@@ -610,7 +634,11 @@ def test_tree_policy_reaches_the_planners_random_target_by_name():
     for policy in ("tree", "planner"):
         rec = runner_mod.run_episode(
             runner_mod.EpisodeSpec(
-                policy=policy, n=8, seed=5, max_steps=400, stop_at="topology",
+                policy=policy,
+                n=8,
+                seed=5,
+                max_steps=400,
+                stop_at="topology",
                 planner_target="random",
             )
         )
