@@ -12,10 +12,11 @@ What each robot knows and uses
 * **Its 2-hop observation**, as the env gives it (degrees, locks, relative positions, mask).
 * **The one extra piece of communication: a 1-hop beacon.** Observations carry no ids, so a
   robot cannot tell which robot sits in which neighbour slot. Every step every robot
-  broadcasts a beacon ``(label, settled, attached, kin)`` -- ``attached``: it is unsettled and
-  has a settled neighbour; ``kin``: for a settled robot, the labels of its target neighbours
-  that are now its tree neighbours (what it heard last step) -- and hears the beacons of the
-  robots within ``R_range`` with their relative positions (a range-and-bearing sensor, as
+  broadcasts a beacon ``(label, settled, attached, kin, stacked)`` -- ``attached``: it is
+  unsettled and has a settled neighbour; ``kin``: for a settled robot, the labels of its target
+  neighbours that are now its tree neighbours (what it heard last step); ``stacked``: the
+  labels it moved by rule S that have not yet left it and come back -- and hears the beacons
+  of the robots within ``R_range`` with their relative positions (a range-and-bearing sensor, as
   ARGoS's ``range_and_bearing`` device gives real robots). It matches each visible slot to the
   beacon heard at that slot's observed relative position (:func:`match_slots`). So a robot
   knows label and beacon of each *visible tree neighbour*, and of 2-hop robots only what the
@@ -56,8 +57,8 @@ leaf, ``SLT`` otherwise. Every rule below is such a transfer, and it removes a n
   with ``deg(t) < K``): each other wrong neighbour is handed to ``t``, one hop toward ``S``.
 * **C. Peel** (an unsettled top ``j`` beside a settled ``u`` that is a target ancestor of
   ``j``): a wrong neighbour ``x`` is handed to ``u`` if ``u`` can route it at once (the next hop
-  from ``u`` toward ``x`` is ``par*(u)`` or in ``u``'s ``kin``), or if ``x`` is a branch and
-  ``deg(u) < K``. Other wrong neighbours wait with ``j``.
+  from ``u`` toward ``x`` is ``par*(u)`` or in ``u``'s ``kin``), or if ``x`` is a branch,
+  ``deg(u) < K`` and ``x`` is not in ``u``'s ``stacked``. Other wrong neighbours wait with ``j``.
 * Otherwise nothing: a robot whose every edge is a target edge never acts, so the target,
   once reached, is left alone (tested).
 
@@ -104,8 +105,10 @@ the root hides the very robots it could route. The capacity rules trade the
 proof for that: P lowers the total distance to ``S`` but can raise ``M``; S raises ``M`` to
 lower a hub's degree; the restricted C keeps waiting leaves off the settled part. They can
 cycle: S may stack a waiting *branch* on a neighbour that peels it straight back (stacking made
-room); ``docs/baselines.md`` has how often. Stacking only leaves instead deadlocks full hubs
-whose waiting neighbours are all branches. Open: a stack that its receiver does not undo.
+room). That cycle ended 5 of 20 uniform-initial pairs at N = 120 (``docs/baselines.md``), so
+a stacking hub announces what it stacked (beacon ``stacked``) and C hands such a branch back
+only when ``u`` can route it at once; the stack is no longer undone. (Stacking only leaves
+instead deadlocks full hubs whose waiting neighbours are all branches.)
 """
 
 from __future__ import annotations
@@ -274,6 +277,10 @@ class TreePolicy(DecentralisedPolicy):
     layout : ObservationLayout, optional
     backoff : int
         After its own operation aborts, a robot waits a random ``1..backoff`` steps; ``>= 0``.
+    stack_hold : int
+        Steps a robot moved by rule S stays in its hub's ``stacked`` beacon after it left the
+        hub (``>= 0``; module docstring). Chosen on development pairs (seeds 20000-20015,
+        N = 120, uniform initial trees): 0 / 20 / 40 reached 14 / 14 / 15 of 16.
     """
 
     name = "tree"
@@ -285,9 +292,13 @@ class TreePolicy(DecentralisedPolicy):
         channel: BeaconChannel,
         root: int | None = None,
         backoff: int = 6,
+        stack_hold: int = 40,
         **kwargs: Any,
     ) -> None:
         super().__init__(max_neighbors, **kwargs)
+        if isinstance(stack_hold, bool) or not isinstance(stack_hold, int) or stack_hold < 0:
+            raise ValueError(f"stack_hold must be an integer >= 0, got {stack_hold!r}")
+        self.stack_hold = stack_hold
         if isinstance(backoff, bool) or not isinstance(backoff, int) or backoff < 0:
             raise ValueError(f"backoff must be an integer >= 0, got {backoff!r}")
         if not hasattr(channel, "heard"):
@@ -330,6 +341,7 @@ class TreePolicy(DecentralisedPolicy):
             "nbrs": frozenset(),
             "kin": frozenset(),
             "attached": False,
+            "stacked": {},
         }
 
     # ------------------------------------------------------------------ the step
@@ -341,10 +353,12 @@ class TreePolicy(DecentralisedPolicy):
         bits = np.zeros(n, bool)
         attached = np.zeros(n, bool)
         kin: list[frozenset[int]] = [frozenset()] * n
+        stacked: list[frozenset[int]] = [frozenset()] * n
         for m in self._memory.values():
             bits[m["label"]] = m["settled"]
             attached[m["label"]] = m["attached"]
             kin[m["label"]] = m["kin"]
+            stacked[m["label"]] = frozenset(m["stacked"])
         lay = self.layout
         agents = list(observations)
         own = np.array([mems[a]["label"] for a in agents], np.int64)
@@ -360,12 +374,13 @@ class TreePolicy(DecentralisedPolicy):
                 np.where(labels >= 0, bits[safe], False),
                 [kin[x] if x >= 0 else frozenset() for x in labels.tolist()],
                 np.where(labels >= 0, attached[safe], False),
+                [stacked[x] if x >= 0 else frozenset() for x in labels.tolist()],
             )
         return {a: int(self.act_one(o, mems[a])) for a, o in observations.items()}
 
     def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
         v = self.view(observation)
-        labels, bits, kin, attached = memory["inbox"]
+        labels, bits, kin, attached, stacked = memory["inbox"]
         me = memory["label"]
         par = self.routing.parent
         if not memory["settled"]:
@@ -379,6 +394,15 @@ class TreePolicy(DecentralisedPolicy):
         # Back-off after an abort: locked after a request means accepted; freed with the same
         # degree and neighbours means it aborted (a commit changes the initiator's neighbours).
         nbrs = frozenset(labels.tolist())
+        # A robot I stacked stays announced while it is mine and for ``stack_hold`` steps after
+        # it left me (-1: not left yet), and no longer once it is back.
+        for x, away in list(memory["stacked"].items()):
+            if x not in nbrs:
+                memory["stacked"][x] = away = away + 1 if away >= 0 else 0
+                if away >= self.stack_hold:
+                    del memory["stacked"][x]
+            elif away >= 0:
+                del memory["stacked"][x]
         if v.locked:
             memory["mine"] = memory["mine"] or memory["asked"]
         else:
@@ -392,9 +416,14 @@ class TreePolicy(DecentralisedPolicy):
         if memory["wait"] > 0:
             memory["wait"] -= 1
             return 0
-        for action in self._candidates(v, me, labels, bits, kin, attached, memory["settled"]):
+        stacks: dict[int, int] = {}
+        for action in self._candidates(
+            v, me, labels, bits, kin, attached, stacked, memory["settled"], stacks
+        ):
             if v.mask[action]:
                 memory["asked"] = True
+                if action in stacks:
+                    memory["stacked"].setdefault(stacks[action], -1)
                 return action
         return 0
 
@@ -410,9 +439,12 @@ class TreePolicy(DecentralisedPolicy):
         bits: np.ndarray,
         kin: list[frozenset[int]],
         attached: np.ndarray,
+        stacked: list[frozenset[int]],
         settled: bool,
+        stacks: dict[int, int],
     ) -> list[int]:
-        """The actions robot ``me`` would take, best first (rules A, B, S, E, P, C, module)."""
+        """The actions robot ``me`` would take, best first (rules A, B, S, E, P, C, module);
+        ``stacks`` receives ``action -> label`` of the robot each rule-S action moves."""
         par = self.routing.parent
         seen = [(s, int(x)) for s, x in enumerate(labels.tolist()) if x >= 0]
         where = {x: s for s, x in seen}
@@ -454,7 +486,10 @@ class TreePolicy(DecentralisedPolicy):
                     group = next(g for g in waiting.values() if s in g)
                     same = [t for t in group if t != s]
                     other = [t for t in flat if t != s and t not in group]
-                    out.extend(self._transfer(v, s, t) for t in same + other)
+                    for t in same + other:
+                        a = self._transfer(v, s, t)
+                        stacks.setdefault(a, int(labels[s]))
+                        out.append(a)
             return out
         up = where.get(par[me]) if par[me] >= 0 else None
         if up is not None:
@@ -469,7 +504,9 @@ class TreePolicy(DecentralisedPolicy):
                 return [self._transfer(v, s, t) for s, _x in wrong if s != t]
             return out
         # C. peel: a piece top beside a settled target ancestor u hands it the neighbours u can
-        # route at once, and branches while u has room; waiting leaves stay with me.
+        # route at once, and branches while u has room, except those u stacked on a waiting
+        # robot (u's beacon says which): handing one back would undo the stack; waiting leaves
+        # stay with me.
         for t in np.flatnonzero(bits).tolist():
             u = int(labels[t])
             if not self.routing.is_ancestor(u, me):
@@ -479,7 +516,8 @@ class TreePolicy(DecentralisedPolicy):
                 if x == u:
                     continue
                 h = self.routing.next_hop(u, x)
-                if h == par[u] or h in kin[t] or (room and v.nbr_degree[s] >= 2):
+                routable = h == par[u] or h in kin[t]
+                if routable or (room and v.nbr_degree[s] >= 2 and x not in stacked[t]):
                     out.append(self._transfer(v, s, t))
             return out
         return out

@@ -193,9 +193,77 @@ def test_bad_arguments_are_named() -> None:
         TreePolicy.for_env(env)
     with pytest.raises(ValueError, match="backoff"):
         TreePolicy.for_env(env, target=Tree.path(5), backoff=-1)
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ValueError, match="stack_hold"):
+            TreePolicy.for_env(env, target=Tree.path(5), stack_hold=bad)
     policy = TreePolicy.for_env(env, target=[0, 1, 2])
     assert policy.target == Tree(5, decode_prufer([0, 1, 2], 5))
     with pytest.raises(ValueError, match="robot_9"):
         policy.memory("robot_9")
     with pytest.raises(ValueError, match="not of the form"):
         policy.memory("drone")
+
+
+# ---------------------------------------------------------------------------- the stack/peel cycle
+def test_a_top_does_not_peel_back_a_branch_its_hub_stacked_on_it() -> None:
+    # The livelock that ended 5 of 20 uniform-initial pairs at N = 120: a full settled hub u
+    # stacks a waiting branch x on a waiting top j (rule S), which frees a slot of u, and j
+    # peels x straight back under the "room" clause of rule C, for ever. u's beacon now names
+    # what it stacked; j hands such a branch back only once u can route it at once.
+    K = 8
+    target = Tree(6, [(0, 1), (1, 2), (0, 3), (3, 4), (4, 5)])  # rooted at 0
+    policy = TreePolicy(K, target, types.SimpleNamespace(heard=None), root=0)
+    labels = np.array([0, 4] + [-1] * (K - 2))  # j = 2 sees the settled root u = 0 and x = 4
+    view = types.SimpleNamespace(
+        nbr_degree=np.array([3, 2] + [0] * (K - 2)),  # u has room (3 < K); x is a branch
+        mask=np.ones(policy.codec.n_actions, bool),
+        hidden=0,
+        degree=2,
+    )
+    bits = np.array([True] + [False] * (K - 1))
+    attached = np.zeros(K, bool)
+    peel_back = policy._transfer(view, 1, 0)  # T(x, j, u)
+
+    def candidates(kin_u: frozenset[int], stacked_u: frozenset[int]) -> list[int]:
+        kin = [kin_u] + [frozenset()] * (K - 1)
+        stacked = [stacked_u] + [frozenset()] * (K - 1)
+        return policy._candidates(view, 2, labels, bits, kin, attached, stacked, False, {})
+
+    assert candidates(frozenset(), frozenset()) == [peel_back]  # a branch, and u has room
+    assert candidates(frozenset(), frozenset({4})) == []  # u stacked it: it waits with j
+    # Once u can route it (its next hop toward x, robot 3, is settled beside u), it goes back.
+    assert candidates(frozenset({3}), frozenset({4})) == [peel_back]
+
+
+def test_a_stacking_hub_announces_what_it_stacked_and_the_pair_that_cycled_is_reached() -> None:
+    # With K = 4 hubs are full early and stack often. On this pair the rule before the stack
+    # record cycled until the cap (3000 steps); now it reaches the target (109 steps). Every
+    # label a settled robot announces was its neighbour when it stacked it, or has left it.
+    n, K, seed = 30, 4, 0
+    rng = np.random.default_rng(77)
+    goal, initial = random_tree(n, rng), random_tree(n, rng)
+    env = parallel_env(
+        n_robots=n,
+        max_neighbors=K,
+        objective="coverage",
+        target="max",
+        max_steps=3000,
+        illegal_action="raise",
+    )
+    obs, _ = env.reset(seed=seed, options={"initial_tree": initial})
+    policy = tree_policy(env, goal)
+    policy.reset(seed)
+    announced = 0
+    for _ in range(3000):
+        if env.tree == goal and not env.pending:
+            break
+        actions = policy.act(obs)
+        for agent in obs:
+            mem = policy.memory(agent)
+            for x, away in mem["stacked"].items():
+                assert mem["settled"] and 0 <= x < n and -1 <= away < policy.stack_hold
+                assert away >= 0 or x in env.tree.neighbors(mem["label"])  # -1: not left yet
+            announced += len(mem["stacked"])
+        obs, *_ = env.step(actions)
+    assert env.tree == goal and not env.pending
+    assert announced > 0  # the episode did stack (else this test shows nothing)
