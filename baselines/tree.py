@@ -242,23 +242,26 @@ def match_slots(
     (N, 2)`` and ``heard (N,)`` are what that robot's sensor measures. Returns ``(K,)`` labels,
     ``-1`` for an empty slot or where no single beacon lies within ``_MATCH_TOL``.
     """
-    idx = np.flatnonzero(heard)
-    if len(idx) == 0:
-        return np.full(len(present), -1, np.int64)
-    err = np.abs(rel_heard[idx][None, :, :] - rel_obs[:, None, :]).max(axis=2)  # (K, heard)
-    close = (err <= _MATCH_TOL) & present[:, None]
-    one = close.sum(axis=1) == 1
-    return np.where(one, idx[close.argmax(axis=1)], -1).astype(np.int64)
+    return match_all(present[None], rel_obs[None], rel_heard[None], heard[None])[0]
 
 
 def match_all(
     present: np.ndarray, rel_obs: np.ndarray, rel_heard: np.ndarray, heard: np.ndarray
 ) -> np.ndarray:
     """:func:`match_slots` of many robots: ``present (M, K)``, ``rel_obs (M, K, 2)``,
-    ``rel_heard (M, N, 2)``, ``heard (M, N)`` -> ``(M, K)`` labels."""
-    return np.stack(
-        [match_slots(present[i], rel_obs[i], rel_heard[i], heard[i]) for i in range(len(present))]
-    ).reshape(present.shape)
+    ``rel_heard (M, N, 2)``, ``heard (M, N)`` -> ``(M, K)`` labels (one vectorised pass over
+    the heard pairs; ``tests/baselines/test_tree_policy.py`` holds the per-slot loop it is
+    checked against)."""
+    present, heard = np.asarray(present, bool), np.asarray(heard, bool)
+    rows, cols = np.nonzero(heard)  # every (robot, beacon it hears) pair
+    err = np.abs(rel_heard[rows, cols][:, None, :] - rel_obs[rows]).max(axis=2)  # (pairs, K)
+    close = (err <= _MATCH_TOL) & present[rows]
+    count = np.zeros(present.shape, np.int64)
+    np.add.at(count, rows, close)
+    label = np.full(present.shape, -1, np.int64)
+    pair, slot = np.nonzero(close)
+    label[rows[pair], slot] = cols[pair]
+    return np.where(count == 1, label, -1)
 
 
 class TreePolicy(DecentralisedPolicy):

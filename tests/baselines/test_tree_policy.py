@@ -144,17 +144,40 @@ def test_match_slots_by_relative_position() -> None:
     assert match_slots(present, rel_obs, rel_heard, heard).tolist() == [2, 1, -1]
 
 
-def test_match_all_is_match_slots_per_robot() -> None:
-    rng = np.random.default_rng(9)
-    M, K, N = 6, 4, 7
+def match_oracle(present, rel_obs, rel_heard, heard) -> list[int]:
+    """match_slots, slot by slot and beacon by beacon: the one beacon within tolerance."""
+    out = []
+    for k in range(len(present)):
+        senders = [
+            j
+            for j in range(len(heard))
+            if present[k]
+            and heard[j]
+            and max(abs(rel_heard[j][0] - rel_obs[k][0]), abs(rel_heard[j][1] - rel_obs[k][1]))
+            <= 1e-5
+        ]
+        out.append(senders[0] if len(senders) == 1 else -1)
+    return out
+
+
+@pytest.mark.parametrize("M", [1, 6, 130])
+def test_match_all_is_the_per_slot_oracle_for_every_robot(M: int) -> None:
+    rng = np.random.default_rng(9 + M)
+    K, N = 4, 7
     rel_heard = rng.uniform(-1, 1, (M, N, 2)).round(1)  # coarse: ties and near-ties happen
     heard = rng.random((M, N)) < 0.7
     present = rng.random((M, K)) < 0.8
     rel_obs = rel_heard[:, rng.integers(0, N, K), :] + rng.choice([0.0, 1e-6, 0.1], (M, K, 2))
     got = match_all(present, rel_obs, rel_heard, heard)
+    assert got.shape == (M, K) and got.dtype == np.int64
+    labelled = ambiguous = 0
     for i in range(M):
-        one = match_slots(present[i], rel_obs[i], rel_heard[i], heard[i])
-        assert got[i].tolist() == one.tolist()
+        want = match_oracle(present[i], rel_obs[i], rel_heard[i], heard[i])
+        assert got[i].tolist() == want
+        assert match_slots(present[i], rel_obs[i], rel_heard[i], heard[i]).tolist() == want
+        labelled += sum(x >= 0 for x in want)
+        ambiguous += sum(1 for k in range(K) if present[i, k] and want[k] < 0)
+    assert labelled > 0 and (M == 1 or ambiguous > 0)  # both outcomes were exercised
 
 
 def test_next_hop_follows_the_target_path() -> None:
