@@ -373,22 +373,25 @@ def default_max_steps(n: int) -> int:
     return 400 + 20 * int(n)
 
 
-def random_target_tree(n: int, seed: int) -> Tree:
-    """A uniformly random labelled tree on ``n`` nodes (a uniform Prüfer sequence), seeded."""
+def _prufer_tree(n: int, seed: int, stream: int) -> Tree:
+    """A uniformly random labelled tree on ``n`` nodes (a uniform Prüfer sequence) from the
+    generator seeded by ``(seed, n, stream)``."""
     if n <= 2:
         return Tree.path(n)
-    rng = np.random.default_rng([int(seed), int(n), 0x7A5])
+    rng = np.random.default_rng([int(seed), int(n), stream])
     return tree_from_prufer(rng.integers(0, n, size=n - 2).tolist(), n)
+
+
+def random_target_tree(n: int, seed: int) -> Tree:
+    """A uniformly random labelled tree on ``n`` nodes (a uniform Prüfer sequence), seeded."""
+    return _prufer_tree(n, seed, 0x7A5)
 
 
 def uniform_initial_tree(n: int, seed: int) -> Tree:
-    """A uniformly random labelled tree on ``n`` nodes to start from (a uniform Prüfer
-    sequence), seeded from ``(seed, n)`` on a stream of its own: unrelated to the env's draws
-    and to :func:`random_target_tree` for the same seed, so a target is not the start."""
-    if n <= 2:
-        return Tree.path(n)
-    rng = np.random.default_rng([int(seed), int(n), 0x11E])
-    return tree_from_prufer(rng.integers(0, n, size=n - 2).tolist(), n)
+    """A uniformly random labelled tree on ``n`` nodes to start from, seeded from ``(seed, n)``
+    on a stream of its own: unrelated to the env's draws and to :func:`random_target_tree` for
+    the same seed, so a target is not the start."""
+    return _prufer_tree(n, seed, 0x11E)
 
 
 # ---------------------------------------------------------------------------- the loop
