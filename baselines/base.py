@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import zlib
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -99,35 +99,85 @@ class LocalView:
     @classmethod
     def decode(cls, observation: Observation, layout: ObservationLayout) -> LocalView:
         """Decode ``{"observation": vector, "action_mask": mask}`` with ``layout``."""
-        if not isinstance(observation, Mapping) or not {"observation", "action_mask"} <= set(
-            observation
-        ):
-            raise TypeError(
-                "an observation must be a dict with keys 'observation' and 'action_mask', got "
-                f"{type(observation).__name__}"
-            )
-        vec = np.asarray(observation["observation"])
-        mask = np.asarray(observation["action_mask"])
-        if vec.shape != (layout.size,):
-            raise ValueError(
-                f"observation vector has shape {vec.shape}, the layout expects ({layout.size},)"
-            )
+        return cls.decode_many([observation], layout)[0]
+
+    @classmethod
+    def decode_many(
+        cls, observations: Sequence[Observation], layout: ObservationLayout
+    ) -> list[LocalView]:
+        """Decode several robots' observations in one vectorised pass.
+
+        View ``i`` depends on ``observations[i]`` alone (each row is decoded on its own, as by
+        :meth:`decode`); the batch only shares the array work. Raises ``TypeError`` or
+        ``ValueError`` naming the first malformed observation.
+        """
+        vecs = []
+        for i, observation in enumerate(observations):
+            if not isinstance(observation, Mapping) or not {"observation", "action_mask"} <= set(
+                observation
+            ):
+                raise TypeError(
+                    "an observation must be a dict with keys 'observation' and 'action_mask', "
+                    f"got {type(observation).__name__} (observation {i})"
+                )
+            vec = np.asarray(observation["observation"])
+            if vec.shape != (layout.size,):
+                raise ValueError(
+                    f"observation vector has shape {vec.shape}, the layout expects "
+                    f"({layout.size},) (observation {i})"
+                )
+            vecs.append(vec)
+        if not vecs:
+            return []
+        batch = np.stack(vecs)
         get = layout.get
-        degree, hidden, nbr_degree, hop2_degree = layout.degrees(vec)
-        return cls(
-            degree=degree,
-            locked=bool(get(vec, "self_locked") > 0.5),
-            hidden=hidden,
-            present=get(vec, "nbr_present") > 0.5,
-            rel=get(vec, "nbr_rel_pos").astype(np.float64),
-            nbr_degree=nbr_degree,
-            nbr_locked=get(vec, "nbr_locked") > 0.5,
-            hop2_present=get(vec, "hop2_present") > 0.5,
-            hop2_rel=get(vec, "hop2_rel_pos").astype(np.float64),
-            hop2_degree=hop2_degree,
-            hop2_locked=get(vec, "hop2_locked") > 0.5,
-            mask=mask,
-        )
+        degree, hidden, nbr_degree, hop2_degree = layout.degrees(batch)
+        locked = (get(batch, "self_locked") > 0.5).tolist()
+        present = get(batch, "nbr_present") > 0.5
+        rel = get(batch, "nbr_rel_pos").astype(np.float64)
+        nbr_locked = get(batch, "nbr_locked") > 0.5
+        hop2_present = get(batch, "hop2_present") > 0.5
+        hop2_rel = get(batch, "hop2_rel_pos").astype(np.float64)
+        hop2_locked = get(batch, "hop2_locked") > 0.5
+        return [
+            cls(
+                degree=d,
+                locked=lk,
+                hidden=h,
+                present=present[i],
+                rel=rel[i],
+                nbr_degree=nbr_degree[i],
+                nbr_locked=nbr_locked[i],
+                hop2_present=hop2_present[i],
+                hop2_rel=hop2_rel[i],
+                hop2_degree=hop2_degree[i],
+                hop2_locked=hop2_locked[i],
+                mask=np.asarray(o["action_mask"]),
+            )
+            for i, (o, d, h, lk) in enumerate(
+                zip(observations, degree.tolist(), hidden.tolist(), locked, strict=True)
+            )
+        ]
+
+
+class _Decoded(Mapping):
+    """One robot's observation dict together with its :class:`LocalView`, decoded in a batch by
+    :meth:`DecentralisedPolicy.act`; it reads as the dict itself."""
+
+    __slots__ = ("_obs", "view")
+
+    def __init__(self, observation: Observation, view: LocalView) -> None:
+        self._obs = observation
+        self.view = view
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self._obs[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._obs)
+
+    def __len__(self) -> int:
+        return len(self._obs)
 
 
 class DecentralisedPolicy(ABC):
@@ -195,14 +245,31 @@ class DecentralisedPolicy(ABC):
 
     def act(self, observations: Mapping[str, Observation]) -> dict[str, int]:
         """``{agent: act_one(observations[agent], memory(agent))}`` for every agent given."""
-        return {a: int(self.act_one(o, self.memory(a))) for a, o in observations.items()}
+        return self.act_each(observations, {a: self.memory(a) for a in observations})
+
+    def act_each(
+        self, observations: Mapping[str, Observation], memories: Mapping[str, dict[str, Any]]
+    ) -> dict[str, int]:
+        """``act_one`` over every agent, with the views decoded in one batch first
+        (:meth:`LocalView.decode_many`); each robot's call still sees its own observation
+        and memory only."""
+        agents = list(observations)
+        obs = [observations[a] for a in agents]
+        views = LocalView.decode_many(obs, self.layout)
+        return {
+            a: int(self.act_one(_Decoded(o, v), memories[a]))
+            for a, o, v in zip(agents, obs, views, strict=True)
+        }
 
     @abstractmethod
     def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
         """One robot's action from its own observation dict and its own memory."""
 
     def view(self, observation: Observation) -> LocalView:
-        """Decode one observation with this policy's layout."""
+        """Decode one observation with this policy's layout (already decoded when ``act``
+        passed it)."""
+        if isinstance(observation, _Decoded):
+            return observation.view
         return LocalView.decode(observation, self.layout)
 
 

@@ -379,7 +379,7 @@ class TreePolicy(DecentralisedPolicy):
                 np.where(labels >= 0, attached[safe], False),
                 [stacked[x] if x >= 0 else frozenset() for x in labels.tolist()],
             )
-        return {a: int(self.act_one(o, mems[a])) for a, o in observations.items()}
+        return self.act_each(observations, mems)
 
     def act_one(self, observation: Observation, memory: dict[str, Any]) -> int:
         v = self.view(observation)

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -359,28 +360,36 @@ class ObservationLayout:
             raise ValueError("saturating degree features must be < 1")
         return np.rint(0.5 * K * x / (1.0 - x)).astype(np.int64)
 
-    def degrees(self, obs: np.ndarray) -> tuple[int, int, np.ndarray, np.ndarray]:
+    def degrees(self, obs: np.ndarray) -> tuple[Any, Any, np.ndarray, np.ndarray]:
         """``(self_degree, self_hidden, nbr_degree (K,), hop2_degree (K, K-1))`` as integers,
         decoded from one observation vector under this layout's encoding (absent slots: 0).
+
+        A batch ``(..., size)`` decodes row by row in one pass: the first two are then int64
+        arrays of shape ``(...)`` and the others gain the same leading axes.
 
         Under ``"relative"`` a neighbour's ``x = d / (d + s)`` decodes as ``s x / (1 - x)``;
         exact for degrees below 2000 (tested). Raises ``ValueError`` as :meth:`decode_degree`.
         """
+        obs = np.asarray(obs)
         get = self.get
-        own = int(self.decode_degree(get(obs, "self_degree")))
-        hidden = int(self.decode_degree(get(obs, "self_hidden")))
+        own = self.decode_degree(get(obs, "self_degree"))
+        hidden = self.decode_degree(get(obs, "self_hidden"))
         if self._enc_code != 2:
             nbr = self.decode_degree(get(obs, "nbr_degree"))
             hop2 = self.decode_degree(get(obs, "hop2_degree"))
-            return own, hidden, nbr, hop2
+        else:
 
-        def rel(name: str) -> np.ndarray:
-            x = get(obs, name).astype(np.float64)
-            if np.any(x >= 1.0):
-                raise ValueError("relative degree features must be < 1")
-            return np.rint(own * x / (1.0 - x)).astype(np.int64)
+            def rel(name: str) -> np.ndarray:
+                x = get(obs, name).astype(np.float64)
+                if np.any(x >= 1.0):
+                    raise ValueError("relative degree features must be < 1")
+                s = own.reshape(own.shape + (1,) * (x.ndim - own.ndim))
+                return np.rint(s * x / (1.0 - x)).astype(np.int64)
 
-        return own, hidden, rel("nbr_degree"), rel("hop2_degree")
+            nbr, hop2 = rel("nbr_degree"), rel("hop2_degree")
+        if obs.ndim == 1:
+            return int(own), int(hidden), nbr, hop2
+        return own, hidden, nbr, hop2
 
     def slice(self, name: str) -> slice:
         """Slice of field ``name`` in the vector."""

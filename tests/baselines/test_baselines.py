@@ -129,6 +129,50 @@ def test_local_view_decodes_by_name_and_rejects_bad_input():
         policy.view(np.zeros(3))
 
 
+@pytest.mark.parametrize("encoding", ["linear", "saturating", "relative"])
+def test_batched_decoding_equals_decoding_each_robot_alone(encoding):
+    # act() decodes every robot in one batch; each view must be the one decode() gives alone,
+    # field by field (the batch shares array work only).
+    env = make_env(40, degree_encoding=encoding, max_neighbors=4)
+    obs, _ = env.reset(seed=5)
+    star = StarPolicy.for_env(env)
+    star.reset(5)
+    for _ in range(3):  # some robots locked in operations
+        obs, *_ = env.step(star.act(obs))
+    agents = list(obs)
+    batch = LocalView.decode_many([obs[a] for a in agents], env.layout)
+    assert len(batch) == len(agents) and LocalView.decode_many([], env.layout) == []
+    for a, v in zip(agents, batch, strict=True):
+        alone = LocalView.decode(obs[a], env.layout)
+        for f in LocalView.__slots__:
+            x, y = getattr(v, f), getattr(alone, f)
+            assert type(x) is type(y), f
+            np.testing.assert_array_equal(x, y, err_msg=f)
+    assert max(v.degree for v in batch) > 4  # hidden neighbours are in the sample
+    assert any(v.locked for v in batch) and not all(v.locked for v in batch)
+    d, hidden, nbr, hop2 = env.layout.degrees(np.stack([obs[a]["observation"] for a in agents]))
+    assert d.tolist() == [v.degree for v in batch] and hidden.tolist() == [v.hidden for v in batch]
+    np.testing.assert_array_equal(hop2, np.stack([v.hop2_degree for v in batch]))
+    bad = [obs[agents[0]], {"observation": np.zeros(3, np.float32), "action_mask": batch[0].mask}]
+    with pytest.raises(ValueError, match=r"shape .*observation 1"):
+        LocalView.decode_many(bad, env.layout)
+    with pytest.raises(TypeError, match="observation 0"):
+        LocalView.decode_many([np.zeros(3)], env.layout)
+
+
+def test_act_decodes_in_a_batch_and_acts_as_robot_by_robot():
+    env = make_env(30)
+    obs, _ = env.reset(seed=2)
+    batched, single = LinePolicy.for_env(env), LinePolicy.for_env(env)
+    batched.reset(2)
+    single.reset(2)
+    for _ in range(25):
+        a = batched.act(obs)
+        b = {x: single.act_one(o, single.memory(x)) for x, o in obs.items()}  # raw dicts
+        assert a == b
+        obs, *_ = env.step(a)
+
+
 # ---------------------------------------------------------------------------- locality
 class _Spy(StarPolicy):
     """Records exactly what each act_one call receives."""
@@ -150,7 +194,10 @@ def test_act_one_receives_only_its_own_observation_and_memory():
     spy.act(obs)
     assert len(spy.seen) == len(obs)
     for (o, mem), agent in zip(spy.seen, obs, strict=True):
-        assert o is obs[agent]
+        # The observation arrives wrapped with its batch-decoded view; it reads as the robot's
+        # own dict, array for array, and its view is the one decoded from that dict alone.
+        assert set(o) == set(obs[agent]) and all(o[k] is obs[agent][k] for k in obs[agent])
+        assert spy.view(o).degree == LocalView.decode(obs[agent], env.layout).degree
         assert mem is spy.memory(agent)
     assert len({id(m) for _, m in spy.seen}) == len(obs)
 
