@@ -178,6 +178,7 @@ def run_one(task: tuple[str, str, str, int, int, int | None]) -> dict[str, Any]:
             seed=seed,
             max_steps=cap,
             stop_at="topology",
+            sample_geometry=False,  # none of the columns need it; O(N^3) a step at large N
         )
         if rule.kind == "path":
             peel = peel_bound(_initial_tree(rec))

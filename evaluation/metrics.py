@@ -67,6 +67,7 @@ from swarm_env.topology.spectral import algebraic_connectivity, algebraic_connec
 from swarm_env.topology.tree import Tree
 
 __all__ = [
+    "GEOMETRY_SERIES",
     "ARRANGEMENTS",
     "SERIES",
     "ArrangementCriteria",
@@ -116,6 +117,10 @@ SERIES: tuple[str, ...] = (
     "target_reached",  # 1 if the tree is the target topology (0 without a target)
     "formation_error",  # Target.formation_error while the target holds, NaN otherwise
 )
+
+#: The series that describe the swarm's geometry rather than its tree (the costly ones at
+#: large N; see ``EpisodeRecorder.sample_geometry``).
+GEOMETRY_SERIES: tuple[str, ...] = ("lambda2_graph", "disk_connected", "coverage", "hull_area")
 
 
 # ---------------------------------------------------------------------------- validation
@@ -397,7 +402,9 @@ def settled(values: Sequence[float] | np.ndarray, window: int, eps: float) -> bo
     return bool(np.max(np.abs(w - last)) <= eps * abs(last))
 
 
-def operation_rounds(involved: Iterable[Iterable[int]]) -> np.ndarray:
+def operation_rounds(
+    involved: Iterable[Iterable[int]], last: dict[int, int] | None = None
+) -> np.ndarray:
     """Round of each committed operation, in commit order (the critical path).
 
     ``round(op) = 1 + max(round(p))`` over the earlier-committed operations ``p`` that share a
@@ -411,6 +418,9 @@ def operation_rounds(involved: Iterable[Iterable[int]]) -> np.ndarray:
         Each committed operation's involved robots (``Operation.involved`` on the tree it was
         applied to), in commit order. Operations committed in the same tick lock disjoint
         robots, so their relative order does not change the result.
+    last : dict, optional
+        Robot -> round of the last earlier operation that touched it, to continue a sequence
+        whose start was already counted (updated in place); default empty.
 
     Returns
     -------
@@ -421,7 +431,8 @@ def operation_rounds(involved: Iterable[Iterable[int]]) -> np.ndarray:
     ValueError
         If an involved set is empty or holds a negative robot.
     """
-    last: dict[int, int] = {}  # robot -> round of the last operation that touched it
+    if last is None:
+        last = {}  # robot -> round of the last operation that touched it
     out = []
     for k, inv in enumerate(involved):
         robots = [int(r) for r in inv]
@@ -547,6 +558,13 @@ class EpisodeRecorder:
     criteria : ArrangementCriteria
     record_trajectory : bool
         Keep every sample's positions (``float32``) for trajectory plots.
+    sample_geometry : bool
+        Compute the swarm-geometry series (:data:`GEOMETRY_SERIES`: λ2 of the disk graph, its
+        connectivity, coverage and hull area) at every sample (default). ``False`` computes
+        them at the first and the last sample only (NaN between; ``min_lambda2_graph`` and
+        ``disconnected_samples`` are then NaN) and never detects arrangement or rest, which
+        need them: for long runs at large N, where they cost most of a step (the dense λ2 of
+        the disk graph is O(N³)).
     """
 
     target: Target | None
@@ -555,6 +573,7 @@ class EpisodeRecorder:
     step_duration: float
     criteria: ArrangementCriteria = field(default_factory=ArrangementCriteria)
     record_trajectory: bool = False
+    sample_geometry: bool = True
 
     def __post_init__(self) -> None:
         _positive("R_range", self.R_range)
@@ -563,6 +582,7 @@ class EpisodeRecorder:
         self._rows: dict[str, list[float]] = {k: [] for k in SERIES}
         self._involved: list[frozenset[int]] = []
         self._rounds = np.zeros(0, np.int64)
+        self._last_round: dict[int, int] = {}
         self._traj: list[np.ndarray] = []
         self._first_positions: np.ndarray | None = None
         self._first_tree: Tree | None = None
@@ -590,7 +610,7 @@ class EpisodeRecorder:
         new = [frozenset(int(x) for x in inv) for inv in involved]
         if new:
             self._involved.extend(new)
-            self._rounds = operation_rounds(self._involved)
+            self._rounds = np.concatenate([self._rounds, operation_rounds(new, self._last_round)])
 
     def add_violation(self) -> None:
         """Count a connectivity violation the world raised between samples as one link loss."""
@@ -621,14 +641,16 @@ class EpisodeRecorder:
             self._traj.append(pos.astype(np.float32))
         self._recent.append(pos.copy())
         d1, d2, d2p, d3p = degree_counts(tree)
-        lam_g = disk_graph_lambda2(pos, self.R_range)
+        geometry = (
+            self._geometry(pos)
+            if self.sample_geometry or self.n_samples == 0
+            else dict.fromkeys(GEOMETRY_SERIES, math.nan)
+        )
         values: dict[str, float] = {
             "time": float(time),
             "step": int(step),
             "lambda2_tree": float(algebraic_connectivity(tree)),
-            "lambda2_graph": lam_g,
-            "coverage": float(coverage_area(pos, self.r_sense)),
-            "hull_area": float(convex_hull_area(pos)),
+            **geometry,
             "deg1": d1,
             "deg2": d2,
             "deg_ge2": d2p,
@@ -637,8 +659,6 @@ class EpisodeRecorder:
             "n_pending": int(n_pending),
             "rounds": int(self._rounds.max()) if self._rounds.size else 0,
             "link_losses": link_losses(pos, tree.edge_array(), self.R_range),
-            # λ2 > 0 iff connected (decided by a graph search inside algebraic_connectivity_of)
-            "disk_connected": int(lam_g > 0.0),
         }
         for k in ("started", "committed", "aborted", "rejected", "illegal"):
             values[k] = int(counters[k])
@@ -653,6 +673,8 @@ class EpisodeRecorder:
         if reached and self.topology_index is None:
             self.topology_index = idx
             self._committed_at_topology = len(self._involved)
+        if not self.sample_geometry:
+            return
         if (
             reached
             and self.arrangement_index is None
@@ -671,6 +693,16 @@ class EpisodeRecorder:
             if moved <= self.criteria.rest_tol_rel * self.R_range:
                 self.rest_index = idx
 
+    def _geometry(self, pos: np.ndarray) -> dict[str, float]:
+        lam_g = disk_graph_lambda2(pos, self.R_range)
+        return {
+            "lambda2_graph": lam_g,
+            # λ2 > 0 iff connected (decided by a graph search inside algebraic_connectivity_of)
+            "disk_connected": int(lam_g > 0.0),
+            "coverage": float(coverage_area(pos, self.r_sense)),
+            "hull_area": float(convex_hull_area(pos)),
+        }
+
     def finish(self, meta: Mapping[str, Any]) -> EpisodeRecord:
         """The :class:`EpisodeRecord` of the samples so far.
 
@@ -687,6 +719,10 @@ class EpisodeRecorder:
         if self.n_samples == 0:
             raise ValueError("no samples were recorded")
         s = {k: np.asarray(v, dtype=np.float64) for k, v in self._rows.items()}
+        if not self.sample_geometry and self.n_samples > 1:
+            assert self._last_positions is not None
+            for k, v in self._geometry(self._last_positions).items():
+                s[k][-1] = v
         nan = math.nan
         m: dict[str, float] = {}
         has_target = self.target is not None
@@ -723,9 +759,12 @@ class EpisodeRecorder:
             m[f"initial_{k}"] = float(s[k][0])
             m[f"final_{k}"] = float(s[k][-1])
         m["min_lambda2_tree"] = float(s["lambda2_tree"].min())
-        m["min_lambda2_graph"] = float(s["lambda2_graph"].min())
         m["link_losses"] = losses
-        m["disconnected_samples"] = int(np.count_nonzero(s["disk_connected"] == 0))
+        if self.sample_geometry:
+            m["min_lambda2_graph"] = float(s["lambda2_graph"].min())
+            m["disconnected_samples"] = int(np.count_nonzero(s["disk_connected"] == 0))
+        else:
+            m["min_lambda2_graph"] = m["disconnected_samples"] = nan
         m["steps"] = int(s["step"][-1])
         m["sim_time"] = float(s["time"][-1])
         assert self._last_tree is not None and self._last_positions is not None

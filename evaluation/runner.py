@@ -435,6 +435,7 @@ def run_policy(
     meta: Mapping[str, Any] | None = None,
     options: Mapping[str, Any] | None = None,
     stop_at: str = "arrangement",
+    sample_geometry: bool = True,
 ) -> EpisodeRecord:
     """Run one measured episode.
 
@@ -463,6 +464,10 @@ def run_policy(
         terminates (its target is met and nothing is pending); arrangement measures are then
         missing. ``"cap"``: always run to the cap (e.g. to compare coverage at equal time).
         Episodes without a target always run to the cap.
+    sample_geometry : bool
+        ``False``: the disk-graph λ2, coverage and hull series are taken at the first and the
+        last sample only (``EpisodeRecorder.sample_geometry``), for long runs at large N.
+        Needs ``stop_at`` other than ``"arrangement"``.
 
     Returns
     -------
@@ -473,6 +478,11 @@ def run_policy(
     """
     if stop_at not in STOP_AT:
         raise ValueError(f"stop_at = {stop_at!r} is invalid: must be one of {STOP_AT}")
+    if not sample_geometry and stop_at == "arrangement":
+        raise ValueError(
+            "sample_geometry = False needs stop_at = 'topology' or 'cap': arrangement is "
+            "judged on the disk graph's λ2 at every step"
+        )
     cfg = env.config
     cap = cfg.max_steps if max_steps is None else int(max_steps)
     if not 1 <= cap <= cfg.max_steps:
@@ -488,6 +498,7 @@ def run_policy(
         step_duration=cfg.step_duration,
         criteria=criteria,
         record_trajectory=record_trajectory,
+        sample_geometry=sample_geometry,
     )
     wall0 = _time.perf_counter()
     obs, infos = env.reset(seed=seed)

@@ -196,6 +196,20 @@ def test_operation_rounds_on_a_constructed_event_list():
 
 
 @settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.sets(st.integers(0, 9), min_size=1, max_size=4), max_size=25),
+    st.lists(st.integers(0, 25), max_size=4),
+)
+def test_operation_rounds_continue_across_batches(events, cuts):
+    # Counting in batches with the carried state (as EpisodeRecorder.add_commits does each step)
+    # equals counting the whole sequence at once.
+    bounds = [0, *sorted(min(c, len(events)) for c in cuts), len(events)]
+    last: dict[int, int] = {}
+    parts = [operation_rounds(events[a:b], last) for a, b in zip(bounds, bounds[1:])]
+    np.testing.assert_array_equal(np.concatenate(parts), operation_rounds(events))
+
+
+@settings(max_examples=60, deadline=None)
 @given(st.lists(st.sets(st.integers(0, 9), min_size=1, max_size=4), max_size=25))
 def test_operation_rounds_equal_longest_dependency_chain(events):
     # Brute force: longest path in the DAG "i before j and they share a robot".
@@ -364,6 +378,41 @@ def test_runner_keeps_stepping_after_the_env_terminates():
     traj_free = rec.series["formation_error"]
     assert np.all(np.isfinite(traj_free)) and traj_free[-1] == m["final_formation_error"]
     assert rec.series["formation_error"][-1] <= ArrangementCriteria().even_tol_rel
+
+
+def test_sampling_geometry_at_the_ends_only_changes_nothing_else():
+    from baselines.line import LinePolicy
+
+    from evaluation.metrics import GEOMETRY_SERIES
+
+    recs = []
+    for sample in (True, False):
+        env = parallel_env(n_robots=12, objective="lambda2", target="min", max_steps=300)
+        recs.append(
+            run_policy(
+                env,
+                lambda ctx: LinePolicy.for_env(ctx.env),
+                Target("path"),
+                seed=4,
+                stop_at="topology",
+                sample_geometry=sample,
+            )
+        )
+    full, light = recs
+    assert full.measures["success"] == 1.0 and full.measures["steps"] > 2
+    for k, v in full.series.items():
+        if k in GEOMETRY_SERIES:  # first and last sample kept, NaN between
+            np.testing.assert_array_equal(light.series[k][[0, -1]], v[[0, -1]])
+            assert np.isnan(light.series[k][1:-1]).all()
+        else:
+            np.testing.assert_array_equal(light.series[k], v, err_msg=k)
+    for k, v in full.measures.items():
+        if k in ("min_lambda2_graph", "disconnected_samples"):
+            assert math.isnan(light.measures[k])
+        elif k != "wall_time":
+            assert light.measures[k] == v or (math.isnan(v) and math.isnan(light.measures[k])), k
+    with pytest.raises(ValueError, match="sample_geometry"):
+        run_policy(env, Idle(), Target("path"), seed=0, sample_geometry=False)
 
 
 def test_runner_rejects_a_cap_beyond_the_env_horizon():
