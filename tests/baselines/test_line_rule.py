@@ -164,9 +164,12 @@ def test_a_spider_with_tufted_legs_exports_to_the_spare_leaves():
 
 
 @settings(max_examples=12, deadline=None)
-@given(seq=st.integers(6, 13).flatmap(lambda n: st.lists(st.integers(0, n - 1), min_size=n - 2,
-                                                          max_size=n - 2)),
-       seed=st.integers(0, 2**16))
+@given(
+    seq=st.integers(6, 13).flatmap(
+        lambda n: st.lists(st.integers(0, n - 1), min_size=n - 2, max_size=n - 2)
+    ),
+    seed=st.integers(0, 2**16),
+)
 def test_uniform_labelled_trees(seq, seed):
     tree = tree_from_prufer(seq)
     start, end, commits = _run(tree, tree.n, seed=seed)

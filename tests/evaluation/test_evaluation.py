@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 import math
 
 import networkx as nx
@@ -205,7 +206,7 @@ def test_operation_rounds_continue_across_batches(events, cuts):
     # equals counting the whole sequence at once.
     bounds = [0, *sorted(min(c, len(events)) for c in cuts), len(events)]
     last: dict[int, int] = {}
-    parts = [operation_rounds(events[a:b], last) for a, b in zip(bounds, bounds[1:])]
+    parts = [operation_rounds(events[a:b], last) for a, b in itertools.pairwise(bounds)]
     np.testing.assert_array_equal(np.concatenate(parts), operation_rounds(events))
 
 
@@ -382,7 +383,6 @@ def test_runner_keeps_stepping_after_the_env_terminates():
 
 def test_sampling_geometry_at_the_ends_only_changes_nothing_else():
     from baselines.line import LinePolicy
-
     from evaluation.metrics import GEOMETRY_SERIES
 
     recs = []

@@ -156,9 +156,7 @@ def test_a_failing_episode_keeps_every_other_row_and_exits_1(tmp_path, monkeypat
     assert not (out / PARTIAL_CSV).exists()
 
 
-def test_an_interrupted_sweep_keeps_the_finished_rows_and_exits_130(
-    tmp_path, monkeypatch, capsys
-):
+def test_an_interrupted_sweep_keeps_the_finished_rows_and_exits_130(tmp_path, monkeypatch, capsys):
     # Ctrl-C while the 5th episode (boom:1 seed 1) runs: the four before it are finished.
     scripted(monkeypatch, KeyboardInterrupt())
     out = tmp_path / "res"
@@ -212,9 +210,7 @@ def test_a_signalled_sweep_keeps_its_rows(tmp_path, sig, ignore_sigint, workers)
         cmd, cwd=REPO, env=ENV, preexec_fn=start, stdout=subprocess.PIPE, stderr=subprocess.PIPE
     )
     partial = out / PARTIAL_CSV
-    wait_for(
-        lambda: partial.is_file() and partial.read_text().count("\n") >= 3, proc, 60, "2 rows"
-    )
+    wait_for(lambda: partial.is_file() and partial.read_text().count("\n") >= 3, proc, 60, "2 rows")
     proc.send_signal(sig)
     # 500 episodes of 100 steps take minutes (> 50 s of CPU): only a stop ends it in time.
     _, err = proc.communicate(timeout=30)

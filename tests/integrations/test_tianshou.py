@@ -56,6 +56,15 @@ def test_masked_dqn_collects_legal_actions_and_learns():
     # the legality check can fail: a masked-out action in a buffer is counted
     i = int(np.flatnonzero(~np.asarray(batch.obs.mask[0], dtype=bool))[0])
     bad = ReplayBuffer(4)
-    bad.add(Batch(obs=batch.obs[0], act=i, rew=batch.rew[0], terminated=False, truncated=False,
-                  obs_next=batch.obs_next[0], info={}))
+    bad.add(
+        Batch(
+            obs=batch.obs[0],
+            act=i,
+            rew=batch.rew[0],
+            terminated=False,
+            truncated=False,
+            obs_next=batch.obs_next[0],
+            info={},
+        )
+    )
     assert adapter.illegal_actions(bad) == 1

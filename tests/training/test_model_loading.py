@@ -322,8 +322,10 @@ _SCALARS = st.one_of(
 @given(
     value=st.one_of(
         _SCALARS,
-        st.dictionaries(st.sampled_from(["r_collision", "r_repulsion", "k_repulsion"]),
-                        st.floats(allow_nan=False, allow_infinity=False)),  # fmt: skip
+        st.dictionaries(
+            st.sampled_from(["r_collision", "r_repulsion", "k_repulsion"]),
+            st.floats(allow_nan=False, allow_infinity=False),
+        ),  # fmt: skip
     )
 )
 def test_the_hinted_flag_parses_back_to_the_recorded_value(value):
