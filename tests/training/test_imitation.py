@@ -163,6 +163,18 @@ def test_warm_start_configs_round_trip(name, teacher, objective):
     assert load_config(data={}).imitation.teacher is None  # off by default
 
 
+def test_mixed_n_warm_start_config_clones_at_its_first_size():
+    configs = Path(__file__).resolve().parents[2] / "training" / "configs"
+    cfg = load_config(configs / "star_mixed_bc.toml")
+    assert cfg.imitation.teacher == "baselines.star:StarPolicy"
+    assert cfg.run.name == "star_mixed_bc" and "n_robots" not in cfg.env
+    # The demonstrations are recorded at the first copy's size (train._warm_start).
+    assert cfg.stages[0].sizes[0] == 30
+    assert sorted(cfg.stages[0].sizes) == sorted(load_config(configs / "star_mixed.toml").stages[0].sizes)
+    assert cfg.rollout_size % cfg.ppo.batch_size == 0 and cfg.timesteps % cfg.rollout_size == 0
+    assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+
+
 def _tiny(out, **imitation):
     return {
         "seed": 0,
