@@ -170,7 +170,8 @@ def test_mixed_n_warm_start_config_clones_at_its_first_size():
     assert cfg.run.name == "star_mixed_bc" and "n_robots" not in cfg.env
     # The demonstrations are recorded at the first copy's size (train._warm_start).
     assert cfg.stages[0].sizes[0] == 30
-    assert sorted(cfg.stages[0].sizes) == sorted(load_config(configs / "star_mixed.toml").stages[0].sizes)
+    mixed = load_config(configs / "star_mixed.toml")
+    assert sorted(cfg.stages[0].sizes) == sorted(mixed.stages[0].sizes)
     assert cfg.rollout_size % cfg.ppo.batch_size == 0 and cfg.timesteps % cfg.rollout_size == 0
     assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
 
