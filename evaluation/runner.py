@@ -23,7 +23,8 @@ Contract
   is the same model with each action drawn from its distribution, seeded per episode (a
   diagnostic: the benchmark's learned-policy protocol is ``ppo:``, deterministic);
   ``ppo-unwait:PATH`` is ``ppo:`` with a seeded way out of team-wide waits
-  (:class:`training.policy.UnwaitPPOPolicy`).
+  (:class:`training.policy.UnwaitPPOPolicy`), and ``ppo-unwait-backoff:PATH`` adds each
+  robot's random back-off after its own operation aborted.
   ``ppo:`` never unpickles the zip (``docs/training.md``, "Loading models safely");
   ``ppo-unsafe:PATH`` is the opt-in that does, for trusted files. A learned policy's
   ``requires`` are every recorded option that changes observations, actions or dynamics,
@@ -294,12 +295,25 @@ def _ppo_unwait_entry(path: str) -> PolicyEntry:
     return dataclasses.replace(entry, make=lambda ctx: UnwaitPPOPolicy(load_cached(path)))
 
 
+def _ppo_unwait_backoff_entry(path: str) -> PolicyEntry:
+    """``ppo-unwait-backoff:PATH``: ``ppo-unwait:PATH`` whose robots also back off for a random
+    1..10 steps after their own operation aborted (:class:`training.policy.UnwaitPPOPolicy`,
+    ``backoff=10``)."""
+    from training.policy import UnwaitPPOPolicy, load_cached
+
+    entry = _ppo_entry(path)
+    return dataclasses.replace(
+        entry, make=lambda ctx: UnwaitPPOPolicy(load_cached(path), backoff=10)
+    )
+
+
 #: Handlers of ``prefix:arg`` names: ``prefix -> (arg -> PolicyEntry)``.
 PREFIX_HANDLERS: dict[str, Callable[[str], PolicyEntry]] = {
     "ppo": _ppo_entry,
     "ppo-unsafe": _ppo_unsafe_entry,
     "ppo-sampled": _ppo_sampled_entry,
     "ppo-unwait": _ppo_unwait_entry,
+    "ppo-unwait-backoff": _ppo_unwait_backoff_entry,
 }
 
 

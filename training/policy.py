@@ -89,6 +89,7 @@ __all__ = [
     "SampledPPOPolicy",
     "TASK_ATTRIBUTE",
     "UNSAFE_PREFIX",
+    "UNWAIT_BACKOFF_PREFIX",
     "UNWAIT_PREFIX",
     "UnwaitPPOPolicy",
     "check_env_version",
@@ -120,6 +121,7 @@ RECORD_FORMAT = 2
 SPEC_PREFIX = "ppo:"
 SAMPLED_PREFIX = "ppo-sampled:"
 UNWAIT_PREFIX = "ppo-unwait:"
+UNWAIT_BACKOFF_PREFIX = "ppo-unwait-backoff:"
 #: ``ppo-unsafe:PATH``: the opt-in that unpickles the whole zip (trusted files only).
 UNSAFE_PREFIX = "ppo-unsafe:"
 
@@ -403,33 +405,57 @@ class UnwaitPPOPolicy:
       episode is reproducible from its seed. Until the ``wait``-th idle step the actions are
       exactly :class:`PPOPolicy`'s.
     * Spec ``"ppo-unwait:PATH"`` (``wait`` and ``p`` their defaults).
+
+    **Back-off after an abort** (``backoff > 0``; spec ``"ppo-unwait-backoff:PATH"``, backoff
+    10): a memoryless policy whose operation aborted (its robots could not close in before
+    ``op_timeout``) requests the same operation again at once, and can do so forever. With
+    ``backoff = B`` each robot remembers its own last request: the value of its
+    ``self_degree`` feature when it requested, and whether it has since been seen locked. When
+    it is next seen free with the same feature value after having been locked, the operation
+    aborted (every commit changes the initiator's degree), and the robot plays the no-op for a
+    number of steps drawn uniformly from ``1..B`` -- the star rule's back-off. It reads only
+    the robot's own observations (a robot moved as part of a neighbour's operation while its
+    own request was refused can count as an abort; that only delays it). The draws come from
+    a second generator seeded by :meth:`reset`, so ``backoff = 0`` acts exactly as before.
     """
 
     centralised: bool = False
 
-    def __init__(self, base: PPOPolicy, wait: int = 3, p: float = 0.5) -> None:
+    def __init__(self, base: PPOPolicy, wait: int = 3, p: float = 0.5, backoff: int = 0) -> None:
         from swarm_env.env.observations import ObservationLayout
 
         if isinstance(wait, bool) or not isinstance(wait, int) or wait < 1:
             raise ValueError(f"wait must be an int >= 1, got {wait!r}")
         if not 0.0 < p <= 1.0:
             raise ValueError(f"p must be in (0, 1], got {p!r}")
+        if isinstance(backoff, bool) or not isinstance(backoff, int) or backoff < 0:
+            raise ValueError(f"backoff must be an int >= 0, got {backoff!r}")
         self.base = base
         prefix = UNSAFE_PREFIX if base.name.startswith(UNSAFE_PREFIX) else SPEC_PREFIX
-        self.name = base.name.replace(prefix, UNWAIT_PREFIX, 1)
-        self.wait, self.p = wait, float(p)
+        self.name = base.name.replace(
+            prefix, UNWAIT_BACKOFF_PREFIX if backoff else UNWAIT_PREFIX, 1
+        )
+        self.wait, self.p, self.backoff = wait, float(p), backoff
         self.seed: int | None = None
         self.idle_steps = 0  # consecutive idle steps so far
         self.unwaits = 0  # steps in which the rule replaced some robot's no-op
+        self.backoffs = 0  # aborts after which a robot backed off
         self._rng = np.random.default_rng()
+        self._backoff_rng = np.random.default_rng()
+        # agent -> [self_degree feature at its request (or None), seen locked since, steps left]
+        self._requests: dict[str, list[Any]] = {}
         # The own scalars come first, so the index depends on neither K nor the task features.
-        self._locked = ObservationLayout(2, 0).slice("self_locked").start
+        own = ObservationLayout(2, 0)
+        self._locked = own.slice("self_locked").start
+        self._degree = own.slice("self_degree").start
 
     def reset(self, seed: int | None = None) -> None:
-        """Start an episode: seed the coins, clear the idle count."""
+        """Start an episode: seed the coins, clear the idle count and the robots' requests."""
         self.seed = seed
         self._rng = np.random.default_rng(seed)
-        self.idle_steps = self.unwaits = 0
+        self._backoff_rng = np.random.default_rng(None if seed is None else [seed, 0xB0FF])
+        self.idle_steps = self.unwaits = self.backoffs = 0
+        self._requests = {}
 
     def act(self, observations: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, int]:
         """Every robot's most probable legal action, or (after ``wait`` idle steps) with
@@ -452,10 +478,36 @@ class UnwaitPPOPolicy:
                 ops = np.where(masks[:, 1:], probs[:, 1:], -1.0).argmax(axis=1) + 1
                 actions = np.where(movers, ops, actions)
                 self.unwaits += 1
-        return dict(zip(agents, actions.tolist(), strict=True))
+        out = actions.tolist()
+        if self.backoff:
+            for i, agent in enumerate(agents):
+                out[i] = self._back_off(agent, obs[i], out[i])
+        return dict(zip(agents, out, strict=True))
+
+    def _back_off(self, agent: str, vec: np.ndarray, action: int) -> int:
+        """One robot's back-off (class doc): its action after its own request history."""
+        req = self._requests.setdefault(agent, [None, False, 0])
+        degree, locked = float(vec[self._degree]), bool(vec[self._locked] > 0.5)
+        if req[0] is not None:
+            if locked:
+                req[1] = True
+            else:
+                if req[1] and degree == req[0]:  # locked, then free with the same degree
+                    req[2] = int(self._backoff_rng.integers(1, self.backoff + 1))
+                    self.backoffs += 1
+                req[0], req[1] = None, False
+        if req[2] > 0:
+            req[2] -= 1
+            return 0
+        if action and not locked:
+            req[0], req[1] = degree, False
+        return action
 
     def __repr__(self) -> str:
-        return f"UnwaitPPOPolicy(name={self.name!r}, wait={self.wait}, p={self.p})"
+        return (
+            f"UnwaitPPOPolicy(name={self.name!r}, wait={self.wait}, p={self.p}, "
+            f"backoff={self.backoff})"
+        )
 
 
 def target_kind_of_env(env_kwargs: Mapping[str, Any]) -> str | None:
@@ -659,9 +711,7 @@ def match_options(env: Mapping[str, Any]) -> dict[str, Any]:
     covers = task is not None and "coverage" in task.metrics
     any_target = task is not None and task.goal_conditioned and env.get("target") == "random"
     keys = [
-        k
-        for k in MATCH_OPTIONS
-        if (k != "r_sense" or covers) and (k != "target" or not any_target)
+        k for k in MATCH_OPTIONS if (k != "r_sense" or covers) and (k != "target" or not any_target)
     ]
     return {k: env[k] for k in keys if k in env}
 

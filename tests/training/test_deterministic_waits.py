@@ -117,3 +117,69 @@ def test_no_wait_no_change_on_a_tree_it_solves(base: PPOPolicy) -> None:
             break
     assert any(ta.values()) and any(tb.values())
     assert u.unwaits == 0
+
+
+# ---------------------------------------------------------------------- back-off after aborts
+class _Scripted:
+    """A stand-in for PPOPolicy: every robot's most probable action is ``want``; the
+    observation rows are whatever the test passes (only the own scalars are read)."""
+
+    name = "ppo:scripted"
+
+    def __init__(self, want: int, n_actions: int = 8) -> None:
+        self.want, self.n_actions = want, n_actions
+
+    def probabilities(self, observations):
+        import torch
+
+        agents = list(observations)
+        obs = np.stack([observations[a]["observation"] for a in agents])
+        masks = np.stack([observations[a]["action_mask"] for a in agents]).astype(bool)
+        probs = np.full((len(agents), self.n_actions), 0.01)
+        probs[:, self.want] = 1.0
+        return agents, obs, masks, torch.as_tensor(probs / probs.sum(1, keepdims=True))
+
+
+def _own(degree: float, locked: bool) -> dict:
+    from swarm_env.env.observations import ObservationLayout
+
+    own = ObservationLayout(2, 0)
+    vec = np.zeros(16, np.float32)
+    vec[own.slice("self_degree").start] = degree
+    vec[own.slice("self_locked").start] = float(locked)
+    return {"robot_0": {"observation": vec, "action_mask": np.ones(8, np.int8)}}
+
+
+def test_backoff_waits_after_an_abort_and_only_then():
+    # free -> request; locked (accepted); free with the same degree = an abort: the robot plays
+    # the no-op for 1..B steps, then requests again. A commit (another degree) costs no wait.
+    B = 4
+    for seed in range(20):
+        u = UnwaitPPOPolicy(_Scripted(want=5), backoff=B)
+        u.reset(seed)
+        assert u.act(_own(0.5, False)) == {"robot_0": 5}
+        u.act(_own(0.5, True))  # accepted: locked while pending
+        waits = 0
+        while u.act(_own(0.5, False)) == {"robot_0": 0}:
+            waits += 1
+        assert 1 <= waits <= B and u.backoffs == 1
+        u.act(_own(0.5, True))
+        assert u.act(_own(0.25, False)) == {"robot_0": 5}  # committed: no back-off
+        assert u.backoffs == 1
+    # A refused request (never locked) is forgotten, and backoff = 0 never waits.
+    u = UnwaitPPOPolicy(_Scripted(want=5), backoff=B)
+    u.reset(0)
+    assert [u.act(_own(0.5, False))["robot_0"] for _ in range(5)] == [5] * 5
+    plain = UnwaitPPOPolicy(_Scripted(want=5))
+    plain.reset(0)
+    seq = [(0.5, False), (0.5, True), (0.5, False), (0.5, False)]
+    assert [plain.act(_own(d, lk))["robot_0"] for d, lk in seq] == [5, 5, 5, 5]
+    with pytest.raises(ValueError, match="^backoff must"):
+        UnwaitPPOPolicy(_Scripted(want=5), backoff=-1)
+
+
+def test_the_backoff_spec_builds_it(base: PPOPolicy) -> None:
+    entry, _ = runner.resolve_policy(f"ppo-unwait-backoff:{STAR}")
+    policy = entry.make(None)
+    assert isinstance(policy, UnwaitPPOPolicy) and policy.backoff == 10
+    assert policy.name == f"ppo-unwait-backoff:{STAR}"

@@ -155,7 +155,7 @@ def _observations(record: dict, seeds=(10_000, 10_001, 10_002)) -> list[dict]:
 
 
 def test_every_shipped_model_is_a_zip_its_card_and_its_curves():
-    assert len(SHIPPED) == 11  # the eight of env v1; star_mixed, star_mixed_bc, coverage_floor_bc (v2)
+    assert len(SHIPPED) == 11  # eight of env v1; star_mixed, star_mixed_bc, coverage_floor_bc
     left = sorted(p.name for p in MODELS.iterdir() if p.suffix == ".json")
     assert left == []  # the side files are gone: the cards replace them
     for name in SHIPPED:
