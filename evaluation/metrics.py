@@ -67,8 +67,8 @@ from swarm_env.topology.spectral import algebraic_connectivity, algebraic_connec
 from swarm_env.topology.tree import Tree
 
 __all__ = [
-    "GEOMETRY_SERIES",
     "ARRANGEMENTS",
+    "GEOMETRY_SERIES",
     "SERIES",
     "ArrangementCriteria",
     "EpisodeRecord",
@@ -580,7 +580,6 @@ class EpisodeRecorder:
         _positive("r_sense", self.r_sense)
         self._window = self.criteria.window_steps(self.step_duration)
         self._rows: dict[str, list[float]] = {k: [] for k in SERIES}
-        self._involved: list[frozenset[int]] = []
         self._rounds = np.zeros(0, np.int64)
         self._last_round: dict[int, int] = {}
         self._traj: list[np.ndarray] = []
@@ -609,7 +608,6 @@ class EpisodeRecorder:
         """Append the involved sets of operations committed since the last sample, in order."""
         new = [frozenset(int(x) for x in inv) for inv in involved]
         if new:
-            self._involved.extend(new)
             self._rounds = np.concatenate([self._rounds, operation_rounds(new, self._last_round)])
 
     def add_violation(self) -> None:
@@ -672,7 +670,7 @@ class EpisodeRecorder:
 
         if reached and self.topology_index is None:
             self.topology_index = idx
-            self._committed_at_topology = len(self._involved)
+            self._committed_at_topology = len(self._rounds)
         if not self.sample_geometry:
             return
         if (
